@@ -1,0 +1,48 @@
+# Set-up and entry points of surround_reid_ros. `make demo` and `make test` bootstrap
+# everything into .venv on a machine with Python 3.11, gcc and cmake; re-running them
+# rebuilds only what changed (stamp files under .venv/).
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+VPY    := $(VENV)/bin/python
+STAMPS := $(VENV)/.stamps
+MSG_SRC := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml tools/build_msgs.py
+PKG_SRC := setup.py package.xml resource/surround_reid_ros $(wildcard params/*.yaml) $(wildcard launch/*.py)
+PYTEST_ARGS ?=
+
+.PHONY: setup demo test lint bench clean distclean help
+
+help:  ## list targets
+	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
+
+setup: $(STAMPS)/msgs $(STAMPS)/package  ## create .venv, install deps, build msg_defs, install the package
+
+demo: setup  ## run the main job on the built-in default
+	$(VENV)/bin/surround-reid demo
+
+test: setup  ## run the test suite
+	$(VPY) -m pytest $(PYTEST_ARGS)
+
+lint: setup  ## ruff
+	$(VENV)/bin/ruff check surround_reid_ros test tools launch setup.py
+
+$(VPY):
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMPS)/deps: requirements.txt | $(VPY)
+	$(VPY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	@mkdir -p $(STAMPS) && touch $@
+
+$(STAMPS)/msgs: $(STAMPS)/deps $(MSG_SRC)
+	$(VPY) tools/build_msgs.py --src msg_defs --build build/msg_defs
+	@touch $@
+
+$(STAMPS)/package: $(STAMPS)/deps $(PKG_SRC)
+	$(VPY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
+	@touch $@
+
+clean:  ## remove build outputs (keeps .venv)
+	rm -rf build *.egg-info $(STAMPS)/msgs $(STAMPS)/package
+
+distclean: clean  ## remove .venv too
+	rm -rf $(VENV)

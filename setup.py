@@ -1,0 +1,34 @@
+"""ament_python package definition of surround_reid_ros (works with colcon and with pip)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "surround_reid_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/params", sorted(glob("params/*.yaml"))),
+        (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
+    ],
+    package_data={PACKAGE: ["py.typed"]},
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="surround_reid_ros maintainers",
+    maintainer_email="maintainers@surround-reid.dev",
+    description="Vehicle re-ID across the fisheye cameras of a surround-view system, as ROS 2 nodes.",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    entry_points={
+        "console_scripts": [
+            "surround-reid = surround_reid_ros.cli:main",
+            # One executable per node type, for `ros2 run` / launch_ros on ROS installs.
+            "sensor_monitor = surround_reid_ros.nodes.sensor_monitor:main",
+        ],
+    },
+)

@@ -1,0 +1,209 @@
+"""The ``surround-reid`` command: one entry point, one subcommand per job, ``--help`` on each.
+
+Errors the user can fix (a missing bag, a wrong parameter type) print one line
+``surround-reid <cmd>: error: ...`` and exit 2; a node that dies ends ``launch``
+with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from surround_reid_ros import __version__
+from surround_reid_ros.errors import UserError
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
+    return w, h
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+# -- subcommands ---------------------------------------------------------------
+def cmd_play(args: argparse.Namespace) -> int:
+    from surround_reid_ros.io.player import BagPlayer, PlayOptions
+    from surround_reid_ros.runtime.session import StopFlag, ros_context
+
+    options = PlayOptions(rate=args.rate, start_s=args.start, loop=args.loop, clock=args.clock,
+                          clock_hz=args.clock_hz, topics=args.topics,
+                          wait_for_subscribers_s=args.wait_for_subscribers, progress=not args.quiet)
+    options.validate()
+    stop = StopFlag()
+    stop.install()
+    with ros_context():
+        import rclpy
+
+        node = rclpy.create_node("surround_reid_player")
+        try:
+            player = BagPlayer(node, args.bag, options)
+            stats = player.play(stop.is_set)
+        finally:
+            node.destroy_node()
+    print(f"play: published {stats.total} messages on {len(stats.published)} topics in {stats.wall_s:.2f} s "
+          f"({stats.loops} full pass(es), worst lag {stats.max_lag_s * 1e3:.1f} ms)", file=sys.stderr)
+    return 0
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from surround_reid_ros.io.recorder import BagRecorder
+    from surround_reid_ros.runtime.session import StopFlag, ros_context
+
+    if not args.topics and not args.all:
+        raise UserError("name the topics to record with --topics, or pass --all")
+    if Path(args.out).exists():
+        raise UserError(f"{args.out} exists already; record writes a new bag directory")
+    stop = StopFlag()
+    stop.install()
+    ros_args = ["--ros-args", "-p", "use_sim_time:=true"] if args.use_sim_time else None
+    with ros_context(ros_args):
+        import time
+
+        import rclpy
+
+        node = rclpy.create_node("surround_reid_recorder")
+        try:
+            recorder = BagRecorder(node, args.out, None if args.all else args.topics, progress=not args.quiet)
+            deadline = time.monotonic() + args.duration if args.duration else None
+            print(f"record: writing {args.out}; Ctrl-C or SIGTERM to stop", file=sys.stderr, flush=True)
+            recorder.run(lambda: stop.is_set() or (deadline is not None and time.monotonic() >= deadline))
+        finally:
+            node.destroy_node()
+    counts = recorder.writer.counts
+    print(f"record: {sum(counts.values())} messages on {len(counts)} topics in {args.out}", file=sys.stderr)
+    return 0
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    from surround_reid_ros.paths import default_params_file
+    from surround_reid_ros.runtime.graph import load_graph
+    from surround_reid_ros.runtime.launcher import launch_in_process, launch_processes
+    from surround_reid_ros.runtime.session import StopFlag
+
+    graph = load_graph(args.params or default_params_file())
+    stop = StopFlag()
+    stop.install()
+    run = launch_processes if args.processes else launch_in_process
+    return run(graph, stop, use_sim_time=args.use_sim_time)
+
+
+def cmd_node(args: argparse.Namespace) -> int:
+    from surround_reid_ros.runtime.launcher import run_single_node
+
+    return run_single_node(args.type, args.node_args)
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from surround_reid_ros.io.bag import summarize
+
+    print(summarize(args.bag).format())
+    return 0
+
+
+def cmd_pattern_bag(args: argparse.Namespace) -> int:
+    from surround_reid_ros.io.pattern_bag import write_pattern_bag
+
+    if Path(args.out).exists():
+        raise UserError(f"{args.out} exists already")
+    info = write_pattern_bag(args.out, duration_s=args.duration, fps=args.fps, size=args.size, seed=args.seed)
+    print(f"pattern-bag: {info.frames} frames x {len(info.cameras)} cameras, {info.messages} messages in {info.path}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from surround_reid_ros.demo import run_demo
+
+    return run_demo(Path(args.out), duration_s=args.duration)
+
+
+# -- parser --------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="surround-reid",
+        description="Vehicle re-ID across the fisheye cameras of a surround-view system (ROS 2 Jazzy).",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def add(name: str, func: Callable[[argparse.Namespace], int], help_text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(func=func)
+        return p
+
+    p = add("play", cmd_play, "Publish a rosbag2 MCAP over DDS with its original timing, as raw CDR.")
+    p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file")
+    p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
+    p.add_argument("--clock", action="store_true", help="publish /clock from the bag's time (for use_sim_time)")
+    p.add_argument("--clock-hz", type=float, default=100.0, help="/clock rate between messages (default 100)")
+    p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics")
+    p.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S seconds of the bag")
+    p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SEC",
+                   help="wait up to SEC for every topic to have a subscriber before starting")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    p = add("record", cmd_record, "Record DDS topics into a rosbag2 MCAP directory until Ctrl-C or SIGTERM.")
+    p.add_argument("out", type=Path, help="bag directory to create")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="topics to record")
+    p.add_argument("--all", action="store_true", help="record every topic that appears (except /rosout, "
+                                                      "/parameter_events)")
+    p.add_argument("--duration", type=_positive, metavar="SEC", help="stop by itself after SEC seconds")
+    p.add_argument("--use-sim-time", action="store_true", help="log times from /clock instead of the system clock")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    p = add("launch", cmd_launch, "Start the node graph named in a params file; Ctrl-C stops it.")
+    p.add_argument("--params", type=Path, help="ROS 2 params file with a surround_reid_launch section "
+                                               "(default: the package's params/graph.yaml)")
+    p.add_argument("--processes", action="store_true", help="one process per node instead of one executor")
+    p.add_argument("--use-sim-time", action="store_true", help="every node follows /clock")
+
+    p = add("node", cmd_node, "Run one node of the graph by type (what launch --processes starts).")
+    p.add_argument("type", help="node type, e.g. sensor_monitor, or module:Class")
+    p.add_argument("node_args", nargs=argparse.REMAINDER,
+                   help="--name N --namespace NS --params FILE --use-sim-time [--ros-args ...]")
+
+    p = add("info", cmd_info, "Print a bag's duration, topics, types and message counts.")
+    p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file")
+
+    p = add("pattern-bag", cmd_pattern_bag,
+            "Write a small synthetic bag in the topic contract (flat boxes, not the fisheye simulator).")
+    p.add_argument("out", type=Path, help="bag directory to create")
+    p.add_argument("--duration", type=_positive, default=3.0, help="seconds (default 3)")
+    p.add_argument("--fps", type=_positive, default=30.0, help="frames per second (default 30)")
+    p.add_argument("--size", type=_size, default=(640, 480), help="image size WxH (default 640x480)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+
+    p = add("demo", cmd_demo, "The main job on the built-in default: bag -> node graph over DDS -> recorded bag.")
+    p.add_argument("--out", default="demo_output", help="folder for the demo's bags (default demo_output)")
+    p.add_argument("--duration", type=_positive, default=6.0, help="seconds of input (default 6)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        status = args.func(args)
+    except UserError as exc:
+        print(f"surround-reid {args.command}: error: {exc}", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        sys.exit(130)
+    sys.exit(status)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""`make demo`: the main job on the built-in default, as far as the project has built it.
+
+Today (platform stage) that is: write a synthetic pattern bag in the topic
+contract, start the node graph in its own process, replay the bag over DDS with
+/clock, record the graph's /diagnostics, and report what the graph saw. The
+re-ID stages (fisheye simulator, trackers, fusion, IC scoring) are not built
+yet; the demo says so instead of printing numbers it does not have.
+"""
+
+from __future__ import annotations
+
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import iter_raw, open_reader, summarize
+from surround_reid_ros.io.pattern_bag import write_pattern_bag
+from surround_reid_ros.io.topics import CAMERAS, DIAGNOSTICS_TOPIC, camera_info_topic, detections_topic, image_topic
+
+NOT_YET = (
+    "fisheye surround-view simulator on the WoodScape rig (issue 3)",
+    "identity-consistency scorer and the paper's tables (issue 3)",
+    "camera_tracker nodes: SiamRPN++ with the quality evaluation mechanism (issue 4)",
+    "fusion node: attention-BDBnet gallery, spatial constraint, global ids (issue 5)",
+)
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "surround_reid_ros", *args]
+
+
+def _step(text: str) -> None:
+    print(f"\n== {text}", flush=True)
+
+
+def _stop(proc: subprocess.Popen[bytes], name: str, timeout: float = 10.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        print(f"demo: {name} did not stop in {timeout:.0f} s; killing it", file=sys.stderr)
+        proc.kill()
+        return proc.wait()
+
+
+def last_camera_statuses(bag: Path) -> dict[str, dict[str, str]]:
+    """The sensor monitor's last per-camera diagnostic values in a recorded bag."""
+    reader = open_reader(bag)
+    latest: dict[str, dict[str, str]] = {}
+    try:
+        for raw in iter_raw(reader, [DIAGNOSTICS_TOPIC]):
+            msg = ts.deserialize(raw.data, raw.msgtype)
+            for status in msg.status:
+                values = {kv.key: kv.value for kv in status.values}
+                values["_message"] = status.message
+                values["_level"] = str(int(status.level[0]) if hasattr(status.level, "__len__") else status.level)
+                latest[status.name] = values
+    finally:
+        reader.close()
+    return latest
+
+
+def run_demo(out: Path, duration_s: float = 6.0) -> int:
+    out.mkdir(parents=True, exist_ok=True)
+    input_bag, recorded = out / "input_bag", out / "graph_output"
+    for path in (input_bag, recorded):
+        if path.exists():
+            shutil.rmtree(path)
+
+    _step(f"1/4 writing a {duration_s:.0f} s pattern bag (3 cameras, 30 fps, JPEG) to {input_bag}")
+    info = write_pattern_bag(input_bag, duration_s=duration_s)
+    print(summarize(input_bag).format())
+
+    _step("2/4 starting the node graph (surround-reid launch --use-sim-time) and the recorder")
+    launch = subprocess.Popen(_cli("launch", "--use-sim-time"))
+    record = subprocess.Popen(_cli("record", str(recorded), "--topics", DIAGNOSTICS_TOPIC, "--quiet"))
+    try:
+        sensor_topics = [t for cam in CAMERAS for t in (image_topic(cam), camera_info_topic(cam),
+                                                        detections_topic(cam))]
+        _step("3/4 replaying the bag over DDS with /clock")
+        play = subprocess.run(_cli("play", str(input_bag), "--clock", "--wait-for-subscribers", "30",
+                                   "--topics", *sensor_topics))
+        if play.returncode != 0:
+            print("demo: play failed", file=sys.stderr)
+            return 1
+        time.sleep(2.5)  # let the monitor publish diagnostics of the last frames
+        if launch.poll() is not None:
+            print(f"demo: the node graph died (status {launch.returncode})", file=sys.stderr)
+            return 1
+    finally:
+        launch_status = _stop(launch, "launch")
+        record_status = _stop(record, "record")
+    if launch_status != 0 or record_status != 0:
+        print(f"demo: launch exited {launch_status}, record exited {record_status}", file=sys.stderr)
+        return 1
+
+    _step(f"4/4 what the graph reported on /diagnostics (recorded in {recorded})")
+    statuses = last_camera_statuses(recorded)
+    print(f"{'camera':<8} {'frames in bag':>13} {'synced':>7} {'unmatched':>9} {'late':>5} "
+          f"{'image Hz':>9} {'lost':>5}  status")
+    ok = True
+    for cam in CAMERAS:
+        cam_status = statuses.get(f"/surround_reid/sensor_monitor: camera {cam}", {})
+        image_status = statuses.get(f"/surround_reid/sensor_monitor: input {image_topic(cam)}", {})
+        synced = int(cam_status.get("synced_frames", 0))
+        ok &= synced == info.frames
+        print(f"{cam:<8} {info.frames:>13} {synced:>7} {cam_status.get('unmatched', '?'):>9} "
+              f"{cam_status.get('late', '?'):>5} {image_status.get('rate_hz', '?'):>9} "
+              f"{image_status.get('lost', '?'):>5}  {cam_status.get('_message', 'no status')}")
+    print("\nNot built yet, so no identity-consistency (IC) table is printed:")
+    for item in NOT_YET:
+        print(f"  - {item}")
+    if not ok:
+        print("\ndemo: the graph did not see every frame of the bag (see the table above)", file=sys.stderr)
+        return 1
+    print(f"\ndemo: done; bags are in {out}/")
+    return 0

@@ -1,0 +1,1 @@
+"""Bags, topics and messages: everything that moves data in and out of the graph."""

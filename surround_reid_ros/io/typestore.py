@@ -1,0 +1,54 @@
+"""A rosbags typestore that knows ROS 2 Jazzy's standard types and surround_reid_msgs.
+
+The project's definitions are read from the installed interface package
+(``share/surround_reid_msgs/msg``), so bags written offline carry exactly the
+schema that rclpy uses on the wire.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Any
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from surround_reid_ros.paths import MSG_PACKAGE, msg_dirs
+
+
+def project_type_texts() -> dict[str, str]:
+    """Message name (pkg/msg/Name) -> .msg text, from the first folder that has them."""
+    for folder in msg_dirs():
+        texts = {f"{MSG_PACKAGE}/msg/{p.stem}": p.read_text() for p in sorted(folder.glob("*.msg"))}
+        if texts:
+            return texts
+    raise FileNotFoundError(f"no {MSG_PACKAGE} .msg files found; run `make setup`")
+
+
+@lru_cache(maxsize=1)
+def typestore() -> Typestore:
+    """The shared typestore (Jazzy + surround_reid_msgs)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict[str, Any] = {}
+    for name, text in project_type_texts().items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+def knows(msgtype: str) -> bool:
+    return msgtype in typestore().fielddefs
+
+
+def serialize(msg: Any, msgtype: str) -> bytes:
+    """CDR bytes of a rosbags message object."""
+    return bytes(typestore().serialize_cdr(msg, msgtype))
+
+
+def deserialize(data: bytes | memoryview, msgtype: str) -> Any:
+    return typestore().deserialize_cdr(data, msgtype)
+
+
+def msg_class(msgtype: str) -> Any:
+    """The rosbags dataclass of a message type, e.g. for building messages offline."""
+    return typestore().types[msgtype]

@@ -1,0 +1,1 @@
+"""Thin rclpy adapters: messages in, library call, messages out."""

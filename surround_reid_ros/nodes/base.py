@@ -1,0 +1,191 @@
+"""The node base every surround_reid node derives from.
+
+It gives each node: parameters declared from a typed schema (a wrong type in a
+params file is one clear error), monitored subscriptions whose rate, processing
+latency, drops and middleware losses go to /diagnostics once per second (on the
+steady clock, so diagnostics keep coming while a replay is paused), and a rule
+for failures: a callback raising ``BadMessage`` costs one dropped message and a
+throttled warning; any other exception is a bug and ends the node (the
+launcher reports it and stops the graph with a non-zero status).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
+
+from surround_reid_ros.errors import ParameterError
+from surround_reid_ros.io.qos import reliable_qos, sensor_qos
+from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
+from surround_reid_ros.nodes.input_stats import InputSnapshot, InputStats
+from surround_reid_ros.nodes.parameters import ParamSpec, ParamValue
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+
+
+class BadMessage(Exception):
+    """An input message that cannot be used (undecodable, NaN, out of range): skip and count it."""
+
+
+class NodeFailure(RuntimeError):
+    """An unexpected exception inside a node's callback, tagged with the node's name."""
+
+    def __init__(self, node_name: str, exc: BaseException) -> None:
+        super().__init__(f"node {node_name} failed: {type(exc).__name__}: {exc}")
+        self.node_name = node_name
+
+
+BASE_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", min=0.05, max=60.0),
+    ParamSpec("stall_timeout", 2.0, "seconds without messages after which an input is reported silent",
+              min=0.1, max=3600.0),
+)
+
+
+def _kv(key: str, value: object) -> KeyValue:
+    text = f"{value:.3f}" if isinstance(value, float) else str(value)
+    return KeyValue(key=key, value=text)
+
+
+class SurroundNode(Node):
+    """rclpy Node with typed parameters, monitored inputs and /diagnostics."""
+
+    PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = ()
+
+    def __init__(self, node_name: str, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.params: dict[str, ParamValue] = self._declare(BASE_PARAMETERS + self.PARAMETERS)
+        self._inputs: dict[str, InputStats] = {}
+        self._started = time.monotonic()
+        self._warned: dict[str, float] = {}
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos())
+        self._diag_timer = self.create_timer(
+            float(self.params["diagnostics_period"]),
+            self._guard(self.publish_diagnostics),
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        )
+
+    # -- parameters -------------------------------------------------------------
+    def _declare(self, specs: tuple[ParamSpec, ...]) -> dict[str, ParamValue]:
+        where = self.get_fully_qualified_name()
+        values: dict[str, ParamValue] = {}
+        for spec in specs:
+            try:
+                value = self.declare_parameter(spec.name, spec.default, spec.descriptor()).value
+            except InvalidParameterTypeException as exc:
+                raise ParameterError(f"{where}: parameter '{spec.name}' must be a {spec.type_name} ({exc})") from None
+            except InvalidParameterValueException as exc:
+                raise ParameterError(f"{where}: parameter '{spec.name}': {exc}") from None
+            reason = spec.check_choice(value)
+            if reason:
+                raise ParameterError(f"{where}: parameter '{spec.name}': {reason}")
+            values[spec.name] = value
+        return values
+
+    # -- inputs -----------------------------------------------------------------
+    def subscribe_input(
+        self,
+        msg_type: Any,
+        topic: str,
+        callback: Callable[[Any], bool | None],
+        qos: QoSProfile | None = None,
+    ) -> Subscription:
+        """Subscribe with sensor-data QoS (default) and statistics.
+
+        The callback returns False to report the message as dropped (e.g. a frame
+        skipped to keep up), raises BadMessage for unusable input.
+        """
+        stats = self._inputs.setdefault(topic, InputStats())
+
+        def on_message(msg: Any) -> None:
+            t0 = time.monotonic()
+            stats.on_receive(t0)
+            try:
+                kept = callback(msg)
+            except BadMessage as exc:
+                stats.on_dropped(str(exc).split(":")[0] or "bad message")
+                self.warn_throttled(f"bad:{topic}", f"dropped a message on {topic}: {exc}")
+                return
+            except Exception as exc:
+                raise NodeFailure(self.get_fully_qualified_name(), exc) from exc
+            if kept is False:
+                stats.on_dropped("skipped")
+            else:
+                stats.on_processed(time.monotonic(), time.monotonic() - t0)
+
+        events = SubscriptionEventCallbacks(message_lost=lambda info: stats.on_lost(info.total_count_change))
+        return self.create_subscription(
+            msg_type, topic, on_message, qos if qos is not None else sensor_qos(), event_callbacks=events
+        )
+
+    def input_snapshot(self, topic: str) -> InputSnapshot:
+        return self._inputs[topic].snapshot(time.monotonic())
+
+    def warn_throttled(self, key: str, text: str, period_s: float = 5.0) -> None:
+        now = time.monotonic()
+        if now - self._warned.get(key, -1e9) >= period_s:
+            self._warned[key] = now
+            self.get_logger().warning(text)
+
+    def _guard(self, fn: Callable[[], None]) -> Callable[[], None]:
+        def call() -> None:
+            try:
+                fn()
+            except Exception as exc:
+                raise NodeFailure(self.get_fully_qualified_name(), exc) from exc
+
+        return call
+
+    # -- diagnostics ------------------------------------------------------------
+    def input_status(self, topic: str, snap: InputSnapshot) -> DiagnosticStatus:
+        stall = float(self.params["stall_timeout"])
+        level, message = OK, "ok"
+        if snap.since_last_s is None:
+            if time.monotonic() - self._started > stall:
+                level, message = WARN, "no message received yet"
+            else:
+                message = "waiting for first message"
+        elif snap.since_last_s > stall:
+            level, message = WARN, f"silent for {snap.since_last_s:.1f} s"
+        elif snap.dropped or snap.lost:
+            message = f"ok, {snap.dropped} dropped, {snap.lost} lost so far"
+        values = [
+            _kv("received", snap.received),
+            _kv("processed", snap.processed),
+            _kv("dropped", snap.dropped),
+            _kv("lost", snap.lost),
+            _kv("rate_hz", snap.rate_hz),
+            _kv("latency_ms_mean", snap.latency_ms_mean),
+            _kv("latency_ms_max", snap.latency_ms_max),
+            _kv("since_last_s", -1.0 if snap.since_last_s is None else snap.since_last_s),
+        ] + [_kv(f"dropped[{reason}]", n) for reason, n in sorted(snap.dropped_by_reason.items())]
+        return DiagnosticStatus(
+            level=level,
+            name=f"{self.get_fully_qualified_name()}: input {topic}",
+            message=message,
+            hardware_id=self.get_fully_qualified_name(),
+            values=values,
+        )
+
+    def extra_statuses(self) -> list[DiagnosticStatus]:
+        """Node-specific statuses added to each /diagnostics message (override)."""
+        return []
+
+    def publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [self.input_status(t, s.snapshot(now)) for t, s in sorted(self._inputs.items())]
+        array.status += self.extra_statuses()
+        self._diagnostics.publish(array)

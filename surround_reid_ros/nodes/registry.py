@@ -1,0 +1,24 @@
+"""Node types the launcher can start, by short name or as ``package.module:Class``."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+NODE_TYPES: dict[str, str] = {
+    "sensor_monitor": "surround_reid_ros.nodes.sensor_monitor:SensorMonitor",
+}
+
+
+def resolve(node_type: str) -> Any:
+    """The node class for a registry name or a ``module:Class`` path."""
+    target = NODE_TYPES.get(node_type, node_type)
+    if ":" not in target:
+        known = ", ".join(sorted(NODE_TYPES))
+        raise LookupError(f"unknown node type {node_type!r} (known: {known}, or give module:Class)")
+    module_name, _, class_name = target.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+        return getattr(module, class_name)
+    except (ImportError, AttributeError) as exc:
+        raise LookupError(f"cannot load node type {node_type!r}: {exc}") from None

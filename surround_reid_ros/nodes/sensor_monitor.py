@@ -1,0 +1,162 @@
+"""sensor_monitor: watches the camera inputs of the graph and reports their health.
+
+Per camera it subscribes the compressed image, camera_info and detections
+(sensor-data QoS), pairs image and detections by header stamp, and reports on
+/diagnostics: input rates and drops (node base), stamp sync (matched / unmatched /
+late), stamps going backwards, stamp age against the node clock (sim time during
+replay), undecodable images and unusable detections (NaN boxes, boxes outside
+the image). It publishes nothing else: it is the graph's front-line health check.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.time import Time
+from sensor_msgs.msg import CameraInfo, CompressedImage
+
+from surround_reid_msgs.msg import DetectionArray
+from surround_reid_ros.io.stamp_sync import ExactStampSync
+from surround_reid_ros.io.topics import CAMERAS, camera_info_topic, detections_topic, image_topic
+from surround_reid_ros.nodes.base import OK, WARN, BadMessage, SurroundNode
+from surround_reid_ros.nodes.parameters import ParamSpec
+
+_JPEG_MAGIC = b"\xff\xd8"
+_PNG_MAGIC = b"\x89PNG"
+
+
+def stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def check_detections(msg: DetectionArray, width: int | None, height: int | None) -> None:
+    """Raise BadMessage for NaN / inverted boxes or boxes outside a known image size."""
+    for i, det in enumerate(msg.detections):
+        b = det.box
+        coords = (b.x_min, b.y_min, b.x_max, b.y_max)
+        if not all(math.isfinite(c) for c in coords):
+            raise BadMessage(f"non-finite box: detection {i} is {coords}")
+        if b.x_max < b.x_min or b.y_max < b.y_min:
+            raise BadMessage(f"inverted box: detection {i} is {coords}")
+        if width and height and (b.x_max < 0 or b.y_max < 0 or b.x_min > width or b.y_min > height):
+            raise BadMessage(f"box outside image: detection {i} is {coords} in {width}x{height}")
+
+
+def check_image(msg: CompressedImage) -> None:
+    data = bytes(msg.data[:4])
+    if not (data.startswith(_JPEG_MAGIC) or data.startswith(_PNG_MAGIC)):
+        raise BadMessage(f"undecodable image: format {msg.format!r}, {len(msg.data)} bytes")
+
+
+@dataclass
+class CameraHealth:
+    sync: ExactStampSync
+    width: int | None = None
+    height: int | None = None
+    last_stamp: dict[str, int] = field(default_factory=dict)
+    backwards: dict[str, int] = field(default_factory=dict)
+    last_age_s: float | None = None
+
+    def observe_stamp(self, kind: str, stamp: int) -> None:
+        previous = self.last_stamp.get(kind)
+        if previous is not None and stamp < previous:
+            self.backwards[kind] = self.backwards.get(kind, 0) + 1
+        self.last_stamp[kind] = stamp
+
+
+class SensorMonitor(SurroundNode):
+    PARAMETERS = (
+        ParamSpec("cameras", list(CAMERAS), "cameras of the rig to watch"),
+        ParamSpec("sync_queue_size", 30, "messages kept per topic while waiting for a stamp partner",
+                  min=1, max=1000),
+    )
+
+    def __init__(self, node_name: str = "sensor_monitor", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        queue = int(self.params["sync_queue_size"])
+        self.cameras: dict[str, CameraHealth] = {}
+        for cam in self.params["cameras"]:  # type: ignore[union-attr]
+            self.cameras[cam] = CameraHealth(ExactStampSync(("image", "detections"), queue))
+            self.subscribe_input(CompressedImage, image_topic(cam), self._on_image(cam))
+            self.subscribe_input(DetectionArray, detections_topic(cam), self._on_detections(cam))
+            self.subscribe_input(CameraInfo, camera_info_topic(cam), self._on_camera_info(cam))
+
+    def _age(self, health: CameraHealth, stamp: int) -> None:
+        now = self.get_clock().now()
+        health.last_age_s = (now - Time(nanoseconds=stamp, clock_type=now.clock_type)).nanoseconds / 1e9
+
+    def _on_image(self, cam: str):
+        health = self.cameras[cam]
+
+        def callback(msg: CompressedImage) -> None:
+            stamp = stamp_ns(msg.header)
+            health.observe_stamp("image", stamp)
+            check_image(msg)
+            self._age(health, stamp)
+            health.sync.add("image", stamp, None)
+
+        return callback
+
+    def _on_detections(self, cam: str):
+        health = self.cameras[cam]
+
+        def callback(msg: DetectionArray) -> None:
+            stamp = stamp_ns(msg.header)
+            health.observe_stamp("detections", stamp)
+            check_detections(msg, health.width, health.height)
+            health.sync.add("detections", stamp, None)
+
+        return callback
+
+    def _on_camera_info(self, cam: str):
+        health = self.cameras[cam]
+
+        def callback(msg: CameraInfo) -> None:
+            if msg.width <= 0 or msg.height <= 0:
+                raise BadMessage(f"camera_info without image size: {msg.width}x{msg.height}")
+            health.width, health.height = int(msg.width), int(msg.height)
+
+        return callback
+
+    def extra_statuses(self) -> list[DiagnosticStatus]:
+        statuses = []
+        for cam, h in self.cameras.items():
+            backwards = sum(h.backwards.values())
+            problems = []
+            if backwards:
+                problems.append(f"{backwards} stamps went backwards")
+            if h.sync.unmatched or h.sync.late:
+                problems.append(f"{h.sync.unmatched} unmatched, {h.sync.late} late image/detection stamps")
+            values = [
+                KeyValue(key="synced_frames", value=str(h.sync.matched)),
+                KeyValue(key="unmatched", value=str(h.sync.unmatched)),
+                KeyValue(key="late", value=str(h.sync.late)),
+                KeyValue(key="pending", value=str(h.sync.pending())),
+                KeyValue(key="stamps_backwards", value=str(backwards)),
+                KeyValue(key="stamp_age_s", value="nan" if h.last_age_s is None else f"{h.last_age_s:.3f}"),
+                KeyValue(key="image_size", value=f"{h.width}x{h.height}" if h.width else "unknown"),
+            ]
+            statuses.append(
+                DiagnosticStatus(
+                    level=WARN if problems else OK,
+                    name=f"{self.get_fully_qualified_name()}: camera {cam}",
+                    message="; ".join(problems) or "in sync",
+                    hardware_id=cam,
+                    values=values,
+                )
+            )
+        return statuses
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point for `ros2 run surround_reid_ros sensor_monitor` on ROS installs."""
+    import sys
+
+    from surround_reid_ros.cli import main as cli_main
+
+    cli_main(["node", "sensor_monitor", *(sys.argv[1:] if argv is None else argv)])
+
+

@@ -1,0 +1,1 @@
+"""Starting, supervising and stopping the node graph (a small stand-in for ros2 launch)."""

@@ -1,0 +1,83 @@
+"""The node graph named in a params file.
+
+A params file is an ordinary ROS 2 parameter file. Besides each node's own
+``/<namespace>/<name>: ros__parameters:`` section it has one for the launcher::
+
+    surround_reid_launch:
+      ros__parameters:
+        namespace: /surround_reid
+        nodes: [sensor_monitor]          # node names, started in this order
+        sensor_monitor:
+          type: sensor_monitor           # registry name or module:Class
+
+``surround-reid launch`` and ``launch/surround_reid.launch.py`` both read it here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from surround_reid_ros.errors import ParameterError
+
+LAUNCH_SECTION = "surround_reid_launch"
+
+
+@dataclass(frozen=True)
+class NodeEntry:
+    name: str
+    type: str
+    namespace: str
+
+    @property
+    def fqn(self) -> str:
+        return f"{self.namespace.rstrip('/')}/{self.name}"
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    params_file: Path
+    nodes: tuple[NodeEntry, ...]
+
+
+def load_params_yaml(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise ParameterError(f"params file {path} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ParameterError(f"params file {path} is not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    if not isinstance(data, dict):
+        raise ParameterError(f"params file {path}: expected a mapping of node names to ros__parameters")
+    for key, section in data.items():
+        if not isinstance(section, dict) or "ros__parameters" not in section:
+            raise ParameterError(f"params file {path}: section {key!r} has no 'ros__parameters'")
+    return data
+
+
+def load_graph(path: str | Path) -> GraphSpec:
+    path = Path(path)
+    data = load_params_yaml(path)
+    if LAUNCH_SECTION not in data:
+        raise ParameterError(f"params file {path} has no '{LAUNCH_SECTION}' section naming the nodes to start")
+    params = data[LAUNCH_SECTION]["ros__parameters"] or {}
+    namespace = params.get("namespace", "/")
+    names = params.get("nodes")
+    if not isinstance(namespace, str) or not namespace.startswith("/"):
+        raise ParameterError(f"params file {path}: {LAUNCH_SECTION}.namespace must be an absolute namespace string")
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise ParameterError(f"params file {path}: {LAUNCH_SECTION}.nodes must be a non-empty list of node names")
+    entries = []
+    for name in names:
+        node = params.get(name)
+        if not isinstance(node, dict) or not isinstance(node.get("type"), str):
+            raise ParameterError(f"params file {path}: {LAUNCH_SECTION}.{name}.type (a string) is missing")
+        entries.append(NodeEntry(name=name, type=node["type"], namespace=node.get("namespace", namespace)))
+    if len({e.fqn for e in entries}) != len(entries):
+        raise ParameterError(f"params file {path}: two nodes share one name")
+    return GraphSpec(params_file=path.resolve(), nodes=tuple(entries))

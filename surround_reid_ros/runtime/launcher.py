@@ -1,0 +1,154 @@
+"""Start the node graph of a params file, supervise it, stop it cleanly.
+
+Two modes, as ``ros2 launch`` setups usually offer: all nodes in one process on
+one executor (cheapest, the default), or one process per node (isolation; a
+crash takes only its own process). Either way a node that dies is reported by
+name and ends the launch with a non-zero status; Ctrl-C / SIGTERM stops every
+node and returns 0.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from surround_reid_ros.errors import ParameterError, UserError
+from surround_reid_ros.nodes.base import NodeFailure
+from surround_reid_ros.nodes.registry import resolve
+from surround_reid_ros.runtime.graph import GraphSpec, NodeEntry
+from surround_reid_ros.runtime.session import StopFlag, ros_context
+
+
+def ros_args(params_file: Path | None, use_sim_time: bool) -> list[str]:
+    args = ["--ros-args"]
+    if params_file is not None:
+        args += ["--params-file", str(params_file)]
+    if use_sim_time:
+        args += ["-p", "use_sim_time:=true"]
+    return args
+
+
+def _log(text: str) -> None:
+    print(f"launch: {text}", file=sys.stderr, flush=True)
+
+
+def create_node(entry: NodeEntry) -> Node:
+    try:
+        cls = resolve(entry.type)
+    except LookupError as exc:
+        raise ParameterError(f"node {entry.fqn}: {exc}") from None
+    return cls(entry.name, namespace=entry.namespace)
+
+
+def _spin(nodes: Sequence[Node], stop: StopFlag) -> int:
+    executor = SingleThreadedExecutor()
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    except NodeFailure as exc:
+        _log(f"{exc}; stopping the graph")
+        return 1
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+    return 0
+
+
+def launch_in_process(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = False) -> int:
+    with ros_context(ros_args(graph.params_file, use_sim_time)):
+        nodes: list[Node] = []
+        try:
+            for entry in graph.nodes:
+                nodes.append(create_node(entry))
+            _log(f"graph up: {len(nodes)} node(s) in one process: {', '.join(e.fqn for e in graph.nodes)}")
+            status = _spin(nodes, stop)
+        finally:
+            for node in nodes:
+                node.destroy_node()
+    if status == 0:
+        _log("stopped")
+    return status
+
+
+def _describe_exit(code: int) -> str:
+    if code < 0:
+        try:
+            return f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"exited with status {code}"
+
+
+def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = False, grace_s: float = 5.0) -> int:
+    procs: dict[NodeEntry, subprocess.Popen[bytes]] = {}
+    status = 0
+    try:
+        for entry in graph.nodes:
+            cmd = [sys.executable, "-m", "surround_reid_ros", "node", entry.type, "--name", entry.name,
+                   "--namespace", entry.namespace, "--params", str(graph.params_file)]
+            if use_sim_time:
+                cmd.append("--use-sim-time")
+            procs[entry] = subprocess.Popen(cmd, env=dict(os.environ))
+        _log(f"graph up: {len(procs)} node process(es): "
+             + ", ".join(f"{e.fqn} (pid {p.pid})" for e, p in procs.items()))
+        while not stop.is_set():
+            for entry, proc in procs.items():
+                code = proc.poll()
+                if code is not None:
+                    _log(f"node {entry.fqn} (pid {proc.pid}) {_describe_exit(code)}; stopping the graph")
+                    status = code if code > 0 else 1
+                    break
+            if status:
+                break
+            stop.wait(0.1)
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + grace_s
+        for entry, proc in procs.items():
+            try:
+                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _log(f"node {entry.fqn} did not stop within {grace_s:.0f} s; killing it")
+                proc.kill()
+                proc.wait()
+    if status == 0:
+        _log("stopped")
+    return status
+
+
+def run_single_node(node_type: str, argv: Sequence[str] | None = None) -> int:
+    """Run one node until Ctrl-C / SIGTERM (``surround-reid node`` and ``ros2 run``)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog=f"surround-reid node {node_type}",
+                                     description=f"Run one {node_type} node until Ctrl-C or SIGTERM.")
+    parser.add_argument("--name", default=node_type, help="node name (default: the node type)")
+    parser.add_argument("--namespace", default="/surround_reid", help="node namespace")
+    parser.add_argument("--params", type=Path, help="ROS 2 params file")
+    parser.add_argument("--use-sim-time", action="store_true", help="follow /clock")
+    args, extra = parser.parse_known_args(argv)
+    stop = StopFlag()
+    stop.install()
+    entry = NodeEntry(name=args.name, type=node_type, namespace=args.namespace)
+    if args.params is not None and not args.params.is_file():
+        raise UserError(f"params file {args.params} does not exist")
+    rargs = ros_args(args.params, args.use_sim_time) + [a for a in extra if a != "--ros-args"]
+    with ros_context(rargs):
+        node = create_node(entry)
+        node.get_logger().info("ready")
+        try:
+            status = _spin([node], stop)
+        finally:
+            node.destroy_node()
+    return status

@@ -1,0 +1,56 @@
+"""rclpy start-up and shutdown shared by every command: signals, context, stop flag.
+
+rclpy's own SIGINT handler shuts the context down from under running code; the
+commands here install theirs instead, so that Ctrl-C and SIGTERM end work at a
+point where bags can be closed and nodes destroyed cleanly.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from types import FrameType
+
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+
+
+class StopFlag:
+    """Set by SIGINT / SIGTERM (or by code); polled by loops that must end cleanly."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self.signal: int | None = None
+
+    def set(self, signum: int | None = None) -> None:
+        if self.signal is None:
+            self.signal = signum
+        self._event.set()
+
+    def is_set(self) -> bool:
+        return self._event.is_set()
+
+    def wait(self, timeout: float) -> bool:
+        return self._event.wait(timeout)
+
+    def install(self) -> None:
+        """Route SIGINT and SIGTERM to this flag (main thread only)."""
+
+        def handler(signum: int, _frame: FrameType | None) -> None:
+            self.set(signum)
+
+        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGTERM, handler)
+
+
+@contextmanager
+def ros_context(args: Sequence[str] | None = None) -> Iterator[None]:
+    """rclpy.init without rclpy's signal handlers; always shuts down."""
+    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()
