@@ -7,7 +7,7 @@ VENV   := .venv
 VPY    := $(VENV)/bin/python
 STAMPS := $(VENV)/.stamps
 MSG_SRC := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml tools/build_msgs.py
-PKG_SRC := setup.py package.xml resource/surround_reid_ros $(wildcard params/*.yaml) $(wildcard launch/*.py)
+PKG_SRC := setup.py setup.cfg package.xml resource/surround_reid_ros $(wildcard params/*.yaml) $(wildcard launch/*.py)
 PYTEST_ARGS ?=
 
 .PHONY: setup demo test lint bench clean distclean help

@@ -97,9 +97,13 @@ def write_pattern_bag(
                     cv2.rectangle(image, (int(x1), int(y1)), (int(x2), int(y2)), colours[cam][vi], -1)
                     box = T["surround_reid_msgs/msg/PixelBox"](x_min=x1, y_min=y1, x_max=x2, y_max=y2)
                     wheel = T["surround_reid_msgs/msg/WheelKeypoint"]
-                    vis = 3  # VISIBILITY_VISIBLE
-                    front = wheel(u=x2 - 0.15 * w, v=y2, confidence=1.0, visibility=vis)
-                    rear = wheel(u=x1 + 0.15 * w, v=y2, confidence=1.0, visibility=vis)
+                    # wheels of the full (untruncated) box; outside the image they are truncated
+                    points = []
+                    for u in (x + 0.85 * w, x + 0.15 * w):
+                        inside = 0.0 <= u <= width
+                        points.append(wheel(u=u, v=y2, confidence=1.0 if inside else 0.0,
+                                            visibility=3 if inside else 1))  # VISIBLE / OUTSIDE
+                    front, rear = points
                     detections.append(T["surround_reid_msgs/msg/Detection"](
                         box=box, class_id=1, score=0.9, front_wheel=front, rear_wheel=rear))
                     point = T["geometry_msgs/msg/Point"](x=float("nan"), y=float("nan"), z=0.0)

@@ -46,7 +46,6 @@ class BagRecorder:
         self._subscriptions: dict[str, object] = {}
         self._skipped: set[str] = set()
         self.received = 0
-        self._last_receive = time.monotonic()
 
     @property
     def subscribed(self) -> list[str]:
@@ -80,14 +79,13 @@ class BagRecorder:
                 adapted_subscription_qos(profiles, self.depth),
                 raw=True,
             )
-            self.node.get_logger().info(f"recording {topic} [{msgtype}]")
+            print(f"record: recording {topic} [{msgtype}]", file=sys.stderr, flush=True)
 
     def _callback(self, topic: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
             self.writer.write_raw(topic, self.node.get_clock().now().nanoseconds, data)
             self.received += 1
-            self._last_receive = time.monotonic()
-
+    
         return on_message
 
     def run(self, should_stop: Callable[[], bool], executor: SingleThreadedExecutor | None = None) -> None:
@@ -112,11 +110,13 @@ class BagRecorder:
             executor.remove_node(self.node)
             self.close()
 
-    def _drain(self, executor: SingleThreadedExecutor, quiet_s: float = 0.3, limit_s: float = 3.0) -> None:
-        """Take messages already delivered to the subscriptions before closing."""
-        end = time.monotonic() + limit_s
-        self._last_receive = time.monotonic()
-        while time.monotonic() < end and time.monotonic() - self._last_receive < quiet_s:
+    def _drain(self, executor: SingleThreadedExecutor, window_s: float = 0.25) -> None:
+        """Take messages already delivered to the subscriptions before closing.
+
+        Bounded in time: a publisher that keeps sending must not hold the stop up.
+        """
+        end = time.monotonic() + window_s
+        while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.02)
 
     def close(self) -> None:

@@ -1,0 +1,91 @@
+"""Shared fixtures: an isolated DDS domain per test session, CLI runners, small bags."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+TEST_DIR = Path(__file__).resolve().parent
+
+# Keep this session's DDS traffic on this machine and away from other sessions' graphs.
+os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(1, 100)))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(TEST_DIR), os.environ.get("PYTHONPATH")) if p)
+
+
+def cli_cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "surround_reid_ros", *map(str, args)]
+
+
+def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(cli_cmd(*args), capture_output=True, text=True, timeout=timeout)
+
+
+class Proc:
+    """A CLI command running in the background, with its output captured to files."""
+
+    def __init__(self, tmp: Path, name: str, *args: str) -> None:
+        self.out_path = tmp / f"{name}.out"
+        self._out = open(self.out_path, "w")
+        self.popen = subprocess.Popen(cli_cmd(*args), stdout=self._out, stderr=subprocess.STDOUT, text=True)
+
+    def wait_for(self, text: str, timeout: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.output():
+                return
+            if self.popen.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"{text!r} not seen; output:\n{self.output()}")
+
+    def output(self) -> str:
+        if not self._out.closed:
+            self._out.flush()
+        return self.out_path.read_text()
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+        try:
+            return self.popen.wait(timeout=timeout)
+        finally:
+            self._out.close()
+
+    def kill(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.kill()
+            self.popen.wait()
+        self._out.close()
+
+
+@pytest.fixture
+def background(tmp_path: Path) -> Iterator:
+    procs: list[Proc] = []
+
+    def start(name: str, *args: str) -> Proc:
+        proc = Proc(tmp_path, name, *args)
+        procs.append(proc)
+        return proc
+
+    yield start
+    for proc in procs:
+        proc.kill()
+
+
+@pytest.fixture(scope="session")
+def pattern_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 2 s, 3-camera, 30 fps bag in the topic contract (small images)."""
+    from surround_reid_ros.io.pattern_bag import write_pattern_bag
+
+    path = tmp_path_factory.mktemp("bags") / "pattern"
+    write_pattern_bag(path, duration_s=2.0, fps=30.0, size=(320, 240), seed=1)
+    return path

@@ -1,0 +1,87 @@
+"""Bad input gives one clear error line and a non-zero exit, never a traceback."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from conftest import run_cli
+
+
+def assert_one_line_error(result, *fragments: str, code: int = 2) -> None:
+    assert result.returncode == code, (result.returncode, result.stdout, result.stderr)
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if "error" in line]
+    assert len(lines) == 1, result.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+
+
+def test_every_command_has_help() -> None:
+    top = run_cli("--help")
+    assert top.returncode == 0
+    commands = ["play", "record", "launch", "node", "info", "pattern-bag", "demo"]
+    for command in commands:
+        assert command in top.stdout
+        result = run_cli(command, "--help")
+        assert result.returncode == 0 and "usage: surround-reid" in result.stdout, command
+
+
+def test_play_missing_bag() -> None:
+    assert_one_line_error(run_cli("play", "/no/such/bag"), "does not exist")
+
+
+def test_play_corrupt_bag(pattern_bag: Path, tmp_path: Path) -> None:
+    (mcap,) = pattern_bag.glob("*.mcap")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap.read_bytes()[:20000])
+    assert_one_line_error(run_cli("play", cut), "cut.mcap")
+
+
+def test_play_unknown_topic(pattern_bag: Path) -> None:
+    assert_one_line_error(run_cli("play", pattern_bag, "--topics", "/cameras/rear/detections"),
+                          "no topic /cameras/rear/detections")
+
+
+def test_play_bad_rate(pattern_bag: Path) -> None:
+    assert_one_line_error(run_cli("play", pattern_bag, "--rate", "0"), "--rate")
+
+
+def test_info(pattern_bag: Path) -> None:
+    result = run_cli("info", pattern_bag)
+    assert result.returncode == 0
+    assert "/cameras/front/image/compressed" in result.stdout and "CompressedImage" in result.stdout
+    assert_one_line_error(run_cli("info", "/no/such/bag"), "does not exist")
+
+
+def test_record_needs_topics(tmp_path: Path) -> None:
+    assert_one_line_error(run_cli("record", tmp_path / "x"), "--topics")
+
+
+def test_record_refuses_to_overwrite(tmp_path: Path) -> None:
+    assert_one_line_error(run_cli("record", tmp_path, "--topics", "/a"), "exists already")
+
+
+@pytest.mark.parametrize("mode", [[], ["--processes"]], ids=["one-process", "processes"])
+def test_launch_wrong_parameter_type(tmp_path: Path, mode: list[str]) -> None:
+    params = tmp_path / "graph.yaml"
+    params.write_text(
+        "surround_reid_launch:\n  ros__parameters:\n    namespace: /surround_reid\n"
+        "    nodes: [sensor_monitor]\n    sensor_monitor:\n      type: sensor_monitor\n"
+        "/surround_reid/sensor_monitor:\n  ros__parameters:\n    sync_queue_size: thirty\n"
+    )
+    result = run_cli("launch", "--params", params, *mode, timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert "parameter 'sync_queue_size' must be a integer" in result.stderr
+
+
+def test_launch_missing_params_file(tmp_path: Path) -> None:
+    assert_one_line_error(run_cli("launch", "--params", tmp_path / "none.yaml"), "does not exist")
+
+
+def test_launch_unknown_node_type(tmp_path: Path) -> None:
+    params = tmp_path / "graph.yaml"
+    params.write_text("surround_reid_launch:\n  ros__parameters:\n    nodes: [a]\n    a:\n      type: warp_drive\n")
+    assert_one_line_error(run_cli("launch", "--params", params), "unknown node type 'warp_drive'")

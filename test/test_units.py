@@ -1,0 +1,110 @@
+"""Plain-Python pieces: stamp sync, input statistics, parameter schema, topic contract, graph files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+from surround_reid_ros.errors import ParameterError
+from surround_reid_ros.io.qos import adapted_subscription_qos, from_bag_qos, reliable_qos, sensor_qos, to_bag_qos
+from surround_reid_ros.io.stamp_sync import ExactStampSync
+from surround_reid_ros.io.topics import CONTRACT, camera_of, lookup
+from surround_reid_ros.nodes.input_stats import InputStats
+from surround_reid_ros.nodes.parameters import ParamSpec
+from surround_reid_ros.paths import default_params_file
+from surround_reid_ros.runtime.graph import load_graph
+
+
+def test_stamp_sync_pairs_equal_stamps_and_discards_stale_ones() -> None:
+    sync = ExactStampSync(("image", "det"), queue_size=5)
+    assert sync.add("image", 1, "i1") == []
+    assert sync.add("image", 2, "i2") == []
+    assert sync.add("det", 2, "d2") == [(2, {"image": "i2", "det": "d2"})]
+    assert sync.unmatched == 1  # image 1 can no longer find its partner
+    assert sync.add("det", 1, "d1") == []  # late: older than what was emitted
+    assert sync.late == 1
+    assert sync.add("det", 3, "d3") == []
+    assert sync.add("image", 3, "i3") == [(3, {"image": "i3", "det": "d3"})]
+    assert sync.matched == 2 and sync.pending() == 0
+
+
+def test_stamp_sync_bounds_its_queues() -> None:
+    sync = ExactStampSync(("a", "b"), queue_size=3)
+    for stamp in range(10):
+        sync.add("a", stamp, stamp)
+    assert sync.pending() == 3 and sync.unmatched == 7
+    assert sync.add("b", 9, "b9") == [(9, {"a": 9, "b": "b9"})]
+
+
+def test_input_stats_window() -> None:
+    stats = InputStats(window_s=1.0)
+    for k in range(11):
+        stats.on_receive(10.0 + 0.1 * k)
+        stats.on_processed(10.0 + 0.1 * k, 0.002)
+    stats.on_dropped("bad box")
+    stats.on_lost(3)
+    snap = stats.snapshot(11.0)
+    assert snap.rate_hz == pytest.approx(10.0)
+    assert snap.latency_ms_mean == pytest.approx(2.0)
+    assert (snap.received, snap.processed, snap.dropped, snap.lost) == (11, 11, 1, 3)
+    assert snap.dropped_by_reason == {"bad box": 1}
+    later = stats.snapshot(20.0)
+    assert later.rate_hz == 0.0 and later.since_last_s == pytest.approx(9.0)
+
+
+def test_param_spec_types_and_choices() -> None:
+    from rcl_interfaces.msg import ParameterType
+
+    assert ParamSpec("a", 1.0, "x").type == ParameterType.PARAMETER_DOUBLE
+    assert ParamSpec("a", 1, "x").type == ParameterType.PARAMETER_INTEGER
+    assert ParamSpec("a", ["x"], "x").type == ParameterType.PARAMETER_STRING_ARRAY
+    desc = ParamSpec("rate", 2.0, "speed", min=0.0, max=5.0).descriptor()
+    assert desc.floating_point_range[0].to_value == 5.0
+    spec = ParamSpec("device", "cpu", "where", choices=("cpu", "cuda", "auto"))
+    assert spec.check_choice("cuda") is None and "not one of" in spec.check_choice("tpu")
+    with pytest.raises(ValueError):
+        ParamSpec("empty", [], "no type")
+
+
+def test_topic_contract() -> None:
+    assert lookup("/cameras/left/image/compressed").msgtype == "sensor_msgs/msg/CompressedImage"
+    assert lookup("/surround_reid/front/tracklets").msgtype == "surround_reid_msgs/msg/TrackletArray"
+    assert lookup("/surround_reid/global_ids").qos.value == "reliable"
+    assert lookup("/cameras/left/detections").qos.value == "sensor"
+    assert lookup("/nope") is None
+    assert camera_of("/ground_truth/right/objects") == "right"
+    assert camera_of("/surround_reid/global_ids") is None
+    assert len({spec.pattern for spec in CONTRACT}) == len(CONTRACT)
+
+
+def test_qos_adaptation_and_bag_round_trip() -> None:
+    best_effort = adapted_subscription_qos([reliable_qos(), sensor_qos()], depth=100)
+    assert best_effort.reliability == ReliabilityPolicy.BEST_EFFORT
+    reliable = adapted_subscription_qos([reliable_qos()], depth=100)
+    assert reliable.reliability == ReliabilityPolicy.RELIABLE and reliable.durability == DurabilityPolicy.VOLATILE
+    back = from_bag_qos(to_bag_qos(sensor_qos()))
+    assert back.reliability == ReliabilityPolicy.BEST_EFFORT and back.depth == sensor_qos().depth
+
+
+def test_default_graph_file_loads() -> None:
+    graph = load_graph(default_params_file())
+    assert [n.fqn for n in graph.nodes] == ["/surround_reid/sensor_monitor"]
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("a: [1,\n", "not valid YAML"),
+        ("other:\n  ros__parameters: {x: 1}\n", "no 'surround_reid_launch' section"),
+        ("surround_reid_launch:\n  ros__parameters:\n    nodes: []\n", "non-empty list"),
+        ("surround_reid_launch:\n  ros__parameters:\n    nodes: [x]\n", "x.type"),
+        ("surround_reid_launch:\n  params: {}\n", "no 'ros__parameters'"),
+    ],
+)
+def test_bad_graph_files_are_one_line_errors(tmp_path: Path, text: str, expected: str) -> None:
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    with pytest.raises(ParameterError, match=expected):
+        load_graph(path)
