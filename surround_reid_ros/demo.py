@@ -9,6 +9,7 @@ yet; the demo says so instead of printing numbers it does not have.
 
 from __future__ import annotations
 
+import os
 import shutil
 import signal
 import subprocess
@@ -66,6 +67,8 @@ def last_camera_statuses(bag: Path) -> dict[str, dict[str, str]]:
 
 
 def run_demo(out: Path, duration_s: float = 6.0) -> int:
+    # The demo's processes talk only to each other: keep discovery on this machine.
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     out.mkdir(parents=True, exist_ok=True)
     input_bag, recorded = out / "input_bag", out / "graph_output"
     for path in (input_bag, recorded):

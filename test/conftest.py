@@ -34,7 +34,7 @@ class Proc:
 
     def __init__(self, tmp: Path, name: str, *args: str) -> None:
         self.out_path = tmp / f"{name}.out"
-        self._out = open(self.out_path, "w")
+        self._out = open(self.out_path, "w")  # noqa: SIM115 (closed in stop/kill)
         self.popen = subprocess.Popen(cli_cmd(*args), stdout=self._out, stderr=subprocess.STDOUT, text=True)
 
     def wait_for(self, text: str, timeout: float = 30.0) -> None:

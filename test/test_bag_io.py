@@ -73,7 +73,7 @@ def test_truncated_mcap(pattern_bag: Path, tmp_path: Path) -> None:
     (mcap,) = pattern_bag.glob("*.mcap")
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
-    with pytest.raises(BagError, match="cut.mcap"):
+    with pytest.raises(BagError, match=r"cut\.mcap"):
         reader = open_reader(cut)
         list(iter_raw(reader))
 

@@ -74,7 +74,7 @@ def test_launch_wrong_parameter_type(tmp_path: Path, mode: list[str]) -> None:
     result = run_cli("launch", "--params", params, *mode, timeout=60)
     assert result.returncode == 2, result.stderr
     assert "Traceback" not in result.stderr
-    assert "parameter 'sync_queue_size' must be a integer" in result.stderr
+    assert "parameter 'sync_queue_size' must be of type integer" in result.stderr
 
 
 def test_launch_missing_params_file(tmp_path: Path) -> None:

@@ -57,3 +57,24 @@ def test_a_killed_node_process_is_reported(background) -> None:
     code = launch.popen.wait(timeout=30)
     assert code == 1
     assert "was killed by SIGKILL; stopping the graph" in launch.output()
+
+
+def test_ros_launch_file_matches_the_launcher(tmp_path: Path) -> None:
+    """launch/surround_reid.launch.py cannot run without launch_ros; check it compiles and
+    that the processes it would start are the ones `launch --processes` starts."""
+    import py_compile
+
+    from surround_reid_ros.paths import default_params_file, share_dir
+    from surround_reid_ros.runtime.graph import executables, load_graph
+
+    py_compile.compile(str(share_dir() / "launch" / "surround_reid.launch.py"), doraise=True,
+                       cfile=str(tmp_path / "launch.pyc"))
+    graph = load_graph(default_params_file())
+    specs = executables(graph)
+    assert [(s.executable, s.name, s.namespace) for s in specs] == [
+        (n.type, n.name, n.namespace) for n in graph.nodes
+    ]
+    params = tmp_path / "graph.yaml"
+    params.write_text(FAILING_GRAPH)
+    custom = executables(load_graph(params))[1]
+    assert (custom.executable, custom.arguments) == ("surround-reid", ("node", "nodes_for_tests:FailingNode"))

@@ -32,7 +32,7 @@ def unpadded(recorded: list[bytes], source: list[bytes]) -> list[bytes]:
     the padding must be the bag's bytes exactly (replay does not re-encode).
     """
     out = []
-    for rec, src in zip(recorded, source):
+    for rec, src in zip(recorded, source, strict=False):
         extra = rec[len(src):]
         out.append(rec[: len(src)] if len(extra) < 4 and not any(extra) else rec)
     return out + recorded[len(source):]

@@ -58,11 +58,11 @@ def write_pattern_bag(
     seed: int = 0,
 ) -> PatternBagInfo:
     store = ts.typestore()
-    T = store.types
+    types = store.types
     width, height = size
     rng = np.random.default_rng(seed)
-    period_ns = int(round(1e9 / fps))
-    frames = max(1, int(round(duration_s * fps)))
+    period_ns = round(1e9 / fps)
+    frames = max(1, round(duration_s * fps))
     tracks = {cam: [_box_track(rng, width, height) for _ in range(vehicles_per_camera)] for cam in cameras}
     colours = {cam: [tuple(int(c) for c in rng.integers(30, 255, 3)) for _ in range(vehicles_per_camera)]
                for cam in cameras}
@@ -82,9 +82,9 @@ def write_pattern_bag(
             stamp = BASE_STAMP_NS + k * period_ns
             t = k / fps
             for ci, cam in enumerate(cameras):
-                header = T["std_msgs/msg/Header"](
-                    stamp=T["builtin_interfaces/msg/Time"](sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
-                    frame_id=optical_frame(cam),
+                sec, nanosec = divmod(stamp, 1_000_000_000)
+                header = types["std_msgs/msg/Header"](
+                    stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=optical_frame(cam)
                 )
                 image = np.full((height, width, 3), 90, np.uint8)
                 cv2.line(image, (0, int(0.55 * height)), (width, int(0.55 * height)), (200, 200, 200), 2)
@@ -95,8 +95,8 @@ def write_pattern_bag(
                     if x2 - x1 < 4:
                         continue
                     cv2.rectangle(image, (int(x1), int(y1)), (int(x2), int(y2)), colours[cam][vi], -1)
-                    box = T["surround_reid_msgs/msg/PixelBox"](x_min=x1, y_min=y1, x_max=x2, y_max=y2)
-                    wheel = T["surround_reid_msgs/msg/WheelKeypoint"]
+                    box = types["surround_reid_msgs/msg/PixelBox"](x_min=x1, y_min=y1, x_max=x2, y_max=y2)
+                    wheel = types["surround_reid_msgs/msg/WheelKeypoint"]
                     # wheels of the full (untruncated) box; outside the image they are truncated
                     points = []
                     for u in (x + 0.85 * w, x + 0.15 * w):
@@ -104,29 +104,29 @@ def write_pattern_bag(
                         points.append(wheel(u=u, v=y2, confidence=1.0 if inside else 0.0,
                                             visibility=3 if inside else 1))  # VISIBLE / OUTSIDE
                     front, rear = points
-                    detections.append(T["surround_reid_msgs/msg/Detection"](
+                    detections.append(types["surround_reid_msgs/msg/Detection"](
                         box=box, class_id=1, score=0.9, front_wheel=front, rear_wheel=rear))
-                    point = T["geometry_msgs/msg/Point"](x=float("nan"), y=float("nan"), z=0.0)
-                    objects.append(T["surround_reid_msgs/msg/GroundTruthObject"](
+                    point = types["geometry_msgs/msg/Point"](x=float("nan"), y=float("nan"), z=0.0)
+                    objects.append(types["surround_reid_msgs/msg/GroundTruthObject"](
                         object_id=100 * (ci + 1) + vi, body_type=1, box=box, visible_fraction=1.0,
                         truncation=float(1.0 - (x2 - x1) / w), front_wheel=front, rear_wheel=rear,
                         ground_position=point, yaw=0.0))
                 ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 85])
                 assert ok
-                bag.write(image_topic(cam), stamp, T["sensor_msgs/msg/CompressedImage"](
+                bag.write(image_topic(cam), stamp, types["sensor_msgs/msg/CompressedImage"](
                     header=header, format="jpeg", data=np.frombuffer(jpeg.tobytes(), np.uint8)))
-                bag.write(detections_topic(cam), stamp, T["surround_reid_msgs/msg/DetectionArray"](
+                bag.write(detections_topic(cam), stamp, types["surround_reid_msgs/msg/DetectionArray"](
                     header=header, camera=cam, detections=detections))
-                bag.write(ground_truth_topic(cam), stamp, T["surround_reid_msgs/msg/GroundTruthArray"](
+                bag.write(ground_truth_topic(cam), stamp, types["surround_reid_msgs/msg/GroundTruthArray"](
                     header=header, camera=cam, objects=objects))
                 messages += 3
-                if k % int(max(1, round(fps))) == 0:  # camera_info at 1 Hz
-                    bag.write(camera_info_topic(cam), stamp, T["sensor_msgs/msg/CameraInfo"](
+                if k % max(1, round(fps)) == 0:  # camera_info at 1 Hz
+                    bag.write(camera_info_topic(cam), stamp, types["sensor_msgs/msg/CameraInfo"](
                         header=header, height=height, width=width, distortion_model="equidistant",
                         d=np.zeros(4), k=np.array([f, 0, width / 2, 0, f, height / 2, 0, 0, 1], float),
                         r=np.eye(3).ravel(), p=np.array([f, 0, width / 2, 0, 0, f, height / 2, 0, 0, 0, 1, 0], float),
                         binning_x=0, binning_y=0,
-                        roi=T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                        roi=types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
                                                                   do_rectify=False)))
                     messages += 1
     return PatternBagInfo(Path(out), frames, tuple(cameras), messages)

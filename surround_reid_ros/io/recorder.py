@@ -85,7 +85,7 @@ class BagRecorder:
         def on_message(data: bytes) -> None:
             self.writer.write_raw(topic, self.node.get_clock().now().nanoseconds, data)
             self.received += 1
-    
+
         return on_message
 
     def run(self, should_stop: Callable[[], bool], executor: SingleThreadedExecutor | None = None) -> None:

@@ -66,7 +66,7 @@ class InputStats:
             rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
         else:
             rate = 0.0
-        lat = [l for _, l in self._latencies]
+        lat = [latency for _, latency in self._latencies]
         return InputSnapshot(
             received=self.received,
             processed=self.processed,

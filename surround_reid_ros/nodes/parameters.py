@@ -8,11 +8,10 @@ params file with a wrong type is rejected by rclpy and reported in one line.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Union
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
-ParamValue = Union[bool, int, float, str, list[bool], list[int], list[float], list[str]]
+ParamValue = bool | int | float | str | list[bool] | list[int] | list[float] | list[str]
 
 _TYPE_NAMES = {
     ParameterType.PARAMETER_BOOL: "bool",
@@ -92,7 +91,7 @@ class ParamSpec:
         return f"{bad[0]!r} is not one of {', '.join(self.choices)}" if bad else None
 
     def doc_row(self) -> str:
-        """A markdown table row for README / --help listings."""
+        """A markdown table row (name | type | default | limits | meaning) for README."""
         limits = []
         if self.min is not None:
             limits.append(f">= {self.min}")
@@ -100,4 +99,5 @@ class ParamSpec:
             limits.append(f"<= {self.max}")
         if self.choices:
             limits.append("one of " + ", ".join(self.choices))
-        return f"| `{self.name}` | {self.type_name} | `{self.default!r}` | {self.description} {'; '.join(limits)} |"
+        default = ", ".join(map(str, self.default)) if isinstance(self.default, list) else self.default
+        return f"| `{self.name}` | {self.type_name} | `{default}` | {', '.join(limits) or '-'} | {self.description} |"

@@ -68,6 +68,9 @@ class CameraHealth:
 
 
 class SensorMonitor(SurroundNode):
+    """Health of the camera inputs: rates, drops, stamp sync, stamps going backwards,
+    unusable images and detections, silent cameras, all on /diagnostics."""
+
     PARAMETERS = (
         ParamSpec("cameras", list(CAMERAS), "cameras of the rig to watch"),
         ParamSpec("sync_queue_size", 30, "messages kept per topic while waiting for a stamp partner",

@@ -42,6 +42,32 @@ class GraphSpec:
     nodes: tuple[NodeEntry, ...]
 
 
+@dataclass(frozen=True)
+class ExecutableSpec:
+    """How a ROS install starts one node (what launch/surround_reid.launch.py hands launch_ros)."""
+
+    executable: str
+    arguments: tuple[str, ...]
+    name: str
+    namespace: str
+
+
+def executables(graph: GraphSpec) -> list[ExecutableSpec]:
+    """One entry per node: its own console script for registry types, else ``surround-reid node``.
+
+    Kept beside ``surround-reid launch --processes`` so that both start the same processes.
+    """
+    from surround_reid_ros.nodes.registry import NODE_TYPES
+
+    specs = []
+    for entry in graph.nodes:
+        if entry.type in NODE_TYPES:
+            specs.append(ExecutableSpec(entry.type, (), entry.name, entry.namespace))
+        else:
+            specs.append(ExecutableSpec("surround-reid", ("node", entry.type), entry.name, entry.namespace))
+    return specs
+
+
 def load_params_yaml(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():

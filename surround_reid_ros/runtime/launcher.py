@@ -127,12 +127,30 @@ def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = Fals
     return status
 
 
+def parameter_help(cls: type) -> str:
+    """The node's ROS parameters, for --help."""
+    from surround_reid_ros.nodes.base import BASE_PARAMETERS
+
+    specs = BASE_PARAMETERS + tuple(getattr(cls, "PARAMETERS", ()))
+    lines = ["ROS parameters (set them in the params file or with --ros-args -p name:=value):"]
+    for spec in specs:
+        limits = "".join(f", {k} {v}" for k, v in (("min", spec.min), ("max", spec.max)) if v is not None)
+        lines.append(f"  {spec.name} ({spec.type_name}, default {spec.default!r}{limits}): {spec.description}")
+    return "\n".join(lines)
+
+
 def run_single_node(node_type: str, argv: Sequence[str] | None = None) -> int:
     """Run one node until Ctrl-C / SIGTERM (``surround-reid node`` and ``ros2 run``)."""
     import argparse
 
-    parser = argparse.ArgumentParser(prog=f"surround-reid node {node_type}",
-                                     description=f"Run one {node_type} node until Ctrl-C or SIGTERM.")
+    try:
+        cls = resolve(node_type)
+    except LookupError as exc:
+        raise UserError(str(exc)) from None
+    parser = argparse.ArgumentParser(
+        prog=f"surround-reid node {node_type}", allow_abbrev=False,
+        description=f"Run one {node_type} node until Ctrl-C or SIGTERM.\n\n{(cls.__doc__ or '').strip()}",
+        epilog=parameter_help(cls), formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--name", default=node_type, help="node name (default: the node type)")
     parser.add_argument("--namespace", default="/surround_reid", help="node namespace")
     parser.add_argument("--params", type=Path, help="ROS 2 params file")

@@ -1,0 +1,24 @@
+"""README stays true to the code: parameter tables and the topic contract."""
+
+from pathlib import Path
+
+import pytest
+
+from surround_reid_ros.io.topics import CONTRACT
+from surround_reid_ros.nodes.base import BASE_PARAMETERS
+from surround_reid_ros.nodes.registry import NODE_TYPES, resolve
+
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+
+
+@pytest.mark.parametrize("node_type", sorted(NODE_TYPES))
+def test_every_parameter_is_documented(node_type: str) -> None:
+    for spec in BASE_PARAMETERS + resolve(node_type).PARAMETERS:
+        assert spec.doc_row() in README, f"README lacks or has a stale row for {node_type}.{spec.name}"
+
+
+def test_every_contract_topic_is_documented() -> None:
+    for spec in CONTRACT:
+        name = spec.pattern.replace("{cam}", "{front,left,right}" if "image" in spec.pattern else "{cam}")
+        assert f"`{name}`" in README, spec.pattern
+        assert spec.msgtype.replace("/msg/", "/") in README, spec.msgtype

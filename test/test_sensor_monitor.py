@@ -1,0 +1,119 @@
+"""The node base and sensor_monitor over real DDS: bad input is counted, a silent camera is
+reported, stamps going backwards are seen, and use_sim_time follows the replayed /clock."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+from rclpy.parameter import Parameter
+
+from conftest import run_cli
+from surround_reid_ros.errors import ParameterError
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader, summarize
+from surround_reid_ros.io.topics import CAMERAS, camera_info_topic, detections_topic, image_topic
+
+GRAPH = """
+surround_reid_launch:
+  ros__parameters:
+    namespace: /surround_reid
+    nodes: [sensor_monitor]
+    sensor_monitor:
+      type: sensor_monitor
+/surround_reid/sensor_monitor:
+  ros__parameters:
+    stall_timeout: 0.5
+    diagnostics_period: 0.25
+"""
+SENSOR_TOPICS = [t for cam in CAMERAS for t in (image_topic(cam), detections_topic(cam), camera_info_topic(cam))]
+
+
+def faulty_bag(source: Path, out: Path) -> None:
+    """The pattern bag with faults: left goes silent after 0.5 s, right has a NaN box
+    at frame 10 and two images swapped (stamps go backwards once) at frames 20/21."""
+    reader = open_reader(source)
+    start = reader.start_time
+    raws = list(iter_raw(reader, SENSOR_TOPICS))
+    reader.close()
+    right_images = [r for r in raws if r.topic == image_topic("right")]
+    swap = {right_images[20].timestamp_ns: right_images[21].data, right_images[21].timestamp_ns: right_images[20].data}
+    right_dets = [r for r in raws if r.topic == detections_topic("right")]
+    with BagWriter(out) as bag:
+        for topic in SENSOR_TOPICS:
+            bag.add_topic(topic, next(r.msgtype for r in raws if r.topic == topic))
+        for raw in raws:
+            data = raw.data
+            if raw.topic.startswith("/cameras/left/") and raw.timestamp_ns - start > 500_000_000:
+                continue
+            if raw.topic == image_topic("right") and raw.timestamp_ns in swap:
+                data = swap[raw.timestamp_ns]
+            if raw.topic == detections_topic("right") and raw.timestamp_ns == right_dets[10].timestamp_ns:
+                msg = ts.deserialize(data, raw.msgtype)
+                msg.detections[0].box.x_min = math.nan
+                data = ts.serialize(msg, raw.msgtype)
+            bag.write_raw(raw.topic, raw.timestamp_ns, data)
+
+
+def test_monitor_reports_faults_and_follows_sim_time(pattern_bag: Path, tmp_path: Path, background) -> None:
+    bag = tmp_path / "faulty"
+    faulty_bag(pattern_bag, bag)
+    params = tmp_path / "graph.yaml"
+    params.write_text(GRAPH)
+    launch = background("launch", "launch", "--params", params, "--use-sim-time")
+    rec = background("record", "record", tmp_path / "diag", "--topics", "/diagnostics", "--quiet")
+    launch.wait_for("graph up")
+    rec.wait_for("recording /diagnostics")
+    play = run_cli("play", bag, "--clock", "--wait-for-subscribers", "30", "--quiet")
+    assert play.returncode == 0, play.stderr
+    time.sleep(1.5)
+    assert launch.stop() == 0, launch.output()  # bad input never ends the node
+    assert rec.stop() == 0
+
+    reader = open_reader(tmp_path / "diag")
+    last: dict[str, tuple[int, dict[str, str], str]] = {}
+    stamps = []
+    for raw in iter_raw(reader):
+        msg = ts.deserialize(raw.data, raw.msgtype)
+        stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        for status in msg.status:
+            last[status.name] = (int(status.level), {kv.key: kv.value for kv in status.values}, status.message)
+    reader.close()
+    prefix = "/surround_reid/sensor_monitor: "
+
+    level, values, message = last[prefix + f"input {image_topic('left')}"]
+    assert level == 1 and "silent for" in message  # WARN
+    level, values, _ = last[prefix + f"input {detections_topic('right')}"]
+    assert values["dropped"] == "1" and values["dropped[non-finite box]"] == "1"
+    assert int(values["processed"]) == 59
+    level, values, message = last[prefix + "camera right"]
+    assert level == 1 and values["stamps_backwards"] == "1" and "went backwards" in message
+    level, values, message = last[prefix + "camera front"]
+    assert level == 0 and values["synced_frames"] == "60" and message == "in sync"
+    assert values["image_size"] == "320x240"
+    # use_sim_time: diagnostics are stamped with the bag's time (2023), not the wall clock
+    summary = summarize(bag)
+    replayed = [s for s in stamps if summary.start_ns <= s <= summary.end_ns]
+    assert replayed, stamps
+    assert all(s == 0 or summary.start_ns <= s <= summary.end_ns for s in stamps)
+
+
+def test_wrong_parameter_type_is_a_parameter_error() -> None:
+    import rclpy
+
+    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
+
+    rclpy.init()
+    try:
+        with pytest.raises(ParameterError, match="'sync_queue_size' must be of type integer"):
+            SensorMonitor(parameter_overrides=[Parameter("sync_queue_size", value="thirty")])
+        with pytest.raises(ParameterError, match="sync_queue_size"):
+            SensorMonitor(parameter_overrides=[Parameter("sync_queue_size", value=0)])  # below min 1
+        node = SensorMonitor(parameter_overrides=[Parameter("cameras", value=["front"])])
+        assert node.params["cameras"] == ["front"]
+        assert node.describe_parameter("stall_timeout").description.startswith("seconds without")
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
