@@ -84,7 +84,9 @@ class SurroundNode(Node):
             try:
                 value = self.declare_parameter(spec.name, spec.default, spec.descriptor()).value
             except InvalidParameterTypeException as exc:
-                raise ParameterError(f"{where}: parameter '{spec.name}' must be of type {spec.type_name} ({exc})") from None
+                raise ParameterError(
+                    f"{where}: parameter '{spec.name}' must be of type {spec.type_name} ({exc})"
+                ) from None
             except InvalidParameterValueException as exc:
                 raise ParameterError(f"{where}: parameter '{spec.name}': {exc}") from None
             reason = spec.check_choice(value)
