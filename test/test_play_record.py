@@ -112,3 +112,26 @@ def test_record_stopped_by_sigterm_reads_back_completely(pattern_bag: Path, tmp_
     decoded = list(read_ros2_messages(str(mcap_file)))
     assert len(decoded) == total
     assert all(m.ros_msg.header.frame_id == "front_camera_optical_frame" for m in decoded)
+
+
+def test_loop_and_record_all(tmp_path: Path, background) -> None:
+    from surround_reid_ros.io.pattern_bag import write_pattern_bag
+
+    bag = tmp_path / "short"
+    write_pattern_bag(bag, duration_s=0.3, size=(160, 120), cameras=("front",))
+    source = by_topic(bag)
+    out = tmp_path / "recorded"
+    rec = background("record", "record", out, "--all", "--quiet")
+    rec.wait_for("record: writing")
+    play = background("play", "play", bag, "--loop", "--wait-for-subscribers", "30", "--quiet")
+    for topic in source:
+        rec.wait_for(f"recording {topic}")
+    time.sleep(1.5)
+    assert play.stop() == 0
+    assert "full pass(es)" in play.output()
+    time.sleep(0.3)
+    assert rec.stop() == 0
+    recorded = by_topic(out)
+    assert set(source) <= set(recorded) and "/rosout" not in recorded
+    images = "/cameras/front/image/compressed"
+    assert len(recorded[images]) > 2 * len(source[images])  # several passes
