@@ -53,11 +53,12 @@ def test_pixel_ray_pixel_round_trip_to_the_corners(camera: FisheyeCamera) -> Non
 
 
 def test_pixel_to_ground_is_nan_above_the_horizon(camera: FisheyeCamera) -> None:
-    heading = camera.rotation[:2, 2] / np.linalg.norm(camera.rotation[:2, 2])  # where the camera looks, flat
-    up_point = camera.translation + np.array([*(20.0 * heading), 5.0])
-    uv, valid = camera.project(up_point[None])
-    assert valid[0]
-    assert np.isnan(camera.pixel_to_ground(uv)).all()
+    uv = all_pixels(camera, step=13)
+    up = camera.pixel_to_ray(uv, frame="vehicle")[:, 2] > 0
+    assert up.any() and not up.all()  # every camera of the rig sees both sky and ground
+    ground = camera.pixel_to_ground(uv)
+    assert np.isnan(ground[up]).all()
+    assert np.isfinite(ground[~up]).all() and np.allclose(ground[~up, 2], 0.0)
 
 
 def test_points_behind_the_lens_are_not_valid(camera: FisheyeCamera) -> None:
