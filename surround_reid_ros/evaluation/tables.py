@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -74,7 +75,7 @@ class FrameData:
 def sort_frames(frames: Iterable[FrameData]) -> list[FrameData]:
     """Frames in scoring order; a repeated (camera, stamp) is an error, not something to merge silently."""
     ordered = sorted(frames, key=lambda f: f.key)
-    for before, after in zip(ordered, ordered[1:], strict=False):
+    for before, after in pairwise(ordered):
         if before.key == after.key:
             raise ValueError(f"two frames for camera {after.camera!r} at stamp {after.stamp_ns}")
     return ordered

@@ -1,0 +1,112 @@
+"""Plain-text tables (and an optional PNG) of scores, laid out for terminals and for the paper's tables.
+
+A value that is missing or NaN (an empty denominator) prints as "-".
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from surround_reid_ros.evaluation.metrics import EvaluationResult, Metrics
+from surround_reid_ros.io.topics import CAMERAS
+
+# (header, Metrics attribute) of the per-camera table, rates first, then counts.
+METRIC_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("IC", "ic"), ("recall", "recall"), ("precision", "precision"), ("MOTA", "mota"), ("IDF1", "idf1"),
+    ("GT", "num_gt"), ("FP", "fp"), ("FN", "fn"), ("IDSW", "idsw"), ("Frag", "frag"),
+    ("hand-over acc", "handover_accuracy"), ("hand-overs", "handovers"),
+)
+PAPER_COLUMNS: tuple[str, ...] = tuple(f"IC_{camera}" for camera in CAMERAS)
+Value = float | int | None
+Row = tuple[str, Mapping[str, Value]]
+
+
+def format_value(value: Value, digits: int = 3, percent: bool = False) -> str:
+    """Integers as they are, rates with ``digits`` decimals (``percent``: x100 with two decimals fewer)."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    if isinstance(value, numbers.Integral):
+        return str(value)
+    return f"{100 * value:.{max(digits - 2, 0)}f}" if percent else f"{value:.{digits}f}"
+
+
+def format_table(header: Sequence[str], rows: Sequence[Sequence[str]], title: str | None = None,
+                 rule_before: Sequence[int] = ()) -> str:
+    """Monospaced columns: the first left-aligned, the others right-aligned; a rule before rows in ``rule_before``."""
+    widths = [max(len(str(cell)) for cell in column) for column in zip(header, *rows, strict=True)]
+
+    def line(cells: Sequence[str]) -> str:
+        parts = [cells[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(cells[1:], widths[1:], strict=True)]
+        return "  ".join(parts).rstrip()
+
+    rule = "-" * len(line(header))
+    out = [title] if title else []
+    out += [line(header), rule]
+    for index, row in enumerate(rows):
+        if index in rule_before:
+            out.append(rule)
+        out.append(line(row))
+    return "\n".join(out) + "\n"
+
+
+def format_metrics_table(result: EvaluationResult, title: str | None = None, digits: int = 3) -> str:
+    """One row per camera and an overall row, with the columns of METRIC_COLUMNS."""
+    named: list[tuple[str, Metrics]] = [*result.per_camera.items(), ("overall", result.overall)]
+    rows = [[name] + [format_value(getattr(m, attr), digits) for _, attr in METRIC_COLUMNS] for name, m in named]
+    if title is None:
+        title = f"{result.mode} identities, IoU >= {result.iou_threshold:g}"
+    return format_table(["camera"] + [h for h, _ in METRIC_COLUMNS], rows, title, rule_before=[len(rows) - 1])
+
+
+def paper_row(result: EvaluationResult, extra: Sequence[str] = ("recall", "idf1")) -> dict[str, Value]:
+    """A method's row for format_paper_table: IC per camera, then overall ``extra`` Metrics attributes."""
+    row: dict[str, Value] = {}
+    for column in PAPER_COLUMNS:
+        metrics = result.per_camera.get(column.removeprefix("IC_"))
+        row[column] = None if metrics is None else metrics.ic
+    row.update({name: getattr(result.overall, name) for name in extra})
+    return row
+
+
+def format_paper_table(title: str, rows: Sequence[Row], columns: Sequence[str] = PAPER_COLUMNS,
+                       reference: Sequence[Row] = (),
+                       digits: int = 3, percent: bool = False) -> str:
+    """The paper's layout: one row per method, IC_front / IC_left / IC_right (and any extra columns).
+
+    ``reference`` rows (the numbers printed in the paper) come last, below a rule, so that
+    measured and quoted numbers are never confused; a column a row lacks prints "-".
+    """
+    def cells(name: str, values: Mapping[str, Value]) -> list[str]:
+        return [name] + [format_value(values.get(column), digits, percent) for column in columns]
+
+    body = [cells(name, values) for name, values in rows]
+    quoted = [cells(name, values) for name, values in reference]
+    return format_table(["method", *columns], body + quoted, title, rule_before=[len(body)] if quoted else [])
+
+
+def plot_results(result: EvaluationResult, path: str | Path, title: str | None = None) -> Path:
+    """Bars of IC, recall and IDF1 per camera and overall, saved as a PNG (matplotlib Agg, no display)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    names = [*result.per_camera, "overall"]
+    metrics = [*result.per_camera.values(), result.overall]
+    figure = Figure(figsize=(1.6 * len(names) + 2.5, 3.5), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    width = 0.25
+    for offset, (label, attr) in enumerate((("IC", "ic"), ("recall", "recall"), ("IDF1", "idf1"))):
+        values = [getattr(m, attr) for m in metrics]
+        xs = [i + (offset - 1) * width for i in range(len(names))]
+        axes.bar(xs, [0.0 if math.isnan(v) else v for v in values], width, label=label)
+    axes.set_xticks(range(len(names)), names)
+    axes.set_ylim(0.0, 1.05)
+    axes.set_ylabel("score")
+    axes.set_title(title or f"{result.mode} identities, IoU >= {result.iou_threshold:g}")
+    axes.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    path = Path(path)
+    figure.savefig(path, dpi=100)
+    return path
