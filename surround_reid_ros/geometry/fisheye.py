@@ -189,24 +189,30 @@ class FisheyeCamera:
             rotation = quaternion_xyzw_to_matrix(rotation)
         return cls(name or msg.header.frame_id, intrinsics, rotation, np.asarray(translation, float))
 
-    def to_camera_info(self, frame_id: str = "", stamp_ns: int = 0) -> Any:
-        """sensor_msgs/CameraInfo (rclpy message) with Kannala-Brandt intrinsics.
+    def camera_info_fields(self) -> dict[str, Any]:
+        """The sensor_msgs/CameraInfo fields of this lens (Kannala-Brandt, ``equidistant``).
 
         A WoodScape lens is converted by a least-squares fit (see ``fit_kannala_brandt``;
         its worst error over the image is below a pixel on the real rig).
         """
-        from sensor_msgs.msg import CameraInfo
-
         f, kb, _err = self.intrinsics.fit_kannala_brandt()
         fx, fy = f, f * self.intrinsics.aspect
         cx, cy = self.intrinsics.cx, self.intrinsics.cy
-        msg = CameraInfo(width=self.width, height=self.height, distortion_model="equidistant")
+        return {
+            "width": self.width, "height": self.height, "distortion_model": "equidistant",
+            "d": [float(v) for v in kb],
+            "k": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+            "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            "p": [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        }
+
+    def to_camera_info(self, frame_id: str = "", stamp_ns: int = 0) -> Any:
+        """sensor_msgs/CameraInfo (rclpy message) of ``camera_info_fields``."""
+        from sensor_msgs.msg import CameraInfo
+
+        msg = CameraInfo(**self.camera_info_fields())
         msg.header.frame_id = frame_id
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        msg.d = [float(v) for v in kb]
-        msg.k = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]
-        msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-        msg.p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
         return msg
 
     def with_intrinsics(self, intrinsics: FisheyeIntrinsics) -> FisheyeCamera:

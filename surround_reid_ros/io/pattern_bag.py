@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io import messages as msgs
 from surround_reid_ros.io.bag import BagWriter
 from surround_reid_ros.io.topics import (
     CAMERAS,
@@ -57,8 +57,6 @@ def write_pattern_bag(
     vehicles_per_camera: int = 3,
     seed: int = 0,
 ) -> PatternBagInfo:
-    store = ts.typestore()
-    types = store.types
     width, height = size
     rng = np.random.default_rng(seed)
     period_ns = round(1e9 / fps)
@@ -67,66 +65,45 @@ def write_pattern_bag(
     colours = {cam: [tuple(int(c) for c in rng.integers(30, 255, 3)) for _ in range(vehicles_per_camera)]
                for cam in cameras}
     f = width / math.pi  # equidistant: r = f * theta, 180 degrees across the image width
+    info_fields = {"width": width, "height": height, "distortion_model": "equidistant", "d": [0.0] * 4,
+                   "k": [f, 0, width / 2, 0, f, height / 2, 0, 0, 1], "r": [1, 0, 0, 0, 1, 0, 0, 0, 1],
+                   "p": [f, 0, width / 2, 0, 0, f, height / 2, 0, 0, 0, 1, 0]}
     messages = 0
     with BagWriter(out) as bag:
         for cam in cameras:
-            for topic, msgtype in (
-                (image_topic(cam), "sensor_msgs/msg/CompressedImage"),
-                (camera_info_topic(cam), "sensor_msgs/msg/CameraInfo"),
-                (detections_topic(cam), "surround_reid_msgs/msg/DetectionArray"),
-                (ground_truth_topic(cam), "surround_reid_msgs/msg/GroundTruthArray"),
-            ):
-                assert lookup(topic) is not None and lookup(topic).msgtype == msgtype
-                bag.add_topic(topic, msgtype)
+            for topic in (image_topic(cam), camera_info_topic(cam), detections_topic(cam), ground_truth_topic(cam)):
+                bag.add_topic(topic, lookup(topic).msgtype)
         for k in range(frames):
             stamp = BASE_STAMP_NS + k * period_ns
             t = k / fps
             for ci, cam in enumerate(cameras):
-                sec, nanosec = divmod(stamp, 1_000_000_000)
-                header = types["std_msgs/msg/Header"](
-                    stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=optical_frame(cam)
-                )
+                hdr = msgs.header(stamp, optical_frame(cam))
                 image = np.full((height, width, 3), 90, np.uint8)
                 cv2.line(image, (0, int(0.55 * height)), (width, int(0.55 * height)), (200, 200, 200), 2)
                 detections, objects = [], []
                 for vi, (x0, y, w, h, speed) in enumerate(tracks[cam]):
                     x = (x0 + speed * t) % (width + w) - w
-                    x1, y1, x2, y2 = max(0.0, x), y, min(float(width), x + w), y + h
-                    if x2 - x1 < 4:
+                    box = (max(0.0, x), y, min(float(width), x + w), y + h)
+                    if box[2] - box[0] < 4:
                         continue
-                    cv2.rectangle(image, (int(x1), int(y1)), (int(x2), int(y2)), colours[cam][vi], -1)
-                    box = types["surround_reid_msgs/msg/PixelBox"](x_min=x1, y_min=y1, x_max=x2, y_max=y2)
-                    wheel = types["surround_reid_msgs/msg/WheelKeypoint"]
+                    cv2.rectangle(image, (int(box[0]), int(box[1])), (int(box[2]), int(box[3])), colours[cam][vi], -1)
                     # wheels of the full (untruncated) box; outside the image they are truncated
                     points = []
                     for u in (x + 0.85 * w, x + 0.15 * w):
                         inside = 0.0 <= u <= width
-                        points.append(wheel(u=u, v=y2, confidence=1.0 if inside else 0.0,
-                                            visibility=3 if inside else 1))  # VISIBLE / OUTSIDE
-                    front, rear = points
-                    detections.append(types["surround_reid_msgs/msg/Detection"](
-                        box=box, class_id=1, score=0.9, front_wheel=front, rear_wheel=rear))
-                    point = types["geometry_msgs/msg/Point"](x=float("nan"), y=float("nan"), z=0.0)
-                    objects.append(types["surround_reid_msgs/msg/GroundTruthObject"](
-                        object_id=100 * (ci + 1) + vi, body_type=1, box=box, visible_fraction=1.0,
-                        truncation=float(1.0 - (x2 - x1) / w), front_wheel=front, rear_wheel=rear,
-                        ground_position=point, yaw=0.0))
+                        points.append(msgs.wheel(u, box[3], 1.0 if inside else 0.0, 3 if inside else 1))
+                    front, rear = points  # VISIBLE (3) / OUTSIDE (1)
+                    detections.append(msgs.detection(box, 1, 0.9, front, rear))
+                    objects.append(msgs.ground_truth_object(100 * (ci + 1) + vi, 1, box, 1.0,
+                                                            1.0 - (box[2] - box[0]) / w, front, rear,
+                                                            (math.nan, math.nan), 0.0))
                 ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 85])
                 assert ok
-                bag.write(image_topic(cam), stamp, types["sensor_msgs/msg/CompressedImage"](
-                    header=header, format="jpeg", data=np.frombuffer(jpeg.tobytes(), np.uint8)))
-                bag.write(detections_topic(cam), stamp, types["surround_reid_msgs/msg/DetectionArray"](
-                    header=header, camera=cam, detections=detections))
-                bag.write(ground_truth_topic(cam), stamp, types["surround_reid_msgs/msg/GroundTruthArray"](
-                    header=header, camera=cam, objects=objects))
+                bag.write(image_topic(cam), stamp, msgs.compressed_image(hdr, jpeg.tobytes()))
+                bag.write(detections_topic(cam), stamp, msgs.detection_array(hdr, cam, detections))
+                bag.write(ground_truth_topic(cam), stamp, msgs.ground_truth_array(hdr, cam, objects))
                 messages += 3
                 if k % max(1, round(fps)) == 0:  # camera_info at 1 Hz
-                    bag.write(camera_info_topic(cam), stamp, types["sensor_msgs/msg/CameraInfo"](
-                        header=header, height=height, width=width, distortion_model="equidistant",
-                        d=np.zeros(4), k=np.array([f, 0, width / 2, 0, f, height / 2, 0, 0, 1], float),
-                        r=np.eye(3).ravel(), p=np.array([f, 0, width / 2, 0, 0, f, height / 2, 0, 0, 0, 1, 0], float),
-                        binning_x=0, binning_y=0,
-                        roi=types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
-                                                                  do_rectify=False)))
+                    bag.write(camera_info_topic(cam), stamp, msgs.camera_info(hdr, info_fields))
                     messages += 1
     return PatternBagInfo(Path(out), frames, tuple(cameras), messages)

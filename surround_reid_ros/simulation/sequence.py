@@ -1,0 +1,166 @@
+"""One scenario to one rosbag2 MCAP in the topic contract: images, camera_info, detections
+and ground truth of the three cameras at 30 fps, stamps in sync.
+
+The same (scenario, seed, duration, size) always gives the same messages: every random
+choice comes from generators seeded by them, per camera, so threads do not matter.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from surround_reid_ros.geometry import FisheyeCamera
+from surround_reid_ros.geometry.rig import Rig
+from surround_reid_ros.io import messages as msgs
+from surround_reid_ros.io.bag import BagWriter
+from surround_reid_ros.io.pattern_bag import BASE_STAMP_NS
+from surround_reid_ros.io.topics import (
+    camera_info_topic,
+    detections_topic,
+    ground_truth_topic,
+    image_topic,
+    lookup,
+    optical_frame,
+)
+from surround_reid_ros.paths import params_dir
+from surround_reid_ros.simulation.detector import DetectorParams, SimulatedDetector
+from surround_reid_ros.simulation.ground_truth import ObjectTruth, TruthExtractor
+from surround_reid_ros.simulation.raster import FisheyeRasterizer
+from surround_reid_ros.simulation.sensor import CameraSensor
+from surround_reid_ros.simulation.vehicles import ego_body_mesh
+from surround_reid_ros.simulation.world import EGO_ID, World, ego_scene_object, make_world
+
+CAMERA_ORDER = ("front", "left", "right")
+
+
+def load_rig(size: tuple[int, int]) -> Rig:
+    """The WoodScape rig at ``size``: a shipped rig file, else a centred crop of the calibrated image."""
+    shipped = params_dir() / f"rig_woodscape_{size[0]}x{size[1]}.yaml"
+    if shipped.exists():
+        return Rig.from_yaml(shipped)
+    full = Rig.from_yaml(params_dir() / "rig_woodscape_1280x966.yaml")
+    w, h = size
+    cams = {}
+    for name, cam in full.cameras.items():
+        intr = cam.intrinsics
+        if w > intr.width or h > intr.height:
+            raise ValueError(f"image size {w}x{h} is larger than the calibrated {intr.width}x{intr.height}")
+        cams[name] = cam.with_intrinsics(intr.cropped((intr.width - w) // 2, (intr.height - h) // 2, w, h))
+    return Rig(full.name, cams)
+
+
+@dataclass
+class CameraPipeline:
+    """Everything one camera needs to turn the scene into an image, ground truth and detections."""
+
+    camera: FisheyeCamera
+    world: World
+    seed: int
+    index: int
+    detector_params: DetectorParams
+    jpeg_quality: int
+    raster: FisheyeRasterizer = field(init=False)
+    sensor: CameraSensor = field(init=False)
+    truth: TruthExtractor = field(init=False)
+    detector: SimulatedDetector = field(init=False)
+
+    def __post_init__(self) -> None:
+        rng = np.random.default_rng([self.seed, 7919, self.index])
+        self.sensor = CameraSensor(self.camera, self.world.lighting, rng, jpeg_quality=self.jpeg_quality)
+        self.raster = FisheyeRasterizer(self.camera, theta_visible=self.sensor.theta_circle + np.radians(2))
+        self.truth = TruthExtractor(self.camera, self.sensor.outside, theta_circle=self.sensor.theta_circle)
+        self.detector = SimulatedDetector(self.camera.width, self.camera.height,
+                                          np.random.default_rng([self.seed, 104729, self.index]),
+                                          self.detector_params)
+        # the ego body never moves in its own cameras: draw it once
+        h, w = self.camera.height, self.camera.width
+        self.ego_image = np.zeros((h, w, 3), np.uint8)
+        ego_ids = np.zeros((h, w), np.uint16)
+        self.raster.draw(self.ego_image, ego_ids, [ego_scene_object(ego_body_mesh(), self.world.lighting)])
+        self.ego_mask = (ego_ids == EGO_ID).astype(np.uint8)
+        self.hidden = (self.ego_mask > 0) | self.sensor.outside  # no vehicle can be seen here
+
+    def render(self, ground, solid, vehicles) -> tuple[bytes, list[ObjectTruth], list]:
+        image = self.sensor.canvas()
+        ids = np.zeros(image.shape[:2], np.uint16)
+        self.raster.draw(image, None, ground)
+        drawn = self.raster.draw(image, ids, solid, record=True)
+        cv2.copyTo(self.ego_image, self.ego_mask, image)
+        ids[self.hidden] = 0
+        truths = self.truth.extract(ids, drawn, vehicles)
+        detections = self.detector.detect(truths)
+        jpeg = self.sensor.encode(self.sensor.expose(image))
+        return jpeg, truths, detections
+
+
+@dataclass(frozen=True)
+class SequenceInfo:
+    path: Path
+    scenario: str
+    seed: int
+    frames: int
+    vehicles: int
+    images: int
+    seconds: float
+    gt_objects: int
+    detections: int
+
+    @property
+    def images_per_second(self) -> float:
+        return self.images / self.seconds if self.seconds > 0 else float("nan")
+
+
+def simulate_sequence(out: str | Path, scenario: str, seed: int, duration: float = 7.0, fps: float = 30.0,
+                      size: tuple[int, int] = (1280, 720), detector: DetectorParams | None = None,
+                      progress: bool = True, threads: int = 3) -> SequenceInfo:
+    out = Path(out)
+    world = make_world(scenario, seed, duration, fps)
+    rig = load_rig(size)
+    quality = int(np.random.default_rng([seed, 31]).integers(80, 93))
+    pipes = {cam: CameraPipeline(rig[cam], world, seed, i, detector or DetectorParams(), quality)
+             for i, cam in enumerate(CAMERA_ORDER)}
+    info_fields = {cam: rig[cam].camera_info_fields() for cam in CAMERA_ORDER}
+    period_ns = round(1e9 / fps)
+    n_gt = n_det = 0
+    begin = time.monotonic()
+    last_report = begin
+    with BagWriter(out) as bag, ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
+        for cam in CAMERA_ORDER:
+            for topic in (image_topic(cam), camera_info_topic(cam), detections_topic(cam), ground_truth_topic(cam)):
+                bag.add_topic(topic, lookup(topic).msgtype)
+        for k in range(world.frames):
+            stamp = BASE_STAMP_NS + k * period_ns
+            ground, solid = world.scene(k)
+            vehicles = {v.object_id: (v.appearance, *world.vehicle_pose(v, k)) for v in world.vehicles}
+            results = list(pool.map(lambda cam: pipes[cam].render(ground, solid, vehicles), CAMERA_ORDER))
+            for cam, (jpeg, truths, dets) in zip(CAMERA_ORDER, results, strict=True):
+                hdr = msgs.header(stamp, optical_frame(cam))
+                bag.write(image_topic(cam), stamp, msgs.compressed_image(hdr, jpeg))
+                bag.write(camera_info_topic(cam), stamp, msgs.camera_info(hdr, info_fields[cam]))
+                bag.write(detections_topic(cam), stamp, msgs.detection_array(hdr, cam, [
+                    msgs.detection(d.box, d.class_id, d.score, msgs.wheel(*d.front), msgs.wheel(*d.rear))
+                    for d in dets]))
+                bag.write(ground_truth_topic(cam), stamp, msgs.ground_truth_array(hdr, cam, [
+                    msgs.ground_truth_object(t.object_id, t.body_type, t.box, t.visible_fraction, t.truncation,
+                                             msgs.wheel(t.front_wheel.u, t.front_wheel.v, 1.0, t.front_wheel.visibility),
+                                             msgs.wheel(t.rear_wheel.u, t.rear_wheel.v, 1.0, t.rear_wheel.visibility),
+                                             t.ground_xy, t.yaw)
+                    for t in truths]))
+                n_gt += len(truths)
+                n_det += len(dets)
+            now = time.monotonic()
+            if progress and (now - last_report >= 2.0 or k == world.frames - 1):
+                last_report = now
+                rate = 3 * (k + 1) / (now - begin)
+                print(f"simulate {scenario}/{seed}: frame {k + 1}/{world.frames} ({rate:.1f} images/s)",
+                      file=sys.stderr, flush=True)
+    seconds = time.monotonic() - begin
+    return SequenceInfo(out, scenario, seed, world.frames, len(world.vehicles), 3 * world.frames, seconds, n_gt,
+                        n_det)
