@@ -123,6 +123,86 @@ def cmd_pattern_bag(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from surround_reid_ros.simulation.world import SCENARIOS
+
+    if args.benchmark is not None:
+        from surround_reid_ros.simulation.benchmark import sequences, write_benchmark
+
+        only = args.only
+        if only:
+            known = {s.name for s in sequences()}
+            unknown = [n for n in only if n not in known]
+            if unknown:
+                raise UserError(f"not benchmark sequences: {', '.join(unknown)} (see bags/README.md)")
+        index = write_benchmark(args.benchmark, jobs=args.jobs, only=only)
+        print(f"simulate: benchmark index {index}")
+        return 0
+    if args.scenario is None or args.out is None:
+        raise UserError("give --scenario NAME --out BAG (or --benchmark DIR)")
+    if args.scenario not in SCENARIOS:
+        raise UserError(f"unknown scenario {args.scenario!r} (known: {', '.join(SCENARIOS)})")
+    if Path(args.out).exists():
+        raise UserError(f"{args.out} exists already")
+    from surround_reid_ros.simulation.sequence import simulate_sequence
+
+    try:
+        info = simulate_sequence(args.out, args.scenario, args.seed, args.duration, args.fps, args.size,
+                                 progress=not args.quiet)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    print(f"simulate: {info.scenario} seed {info.seed}: {info.frames} frames x 3 cameras, {info.vehicles} vehicles, "
+          f"{info.gt_objects} labelled boxes, {info.images_per_second:.1f} images/s -> {info.path}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    import json
+
+    from surround_reid_ros.evaluation.metrics import evaluate
+    from surround_reid_ros.evaluation.report import format_metrics_table, plot_results
+
+    results = {}
+    if args.mot_gt or args.mot_pred:
+        from surround_reid_ros.evaluation.mot_files import read_mot_sequence
+
+        if not (args.mot_gt and args.mot_pred):
+            raise UserError("--mot-gt and --mot-pred go together")
+        try:
+            frames = read_mot_sequence(args.mot_gt, args.mot_pred)
+        except (OSError, ValueError) as exc:
+            raise UserError(str(exc)) from None
+        results["mot"] = evaluate(frames, mode="local", iou_threshold=args.iou)
+    else:
+        if args.run_bag is None:
+            raise UserError("give RUN_BAG (or --mot-gt and --mot-pred)")
+        from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
+
+        outputs = read_bag_outputs(args.run_bag, args.gt, min_visibility=args.min_visibility)
+        try:
+            if outputs.local:
+                results["local"] = evaluate(frames_for(outputs, "local"), mode="local", iou_threshold=args.iou)
+            if outputs.global_:
+                results["global"] = evaluate(frames_for(outputs, "global"), mode="global", iou_threshold=args.iou)
+        except ValueError as exc:
+            raise UserError(f"{args.run_bag}: {exc}") from None
+        if not results:
+            raise UserError(f"bag {args.run_bag} has no /surround_reid/<camera>/tracklets or "
+                            "/surround_reid/global_ids to score")
+    titles = {"local": "local ids (camera trackers)", "global": "global ids (fusion)", "mot": "MOTChallenge files"}
+    for name, result in results.items():
+        print(format_metrics_table(result, title=titles[name]))
+        print()
+    if args.json:
+        Path(args.json).write_text(json.dumps({k: r.to_dict() for k, r in results.items()}, indent=1))
+        print(f"eval: wrote {args.json}")
+    if args.plot:
+        name = "global" if "global" in results else next(iter(results))
+        plot_results(results[name], args.plot, title=titles[name])
+        print(f"eval: wrote {args.plot}")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from surround_reid_ros.demo import run_demo
 
@@ -185,6 +265,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=_positive, default=30.0, help="frames per second (default 30)")
     p.add_argument("--size", type=_size, default=(640, 480), help="image size WxH (default 640x480)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+
+    p = add("simulate", cmd_simulate,
+            "Render a surround-view scenario through the fisheye rig into a rosbag2 MCAP (or the whole benchmark).")
+    p.add_argument("--scenario", help="scenario name (see README: overtaken_left, crossing, ...)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0): same seed, same bag")
+    p.add_argument("--duration", type=_positive, default=7.0, metavar="SEC", help="seconds (default 7)")
+    p.add_argument("--fps", type=_positive, default=30.0, help="frames per second (default 30)")
+    p.add_argument("--out", type=Path, help="bag directory to create")
+    p.add_argument("--size", type=_size, default=(1280, 720), help="image size WxH (default 1280x720)")
+    p.add_argument("--benchmark", type=Path, metavar="DIR",
+                   help="write the standard benchmark (36 sequences, train/test) into DIR instead")
+    p.add_argument("--only", nargs="+", metavar="NAME", help="with --benchmark: just these sequences")
+    p.add_argument("--jobs", type=int, help="with --benchmark: parallel processes (default: CPU count)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    p = add("eval", cmd_eval, "Score recorded tracklets / global ids against the ground truth (IC, MOTA, IDF1, ...).")
+    p.add_argument("run_bag", nargs="?", type=Path, help="bag with the system's output (and maybe ground truth)")
+    p.add_argument("--gt", type=Path, metavar="GT_BAG", help="bag with the ground truth, if RUN_BAG has none")
+    p.add_argument("--mot-gt", type=Path, metavar="GT_TXT", help="MOTChallenge ground-truth file instead of bags")
+    p.add_argument("--mot-pred", type=Path, metavar="PRED_TXT", help="MOTChallenge result file")
+    p.add_argument("--iou", type=float, default=0.5, help="IoU needed for a match (default 0.5)")
+    p.add_argument("--min-visibility", type=float, default=0.0,
+                   help="ignore ground-truth objects less visible than this (default 0: score all)")
+    p.add_argument("--json", type=Path, metavar="OUT", help="also write the numbers as JSON")
+    p.add_argument("--plot", type=Path, metavar="OUT.png", help="also plot IC and recall per camera")
 
     p = add("demo", cmd_demo, "The main job on the built-in default: bag -> node graph over DDS -> recorded bag.")
     p.add_argument("--out", default="demo_output", help="folder for the demo's bags (default demo_output)")

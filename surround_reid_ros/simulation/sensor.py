@@ -13,6 +13,20 @@ from surround_reid_ros.geometry import FisheyeCamera
 from surround_reid_ros.simulation.lighting import Lighting
 
 NOISE_BANK = 6
+_RAYS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def camera_rays(camera: FisheyeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel rays (camera frame, vehicle frame) of a camera, computed once per lens and pose."""
+    intr = camera.intrinsics
+    key = (intr.width, intr.height, intr.cx, intr.cy, intr.aspect, intr.rho_coeffs, camera.rotation.tobytes())
+    if key not in _RAYS:
+        u, v = np.meshgrid(np.arange(intr.width, dtype=float), np.arange(intr.height, dtype=float))
+        rays_cam = camera.pixel_to_ray(np.stack([u, v], -1).reshape(-1, 2))
+        if len(_RAYS) > 8:
+            _RAYS.clear()
+        _RAYS[key] = (rays_cam, rays_cam @ camera.rotation.T)
+    return _RAYS[key]
 
 
 @dataclass
@@ -29,9 +43,7 @@ class CameraSensor:
 
     def __post_init__(self) -> None:
         h, w = self.camera.height, self.camera.width
-        u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
-        rays_cam = self.camera.pixel_to_ray(np.stack([u, v], -1).reshape(-1, 2))
-        rays = rays_cam @ self.camera.rotation.T
+        rays_cam, rays = camera_rays(self.camera)
         theta = np.arccos(np.clip(rays_cam[:, 2], -1, 1))
         self.base = self._sky_and_road(rays).reshape(h, w, 3)
         edge = np.clip((self.theta_circle - theta) / np.radians(2.5), 0, 1)

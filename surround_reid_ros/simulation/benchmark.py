@@ -1,0 +1,78 @@
+"""The standard benchmark, modelled on the paper's data: 36 sequences of 7 s at 30 fps over
+three cameras (22,680 images), split 80/20 by sequence into train and test."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+from surround_reid_ros.simulation.sequence import simulate_sequence
+
+DURATION_S = 7.0
+FPS = 30.0
+SIZE = (1280, 720)
+
+# (scenario, number of seeds); the last seed of the scenarios in TEST_SCENARIOS is the test split
+_PLAN = (
+    ("overtaken_left", 4), ("overtaken_right", 3), ("overtaking_left", 3), ("overtaking_right", 4),
+    ("oncoming", 4), ("parking_lot", 3), ("cut_in", 4), ("stop_and_go", 4), ("crossing", 4), ("identical_pair", 3),
+)
+TEST_SCENARIOS = ("overtaken_left", "overtaking_right", "oncoming", "parking_lot", "cut_in", "crossing",
+                  "identical_pair")
+
+
+@dataclass(frozen=True)
+class SequenceSpec:
+    name: str
+    scenario: str
+    seed: int
+    split: str
+
+
+def sequences() -> list[SequenceSpec]:
+    out = []
+    for scenario, seeds in _PLAN:
+        for seed in range(seeds):
+            split = "test" if scenario in TEST_SCENARIOS and seed == seeds - 1 else "train"
+            out.append(SequenceSpec(f"{scenario}_{seed:02d}", scenario, seed, split))
+    return out
+
+
+def _one(args: tuple[SequenceSpec, str]) -> dict:
+    spec, root = args
+    path = Path(root) / spec.split / spec.name
+    info = simulate_sequence(path, spec.scenario, spec.seed, DURATION_S, FPS, SIZE, progress=False, threads=2)
+    print(f"benchmark: {spec.split}/{spec.name}: {info.images} images, {info.vehicles} vehicles, "
+          f"{info.images_per_second:.1f} images/s", file=sys.stderr, flush=True)
+    return {**asdict(spec), "path": str(path.relative_to(root)), "frames": info.frames, "vehicles": info.vehicles,
+            "images": info.images, "gt_objects": info.gt_objects, "detections": info.detections}
+
+
+def write_benchmark(root: str | Path, jobs: int | None = None, only: list[str] | None = None) -> Path:
+    """Simulate every benchmark sequence into root/{train,test}/NAME; writes root/benchmark.json."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    todo = [s for s in sequences() if only is None or s.name in only]
+    todo = [s for s in todo if not (root / s.split / s.name / "metadata.yaml").exists()]
+    jobs = jobs or max(1, min(len(todo), os.cpu_count() or 1))
+    begin = time.monotonic()
+    results = []
+    if todo:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("fork")) as pool:
+            for k, result in enumerate(pool.map(_one, [(s, str(root)) for s in todo]), start=1):
+                results.append(result)
+                print(f"benchmark: {k}/{len(todo)} sequences done ({time.monotonic() - begin:.0f} s)",
+                      file=sys.stderr, flush=True)
+    index = root / "benchmark.json"
+    previous = json.loads(index.read_text())["sequences"] if index.exists() else []
+    merged = {r["name"]: r for r in previous + results}
+    ordered = [merged[s.name] for s in sequences() if s.name in merged]
+    index.write_text(json.dumps({"duration_s": DURATION_S, "fps": FPS, "size": list(SIZE),
+                                 "sequences": ordered}, indent=1))
+    return index
