@@ -47,7 +47,7 @@ def test_same_seed_same_bag(tmp_path: Path, overtaken_bag: Path) -> None:
     other = tmp_path / "other"
     simulate_sequence(other, "overtaken_left", seed=4, duration=0.1, progress=False)
     images = [d for t, _, d in messages(other) if t.endswith("compressed")]
-    assert images[0] != [d for t, _, d in messages(overtaken_bag) if t.endswith("compressed")][0]
+    assert images[0] != next(d for t, _, d in messages(overtaken_bag) if t.endswith("compressed"))
 
 
 def test_bag_follows_the_contract(overtaken_bag: Path) -> None:
@@ -186,7 +186,7 @@ def test_every_scenario_builds_and_moves() -> None:
 
 
 def _visible_in(world, k: int, vehicle, cam: str) -> bool:
-    rot, trans = world.vehicle_pose(vehicle, k)
+    _rot, trans = world.vehicle_pose(vehicle, k)
     _, valid = RIG[cam].project((trans + np.array([0, 0, 0.8]))[None])
     return bool(valid[0])
 

@@ -104,8 +104,8 @@ class SimulatedDetector:
                 class_id = int(self.rng.choice([c for c in (CLASS_CAR, CLASS_VAN, CLASS_TRUCK) if c != class_id]))
             score = float(np.clip(0.55 + 0.4 * t.visible_fraction * (1 - t.truncation) + self.rng.normal(0, 0.05),
                                   0.05, 0.99))
-            out.append(Detection(tuple(float(v) for v in noisy), class_id, score, self._keypoint(t.front_wheel, kp_sigma),
-                                 self._keypoint(t.rear_wheel, kp_sigma), t.object_id))
+            front, rear = self._keypoint(t.front_wheel, kp_sigma), self._keypoint(t.rear_wheel, kp_sigma)
+            out.append(Detection(tuple(float(v) for v in noisy), class_id, score, front, rear, t.object_id))
         out.extend(self._false_positives())
         order = self.rng.permutation(len(out))  # detectors report in no particular order
         return [out[i] for i in order]

@@ -123,7 +123,7 @@ class TruthExtractor:
             if not ok or th > self.theta_circle:
                 wheels.append(WheelPoint(float(u), float(v), VIS_OUTSIDE))
                 continue
-            ui, vi = int(round(u)), int(round(v))
+            ui, vi = round(u), round(v)
             patch = ids[max(0, vi - 5):min(h, vi + 1), max(0, ui - 2):min(w, ui + 3)]
             vis = VIS_VISIBLE if (patch == object_id).any() else VIS_OCCLUDED
             wheels.append(WheelPoint(float(u), float(v), vis))

@@ -117,6 +117,10 @@ class SequenceInfo:
         return self.images / self.seconds if self.seconds > 0 else float("nan")
 
 
+def _wheel_msg(w) -> object:
+    return msgs.wheel(w.u, w.v, 1.0, w.visibility)
+
+
 def simulate_sequence(out: str | Path, scenario: str, seed: int, duration: float = 7.0, fps: float = 30.0,
                       size: tuple[int, int] = (1280, 720), detector: DetectorParams | None = None,
                       progress: bool = True, threads: int = 3) -> SequenceInfo:
@@ -139,7 +143,8 @@ def simulate_sequence(out: str | Path, scenario: str, seed: int, duration: float
             stamp = BASE_STAMP_NS + k * period_ns
             ground, solid = world.scene(k)
             vehicles = {v.object_id: (v.appearance, *world.vehicle_pose(v, k)) for v in world.vehicles}
-            results = list(pool.map(lambda cam: pipes[cam].render(ground, solid, vehicles), CAMERA_ORDER))
+            results = list(pool.map(CameraPipeline.render, [pipes[c] for c in CAMERA_ORDER], [ground] * 3,
+                                    [solid] * 3, [vehicles] * 3))
             for cam, (jpeg, truths, dets) in zip(CAMERA_ORDER, results, strict=True):
                 hdr = msgs.header(stamp, optical_frame(cam))
                 bag.write(image_topic(cam), stamp, msgs.compressed_image(hdr, jpeg))
@@ -149,9 +154,7 @@ def simulate_sequence(out: str | Path, scenario: str, seed: int, duration: float
                     for d in dets]))
                 bag.write(ground_truth_topic(cam), stamp, msgs.ground_truth_array(hdr, cam, [
                     msgs.ground_truth_object(t.object_id, t.body_type, t.box, t.visible_fraction, t.truncation,
-                                             msgs.wheel(t.front_wheel.u, t.front_wheel.v, 1.0, t.front_wheel.visibility),
-                                             msgs.wheel(t.rear_wheel.u, t.rear_wheel.v, 1.0, t.rear_wheel.visibility),
-                                             t.ground_xy, t.yaw)
+                                             _wheel_msg(t.front_wheel), _wheel_msg(t.rear_wheel), t.ground_xy, t.yaw)
                     for t in truths]))
                 n_gt += len(truths)
                 n_det += len(dets)

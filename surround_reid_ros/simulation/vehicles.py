@@ -272,9 +272,8 @@ def ego_body_mesh() -> Mesh:
     for sign in (1.0, -1.0):
         for i in range(len(xs) - 1):
             for j in range(len(zs) - 1):
-                corners = [[xs[i], sign * (half[i] - inset[j]), zs[j]], [xs[i + 1], sign * (half[i + 1] - inset[j]), zs[j]],
-                           [xs[i + 1], sign * (half[i + 1] - inset[j + 1]), zs[j + 1]],
-                           [xs[i], sign * (half[i] - inset[j + 1]), zs[j + 1]]]
+                corners = [[xs[a], sign * (half[a] - inset[b]), zs[b]]
+                           for a, b in ((i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1))]
                 b.face(corners, paint, Material.PAINT, outward=(0.0, sign, 0.0))
         for x in (2.80, 0.0):
             _wheel(b, x, sign * 0.80, sign, 0.32, parent=-1)

@@ -351,7 +351,7 @@ def stop_and_go(rng, duration, fps, seed):
     # a lane change through the queue
     changer = traffic.vehicles[int(rng.integers(len(traffic.vehicles)))]
     y = changer.track.y
-    lane_now = int(round(-y[0] / LANE - 0.5))
+    lane_now = round(-y[0] / LANE - 0.5)
     target = 1 if lane_now != 1 else int(rng.choice([0, 2]))
     changer.track = Track.from_path(changer.track.x, _lane_change(t, y[0], layout.lane_y(target), duration * 0.3, 3.0))
     return _finish("stop_and_go", seed, rng, fps, frames, layout, ego, traffic)
