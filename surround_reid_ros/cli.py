@@ -172,7 +172,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             frames = read_mot_sequence(args.mot_gt, args.mot_pred)
         except (OSError, ValueError) as exc:
             raise UserError(str(exc)) from None
-        results["mot"] = evaluate(frames, mode="local", iou_threshold=args.iou)
+        results["mot"] = evaluate(frames, mode="local", iou_threshold=args.iou, carry=args.carry)
     else:
         if args.run_bag is None:
             raise UserError("give RUN_BAG (or --mot-gt and --mot-pred)")
@@ -181,9 +181,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
         outputs = read_bag_outputs(args.run_bag, args.gt, min_visibility=args.min_visibility)
         try:
             if outputs.local:
-                results["local"] = evaluate(frames_for(outputs, "local"), mode="local", iou_threshold=args.iou)
+                results["local"] = evaluate(frames_for(outputs, "local"), mode="local", iou_threshold=args.iou,
+                                            carry=args.carry)
             if outputs.global_:
-                results["global"] = evaluate(frames_for(outputs, "global"), mode="global", iou_threshold=args.iou)
+                results["global"] = evaluate(frames_for(outputs, "global"), mode="global", iou_threshold=args.iou,
+                                             carry=args.carry)
         except ValueError as exc:
             raise UserError(f"{args.run_bag}: {exc}") from None
         if not results:
@@ -201,6 +203,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
         plot_results(results[name], args.plot, title=titles[name])
         print(f"eval: wrote {args.plot}")
     return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.target == "simulate":
+        from surround_reid_ros.simulation.bench import bench_simulate
+
+        print(bench_simulate(args.scenario, args.seconds, args.size, args.threads))
+        return 0
+    raise UserError(f"unknown benchmark {args.target!r}")
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -286,10 +297,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mot-gt", type=Path, metavar="GT_TXT", help="MOTChallenge ground-truth file instead of bags")
     p.add_argument("--mot-pred", type=Path, metavar="PRED_TXT", help="MOTChallenge result file")
     p.add_argument("--iou", type=float, default=0.5, help="IoU needed for a match (default 0.5)")
+    p.add_argument("--carry", choices=["last_frame", "last_known"], default="last_frame",
+                   help="pairs the CLEAR-MOT keep rule holds: last frame's (default) or last known "
+                        "(py-motmetrics' choice; they differ only after a gap in a track)")
     p.add_argument("--min-visibility", type=float, default=0.0,
                    help="ignore ground-truth objects less visible than this (default 0: score all)")
     p.add_argument("--json", type=Path, metavar="OUT", help="also write the numbers as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="also plot IC and recall per camera")
+
+    p = add("bench", cmd_bench, "Measure speed: 'simulate' (camera-frames/s of the simulator, per stage).")
+    p.add_argument("target", choices=["simulate"], help="what to measure")
+    p.add_argument("--scenario", default="stop_and_go", help="scenario to simulate (default stop_and_go)")
+    p.add_argument("--seconds", type=_positive, default=3.0, help="seconds of scenario (default 3)")
+    p.add_argument("--size", type=_size, default=(1280, 720), help="image size WxH (default 1280x720)")
+    p.add_argument("--threads", type=int, default=3, help="render threads (default 3, one per camera)")
 
     p = add("demo", cmd_demo, "The main job on the built-in default: bag -> node graph over DDS -> recorded bag.")
     p.add_argument("--out", default="demo_output", help="folder for the demo's bags (default demo_output)")

@@ -21,7 +21,7 @@ def assert_one_line_error(result, *fragments: str, code: int = 2) -> None:
 def test_every_command_has_help() -> None:
     top = run_cli("--help")
     assert top.returncode == 0
-    commands = ["play", "record", "launch", "node", "info", "pattern-bag", "demo"]
+    commands = ["play", "record", "launch", "node", "info", "pattern-bag", "simulate", "eval", "bench", "demo"]
     for command in commands:
         assert command in top.stdout
         result = run_cli(command, "--help")

@@ -163,3 +163,21 @@ def test_mot_files_round_trip_and_read_like_motmetrics(tmp_path: Path) -> None:
             expected = rows[["X", "Y", "Width", "Height"]].to_numpy() + np.array([1, 1, 0, 0])
             assert np.allclose(xywh(getattr(frame, boxes_of)), expected, rtol=0, atol=1e-9)
         assert sum(len(getattr(f, ids_of)) for f in back) == len(df)
+
+
+def test_eval_command_on_mot_files_agrees_with_motmetrics(tmp_path: Path) -> None:
+    """`surround-reid eval --mot-gt --mot-pred` prints and writes what py-motmetrics computes."""
+    import json
+
+    from conftest import run_cli
+
+    frames = synthetic_frames(11)
+    gt, pred = write_mot_file(tmp_path / "gt.txt", frames, "gt"), write_mot_file(tmp_path / "pred.txt", frames, "pred")
+    out = tmp_path / "scores.json"
+    result = run_cli("eval", "--mot-gt", gt, "--mot-pred", pred, "--carry", "last_known", "--json", out)
+    assert result.returncode == 0, result.stderr
+    ours = json.loads(out.read_text())["mot"]["overall"]
+    row = summary(accumulate(sort_frames(frames)))
+    assert ours["idsw"] == row["num_switches"] and ours["fp"] == row["num_false_positives"]
+    assert ours["fn"] == row["num_misses"]
+    assert ours["mota"] == pytest.approx(row["mota"], abs=1e-9) and ours["idf1"] == pytest.approx(row["idf1"], abs=1e-9)

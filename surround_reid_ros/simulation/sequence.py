@@ -38,6 +38,7 @@ from surround_reid_ros.simulation.vehicles import ego_body_mesh
 from surround_reid_ros.simulation.world import EGO_ID, World, ego_scene_object, make_world
 
 CAMERA_ORDER = ("front", "left", "right")
+STAGES = ("sky+road", "vehicles+scenery", "truth+detector", "sensor", "jpeg")
 
 
 def load_rig(size: tuple[int, int]) -> Rig:
@@ -70,6 +71,7 @@ class CameraPipeline:
     sensor: CameraSensor = field(init=False)
     truth: TruthExtractor = field(init=False)
     detector: SimulatedDetector = field(init=False)
+    stage_seconds: dict[str, float] = field(default_factory=dict)  # where the time goes, per stage
 
     def __post_init__(self) -> None:
         rng = np.random.default_rng([self.seed, 7919, self.index])
@@ -88,15 +90,25 @@ class CameraPipeline:
         self.hidden = (self.ego_mask > 0) | self.sensor.outside  # no vehicle can be seen here
 
     def render(self, ground, solid, vehicles) -> tuple[bytes, list[ObjectTruth], list]:
+        clock = time.perf_counter
+        t0 = clock()
         image = self.sensor.canvas()
         ids = np.zeros(image.shape[:2], np.uint16)
         self.raster.draw(image, None, ground)
+        t1 = clock()
         drawn = self.raster.draw(image, ids, solid, record=True)
         cv2.copyTo(self.ego_image, self.ego_mask, image)
         ids[self.hidden] = 0
+        t2 = clock()
         truths = self.truth.extract(ids, drawn, vehicles)
         detections = self.detector.detect(truths)
-        jpeg = self.sensor.encode(self.sensor.expose(image))
+        t3 = clock()
+        image = self.sensor.expose(image)
+        t4 = clock()
+        jpeg = self.sensor.encode(image)
+        t5 = clock()
+        for stage, seconds in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True):
+            self.stage_seconds[stage] = self.stage_seconds.get(stage, 0.0) + seconds
         return jpeg, truths, detections
 
 
@@ -111,6 +123,7 @@ class SequenceInfo:
     seconds: float
     gt_objects: int
     detections: int
+    stage_seconds: dict[str, float]  # summed over cameras (threads overlap them)
 
     @property
     def images_per_second(self) -> float:
@@ -133,6 +146,7 @@ def simulate_sequence(out: str | Path, scenario: str, seed: int, duration: float
     info_fields = {cam: rig[cam].camera_info_fields() for cam in CAMERA_ORDER}
     period_ns = round(1e9 / fps)
     n_gt = n_det = 0
+    scene_seconds = 0.0
     begin = time.monotonic()
     last_report = begin
     with BagWriter(out) as bag, ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
@@ -141,7 +155,9 @@ def simulate_sequence(out: str | Path, scenario: str, seed: int, duration: float
                 bag.add_topic(topic, lookup(topic).msgtype)
         for k in range(world.frames):
             stamp = BASE_STAMP_NS + k * period_ns
+            t_scene = time.perf_counter()
             ground, solid = world.scene(k)
+            scene_seconds += time.perf_counter() - t_scene
             vehicles = {v.object_id: (v.appearance, *world.vehicle_pose(v, k)) for v in world.vehicles}
             results = list(pool.map(CameraPipeline.render, [pipes[c] for c in CAMERA_ORDER], [ground] * 3,
                                     [solid] * 3, [vehicles] * 3))
@@ -165,5 +181,9 @@ def simulate_sequence(out: str | Path, scenario: str, seed: int, duration: float
                 print(f"simulate {scenario}/{seed}: frame {k + 1}/{world.frames} ({rate:.1f} images/s)",
                       file=sys.stderr, flush=True)
     seconds = time.monotonic() - begin
+    stages: dict[str, float] = {"scene": scene_seconds}
+    for pipe in pipes.values():
+        for stage, value in pipe.stage_seconds.items():
+            stages[stage] = stages.get(stage, 0.0) + value
     return SequenceInfo(out, scenario, seed, world.frames, len(world.vehicles), 3 * world.frames, seconds, n_gt,
-                        n_det)
+                        n_det, stages)

@@ -1,0 +1,90 @@
+"""`surround-reid eval` on recorded bags: the system's output lined up with the ground truth by stamp."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import run_cli
+from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
+from surround_reid_ros.evaluation.metrics import evaluate
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
+from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, tracklets_topic
+
+
+def write_run_bag(gt_bag: Path, out: Path, switch_from: int | None = None) -> int:
+    """A run bag that repeats the ground truth as tracklets and global ids; optionally, from frame
+    ``switch_from`` on, object 101 of the front camera gets another id. Returns frames of front."""
+    types = ts.typestore().types
+    reader = open_reader(gt_bag)
+    frames = 0
+    with BagWriter(out) as bag:
+        for cam in ("front", "left", "right"):
+            bag.add_topic(tracklets_topic(cam), "surround_reid_msgs/msg/TrackletArray")
+        bag.add_topic(GLOBAL_IDS_TOPIC, "surround_reid_msgs/msg/GlobalTrackArray")
+        for raw in iter_raw(reader):
+            if not raw.topic.startswith("/ground_truth/"):
+                continue
+            gt = ts.deserialize(raw.data, raw.msgtype)
+            if gt.camera == "front":
+                frames += 1
+            tracklets, tracks = [], []
+            for o in gt.objects:
+                oid = o.object_id
+                if switch_from is not None and gt.camera == "front" and oid == 101 and frames > switch_from:
+                    oid = 999
+                tracklets.append(types["surround_reid_msgs/msg/Tracklet"](
+                    local_id=oid, box=o.box, tracking_confidence=0.9, iou_r=1.0, reid_confidence=0.9,
+                    occlusion_coefficient=0.0, state=1, frames_occluded=0, age=1, is_new=False,
+                    template_updated=False, front_wheel=o.front_wheel, rear_wheel=o.rear_wheel))
+                tracks.append(types["surround_reid_msgs/msg/GlobalTrack"](
+                    global_id=oid, camera=gt.camera, local_id=oid, box=o.box, ground_position=o.ground_position,
+                    s1=0.0, s2=0.0, s=0.0, rule=1, tracklet_state=1, reid_confidence=0.9))
+            bag.write(tracklets_topic(gt.camera), raw.timestamp_ns + 5_000_000,
+                      types["surround_reid_msgs/msg/TrackletArray"](header=gt.header, camera=gt.camera,
+                                                                    tracklets=tracklets))
+            bag.write(GLOBAL_IDS_TOPIC, raw.timestamp_ns + 9_000_000,
+                      types["surround_reid_msgs/msg/GlobalTrackArray"](header=gt.header, camera=gt.camera,
+                                                                       ground_frame_id="base_link", tracks=tracks))
+    reader.close()
+    return frames
+
+
+def test_perfect_output_scores_one(pattern_bag: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    write_run_bag(pattern_bag, run)
+    out_json = tmp_path / "scores.json"
+    plot = tmp_path / "scores.png"
+    result = run_cli("eval", run, "--gt", pattern_bag, "--json", out_json, "--plot", plot)
+    assert result.returncode == 0, result.stderr
+    assert "local ids" in result.stdout and "global ids" in result.stdout
+    scores = json.loads(out_json.read_text())
+    for mode in ("local", "global"):
+        overall = scores[mode]["overall"]
+        assert overall["ic"] == 1.0 and overall["recall"] == 1.0 and overall["idsw"] == 0
+    assert plot.stat().st_size > 1000
+
+
+def test_an_injected_switch_is_counted(pattern_bag: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    write_run_bag(pattern_bag, run, switch_from=30)
+    outputs = read_bag_outputs(run, pattern_bag)
+    local = evaluate(frames_for(outputs, "local"), mode="local")
+    front = local.per_camera["front"]
+    assert front.idsw == 1 and local.per_camera["left"].idsw == 0
+    assert front.ic == pytest.approx(1 - 1 / front.matches)
+    assert front.recall == 1.0
+
+
+def test_eval_needs_ground_truth_and_output(pattern_bag: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    write_run_bag(pattern_bag, run)
+    r = run_cli("eval", run)
+    assert r.returncode == 2 and "no ground truth" in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("eval", pattern_bag)
+    assert r.returncode == 2 and "no /surround_reid/<camera>/tracklets" in r.stderr
+    r = run_cli("eval", "--mot-gt", tmp_path / "none.txt", "--mot-pred", tmp_path / "none.txt")
+    assert r.returncode == 2
