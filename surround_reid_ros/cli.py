@@ -205,6 +205,46 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_rig(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from surround_reid_ros.geometry.rig import Rig, write_rig_yaml_from_woodscape
+
+    if args.woodscape:
+        if args.out is None:
+            raise UserError("--woodscape needs --out FILE")
+        names = args.cameras or ["front", "left", "right", "rear"][: len(args.woodscape)]
+        if len(names) != len(args.woodscape):
+            raise UserError(f"{len(args.woodscape)} JSON files but {len(names)} camera names")
+        missing = [p for p in args.woodscape if not p.is_file()]
+        if missing:
+            raise UserError(f"no such calibration file: {missing[0]}")
+        try:
+            write_rig_yaml_from_woodscape(dict(zip(names, args.woodscape, strict=True)), args.out,
+                                          size=args.size, comment="Rig written by surround-reid rig --woodscape")
+        except (KeyError, ValueError) as exc:
+            raise UserError(f"cannot convert the calibration: {exc}") from None
+        path = args.out
+    else:
+        from surround_reid_ros.paths import params_dir
+
+        path = args.rig or params_dir() / "rig_woodscape_1280x720.yaml"
+    try:
+        rig = Rig.from_yaml(path)
+    except (OSError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    print(f"rig {rig.name} ({path}):")
+    for name, cam in rig.cameras.items():
+        f, _k, err = cam.intrinsics.fit_kannala_brandt()
+        corners = np.array([[0, 0], [cam.width - 1, 0], [0, cam.height - 1], [cam.width - 1, cam.height - 1]], float)
+        theta = np.degrees(np.arccos(cam.pixel_to_ray(corners)[:, 2])).max()
+        axis = cam.rotation[:, 2]
+        print(f"  {name:<6} {cam.width}x{cam.height}  at ({cam.translation[0]:.2f}, {cam.translation[1]:.2f}, "
+              f"{cam.translation[2]:.2f}) m  looking ({axis[0]:+.2f}, {axis[1]:+.2f}, {axis[2]:+.2f})  "
+              f"corners {theta:.1f} deg off-axis  Kannala-Brandt fit f={f:.1f}px, worst {err:.2f}px")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.target == "simulate":
         from surround_reid_ros.simulation.bench import bench_simulate
@@ -304,6 +344,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ignore ground-truth objects less visible than this (default 0: score all)")
     p.add_argument("--json", type=Path, metavar="OUT", help="also write the numbers as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="also plot IC and recall per camera")
+
+    p = add("rig", cmd_rig, "Show a rig file, or write one from WoodScape calibration JSON files.")
+    p.add_argument("rig", nargs="?", type=Path, help="rig YAML to show (default: params/rig_woodscape_1280x720.yaml)")
+    p.add_argument("--woodscape", nargs="+", type=Path, metavar="JSON", help="WoodScape calibration files to convert")
+    p.add_argument("--cameras", nargs="+", metavar="NAME", help="camera names for --woodscape (default front left "
+                                                                "right [rear])")
+    p.add_argument("--size", type=_size, help="with --woodscape: image size, a centred crop (e.g. 1280x720)")
+    p.add_argument("--out", type=Path, help="with --woodscape: rig YAML to write")
 
     p = add("bench", cmd_bench, "Measure speed: 'simulate' (camera-frames/s of the simulator, per stage).")
     p.add_argument("target", choices=["simulate"], help="what to measure")

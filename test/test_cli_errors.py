@@ -21,7 +21,8 @@ def assert_one_line_error(result, *fragments: str, code: int = 2) -> None:
 def test_every_command_has_help() -> None:
     top = run_cli("--help")
     assert top.returncode == 0
-    commands = ["play", "record", "launch", "node", "info", "pattern-bag", "simulate", "eval", "bench", "demo"]
+    commands = ["play", "record", "launch", "node", "info", "pattern-bag", "simulate", "eval", "rig", "bench",
+                "demo"]
     for command in commands:
         assert command in top.stdout
         result = run_cli(command, "--help")
@@ -85,3 +86,15 @@ def test_launch_unknown_node_type(tmp_path: Path) -> None:
     params = tmp_path / "graph.yaml"
     params.write_text("surround_reid_launch:\n  ros__parameters:\n    nodes: [a]\n    a:\n      type: warp_drive\n")
     assert_one_line_error(run_cli("launch", "--params", params), "unknown node type 'warp_drive'")
+
+
+def test_rig_command(tmp_path: Path) -> None:
+    shown = run_cli("rig")
+    assert shown.returncode == 0 and "front" in shown.stdout and "deg off-axis" in shown.stdout
+    calib = Path(__file__).parent / "data" / "woodscape_calib"
+    out = tmp_path / "rig.yaml"
+    made = run_cli("rig", "--woodscape", calib / "00164_FV.json", calib / "00167_RV.json", "--cameras", "front",
+                   "rear", "--size", "1280x800", "--out", out)
+    assert made.returncode == 0, made.stderr
+    assert "rear   1280x800" in made.stdout
+    assert_one_line_error(run_cli("rig", "--woodscape", tmp_path / "none.json", "--out", out), "no such calibration")

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from surround_reid_ros.simulation.mesh import Material, Mesh, MeshBuilder
+from surround_reid_ros.simulation.mesh import POINTS, Material, Mesh, MeshBuilder
 
 GROUND_POINTS = 64  # boundary points of ground faces: long edges curve strongly near the lens
 LANE = 3.5
@@ -59,10 +59,17 @@ class RoadLayout:
         return (self.opposite_lanes + (1 if self.parking_left else 0)) * LANE
 
 
-def _ground_quad(b: MeshBuilder, x0, x1, y0, y1, z, colour, material, centre) -> None:
+def _ground_quad(b: MeshBuilder, x0, x1, y0, y1, z, colour, material, centre, points: int = GROUND_POINTS) -> None:
     cx, cy = centre
     b.face([[x0 - cx, y0 - cy, z], [x1 - cx, y0 - cy, z], [x1 - cx, y1 - cy, z], [x0 - cx, y1 - cy, z]], colour,
-           material, points=GROUND_POINTS, outward=(0, 0, 1))
+           material, points=points, outward=(0, 0, 1))
+
+
+class _Small(MeshBuilder):
+    """Short ground faces (dashes, patches, bay lines) need fewer boundary points than long ones."""
+
+    def face(self, corners, colour, material, parent=-1, two_sided=False, points=POINTS, outward=None) -> int:
+        return super().face(corners, colour, material, parent, two_sided, POINTS, outward)
 
 
 def ground_tiles(layout: RoadLayout, rng: np.random.Generator, asphalt: tuple[float, float, float],
@@ -75,10 +82,10 @@ def ground_tiles(layout: RoadLayout, rng: np.random.Generator, asphalt: tuple[fl
     patch = tuple(float(v) * 0.82 for v in asphalt)
     for x0 in np.arange(layout.x_min, layout.x_max, tile):
         x1 = x0 + tile
-        b = MeshBuilder()
+        b, small = MeshBuilder(), _Small()
         centre = ((x0 + x1) / 2, 0.0)
         if layout.parking_lot:
-            _parking_lot_tile(b, x0, x1, centre)
+            _parking_lot_tile(b, small, x0, x1, centre)
         else:
             in_crossing = layout.crossing_x is not None and x1 > layout.crossing_x - 8 and x0 < layout.crossing_x + 8
             # lane lines between same-direction lanes: dashed
@@ -87,13 +94,13 @@ def ground_tiles(layout: RoadLayout, rng: np.random.Generator, asphalt: tuple[fl
                 for d0 in np.arange(np.floor(x0 / (dash + gap)) * (dash + gap), x1, dash + gap):
                     a, e = max(d0, x0), min(d0 + dash, x1)
                     if e > a and not in_crossing:
-                        _ground_quad(b, a, e, y - 0.07, y + 0.07, 0.0, WHITE, Material.MARKING, centre)
+                        _ground_quad(small, a, e, y - 0.07, y + 0.07, 0.0, WHITE, Material.MARKING, centre)
             for lane in range(1, layout.opposite_lanes):
                 y = lane * LANE
                 for d0 in np.arange(np.floor(x0 / (dash + gap)) * (dash + gap), x1, dash + gap):
                     a, e = max(d0, x0), min(d0 + dash, x1)
                     if e > a and not in_crossing:
-                        _ground_quad(b, a, e, y - 0.07, y + 0.07, 0.0, WHITE, Material.MARKING, centre)
+                        _ground_quad(small, a, e, y - 0.07, y + 0.07, 0.0, WHITE, Material.MARKING, centre)
             if not in_crossing:
                 if layout.opposite_lanes > 0:  # centre line: solid double
                     _ground_quad(b, x0, x1, -0.22, -0.08, 0.0, WHITE, Material.MARKING, centre)
@@ -103,8 +110,8 @@ def ground_tiles(layout: RoadLayout, rng: np.random.Generator, asphalt: tuple[fl
             else:
                 stripe_x = layout.crossing_x - 7.0
                 if x0 <= stripe_x < x1:  # stop line and zebra crossing before the junction
-                    _ground_quad(b, stripe_x, stripe_x + 0.4, layout.right_edge, 0.0, 0.0, WHITE, Material.MARKING,
-                                 centre)
+                    _ground_quad(small, stripe_x, stripe_x + 0.4, layout.right_edge, 0.0, 0.0, WHITE,
+                                 Material.MARKING, centre)
             # sidewalks with kerbs on both sides (not across the crossing street)
             if not in_crossing:
                 for side in (-1, 1):
@@ -120,17 +127,18 @@ def ground_tiles(layout: RoadLayout, rng: np.random.Generator, asphalt: tuple[fl
             px = rng.uniform(x0, x1 - 1.0)
             py = rng.uniform(layout.right_edge + 0.5, layout.left_edge - 1.5)
             w, h = rng.uniform(0.6, 2.5), rng.uniform(0.5, 1.5)
-            _ground_quad(b, px, px + w, py, py + h, 0.0, patch, Material.SHADOW, centre)
-        if b.materials:
-            pieces.append(StaticPiece(b.build(), np.array([centre[0], centre[1], 0.0])))
+            _ground_quad(small, px, px + w, py, py + h, 0.0, patch, Material.SHADOW, centre)
+        for builder in (small, b):  # small faces first: they lie flat on the road, under the kerbs' shade
+            if builder.materials:
+                pieces.append(StaticPiece(builder.build(), np.array([centre[0], centre[1], 0.0])))
     return pieces
 
 
-def _parking_lot_tile(b: MeshBuilder, x0: float, x1: float, centre) -> None:
+def _parking_lot_tile(b: MeshBuilder, small: MeshBuilder, x0: float, x1: float, centre) -> None:
     """Bays 2.6 m wide on both sides of a 7 m aisle along x (lines across the bays)."""
     for x in np.arange(np.ceil(x0 / 2.6) * 2.6, x1, 2.6):
         for y0, y1 in ((3.5, 8.5), (-8.5, -3.5), (14.5, 19.5), (-19.5, -14.5)):
-            _ground_quad(b, x - 0.06, x + 0.06, y0, y1, 0.0, WHITE, Material.MARKING, centre)
+            _ground_quad(small, x - 0.06, x + 0.06, y0, y1, 0.0, WHITE, Material.MARKING, centre)
     for y in (3.5, -3.5, 14.5, -14.5):
         _ground_quad(b, x0, x1, y - 0.06, y + 0.06, 0.0, WHITE, Material.MARKING, centre)
 
