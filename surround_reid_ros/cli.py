@@ -205,6 +205,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    from surround_reid_ros.evaluation.visualize import render_strip
+
+    path = render_strip(args.bag, args.out, source=args.source, moments=args.moments)
+    print(f"view: wrote {path}")
+    return 0
+
+
 def cmd_rig(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -257,7 +265,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from surround_reid_ros.demo import run_demo
 
-    return run_demo(Path(args.out), duration_s=args.duration)
+    return run_demo(Path(args.out), duration_s=args.duration, scenario=args.scenario, seed=args.seed)
 
 
 # -- parser --------------------------------------------------------------------
@@ -345,6 +353,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, metavar="OUT", help="also write the numbers as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="also plot IC and recall per camera")
 
+    p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
+    p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")
+    p.add_argument("--out", type=Path, default=Path("strip.png"), help="PNG to write (default strip.png)")
+    p.add_argument("--source", choices=["gt", "detections", "tracklets", "global"], default="gt",
+                   help="which boxes to draw (default gt)")
+    p.add_argument("--moments", type=int, default=4, help="rows: moments spread over the bag (default 4)")
+
     p = add("rig", cmd_rig, "Show a rig file, or write one from WoodScape calibration JSON files.")
     p.add_argument("rig", nargs="?", type=Path, help="rig YAML to show (default: params/rig_woodscape_1280x720.yaml)")
     p.add_argument("--woodscape", nargs="+", type=Path, metavar="JSON", help="WoodScape calibration files to convert")
@@ -360,9 +375,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=_size, default=(1280, 720), help="image size WxH (default 1280x720)")
     p.add_argument("--threads", type=int, default=3, help="render threads (default 3, one per camera)")
 
-    p = add("demo", cmd_demo, "The main job on the built-in default: bag -> node graph over DDS -> recorded bag.")
+    p = add("demo", cmd_demo, "The main job on the built-in default: simulate -> node graph over DDS -> record.")
     p.add_argument("--out", default="demo_output", help="folder for the demo's bags (default demo_output)")
-    p.add_argument("--duration", type=_positive, default=6.0, help="seconds of input (default 6)")
+    p.add_argument("--duration", type=_positive, default=4.0, help="seconds of input (default 4)")
+    p.add_argument("--scenario", default="crossing", help="scenario to simulate (default crossing)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the scenario (default 1)")
     return parser
 
 

@@ -1,10 +1,12 @@
 """`make demo`: the main job on the built-in default, as far as the project has built it.
 
-Today (platform stage) that is: write a synthetic pattern bag in the topic
-contract, start the node graph in its own process, replay the bag over DDS with
-/clock, record the graph's /diagnostics, and report what the graph saw. The
-re-ID stages (fisheye simulator, trackers, fusion, IC scoring) are not built
-yet; the demo says so instead of printing numbers it does not have.
+Today that is: simulate a short surround-view scenario through the WoodScape rig
+(vehicles crossing in front of the ego from the left camera to the right one),
+start the node graph in its own process, replay the bag over DDS with /clock,
+record the graph's /diagnostics, report what the graph saw, and draw an image
+strip of the ground truth. The re-ID stages (camera trackers, fusion) are not
+built yet, so there is nothing to score: the demo says so instead of printing
+numbers it does not have.
 """
 
 from __future__ import annotations
@@ -19,12 +21,9 @@ from pathlib import Path
 
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader, summarize
-from surround_reid_ros.io.pattern_bag import write_pattern_bag
 from surround_reid_ros.io.topics import CAMERAS, DIAGNOSTICS_TOPIC, camera_info_topic, detections_topic, image_topic
 
 NOT_YET = (
-    "fisheye surround-view simulator on the WoodScape rig (issue 3)",
-    "identity-consistency scorer and the paper's tables (issue 3)",
     "camera_tracker nodes: SiamRPN++ with the quality evaluation mechanism (issue 4)",
     "fusion node: attention-BDBnet gallery, spatial constraint, global ids (issue 5)",
 )
@@ -66,7 +65,7 @@ def last_camera_statuses(bag: Path) -> dict[str, dict[str, str]]:
     return latest
 
 
-def run_demo(out: Path, duration_s: float = 6.0) -> int:
+def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", seed: int = 1) -> int:
     # The demo's processes talk only to each other: keep discovery on this machine.
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     out.mkdir(parents=True, exist_ok=True)
@@ -75,17 +74,21 @@ def run_demo(out: Path, duration_s: float = 6.0) -> int:
         if path.exists():
             shutil.rmtree(path)
 
-    _step(f"1/4 writing a {duration_s:.0f} s pattern bag (3 cameras, 30 fps, JPEG) to {input_bag}")
-    info = write_pattern_bag(input_bag, duration_s=duration_s)
+    from surround_reid_ros.evaluation.visualize import render_strip
+    from surround_reid_ros.simulation.sequence import simulate_sequence
+
+    _step(f"1/5 simulating '{scenario}' (seed {seed}, {duration_s:.0f} s, 3 fisheye cameras at 1280x720, 30 fps) "
+          f"into {input_bag}")
+    info = simulate_sequence(input_bag, scenario, seed, duration_s)
     print(summarize(input_bag).format())
 
-    _step("2/4 starting the node graph (surround-reid launch --use-sim-time) and the recorder")
+    _step("2/5 starting the node graph (surround-reid launch --use-sim-time) and the recorder")
     launch = subprocess.Popen(_cli("launch", "--use-sim-time"))
     record = subprocess.Popen(_cli("record", str(recorded), "--topics", DIAGNOSTICS_TOPIC, "--quiet"))
     try:
         sensor_topics = [t for cam in CAMERAS for t in (image_topic(cam), camera_info_topic(cam),
                                                         detections_topic(cam))]
-        _step("3/4 replaying the bag over DDS with /clock")
+        _step("3/5 replaying the bag over DDS with /clock")
         play = subprocess.run(_cli("play", str(input_bag), "--clock", "--wait-for-subscribers", "30",
                                    "--topics", *sensor_topics))
         if play.returncode != 0:
@@ -102,7 +105,7 @@ def run_demo(out: Path, duration_s: float = 6.0) -> int:
         print(f"demo: launch exited {launch_status}, record exited {record_status}", file=sys.stderr)
         return 1
 
-    _step(f"4/4 what the graph reported on /diagnostics (recorded in {recorded})")
+    _step(f"4/5 what the graph reported on /diagnostics (recorded in {recorded})")
     statuses = last_camera_statuses(recorded)
     print(f"{'camera':<8} {'frames in bag':>13} {'synced':>7} {'unmatched':>9} {'late':>5} "
           f"{'image Hz':>9} {'lost':>5}  status")
@@ -115,11 +118,15 @@ def run_demo(out: Path, duration_s: float = 6.0) -> int:
         print(f"{cam:<8} {info.frames:>13} {synced:>7} {cam_status.get('unmatched', '?'):>9} "
               f"{cam_status.get('late', '?'):>5} {image_status.get('rate_hz', '?'):>9} "
               f"{image_status.get('lost', '?'):>5}  {cam_status.get('_message', 'no status')}")
-    print("\nNot built yet, so no identity-consistency (IC) table is printed:")
+    strip = render_strip(input_bag, out / "ground_truth_strip.png", source="gt", moments=4)
+    _step(f"5/5 image strip of the ground truth (boxes coloured by vehicle id): {strip}")
+    print(f"{info.gt_objects} labelled boxes of {info.vehicles} vehicles; the simulated detector reported "
+          f"{info.detections} boxes")
+    print("\nNot built yet, so there is no tracker output to score and no IC table:")
     for item in NOT_YET:
         print(f"  - {item}")
     if not ok:
         print("\ndemo: the graph did not see every frame of the bag (see the table above)", file=sys.stderr)
         return 1
-    print(f"\ndemo: done; bags are in {out}/")
+    print(f"\ndemo: done; bags and the strip are in {out}/")
     return 0

@@ -1,0 +1,105 @@
+"""An image strip of a bag: the three cameras side by side at a few moments, boxes coloured by id.
+
+Colours come from the id, so one vehicle keeps its colour across cameras and frames
+(with global ids, a hand-over that kept the id keeps the colour)."""
+
+from __future__ import annotations
+
+import colorsys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from surround_reid_ros.errors import BagError
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.topics import (
+    CAMERAS,
+    GLOBAL_IDS_TOPIC,
+    detections_topic,
+    ground_truth_topic,
+    image_topic,
+    tracklets_topic,
+)
+
+SOURCES = ("gt", "detections", "tracklets", "global")
+STRIP_ORDER = ("left", "front", "right")  # as the cameras sit on the car, seen from above
+
+
+def id_colour(object_id: int) -> tuple[int, int, int]:
+    hue = (object_id * 0.61803398875) % 1.0
+    r, g, b = colorsys.hsv_to_rgb(hue, 0.85, 1.0)
+    return int(255 * b), int(255 * g), int(255 * r)
+
+
+def _stamp(msg) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def _boxes(msg, source: str) -> list[tuple[int, tuple[float, float, float, float]]]:
+    if source == "gt":
+        items = [(o.object_id, o.box) for o in msg.objects]
+    elif source == "detections":
+        items = [(-1, d.box) for d in msg.detections]
+    elif source == "tracklets":
+        items = [(t.local_id, t.box) for t in msg.tracklets if t.state in (1, 2)]
+    else:
+        items = [(t.global_id, t.box) for t in msg.tracks if t.tracklet_state in (1, 2)]
+    return [(int(i), (b.x_min, b.y_min, b.x_max, b.y_max)) for i, b in items]
+
+
+def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: int = 4,
+                 width: int = 640) -> Path:
+    if source not in SOURCES:
+        raise ValueError(f"source must be one of {SOURCES}")
+    topics = {"gt": [ground_truth_topic(c) for c in CAMERAS], "detections": [detections_topic(c) for c in CAMERAS],
+              "tracklets": [tracklets_topic(c) for c in CAMERAS], "global": [GLOBAL_IDS_TOPIC]}[source]
+    reader = open_reader(bag)
+    try:
+        stamps = sorted({raw.timestamp_ns for raw in iter_raw(reader, [image_topic("front")])})
+        if not stamps:
+            raise BagError(f"bag {bag} has no {image_topic('front')} images")
+        picked = {stamps[int(i)] for i in np.linspace(0, len(stamps) - 1, moments)}
+        images: dict[tuple[str, int], np.ndarray] = {}
+        boxes: dict[tuple[str, int], list] = {}
+        for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS] + topics):
+            msg = ts.deserialize(raw.data, raw.msgtype)
+            stamp = _stamp(msg)
+            if stamp not in picked:
+                continue
+            cam = raw.topic.split("/")[2] if raw.topic.startswith("/cameras/") else getattr(msg, "camera", "")
+            if raw.topic.endswith("/compressed"):
+                images[(cam, stamp)] = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_COLOR)
+            else:
+                cam = msg.camera
+                boxes.setdefault((cam, stamp), []).extend(_boxes(msg, source))
+    finally:
+        reader.close()
+    rows = []
+    for stamp in sorted(picked):
+        row = []
+        for cam in STRIP_ORDER:
+            image = images.get((cam, stamp))
+            if image is None:
+                continue
+            scale = width / image.shape[1]
+            image = cv2.resize(image, (width, round(image.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+            for oid, (x0, y0, x1, y1) in boxes.get((cam, stamp), []):
+                colour = id_colour(oid) if oid >= 0 else (0, 200, 255)
+                p0, p1 = (round(x0 * scale), round(y0 * scale)), (round(x1 * scale), round(y1 * scale))
+                cv2.rectangle(image, p0, p1, colour, 2)
+                if oid >= 0:
+                    cv2.putText(image, str(oid), (p0[0] + 2, max(12, p0[1] - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                                colour, 1, cv2.LINE_AA)
+            t = (stamp - min(stamps)) / 1e9
+            cv2.putText(image, f"{cam}  t={t:.2f}s  [{source}]", (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                        (255, 255, 255), 1, cv2.LINE_AA)
+            row.append(image)
+        if row:
+            rows.append(np.hstack(row))
+    if not rows:
+        raise BagError(f"bag {bag} has no images of the cameras {', '.join(STRIP_ORDER)}")
+    out = Path(out)
+    cv2.imwrite(str(out), np.vstack(rows))
+    return out
