@@ -157,6 +157,11 @@ def _lane_change(t: np.ndarray, y_from: float, y_to: float, start: float, durati
     return y_from + (y_to - y_from) * (1 - np.cos(np.pi * s)) / 2
 
 
+def _cruise(layout: RoadLayout, frames: int, fps: float, speed: float, lane: int) -> Track:
+    """The ego at constant speed along the centre of a lane."""
+    return Track.from_path(_integrate(np.full(frames, speed), fps, 0.0), np.full(frames, layout.lane_y(lane)))
+
+
 class _Traffic:
     """Helper that hands out ids and appearances while a scenario is being built."""
 
@@ -228,7 +233,7 @@ def _passing(rng, duration, fps, seed, name, side: str, ego_faster: bool) -> Wor
     ego_lane = 1
     other_lane = 0 if side == "left" else 2
     ego_speed = rng.uniform(11, 14) if ego_faster else rng.uniform(8, 11)
-    ego = Track.from_path(_integrate(np.full(frames, ego_speed), fps, 0.0), np.full(frames, layout.lane_y(ego_lane)))
+    ego = _cruise(layout, frames, fps, ego_speed, ego_lane)
     rel = -1.0 if ego_faster else 1.0
     n = int(rng.integers(3, 6))
     gap = rng.uniform(9, 16)
@@ -269,7 +274,7 @@ def oncoming(rng, duration, fps, seed):
     layout = RoadLayout(same_lanes=1, opposite_lanes=1, parking_right=True, parking_left=bool(rng.random() < 0.5))
     traffic = _Traffic(rng, frames, fps)
     ego_speed = rng.uniform(7, 11)
-    ego = Track.from_path(_integrate(np.full(frames, ego_speed), fps, 0.0), np.full(frames, layout.lane_y(0)))
+    ego = _cruise(layout, frames, fps, ego_speed, 0)
     x = rng.uniform(15, 30)
     for _ in range(int(rng.integers(4, 8))):
         traffic.lane_vehicle(layout.lane_y(-1), x, -rng.uniform(7, 12))
@@ -314,7 +319,7 @@ def cut_in(rng, duration, fps, seed):
     traffic = _Traffic(rng, frames, fps)
     t = traffic.t
     ego_speed = rng.uniform(9, 13)
-    ego = Track.from_path(_integrate(np.full(frames, ego_speed), fps, 0.0), np.full(frames, layout.lane_y(1)))
+    ego = _cruise(layout, frames, fps, ego_speed, 1)
     for side_lane in (0, 2):
         speed = ego_speed + rng.uniform(2.5, 4.5)
         x0 = -rng.uniform(6, 14)
@@ -389,7 +394,7 @@ def identical_pair(rng, duration, fps, seed):
     layout = RoadLayout(same_lanes=3, opposite_lanes=1)
     traffic = _Traffic(rng, frames, fps)
     ego_speed = rng.uniform(9, 12)
-    ego = Track.from_path(_integrate(np.full(frames, ego_speed), fps, 0.0), np.full(frames, layout.lane_y(2)))
+    ego = _cruise(layout, frames, fps, ego_speed, 2)
     twin = VehicleAppearance.make(BodyType.SEDAN, VehicleStyle(PAINTS["black"]))
     speed = ego_speed + rng.uniform(3, 5)
     x0 = -rng.uniform(12, 20)
