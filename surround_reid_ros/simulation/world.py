@@ -123,8 +123,14 @@ class World:
                 continue
             rot, trans = self.vehicle_pose(v, k)
             mesh = v.appearance.mesh
-            normals = mesh.normal @ rot_z(t.yaw[k]).T
-            colours = self.lighting.shade(mesh.colour, mesh.material, normals, self.in_shadow(t.x[k], t.y[k]), sun)
+            key = ("parked", v.object_id, round(sun, 2))
+            colours = self._static_cache.get(key) if v.parked else None
+            if colours is None:
+                normals = mesh.normal @ rot_z(t.yaw[k]).T
+                colours = self.lighting.shade(mesh.colour, mesh.material, normals, self.in_shadow(t.x[k], t.y[k]),
+                                              sun)
+                if v.parked:  # a parked car's light only changes with the clouds
+                    self._static_cache[key] = colours
             solid.append(SceneObject(v.object_id, mesh, rot, trans, colours))
         return ground, solid
 
