@@ -77,3 +77,43 @@ def test_batched_correlation_keeps_tracks_apart() -> None:
 def test_unknown_backbone() -> None:
     with pytest.raises(ValueError):
         SiamRPNPP(ModelConfig(backbone="vgg"))
+
+
+def test_crop_square_centres_and_pads_with_the_mean() -> None:
+    from surround_reid_ros.tracking.siamrpn_tracker import crop_square
+
+    image = np.zeros((100, 200, 3), np.uint8)
+    image[40:60, 90:110] = 255  # a white square centred at (99.5, 49.5)
+    mean = np.array([10.0, 20.0, 30.0])
+    crop = crop_square(image, (99.5, 49.5), 40.0, 127, mean)
+    assert crop.shape == (127, 127, 3)
+    assert (crop[63, 63] == 255).all()  # the centre of the crop is the centre of the square
+    assert (crop[63, 20] == 0).all()  # image, outside the square
+    edge = crop_square(image, (5.0, 5.0), 60.0, 127, mean)
+    assert tuple(edge[2, 2]) == (10, 20, 30)  # outside the image: the mean colour
+
+
+def test_tracking_step_follows_the_score_map() -> None:
+    """With a score map peaked at an offset, the tracker moves the box there (no learning involved)."""
+    from surround_reid_ros.tracking.anchors import anchor_grid
+    from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker, TrackState
+
+    class Oracle(SiamRPNPP):
+        """Scores the anchor 3 cells right and 2 cells down, regressing to the anchor itself."""
+
+        def track(self, kernels, x):
+            n = x.shape[0]
+            cls = torch.zeros(n, 2, 5, 25, 25)
+            cls[:, 1, 2, 12 + 2, 12 + 3] = 20.0  # 1:1 anchor
+            loc = torch.zeros(n, 4, 5, 25, 25)
+            return cls.reshape(n, 10, 25, 25), loc.reshape(n, 20, 25, 25)
+
+    tracker = SiamRPNTracker(Oracle(ModelConfig()))
+    image = np.zeros((720, 1280, 3), np.uint8)
+    state = TrackState(np.array([600.0, 300.0]), np.array([64.0, 64.0]), [torch.zeros(1, 64, 5, 5)] * 6)
+    boxes, scores = tracker.track(image, [state])
+    s_z = np.sqrt((64 + 64) * (64 + 64))  # context 0.5: (w + p)(h + p), p = 64
+    scale = 127 / s_z
+    assert anchor_grid().shape == (5, 25, 25, 4)
+    assert state.centre == pytest.approx([600 + 3 * 8 / scale, 300 + 2 * 8 / scale])
+    assert scores[0] > 0.99 and boxes.shape == (1, 4)

@@ -1,0 +1,147 @@
+"""The SiamRPN++ tracking step for many targets of one camera at once (pysot's SiamRPNTracker).
+
+Per target: an exemplar crop of context 0.5 around the box at 127 x 127, a search crop
+255/127 times larger around the last position, both padded with the image's mean colour;
+the score map is re-weighted by a scale and ratio change penalty and a cosine window,
+and the size is smoothed with a learning rate. All active targets go through one
+batched forward pass per frame; their kernels (template features) live with them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F  # noqa: N812
+
+from surround_reid_ros.tracking.anchors import EXEMPLAR_SIZE, INSTANCE_SIZE, SCORE_SIZE, anchor_grid
+from surround_reid_ros.tracking.model import SiamRPNPP
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """pysot's values for siamrpn_r50_l234_dwxcorr."""
+
+    context_amount: float = 0.5
+    penalty_k: float = 0.05
+    window_influence: float = 0.42
+    lr: float = 0.38
+    exemplar_size: int = EXEMPLAR_SIZE
+    instance_size: int = INSTANCE_SIZE
+
+
+def context_size(w: np.ndarray, h: np.ndarray, amount: float) -> np.ndarray:
+    """Side of the square exemplar region: sqrt((w + p)(h + p)) with p = amount * (w + h)."""
+    p = amount * (w + h)
+    return np.sqrt((w + p) * (h + p))
+
+
+def crop_square(image: np.ndarray, centre: tuple[float, float], side: float, out: int,
+                mean: np.ndarray) -> np.ndarray:
+    """The square of ``side`` pixels around ``centre``, resized to out x out, mean-padded outside the image."""
+    scale = out / max(side, 1e-6)
+    cx, cy = centre
+    # affine map from the square to the output: pixel centres align as in pysot's get_subwindow
+    m = np.array([[scale, 0.0, (out - 1) / 2 - cx * scale], [0.0, scale, (out - 1) / 2 - cy * scale]])
+    border = tuple(float(v) for v in mean)
+    return cv2.warpAffine(image, m, (out, out), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                          borderValue=border)
+
+
+def _to_tensor(crops: list[np.ndarray], device: torch.device) -> torch.Tensor:
+    arr = np.stack(crops).astype(np.float32)  # pysot feeds 0..255 BGR
+    return torch.from_numpy(arr).permute(0, 3, 1, 2).contiguous().to(device)
+
+
+@dataclass
+class TrackState:
+    """What the tracker keeps per target between frames."""
+
+    centre: np.ndarray  # (2,)
+    size: np.ndarray  # (2,) w, h
+    kernels: list[torch.Tensor]  # per level, (1, hidden, 5, 5)
+    score: float = 1.0
+
+
+class SiamRPNTracker:
+    def __init__(self, model: SiamRPNPP, params: TrackerParams | None = None, device: str = "cpu") -> None:
+        self.model = model.eval()
+        self.params = params or TrackerParams()
+        self.device = torch.device(device)
+        self.anchors = anchor_grid().reshape(-1, 4)  # (A*25*25, 4), (cx, cy, w, h) in crop pixels
+        hanning = np.hanning(SCORE_SIZE)
+        self.window = np.tile(np.outer(hanning, hanning).ravel(), self.model.anchor_num)
+
+    # -- templates ------------------------------------------------------------------------
+    @torch.no_grad()
+    def init(self, image: np.ndarray, boxes: np.ndarray) -> list[TrackState]:
+        """New targets from boxes (N, 4) x_min, y_min, x_max, y_max: their exemplar kernels."""
+        boxes = np.asarray(boxes, float).reshape(-1, 4)
+        if len(boxes) == 0:
+            return []
+        mean = image.reshape(-1, 3).mean(axis=0)
+        centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+        sizes = np.maximum(boxes[:, 2:] - boxes[:, :2], 1.0)
+        sz = context_size(sizes[:, 0], sizes[:, 1], self.params.context_amount)
+        crops = [crop_square(image, c, s, self.params.exemplar_size, mean) for c, s in zip(centres, sz, strict=True)]
+        kernels = self.model.template(_to_tensor(crops, self.device))
+        return [TrackState(centres[i].copy(), sizes[i].copy(), [k[i:i + 1] for k in kernels])
+                for i in range(len(boxes))]
+
+    # -- one frame for all targets -------------------------------------------------------
+    @torch.no_grad()
+    def track(self, image: np.ndarray, states: list[TrackState]) -> tuple[np.ndarray, np.ndarray]:
+        """Move every target to this frame: returns boxes (N, 4) and scores C_T (N,); updates states."""
+        if not states:
+            return np.zeros((0, 4)), np.zeros(0)
+        p = self.params
+        height, width = image.shape[:2]
+        mean = image.reshape(-1, 3).mean(axis=0)
+        sizes = np.stack([s.size for s in states])
+        s_z = context_size(sizes[:, 0], sizes[:, 1], p.context_amount)
+        scale_z = p.exemplar_size / s_z
+        s_x = s_z * p.instance_size / p.exemplar_size
+        crops = [crop_square(image, st.centre, sx, p.instance_size, mean) for st, sx in zip(states, s_x, strict=True)]
+        kernels = [torch.cat([st.kernels[level] for st in states]) for level in range(len(states[0].kernels))]
+        cls, loc = self.model.track(kernels, _to_tensor(crops, self.device))
+        n, a = len(states), self.model.anchor_num
+        score = F.softmax(cls.reshape(n, 2, a, SCORE_SIZE, SCORE_SIZE), dim=1)[:, 1].reshape(n, -1).cpu().numpy()
+        delta = loc.reshape(n, 4, a, SCORE_SIZE, SCORE_SIZE).reshape(n, 4, -1).cpu().numpy()
+        anchors = self.anchors
+        boxes_out, scores_out = np.zeros((n, 4)), np.zeros(n)
+        for i, st in enumerate(states):
+            dx = delta[i, 0] * anchors[:, 2] + anchors[:, 0] - (p.instance_size // 2)
+            dy = delta[i, 1] * anchors[:, 3] + anchors[:, 1] - (p.instance_size // 2)
+            w = np.exp(delta[i, 2]) * anchors[:, 2]
+            h = np.exp(delta[i, 3]) * anchors[:, 3]
+            target = st.size * scale_z[i]
+            s_c = _change(_sz(w, h) / _sz(target[0], target[1]))  # scale penalty
+            r_c = _change((target[0] / target[1]) / (w / h))  # ratio penalty
+            penalty = np.exp(-(r_c * s_c - 1) * p.penalty_k)
+            pscore = penalty * score[i]
+            pscore = pscore * (1 - p.window_influence) + self.window * p.window_influence
+            best = int(np.argmax(pscore))
+            lr = penalty[best] * score[i, best] * p.lr
+            cx = st.centre[0] + dx[best] / scale_z[i]
+            cy = st.centre[1] + dy[best] / scale_z[i]
+            new_w = st.size[0] * (1 - lr) + w[best] / scale_z[i] * lr
+            new_h = st.size[1] * (1 - lr) + h[best] / scale_z[i] * lr
+            cx, cy = np.clip(cx, 0, width), np.clip(cy, 0, height)
+            new_w, new_h = np.clip(new_w, 10, width), np.clip(new_h, 10, height)
+            st.centre = np.array([cx, cy])
+            st.size = np.array([new_w, new_h])
+            st.score = float(score[i, best])
+            boxes_out[i] = [cx - new_w / 2, cy - new_h / 2, cx + new_w / 2, cy + new_h / 2]
+            scores_out[i] = st.score
+        return boxes_out, scores_out
+
+
+def _change(r: np.ndarray) -> np.ndarray:
+    return np.maximum(r, 1.0 / r)
+
+
+def _sz(w, h):
+    pad = (w + h) * 0.5
+    return np.sqrt((w + pad) * (h + pad))
