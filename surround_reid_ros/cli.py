@@ -205,6 +205,28 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train_tracker(args: argparse.Namespace) -> int:
+    from surround_reid_ros.tracking.training.crops import build_crop_cache, load_crop_cache
+    from surround_reid_ros.tracking.training.train import TrainConfig, train
+
+    train_dir = args.benchmark / "train"
+    bags = sorted(p for p in train_dir.iterdir() if (p / "metadata.yaml").exists()) if train_dir.is_dir() else []
+    if not bags:
+        raise UserError(f"no train sequences under {train_dir}; "
+                        f"run: surround-reid simulate --benchmark {args.benchmark}")
+    cache = args.out / "crop_cache"
+    if (cache / "index.json").exists():
+        index = load_crop_cache(cache)
+        print(f"train-tracker: using the crop cache in {cache} ({len(index.boxes)} crops)", file=sys.stderr)
+    else:
+        index = build_crop_cache(bags, cache)
+    config = TrainConfig(iterations=args.iterations, minutes=args.minutes, batch=args.batch, seed=args.seed)
+    weights = train(cache, args.out, config, device=args.device)
+    size_mb = weights.stat().st_size / 1e6
+    print(f"train-tracker: weights {weights} ({size_mb:.1f} MB), log {args.out / 'train_log.jsonl'}")
+    return 0
+
+
 def cmd_view(args: argparse.Namespace) -> int:
     from surround_reid_ros.evaluation.visualize import render_strip
 
@@ -352,6 +374,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ignore ground-truth objects less visible than this (default 0: score all)")
     p.add_argument("--json", type=Path, metavar="OUT", help="also write the numbers as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="also plot IC and recall per camera")
+
+    p = add("train-tracker", cmd_train_tracker,
+            "Train the light SiamRPN++ on crop pairs of the benchmark's train split (resumes if stopped).")
+    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--out", type=Path, default=Path("runs/tracker"), help="run folder: cache, checkpoint, log")
+    p.add_argument("--iterations", type=int, default=3000, help="SGD steps (default 3000)")
+    p.add_argument("--minutes", type=_positive, default=55.0, help="wall-clock budget (default 55)")
+    p.add_argument("--batch", type=int, default=32, help="pairs per step (default 32)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
     p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")
