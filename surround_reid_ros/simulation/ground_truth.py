@@ -60,7 +60,7 @@ class TruthExtractor:
     def extract(self, ids: np.ndarray, drawn: list[DrawnObject], vehicles: dict[int, tuple]) -> list[ObjectTruth]:
         """``vehicles``: object id -> (appearance, rotation, translation) in the ego frame."""
         h, w = ids.shape
-        out = []
+        kept = []
         for d in drawn:
             if d.object_id not in vehicles:
                 continue
@@ -75,13 +75,18 @@ class TruthExtractor:
             bx, by, bw, bh = cv2.boundingRect(mask)
             if min(bw, bh) < self.config.min_box_side:
                 continue
-            box = (float(x0 + bx), float(y0 + by), float(x0 + bx + bw), float(y0 + by + bh))
-            unoccluded = self._unoccluded_in_image(d, x0, y0, x1, y1)
-            total = self._full_projection_area(d)
+            kept.append((d, (x0, y0, x1, y1), visible, (float(x0 + bx), float(y0 + by), float(x0 + bx + bw),
+                                                         float(y0 + by + bh))))
+        if not kept:
+            return []
+        wheels = self._wheels(ids, [(d.object_id, *vehicles[d.object_id]) for d, *_ in kept])
+        out = []
+        for (d, (x0, y0, x1, y1), visible, box), (front, rear) in zip(kept, wheels, strict=True):
+            total, inside = self._projection_area(d)
+            unoccluded = inside if inside is not None else self._unoccluded_in_image(d, x0, y0, x1, y1)
             visible_fraction = float(np.clip(visible / max(unoccluded, 1), 0.0, 1.0))
             truncation = float(np.clip(1.0 - unoccluded / max(total, 1.0), 0.0, 1.0))
             appearance, rot, trans = vehicles[d.object_id]
-            front, rear = self._wheels(ids, d.object_id, appearance, rot, trans)
             yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
             out.append(ObjectTruth(d.object_id, int(appearance.model.body), box, int(visible), visible_fraction,
                                    truncation, front, rear, (float(trans[0]), float(trans[1])), yaw))
@@ -96,35 +101,50 @@ class TruthExtractor:
         region[:] = 0
         return count
 
-    def _full_projection_area(self, d: DrawnObject) -> float:
-        """Pixels the object's projection covers, inside and outside the image (on a scaled canvas)."""
+    def _projection_area(self, d: DrawnObject) -> tuple[float, float | None]:
+        """(pixels the whole projection covers, pixels of it inside the image and lens circle, or None
+        when that needs the full-resolution count because the projection reaches the image border)."""
         bw, bh = d.bbox[2] - d.bbox[0], d.bbox[3] - d.bbox[1]
         scale = min(1.0, self.config.truncation_canvas / max(bw, bh, 1.0))
         canvas = np.zeros((int(np.ceil(bh * scale)) + 3, int(np.ceil(bw * scale)) + 3), np.uint8)
         offset = np.array([d.bbox[0], d.bbox[1]]) * (1 << SHIFT)
-        polys = [np.round((p - offset) * scale).astype(np.int32) + (1 << SHIFT) for p in d.polygons]
-        for poly in polys:  # one call per face: fillPoly's even-odd rule would cut overlaps out
-            cv2.fillPoly(canvas, [poly], 1, cv2.LINE_8, SHIFT)
-        return cv2.countNonZero(canvas) / (scale * scale)
+        for poly in d.polygons:  # one call per face: fillPoly's even-odd rule would cut overlaps out
+            cv2.fillPoly(canvas, [np.round((poly - offset) * scale).astype(np.int32) + (1 << SHIFT)], 1,
+                         cv2.LINE_8, SHIFT)
+        total = cv2.countNonZero(canvas) / (scale * scale)
+        x0, y0, x1, y1 = (int(np.floor(d.bbox[0])), int(np.floor(d.bbox[1])), int(np.ceil(d.bbox[2])),
+                          int(np.ceil(d.bbox[3])))
+        h, w = self.inside_lens.shape
+        fully_inside = (scale == 1.0 and x0 >= 0 and y0 >= 0 and x1 < w and y1 < h
+                        and self.inside_lens[y0:y1 + 1, x0:x1 + 1].all())
+        return total, (total if fully_inside else None)
 
-    def _wheels(self, ids, object_id, appearance, rot, trans) -> tuple[WheelPoint, WheelPoint]:
-        contacts = appearance.wheel_contacts()  # [left/right][front/rear]
+    def _wheels(self, ids, vehicles: list[tuple]) -> list[tuple[WheelPoint, WheelPoint]]:
+        """Contact points of the camera-facing side of each (id, appearance, rotation, translation)."""
         cam = self.camera
-        # the side facing the camera: its outward normal points towards the camera centre
-        centre_cam = cam.vehicle_to_camera(trans[None])[0]
-        side_normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]) @ rot.T @ cam.rotation
-        side = int(np.argmin(side_normals @ centre_cam))
-        points = contacts[side] @ rot.T + trans
-        uv, in_lens = cam.project(points)
-        theta = np.arctan2(np.hypot(*cam.vehicle_to_camera(points)[:, :2].T), cam.vehicle_to_camera(points)[:, 2])
-        wheels = []
+        points = []
+        for _oid, appearance, rot, trans in vehicles:
+            contacts = appearance.wheel_contacts()  # [left/right][front/rear]
+            centre_cam = cam.vehicle_to_camera(trans[None])[0]
+            side_normals = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]) @ rot.T @ cam.rotation
+            side = int(np.argmin(side_normals @ centre_cam))  # the side whose normal points at the camera
+            points.append(contacts[side] @ rot.T + trans)
+        pts = np.concatenate(points)
+        pts_cam = cam.vehicle_to_camera(pts)
+        uv, in_lens = cam.project_camera(pts_cam)
+        ok = in_lens & cam.in_image(uv)
+        theta = np.arctan2(np.hypot(pts_cam[:, 0], pts_cam[:, 1]), pts_cam[:, 2])
         h, w = ids.shape
-        for (u, v), ok, th in zip(uv, in_lens, theta, strict=True):
-            if not ok or th > self.theta_circle:
-                wheels.append(WheelPoint(float(u), float(v), VIS_OUTSIDE))
-                continue
-            ui, vi = round(u), round(v)
-            patch = ids[max(0, vi - 5):min(h, vi + 1), max(0, ui - 2):min(w, ui + 3)]
-            vis = VIS_VISIBLE if (patch == object_id).any() else VIS_OCCLUDED
-            wheels.append(WheelPoint(float(u), float(v), vis))
-        return wheels[0], wheels[1]
+        out = []
+        for i, (oid, *_rest) in enumerate(vehicles):
+            pair = []
+            for j in (2 * i, 2 * i + 1):
+                u, v = float(uv[j, 0]), float(uv[j, 1])
+                if not ok[j] or theta[j] > self.theta_circle:
+                    pair.append(WheelPoint(u, v, VIS_OUTSIDE))
+                    continue
+                ui, vi = round(u), round(v)
+                patch = ids[max(0, vi - 5):min(h, vi + 1), max(0, ui - 2):min(w, ui + 3)]
+                pair.append(WheelPoint(u, v, VIS_VISIBLE if (patch == oid).any() else VIS_OCCLUDED))
+            out.append((pair[0], pair[1]))
+        return out

@@ -126,9 +126,14 @@ class Mesh:
     two_sided: np.ndarray  # (F,) drawn from both sides (thin things: mirrors, signs)
 
     writes_id: np.ndarray = field(init=False)  # (F,) base faces and wheels; other decals lie inside their face
+    detail: np.ndarray = field(init=False)  # (F,) 0 base face, 1 large decal (glass, tyre), 2 small decal
+    radius: float = field(init=False)  # bounding-sphere radius around the mesh origin
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "writes_id", (self.parent < 0) | (self.material == Material.TYRE))
+        large = (self.material == Material.GLASS) | (self.material == Material.TYRE)
+        object.__setattr__(self, "detail", np.where(self.parent < 0, 0, np.where(large, 1, 2)).astype(np.int8))
+        object.__setattr__(self, "radius", float(np.linalg.norm(self.boundary.reshape(-1, 3), axis=1).max()))
 
     @property
     def faces(self) -> int:

@@ -20,6 +20,12 @@ from surround_reid_ros.simulation.mesh import Mesh
 
 SHIFT = 3  # fractional bits of the fill coordinates (sub-pixel edges)
 SCALE = float(1 << SHIFT)
+# Level of detail by an object's apparent radius in pixels: below these, decals are too small to
+# show (a plate on a car 40 px long is about 3 px) and are not drawn.
+SMALL_DECALS_PX = 20.0
+ANY_DECALS_PX = 8.0
+MIN_FACE_PX = 1.0  # faces whose projection is smaller than a pixel both ways are not drawn
+CONVEX_PX = 40.0  # projections smaller than this are too little bent by the lens not to be convex
 
 
 @dataclass
@@ -35,8 +41,7 @@ class SceneObject:
 
     def __post_init__(self) -> None:
         if self.radius <= 0:
-            lo, hi = self.mesh.bounds()
-            self.radius = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
+            self.radius = self.mesh.radius
 
 
 @dataclass
@@ -69,14 +74,17 @@ class FisheyeRasterizer:
     """Draws SceneObjects into one camera's image and id buffer."""
 
     def __init__(self, camera: FisheyeCamera, theta_clip: float = np.radians(150.0),
-                 theta_visible: float | None = None, max_range: float = 120.0) -> None:
+                 theta_visible: float | None = None, max_range: float = 120.0, antialias: bool = True) -> None:
+        """``antialias=False`` fills with hard edges, for a caller that blurs the image as its lens does."""
         self.camera = camera
+        self.line = cv2.LINE_AA if antialias else cv2.LINE_8
         self.cos_clip = float(np.cos(theta_clip))
         self.theta_clip = theta_clip
         self.theta_visible = theta_visible if theta_visible is not None else theta_clip
         self.max_range = max_range
         self._r_t = camera.rotation.T  # vehicle -> camera
         self._t = camera.translation
+        self._pixels_per_radian = float(camera.intrinsics.drho(np.array([0.0]))[0])
 
     def to_camera(self, obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:
         rot = self._r_t @ obj.rotation
@@ -85,49 +93,117 @@ class FisheyeRasterizer:
 
     def draw(self, image: np.ndarray, ids: np.ndarray | None, objects: list[SceneObject],
              record: bool = False) -> list[DrawnObject]:
-        """Draw objects (any order: they are sorted here); returns what was drawn of each if record."""
-        placed = []
-        for obj in objects:
-            rot, trans = self.to_camera(obj)
-            dist = float(np.linalg.norm(trans))
-            if dist - obj.radius > self.max_range:
-                continue
-            # the bounding sphere must reach into the cone the lens sees
-            if dist > obj.radius:
-                theta = np.arccos(np.clip(trans[2] / dist, -1, 1))
-                if theta - np.arcsin(min(1.0, obj.radius / dist)) > self.theta_visible:
-                    continue
-            faces = self._visible_faces(obj.mesh, rot, trans)
-            if len(faces):
-                placed.append((dist, obj, rot, trans, faces))
-        placed.sort(key=lambda item: -item[0])
-        # project every face of every object in one go per boundary size
-        groups: dict[int, list[int]] = {}
-        for i, item in enumerate(placed):
-            groups.setdefault(item[1].mesh.boundary.shape[1], []).append(i)
-        projected: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * len(placed)
-        for indices in groups.values():
-            pts = np.concatenate([placed[i][1].mesh.boundary[placed[i][4]] @ placed[i][2].T + placed[i][3]
-                                  for i in indices])
-            uv, theta = self._project_theta(pts)
-            inside = theta <= self.theta_clip
-            seen = (theta <= self.theta_visible).any(axis=1)
+        """Draw objects (any order: they are sorted here); returns what was drawn of each vehicle if record.
+
+        The per-face work (culling, sorting, transforming, projecting) is done for all objects
+        at once; only the fills run face by face.
+        """
+        if not objects:
+            return []
+        rots = np.einsum("ij,ojk->oik", self._r_t, np.stack([o.rotation for o in objects]))
+        trans = (np.stack([o.translation for o in objects]) - self._t) @ self._r_t.T
+        radius = np.array([o.radius for o in objects])
+        dist = np.linalg.norm(trans, axis=1)
+        theta = np.arccos(np.clip(trans[:, 2] / np.maximum(dist, 1e-9), -1, 1))
+        reach = np.arcsin(np.clip(radius / np.maximum(dist, 1e-9), 0, 1))
+        keep = (dist - radius <= self.max_range) & ((dist <= radius) | (theta - reach <= self.theta_visible))
+        kept = np.flatnonzero(keep)
+        if len(kept) == 0:
+            return []
+        apparent = self._pixels_per_radian * radius[kept] / np.maximum(dist[kept], 1e-3)
+        max_detail = np.where(apparent >= SMALL_DECALS_PX, 2, np.where(apparent >= ANY_DECALS_PX, 1, 0))
+        meshes = [objects[i].mesh for i in kept]
+        counts = np.array([m.faces for m in meshes])
+        offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        owner = np.repeat(np.arange(len(kept)), counts)  # index into kept, per face
+        rot_f, trans_f = rots[kept][owner], trans[kept][owner]
+        normal = np.einsum("fij,fj->fi", rot_f, np.concatenate([m.normal for m in meshes]))
+        centre = np.einsum("fij,fj->fi", rot_f, np.concatenate([m.centre for m in meshes])) + trans_f
+        parent = np.concatenate([np.where(m.parent >= 0, m.parent + off, -1) for m, off in zip(meshes, offsets,
+                                                                                                strict=True)])
+        has_parent = parent >= 0
+        visible = (np.einsum("ij,ij->i", normal, centre) < 0) | np.concatenate([m.two_sided for m in meshes])
+        visible &= np.concatenate([m.detail for m in meshes]) <= max_detail[owner]
+        visible[has_parent] &= visible[parent[has_parent]]
+        anchor = np.where(has_parent, parent, np.arange(len(parent)))
+        depth = np.linalg.norm(centre[anchor], axis=1)
+        faces = np.flatnonzero(visible)
+        # objects far to near; inside an object faces far to near, decals right after their face
+        order = faces[np.lexsort((has_parent[faces], -depth[faces], -dist[kept][owner[faces]]))]
+        # transform and project the boundaries, one batch per boundary length
+        local = np.arange(len(owner)) - offsets[owner]
+        sizes = np.array([m.boundary.shape[1] for m in meshes])
+        points = sizes[owner]
+        polys: dict[int, np.ndarray] = {}
+        clipped_src: dict[int, np.ndarray] = {}
+        for n_pts in np.unique(points[order]):
+            group = order[points[order] == n_pts]
+            members = np.flatnonzero(sizes == n_pts)  # objects whose faces have n_pts boundary points
+            stacked = np.concatenate([meshes[i].boundary for i in members])
+            start = np.zeros(len(meshes), np.int64)
+            start[members] = np.concatenate([[0], np.cumsum(counts[members])[:-1]])
+            boundary = stacked[start[owner[group]] + local[group]]
+            pts = np.matmul(boundary, rot_f[group].transpose(0, 2, 1)) + trans_f[group][:, None, :]
+            uv, th = self._project_theta(pts)
+            inside = th <= self.theta_clip
+            seen = (th <= self.theta_visible).any(axis=1)
             lo, hi = uv.min(axis=1), uv.max(axis=1)
-            on_image = (hi[:, 0] >= 0) & (hi[:, 1] >= 0) & (lo[:, 0] < self.camera.width) & (
-                lo[:, 1] < self.camera.height)
-            start = 0
-            for i in indices:
-                n = len(placed[i][4])
-                sl = slice(start, start + n)
-                projected[i] = (pts[sl], uv[sl], inside[sl], seen[sl] & on_image[sl])
-                start += n
-        drawn: list[DrawnObject] = []
-        for (dist, obj, _rot, _trans, faces), proj in zip(placed, projected, strict=True):
-            result = self._fill(image, ids, obj, faces, *proj, record and obj.object_id > 0)
-            if result is not None:
-                result.distance = dist
-                drawn.append(result)
-        return drawn
+            extent = hi - lo
+            wanted = seen & (hi[:, 0] >= 0) & (hi[:, 1] >= 0) & (lo[:, 0] < self.camera.width) & (
+                lo[:, 1] < self.camera.height) & ((extent[:, 0] >= MIN_FACE_PX) | (extent[:, 1] >= MIN_FACE_PX))
+            full = inside.all(axis=1)
+            fixed = np.round(uv * SCALE).astype(np.int32)
+            small = extent.max(axis=1) < CONVEX_PX
+            for k in np.flatnonzero(wanted & full):
+                polys[int(group[k])] = (fixed[k], bool(small[k]))
+            for k in np.flatnonzero(wanted & ~full & inside.any(axis=1)):
+                clipped_src[int(group[k])] = pts[k]
+        return self._fill_all(image, ids, [objects[i] for i in kept], owner, local, order, polys, clipped_src,
+                              dist[kept], record)
+
+    def _fill_all(self, image, ids, objs: list[SceneObject], owner, local, order, polys, clipped_src, dist,
+                  record: bool) -> list[DrawnObject]:
+        results: dict[int, DrawnObject] = {}
+        vehicle_drawn = False
+        colours = [o.colours.tolist() for o in objs]
+        writes = [o.mesh.writes_id for o in objs]
+        for f in order.tolist():
+            entry = polys.get(f)
+            if entry is None:
+                src = clipped_src.get(f)
+                if src is None:
+                    continue
+                clipped = _clip_cone(src, self.cos_clip)
+                if len(clipped) < 3:
+                    continue
+                entry = (np.round(self._project_theta(clipped)[0] * SCALE).astype(np.int32), False)
+            poly, convex = entry
+            o, face = owner[f], local[f]
+            obj = objs[o]
+            colour = colours[o][face]
+            if convex:
+                cv2.fillConvexPoly(image, poly, colour, self.line, SHIFT)
+            else:
+                cv2.fillPoly(image, [poly], colour, self.line, SHIFT)
+            oid = obj.object_id
+            # static scenery only needs to write (zeros) over vehicles already drawn behind it
+            if ids is not None and writes[o][face] and (oid > 0 or vehicle_drawn):
+                if convex:
+                    cv2.fillConvexPoly(ids, poly, oid, cv2.LINE_8, SHIFT)
+                else:
+                    cv2.fillPoly(ids, [poly], oid, cv2.LINE_8, SHIFT)
+                vehicle_drawn |= oid > 0
+            if record and oid > 0:
+                result = results.get(o)
+                if result is None:
+                    result = results[o] = DrawnObject(oid, distance=float(dist[o]))
+                if writes[o][face]:  # the silhouette: base faces and wheels (other decals lie inside)
+                    result.polygons.append(poly)
+        for result in results.values():
+            allpts = np.concatenate(result.polygons) / SCALE if result.polygons else np.zeros((1, 2))
+            lo, hi = allpts.min(axis=0), allpts.max(axis=0)
+            result.bbox = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        return [r for r in results.values() if r.polygons]
 
     def _project_theta(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         chi = np.hypot(pts[..., 0], pts[..., 1])
@@ -137,49 +213,3 @@ class FisheyeRasterizer:
         scale = rho / np.maximum(chi, 1e-12)
         uv = np.stack([intr.cx + scale * pts[..., 0], intr.cy + scale * pts[..., 1] * intr.aspect], axis=-1)
         return uv, theta
-
-    @staticmethod
-    def _visible_faces(mesh: Mesh, rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
-        """Front-facing faces (decals only with their face), far to near, decals after their face."""
-        normals = mesh.normal @ rot.T
-        centres = mesh.centre @ rot.T + trans
-        visible = (np.einsum("ij,ij->i", normals, centres) < 0) | mesh.two_sided
-        parent = mesh.parent
-        has_parent = parent >= 0
-        visible[has_parent] &= visible[parent[has_parent]]
-        faces = np.flatnonzero(visible)
-        if len(faces) == 0:
-            return faces
-        anchor = np.where(has_parent, parent, np.arange(mesh.faces))
-        depth = np.linalg.norm(centres[anchor[faces]], axis=1)
-        return faces[np.lexsort((has_parent[faces], -depth))]
-
-    def _fill(self, image, ids, obj: SceneObject, faces, pts, uv, inside, wanted,
-              record: bool) -> DrawnObject | None:
-        mesh = obj.mesh
-        full = inside.all(axis=1)
-        polys = np.round(uv * SCALE).astype(np.int32)
-        colours = obj.colours[faces].tolist()
-        writes_id = mesh.writes_id[faces].tolist() if ids is not None else None
-        result = DrawnObject(obj.object_id) if record else None
-        oid = int(obj.object_id)
-        for k in np.flatnonzero(wanted).tolist():
-            if full[k]:
-                poly = polys[k]
-            else:
-                clipped = _clip_cone(pts[k], self.cos_clip)
-                if len(clipped) < 3:
-                    continue
-                poly = np.round(self._project_theta(clipped)[0] * SCALE).astype(np.int32)
-            cv2.fillPoly(image, [poly], colours[k], cv2.LINE_AA, SHIFT)
-            if writes_id is not None and writes_id[k]:
-                cv2.fillPoly(ids, [poly], oid, cv2.LINE_8, SHIFT)
-            if result is not None:
-                result.polygons.append(poly)
-        if result is not None:
-            if not result.polygons:
-                return None
-            allpts = np.concatenate(result.polygons) / SCALE
-            lo, hi = allpts.min(axis=0), allpts.max(axis=0)
-            result.bbox = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
-        return result

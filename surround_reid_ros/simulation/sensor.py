@@ -38,6 +38,7 @@ class CameraSensor:
     jpeg_quality: int = 85
     target_level: float = 118.0
     adapt_rate: float = 0.12  # share of the exposure error corrected per frame (AE lag)
+    blur_sigma: float = 0.7  # lens point spread, pixels
     base: np.ndarray = field(init=False)
     outside: np.ndarray = field(init=False)  # pixels outside the image circle (no object can be seen there)
 
@@ -77,7 +78,10 @@ class CameraSensor:
         return self.base.copy()
 
     def expose(self, image: np.ndarray) -> np.ndarray:
-        """Apply lens shading, auto-exposure (updated from this frame), white balance and noise, in place."""
+        """Apply the lens' blur and shading, auto-exposure (updated from this frame), white balance and
+        noise, in place. The blur (a point spread of about one pixel, as a real fisheye's) is also what
+        smooths the rasteriser's hard polygon edges."""
+        cv2.GaussianBlur(image, (3, 3), self.blur_sigma, dst=image)
         small = cv2.resize(image, (64, 36), interpolation=cv2.INTER_AREA)
         level = float(small.mean()) * self.gain + 1e-3
         self.gain *= (self.target_level / level) ** self.adapt_rate * float(np.exp(self.rng.normal(0, 0.01)))

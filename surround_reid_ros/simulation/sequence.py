@@ -76,7 +76,8 @@ class CameraPipeline:
     def __post_init__(self) -> None:
         rng = np.random.default_rng([self.seed, 7919, self.index])
         self.sensor = CameraSensor(self.camera, self.world.lighting, rng, jpeg_quality=self.jpeg_quality)
-        self.raster = FisheyeRasterizer(self.camera, theta_visible=self.sensor.theta_circle + np.radians(2))
+        self.raster = FisheyeRasterizer(self.camera, theta_visible=self.sensor.theta_circle + np.radians(2),
+                                        antialias=False)  # the sensor's lens blur smooths the edges
         self.truth = TruthExtractor(self.camera, self.sensor.outside, theta_circle=self.sensor.theta_circle)
         self.detector = SimulatedDetector(self.camera.width, self.camera.height,
                                           np.random.default_rng([self.seed, 104729, self.index]),
