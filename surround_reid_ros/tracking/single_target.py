@@ -1,0 +1,150 @@
+"""Single-target accuracy, OTB style, on the benchmark's test split.
+
+Every vehicle seen long enough in a camera becomes one sequence: the tracker starts from
+its first ground-truth box and follows it frame by frame until its last labelled frame.
+Success AUC is the mean, over IoU thresholds 0, 0.05, ..., 1, of the share of frames whose
+IoU exceeds the threshold; precision at 20 px is the share of frames whose centre error
+is at most 20 pixels. Frames where the vehicle is not labelled (fully hidden) are not scored.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic, image_topic
+
+THRESHOLDS = np.linspace(0, 1, 21)
+
+
+@dataclass
+class TargetSequence:
+    name: str
+    images: list[bytes]  # JPEGs, first to last labelled frame
+    boxes: list[np.ndarray | None]  # ground truth per frame (None: not labelled)
+
+
+def target_sequences(bag: Path, min_frames: int = 20, min_visible: float = 0.3,
+                     min_side: float = 16.0) -> list[TargetSequence]:
+    reader = open_reader(bag)
+    try:
+        labels: dict[tuple[str, int], dict[int, np.ndarray]] = defaultdict(dict)
+        for raw in iter_raw(reader, [ground_truth_topic(c) for c in CAMERAS]):
+            msg = ts.deserialize(raw.data, raw.msgtype)
+            for o in msg.objects:
+                box = np.array([o.box.x_min, o.box.y_min, o.box.x_max, o.box.y_max], float)
+                if o.visible_fraction >= min_visible and min(box[2:] - box[:2]) >= min_side:
+                    labels[(msg.camera, int(o.object_id))][raw.timestamp_ns] = box
+        images: dict[str, dict[int, bytes]] = defaultdict(dict)
+        for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS]):
+            images[raw.topic.split("/")[2]][raw.timestamp_ns] = bytes(ts.deserialize(raw.data, raw.msgtype).data)
+    finally:
+        reader.close()
+    out = []
+    for (cam, oid), boxes in sorted(labels.items()):
+        if len(boxes) < min_frames:
+            continue
+        stamps = sorted(images[cam])
+        first, last = min(boxes), max(boxes)
+        span = [s for s in stamps if first <= s <= last]
+        out.append(TargetSequence(f"{bag.name}/{cam}/{oid}", [images[cam][s] for s in span],
+                                  [boxes.get(s) for s in span]))
+    return out
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    w = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    h = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = w * h
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+@dataclass
+class SingleTargetScore:
+    name: str
+    auc: float
+    precision20: float
+    frames: int
+    fps: float
+
+    def row(self) -> list[str]:
+        return [self.name, f"{self.auc:.3f}", f"{self.precision20:.3f}", str(self.frames), f"{self.fps:.1f}"]
+
+
+Tracker = Callable[[np.ndarray, np.ndarray], None]  # init(image, box)
+
+
+def score_tracker(name: str, make: Callable[[], tuple[Callable, Callable]], sequences: list[TargetSequence]
+                  ) -> SingleTargetScore:
+    """``make()`` returns (init(image, box_xyxy), update(image) -> box_xyxy or None) for a fresh tracker."""
+    ious, errors = [], []
+    seconds = 0.0
+    frames = 0
+    for seq in sequences:
+        init, update = make()
+        first = cv2.imdecode(np.frombuffer(seq.images[0], np.uint8), cv2.IMREAD_COLOR)
+        init(first, seq.boxes[0])
+        for jpeg, gt in zip(seq.images[1:], seq.boxes[1:], strict=True):
+            image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+            t0 = time.perf_counter()
+            box = update(image)
+            seconds += time.perf_counter() - t0
+            frames += 1
+            if gt is None:
+                continue
+            if box is None:
+                ious.append(0.0)
+                errors.append(np.inf)
+                continue
+            ious.append(_iou(box, gt))
+            errors.append(float(np.linalg.norm((box[:2] + box[2:]) / 2 - (gt[:2] + gt[2:]) / 2)))
+    ious_a, errors_a = np.array(ious), np.array(errors)
+    success = [(ious_a > t).mean() for t in THRESHOLDS] if len(ious_a) else [0.0]
+    return SingleTargetScore(name, float(np.mean(success)), float((errors_a <= 20).mean()) if len(errors_a) else 0.0,
+                             len(ious_a), frames / seconds if seconds > 0 else float("nan"))
+
+
+def siamrpn_factory(model) -> Callable[[], tuple[Callable, Callable]]:
+    from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker
+
+    tracker = SiamRPNTracker(model)
+
+    def make():
+        state = {}
+
+        def init(image, box):
+            state["s"] = tracker.init(image, np.asarray(box)[None])
+
+        def update(image):
+            boxes, _ = tracker.track(image, state["s"])
+            return boxes[0]
+
+        return init, update
+
+    return make
+
+
+def opencv_factory(create: Callable) -> Callable[[], tuple[Callable, Callable]]:
+    def make():
+        tracker = create()
+
+        def init(image, box):
+            x0, y0, x1, y1 = (round(float(v)) for v in box)
+            tracker.init(image, (x0, y0, max(1, x1 - x0), max(1, y1 - y0)))
+
+        def update(image):
+            ok, (x, y, w, h) = tracker.update(image)
+            return np.array([x, y, x + w, y + h], float) if ok else None
+
+        return init, update
+
+    return make
