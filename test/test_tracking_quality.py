@@ -74,3 +74,11 @@ def test_occluded_track_is_kept_n_frames() -> None:
     counter.observe(True), counter.observe(True)
     assert not counter.observe(False) and counter.frames == 0  # seen again: the count restarts
     assert not OcclusionCounter(n=0).observe(False) and OcclusionCounter(n=0).observe(True)
+
+
+def test_ties_keep_the_already_occluded_track_occluded() -> None:
+    boxes = np.array([[0, 0, 10, 10], [0, 0, 10, 10]], float)
+    mask, _ = occluded(boxes, c_r=np.array([0.5, 0.5]), t_o=0.4, prefer=np.array([0.0, 1.0]))
+    assert mask.tolist() == [False, True]
+    mask, _ = occluded(boxes, c_r=np.array([0.5, 0.5]), t_o=0.4, prefer=np.array([1.0, 0.0]))
+    assert mask.tolist() == [True, False]

@@ -101,15 +101,20 @@ def occlusion_coefficients(boxes: np.ndarray) -> np.ndarray:
     return oc
 
 
-def occluded(boxes: np.ndarray, c_r: np.ndarray, t_o: float) -> tuple[np.ndarray, np.ndarray]:
+def occluded(boxes: np.ndarray, c_r: np.ndarray, t_o: float, prefer: np.ndarray | None = None,
+             tie: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
     """(occluded mask (N,), largest OC per track (N,)): of each severely overlapping pair
-    (OC > T_O for either box), the track with the lower C_R is occluded."""
+    (OC > T_O for either box), the track with the lower C_R is occluded. When the two C_R are
+    within ``tie``, the one with the higher ``prefer`` is (e.g. the one already occluded:
+    the paper judges occlusion over consecutive frames), then the more covered one."""
     oc = occlusion_coefficients(boxes)
     c_r = np.asarray(c_r, float)
+    prefer = np.zeros(len(c_r)) if prefer is None else np.asarray(prefer, float)
     severe = np.maximum(oc, oc.T) > t_o
-    lower = c_r[:, None] < c_r[None, :]
-    tie = (c_r[:, None] == c_r[None, :]) & (oc > oc.T)  # equal C_R: the more covered one
-    mask = (severe & (lower | tie)).any(axis=1)
+    close = np.abs(c_r[:, None] - c_r[None, :]) <= tie
+    lower = (c_r[:, None] < c_r[None, :]) & ~close
+    tied = close & ((prefer[:, None] > prefer[None, :]) | ((prefer[:, None] == prefer[None, :]) & (oc > oc.T)))
+    mask = (severe & (lower | tied)).any(axis=1)
     return mask, oc.max(axis=1) if len(oc) else np.zeros(0)
 
 

@@ -1,0 +1,214 @@
+"""All vehicles of one camera: one SiamRPN++ target per vehicle, the paper's quality evaluation
+mechanism on top, and detections to start, confirm and refresh tracks. No rclpy here: the
+camera_tracker node and the offline ablation call the same ``CameraTracker.step``.
+
+Per frame:
+1. every active target is tracked in one batched pass (C_T per target);
+2. IoU_R against the target's previous box, C_R = C_T x IoU_R;
+3. detections are matched to tracks (Hungarian on IoU, at least ``match_iou``);
+4. template update (Eq. 3): a matched track whose M-frame means fall below T1 and T2 gets
+   its template re-initialised from the detection, and that frame is tracked again (Fig. 4);
+5. occlusion (Eq. 4): of two tracks with OC > T_O the one with lower C_R is occluded; it keeps
+   tracker and id for up to N consecutive occluded frames, then is removed for good;
+6. detections no track explains start new tracks (new targets for the fusion node);
+7. a track that no detection has supported for ``max_unsupported`` frames is lost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from surround_reid_ros.evaluation.matching import iou_matrix
+from surround_reid_ros.tracking.quality import (
+    OcclusionCounter,
+    TemplateUpdateGate,
+    UpdateMetric,
+    box_iou,
+    iou_r,
+    occluded,
+)
+
+TENTATIVE, TRACKED, OCCLUDED, LOST = 0, 1, 2, 3  # surround_reid_msgs/Tracklet STATE_*
+
+
+class SingleTargetTracker(Protocol):
+    """What CameraTracker needs of the per-target tracker (SiamRPNTracker provides it)."""
+
+    def init(self, image: np.ndarray, boxes: np.ndarray) -> list: ...
+
+    def track(self, image: np.ndarray, states: list) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class CameraTrackerParams:
+    r: float = 64.0  # side of the squares of IoU_R, pixels
+    m: int = 5  # frames averaged by the template update rule
+    t1: float = 0.6  # IoU_R (or IoU_T) threshold of the update rule
+    t2: float = 0.5  # C_R (or C_T) threshold
+    template_update: UpdateMetric = "iou_r"  # "none" (Default), "iou_t", "iou_r"
+    t_o: float = 0.5  # occlusion coefficient of severe occlusion
+    n_occluded: int = 4  # frames an occluded track keeps its tracker and id
+    match_iou: float = 0.3  # least IoU between a track and the detection that supports it
+    new_track_iou: float = 0.3  # a detection overlapping a track this much does not start another
+    min_score: float = 0.5  # least detection score to start a track
+    confirm_hits: int = 2  # supported frames before a tentative track is reported as tracked
+    max_unsupported: int = 15  # frames without detection support before a track is lost
+
+
+@dataclass(frozen=True)
+class DetectionInput:
+    box: np.ndarray  # (4,) x_min, y_min, x_max, y_max
+    score: float
+    keypoints: tuple = ()  # (front, rear) wheel points as the message carries them, passed through
+
+
+@dataclass
+class Track:
+    local_id: int
+    target: object  # the single-target tracker's state
+    box: np.ndarray
+    gate: TemplateUpdateGate
+    occlusion: OcclusionCounter
+    state: int = TENTATIVE
+    tracking_confidence: float = 1.0
+    iou_r: float = 1.0
+    iou_t: float = 1.0  # plain IoU with the previous box (the ablation's "+IoU_T + C_T" gate)
+    reid_confidence: float = 1.0
+    occlusion_coefficient: float = 0.0
+    age: int = 0
+    hits: int = 1
+    unsupported: int = 0
+    is_new: bool = True
+    template_updated: bool = False
+    keypoints: tuple = ()
+
+
+@dataclass
+class TrackerStats:
+    started: int = 0
+    lost: int = 0
+    removed_occluded: int = 0
+    template_updates: int = 0
+    skipped_detections: int = 0  # non-finite or empty boxes
+
+
+@dataclass
+class CameraTracker:
+    single: SingleTargetTracker
+    params: CameraTrackerParams = field(default_factory=CameraTrackerParams)
+    tracks: list[Track] = field(default_factory=list)
+    stats: TrackerStats = field(default_factory=TrackerStats)
+    _next_id: int = 1
+
+    def step(self, image: np.ndarray, detections: list[DetectionInput]) -> list[Track]:
+        """Advance one frame; returns the tracks to report (lost ones once, with state LOST)."""
+        p = self.params
+        dets = self._clean(detections, image.shape[1], image.shape[0])
+        for t in self.tracks:
+            t.is_new = t.template_updated = False
+            t.age += 1
+        # 1-2: track every target, centre drift and Re-ID confidence
+        if self.tracks:
+            previous = np.stack([t.box for t in self.tracks])
+            boxes, scores = self.single.track(image, [t.target for t in self.tracks])
+            drift = iou_r(previous, boxes, p.r)
+            plain = box_iou(previous, boxes)
+            for t, box, c_t, d, iou_t in zip(self.tracks, boxes, scores, drift, plain, strict=True):
+                t.box, t.tracking_confidence, t.iou_r = box, float(c_t), float(d)
+                t.reid_confidence = float(c_t * d)
+                t.iou_t = float(iou_t)
+        # 3: detections to tracks
+        matches, free = self._associate(dets)
+        retrack = []
+        for ti, di in matches:
+            t, d = self.tracks[ti], dets[di]
+            t.hits += 1
+            t.unsupported = 0
+            t.keypoints = d.keypoints
+            if t.state == TENTATIVE and t.hits >= p.confirm_hits:
+                t.state = TRACKED
+            overlap, conf = ((t.iou_r, t.reid_confidence) if p.template_update == "iou_r"
+                             else (t.iou_t, t.tracking_confidence))
+            if t.gate.observe(overlap, conf):  # 4: Eq. 3
+                t.target = self.single.init(image, d.box[None])[0]
+                t.gate.reset()
+                t.template_updated = True
+                retrack.append(ti)
+                self.stats.template_updates += 1
+        for ti in [i for i in range(len(self.tracks)) if i not in {m[0] for m in matches}]:
+            self.tracks[ti].unsupported += 1
+        if retrack:  # Fig. 4: the frame is tracked again with the new templates
+            boxes, scores = self.single.track(image, [self.tracks[i].target for i in retrack])
+            for i, box, c_t in zip(retrack, boxes, scores, strict=True):
+                t = self.tracks[i]
+                t.box, t.tracking_confidence = box, float(c_t)
+                t.reid_confidence = float(c_t * t.iou_r)
+        # 5: occlusion
+        report: list[Track] = []
+        if self.tracks:
+            prefer = np.array([float(t.state == OCCLUDED) + 1e-6 * t.local_id for t in self.tracks])
+            mask, worst = occluded(np.stack([t.box for t in self.tracks]),
+                                   np.array([t.reid_confidence for t in self.tracks]), p.t_o, prefer)
+            keep = []
+            for t, is_occ, oc in zip(self.tracks, mask, worst, strict=True):
+                t.occlusion_coefficient = float(oc)
+                if t.occlusion.observe(bool(is_occ)):
+                    t.state = LOST
+                    self.stats.removed_occluded += 1
+                    report.append(t)
+                    continue
+                if is_occ:
+                    t.state = OCCLUDED
+                elif t.state == OCCLUDED:
+                    t.state = TRACKED
+                if not is_occ and t.unsupported > p.max_unsupported:  # 7
+                    t.state = LOST
+                    self.stats.lost += 1
+                    report.append(t)
+                    continue
+                keep.append(t)
+            self.tracks = keep
+        # 6: new targets
+        starters = [dets[i] for i in free if dets[i].score >= p.min_score]
+        if starters:
+            current = np.stack([t.box for t in self.tracks]) if self.tracks else np.zeros((0, 4))
+            overlap = iou_matrix(np.stack([d.box for d in starters]), current)
+            fresh = [d for d, row in zip(starters, overlap, strict=True)
+                     if len(current) == 0 or row.max() < p.new_track_iou]
+            if fresh:
+                targets = self.single.init(image, np.stack([d.box for d in fresh]))
+                for d, target in zip(fresh, targets, strict=True):
+                    self.tracks.append(Track(self._next_id, target, d.box.copy(),
+                                             TemplateUpdateGate(p.m, p.t1, p.t2, p.template_update),
+                                             OcclusionCounter(p.n_occluded), keypoints=d.keypoints,
+                                             state=TRACKED if p.confirm_hits <= 1 else TENTATIVE))
+                    self._next_id += 1
+                    self.stats.started += 1
+        return self.tracks + report
+
+    def _clean(self, detections: list[DetectionInput], width: int, height: int) -> list[DetectionInput]:
+        out = []
+        for d in detections:
+            b = np.asarray(d.box, float)
+            if b.shape != (4,) or not np.isfinite(b).all() or b[2] <= b[0] or b[3] <= b[1]:
+                self.stats.skipped_detections += 1
+                continue
+            clipped = np.clip(b, [0, 0, 0, 0], [width, height, width, height])
+            if clipped[2] - clipped[0] < 2 or clipped[3] - clipped[1] < 2:
+                self.stats.skipped_detections += 1
+                continue
+            out.append(DetectionInput(clipped, float(d.score), d.keypoints))
+        return out
+
+    def _associate(self, dets: list[DetectionInput]) -> tuple[list[tuple[int, int]], list[int]]:
+        if not self.tracks or not dets:
+            return [], list(range(len(dets)))
+        iou = iou_matrix(np.stack([t.box for t in self.tracks]), np.stack([d.box for d in dets]))
+        rows, cols = linear_sum_assignment(-iou)
+        matches = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if iou[r, c] >= self.params.match_iou]
+        used = {c for _, c in matches}
+        return matches, [j for j in range(len(dets)) if j not in used]

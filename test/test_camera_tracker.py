@@ -1,0 +1,102 @@
+"""CameraTracker's bookkeeping: starting, confirming, template updates, occlusion, loss, bad input.
+
+The single-target tracker here is a small deterministic test double that follows a scripted
+box per target, so each rule of the mechanism is checked on its own; the SiamRPN++ step itself
+is tested in test_tracking_model.py."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from surround_reid_ros.tracking.camera_tracker import (
+    LOST,
+    OCCLUDED,
+    TENTATIVE,
+    TRACKED,
+    CameraTracker,
+    CameraTrackerParams,
+    DetectionInput,
+)
+
+IMAGE = np.zeros((720, 1280, 3), np.uint8)
+
+
+class ScriptedTargets:
+    """Each target keeps its box and moves by ``velocity``; reports confidence ``score``."""
+
+    def __init__(self, velocity=(0.0, 0.0), score=0.9) -> None:
+        self.velocity = np.array([*velocity, *velocity], float)
+        self.score = score
+        self.inits = 0
+
+    def init(self, image, boxes):
+        self.inits += len(boxes)
+        return [{"box": np.array(b, float)} for b in boxes]
+
+    def track(self, image, states):
+        for s in states:
+            s["box"] = s["box"] + self.velocity
+        return np.stack([s["box"] for s in states]), np.full(len(states), self.score)
+
+
+def det(x0, y0, x1, y1, score=0.9) -> DetectionInput:
+    return DetectionInput(np.array([x0, y0, x1, y1], float), score)
+
+
+def test_detections_start_tracks_that_get_confirmed() -> None:
+    tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(confirm_hits=2))
+    out = tracker.step(IMAGE, [det(100, 100, 200, 180), det(500, 300, 600, 380), det(900, 300, 950, 340, 0.2)])
+    assert [t.local_id for t in out] == [1, 2]  # the low-score detection starts nothing
+    assert all(t.is_new and t.state == TENTATIVE for t in out)
+    out = tracker.step(IMAGE, [det(101, 100, 201, 180), det(500, 301, 600, 381)])
+    assert [(t.local_id, t.state, t.is_new) for t in out] == [(1, TRACKED, False), (2, TRACKED, False)]
+    assert tracker.stats.started == 2
+
+
+def test_template_update_when_quality_stays_low() -> None:
+    single = ScriptedTargets(velocity=(10.0, 0.0), score=0.4)  # drifting (IoU_R 0.73), unsure (C_R 0.29)
+    params = CameraTrackerParams(m=3, t1=0.8, t2=0.5, r=64.0)
+    tracker = CameraTracker(single, params)
+    tracker.step(IMAGE, [det(100, 100, 200, 180)])
+    updated = []
+    for _ in range(4):
+        out = tracker.step(IMAGE, [det(100, 100, 200, 180)])
+        updated.append(out[0].template_updated)
+    assert updated == [False, False, True, False]  # after M = 3 low frames, then a fresh window
+    assert single.inits == 2 and tracker.stats.template_updates == 1
+    # "Default": never update
+    single = ScriptedTargets(velocity=(10.0, 0.0), score=0.4)
+    tracker = CameraTracker(single, CameraTrackerParams(m=3, t1=0.8, t2=0.5, template_update="none"))
+    for _ in range(6):
+        tracker.step(IMAGE, [det(100, 100, 200, 180)])
+    assert single.inits == 1
+
+
+def test_occluded_track_keeps_its_id_for_n_frames_then_goes() -> None:
+    tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(n_occluded=2, t_o=0.5, new_track_iou=0.95))
+    tracker.step(IMAGE, [det(100, 100, 200, 200), det(300, 100, 400, 200)])
+    # the second target jumps behind the first (scripted), its C_R drops with the centre drift
+    tracker.tracks[1].target["box"] = np.array([110.0, 100.0, 210.0, 200.0])
+    states = []
+    for _ in range(4):
+        out = tracker.step(IMAGE, [det(100, 100, 200, 200), det(110, 100, 210, 200)])
+        states.append({t.local_id: t.state for t in out})
+    assert states[0][2] == OCCLUDED and states[0][1] == TRACKED
+    assert states[1][2] == OCCLUDED
+    assert states[2][2] == LOST  # third consecutive occluded frame > N = 2: removed for good
+    assert 2 not in states[3] and tracker.stats.removed_occluded == 1
+
+
+def test_unsupported_track_is_lost_and_reported_once() -> None:
+    tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(max_unsupported=2))
+    tracker.step(IMAGE, [det(100, 100, 200, 200)])
+    seen = [[(t.local_id, t.state) for t in tracker.step(IMAGE, [])] for _ in range(4)]
+    assert seen[0] == [(1, TENTATIVE)] and seen[1] == [(1, TENTATIVE)]
+    assert seen[2] == [(1, LOST)] and seen[3] == []
+
+
+def test_bad_detections_are_skipped_and_counted() -> None:
+    tracker = CameraTracker(ScriptedTargets())
+    out = tracker.step(IMAGE, [det(np.nan, 0, 10, 10), det(50, 50, 40, 60), det(-100, -100, -50, -50),
+                               det(10, 10, 60, 60)])
+    assert len(out) == 1 and tracker.stats.skipped_detections == 3
