@@ -48,11 +48,13 @@ class TrainConfig:
         return d
 
 
-def learning_rate(config: TrainConfig, step: int) -> float:
-    warm = max(1, int(config.warmup * config.iterations))
-    if step < warm:
-        return config.lr * (0.1 + 0.9 * step / warm)
-    t = (step - warm) / max(1, config.iterations - warm)
+def learning_rate(config: TrainConfig, step: int, elapsed_s: float = 0.0) -> float:
+    """Warm-up, then log-linear decay over the run: progress is the larger of steps done and
+    wall-clock budget spent, so a run cut short by its budget still ends on a small rate."""
+    progress = max(step / max(1, config.iterations), elapsed_s / max(1.0, config.minutes * 60))
+    if progress < config.warmup:
+        return config.lr * (0.1 + 0.9 * progress / config.warmup)
+    t = min(1.0, (progress - config.warmup) / max(1e-9, 1 - config.warmup))
     return float(math.exp(math.log(config.lr) * (1 - t) + math.log(config.lr_end) * t))
 
 
@@ -114,7 +116,7 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
             if elapsed > config.minutes * 60:
                 print(f"train: wall-clock budget of {config.minutes:.0f} min reached at step {step}", file=sys.stderr)
                 break
-            lr = learning_rate(config, step)
+            lr = learning_rate(config, step, elapsed)
             for group in optimiser.param_groups:
                 group["lr"] = lr
             z, x, labels, deltas, weights = (t.to(dev) for t in _batch(sampler, target, anchors, config.batch, rng))
