@@ -16,7 +16,8 @@ setup(
         (f"share/{PACKAGE}/params", sorted(glob("params/*.yaml"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
     ],
-    package_data={PACKAGE: ["py.typed"]},
+    package_data={PACKAGE: ["py.typed", "tracking/weights/*.pt", "tracking/weights/*.json",
+                            "tracking/weights/*.jsonl"]},
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="surround_reid_ros maintainers",
@@ -29,6 +30,7 @@ setup(
             "surround-reid = surround_reid_ros.cli:main",
             # One executable per node type, for `ros2 run` / launch_ros on ROS installs.
             "sensor_monitor = surround_reid_ros.nodes.sensor_monitor:main",
+            "camera_tracker = surround_reid_ros.nodes.camera_tracker:main",
         ],
     },
 )

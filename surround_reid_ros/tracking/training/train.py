@@ -129,8 +129,8 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
             step += 1
             running.append(float(loss.detach()))
             if step % config.log_every == 0 or step == 1:
-                record = {"step": step, "loss": float(np.mean(running)), "cls": float(cls_loss),
-                          "loc": float(loc_loss), "lr": lr, "elapsed_s": round(elapsed, 1)}
+                record = {"step": step, "loss": float(np.mean(running)), "cls": float(cls_loss.detach()),
+                          "loc": float(loc_loss.detach()), "lr": lr, "elapsed_s": round(elapsed, 1)}
                 running.clear()
                 log.write(json.dumps(record) + "\n")
                 log.flush()

@@ -1,0 +1,157 @@
+"""camera_tracker: one per camera. Image and detections in (sensor-data QoS, paired by stamp),
+tracklets out (reliable), through the same CameraTracker the offline ablation runs.
+
+When tracking falls behind, only the newest synchronised frame is kept: older ones are
+dropped and counted on /diagnostics, never queued without bound. An image that does not
+decode, or detections with NaN or inverted boxes, cost that frame or those boxes and a count,
+never the node.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from sensor_msgs.msg import CompressedImage
+
+from surround_reid_msgs.msg import DetectionArray, Tracklet, TrackletArray, WheelKeypoint
+from surround_reid_ros.io.qos import reliable_qos
+from surround_reid_ros.io.stamp_sync import ExactStampSync
+from surround_reid_ros.io.topics import detections_topic, image_topic, optical_frame, tracklets_topic
+from surround_reid_ros.nodes.base import OK, WARN, SurroundNode
+from surround_reid_ros.nodes.parameters import ParamSpec
+from surround_reid_ros.nodes.sensor_monitor import stamp_ns
+from surround_reid_ros.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
+
+_DEFAULTS = CameraTrackerParams()
+
+
+def _p(name: str, description: str, **limits: Any) -> ParamSpec:
+    return ParamSpec(name, getattr(_DEFAULTS, name), description, **limits)
+
+
+class CameraTrackerNode(SurroundNode):
+    """SiamRPN++ trackers with the quality evaluation mechanism for the vehicles of one camera."""
+
+    PARAMETERS = (
+        ParamSpec("camera", "front", "which camera of the rig this node tracks", choices=("front", "left", "right")),
+        ParamSpec("weights", "", "tracker weights file; empty: the light model shipped with the package"),
+        ParamSpec("device", "auto", "where the network runs", choices=("auto", "cpu", "cuda")),
+        ParamSpec("threads", 2, "CPU threads for the network", min=1, max=64),
+        ParamSpec("sync_queue_size", 10, "frames kept per topic while waiting for a stamp partner", min=1, max=100),
+        _p("r", "side of the IoU_R squares, pixels", min=1.0),
+        _p("m", "frames averaged by the template update rule (M)", min=1, max=100),
+        _p("t1", "IoU_R threshold of the template update (T1)", min=0.0, max=1.0),
+        _p("t2", "C_R threshold of the template update (T2)", min=0.0, max=1.0),
+        _p("template_update", "template update gate", choices=("none", "iou_t", "iou_r")),
+        _p("t_o", "occlusion coefficient of severe occlusion (T_O)", min=0.0, max=1.0),
+        _p("n_occluded", "frames an occluded track keeps its id (N)", min=0, max=1000),
+        _p("match_iou", "least IoU of a detection supporting a track", min=0.0, max=1.0),
+        _p("new_track_iou", "IoU with a track above which a detection starts nothing", min=0.0, max=1.0),
+        _p("min_score", "least detection score that starts a track", min=0.0, max=1.0),
+        _p("confirm_hits", "supported frames before a track is reported as tracked", min=1, max=100),
+        _p("max_unsupported", "frames without detections before a track is lost", min=1, max=10000),
+    )
+
+    def __init__(self, node_name: str = "camera_tracker", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        import torch
+
+        from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker
+        from surround_reid_ros.tracking.weights import load_tracker_model
+
+        self.camera = str(self.params["camera"])
+        torch.set_num_threads(int(self.params["threads"]))
+        device = str(self.params["device"])
+        if device == "auto":
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+        model = load_tracker_model(str(self.params["weights"]) or None, device)
+        params = CameraTrackerParams(**{f: self.params[f] for f in CameraTrackerParams.__dataclass_fields__})
+        self.tracker = CameraTracker(SiamRPNTracker(model, device=device), params)
+        self.sync = ExactStampSync(("image", "detections"), int(self.params["sync_queue_size"]))
+        self.pending: tuple[int, CompressedImage, DetectionArray] | None = None
+        self.frames_dropped = 0
+        self.frames_done = 0
+        self.bad_images = 0
+        self.step_ms = 0.0
+        self.publisher = self.create_publisher(TrackletArray, tracklets_topic(self.camera), reliable_qos())
+        self.subscribe_input(CompressedImage, image_topic(self.camera), self._on_image)
+        self.subscribe_input(DetectionArray, detections_topic(self.camera), self._on_detections)
+        # frames are processed from a timer so that messages arriving meanwhile are taken first and
+        # only the newest synchronised frame is worked on (steady clock: also while a replay pauses)
+        self._work = self.create_timer(0.005, self._guard(self._process), clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_image(self, msg: CompressedImage) -> None:
+        self._offer(self.sync.add("image", stamp_ns(msg.header), msg))
+
+    def _on_detections(self, msg: DetectionArray) -> None:
+        self._offer(self.sync.add("detections", stamp_ns(msg.header), msg))
+
+    def _offer(self, ready: list) -> None:
+        for stamp, pair in ready:
+            if self.pending is not None:
+                self.frames_dropped += 1  # tracking is behind: keep only the newest frame
+            self.pending = (stamp, pair["image"], pair["detections"])
+
+    def _process(self) -> None:
+        if self.pending is None:
+            return
+        _stamp, image_msg, det_msg = self.pending
+        self.pending = None
+        image = cv2.imdecode(np.frombuffer(bytes(image_msg.data), np.uint8), cv2.IMREAD_COLOR)
+        if image is None:
+            self.bad_images += 1
+            self.warn_throttled("image", f"{image_topic(self.camera)}: an image did not decode; frame skipped")
+            return
+        detections = [DetectionInput(np.array([d.box.x_min, d.box.y_min, d.box.x_max, d.box.y_max], float),
+                                     float(d.score), (d.front_wheel, d.rear_wheel)) for d in det_msg.detections]
+        t0 = time.monotonic()
+        tracks = self.tracker.step(image, detections)
+        self.step_ms = 1e3 * (time.monotonic() - t0)
+        self.frames_done += 1
+        self.publisher.publish(self._message(image_msg, tracks))
+
+    def _message(self, image_msg: CompressedImage, tracks) -> TrackletArray:
+        out = TrackletArray(camera=self.camera)
+        out.header.stamp = image_msg.header.stamp  # the source image's stamp
+        out.header.frame_id = image_msg.header.frame_id or optical_frame(self.camera)
+        for t in tracks:
+            msg = Tracklet(local_id=int(t.local_id), state=int(t.state), tracking_confidence=t.tracking_confidence,
+                           iou_r=t.iou_r, reid_confidence=t.reid_confidence,
+                           occlusion_coefficient=t.occlusion_coefficient, frames_occluded=int(t.occlusion.frames),
+                           age=int(t.age), is_new=bool(t.is_new), template_updated=bool(t.template_updated))
+            msg.box.x_min, msg.box.y_min, msg.box.x_max, msg.box.y_max = (float(v) for v in t.box)
+            if t.keypoints:
+                msg.front_wheel, msg.rear_wheel = t.keypoints
+            else:
+                msg.front_wheel = msg.rear_wheel = WheelKeypoint()
+            out.tracklets.append(msg)
+        return out
+
+    def extra_statuses(self) -> list[DiagnosticStatus]:
+        s = self.tracker.stats
+        values = {"frames_tracked": self.frames_done, "frames_dropped_behind": self.frames_dropped,
+                  "bad_images": self.bad_images, "skipped_detections": s.skipped_detections,
+                  "active_tracks": len(self.tracker.tracks), "tracks_started": s.started, "tracks_lost": s.lost,
+                  "removed_occluded": s.removed_occluded, "template_updates": s.template_updates,
+                  "step_ms": round(self.step_ms, 1), "unmatched_stamps": self.sync.unmatched}
+        level = WARN if self.frames_dropped or self.bad_images else OK
+        message = (f"{self.frames_dropped} frames dropped to keep up" if self.frames_dropped else "ok")
+        return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: tracker {self.camera}",
+                                 message=message, hardware_id=self.camera,
+                                 values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point for `ros2 run surround_reid_ros camera_tracker` on ROS installs."""
+    import sys
+
+    from surround_reid_ros.cli import main as cli_main
+
+    cli_main(["node", "camera_tracker", *(sys.argv[1:] if argv is None else argv)])
+
+

@@ -1,0 +1,27 @@
+"""Trained tracker weights shipped with the package, and loading them.
+
+``siamrpn_light.pt`` (half precision) was trained by ``surround-reid train-tracker`` on the
+benchmark's train split; ``siamrpn_light.config.json`` and ``siamrpn_light.train_log.jsonl``
+beside it are that run's configuration and log (see README, "Training the tracker").
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+SHIPPED = Path(__file__).with_name("siamrpn_light.pt")
+
+
+def load_tracker_model(path: str | Path | None = None, device: str = "cpu"):
+    """The SiamRPN++ model of a weights file (default: the shipped light model)."""
+    from surround_reid_ros.errors import UserError
+    from surround_reid_ros.tracking.training.train import load_weights
+
+    path = Path(path) if path else SHIPPED
+    if not path.is_file():
+        hint = " (the package ships none yet: run surround-reid train-tracker)" if path == SHIPPED else ""
+        raise UserError(f"tracker weights {path} not found{hint}")
+    try:
+        return load_weights(path, device)
+    except Exception as exc:
+        raise UserError(f"cannot load tracker weights {path}: {exc}") from None
