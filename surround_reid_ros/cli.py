@@ -227,6 +227,52 @@ def cmd_train_tracker(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_eval_tracker(args: argparse.Namespace) -> int:
+    import cv2
+    import torch
+
+    from surround_reid_ros.evaluation.report import format_table
+    from surround_reid_ros.tracking.single_target import (
+        opencv_factory,
+        score_tracker,
+        siamrpn_factory,
+        target_sequences,
+    )
+    from surround_reid_ros.tracking.weights import load_tracker_model
+
+    torch.set_num_threads(args.threads)
+    test_dir = args.benchmark / "test"
+    bags = sorted(p for p in test_dir.iterdir() if (p / "metadata.yaml").exists()) if test_dir.is_dir() else []
+    if not bags:
+        raise UserError(f"no test sequences under {test_dir}; run: surround-reid simulate --benchmark {args.benchmark}")
+    sequences = []
+    for bag in bags:
+        found = target_sequences(bag)
+        step = max(1, len(found) // args.per_sequence) if args.per_sequence else 1
+        sequences += found[::step][: args.per_sequence or None]
+    print(f"eval-tracker: {len(sequences)} vehicle sequences from {len(bags)} test bags", file=sys.stderr)
+    trackers = {"SiamRPN++ light (ours)": siamrpn_factory(load_tracker_model(args.weights))}
+    if "mil" in args.opencv:
+        trackers["OpenCV MIL"] = opencv_factory(cv2.TrackerMIL_create)
+    for name in args.opencv:
+        maker = {"kcf": "TrackerKCF_create", "csrt": "TrackerCSRT_create"}.get(name)
+        if maker is None:
+            continue
+        factory = getattr(cv2, maker, None) or getattr(getattr(cv2, "legacy", None), maker, None)
+        if factory is None:
+            print(f"eval-tracker: OpenCV {name.upper()} needs opencv-contrib; skipped", file=sys.stderr)
+            continue
+        trackers[f"OpenCV {name.upper()}"] = opencv_factory(factory)
+    rows = []
+    for name, factory in trackers.items():
+        score = score_tracker(name, factory, sequences)
+        rows.append(score.row())
+        print(f"eval-tracker: {name}: AUC {score.auc:.3f}", file=sys.stderr, flush=True)
+    print(format_table(["tracker", "success AUC", "precision@20px", "frames", "fps"], rows,
+                       title="single-target accuracy on the test split (OTB protocol)"))
+    return 0
+
+
 def cmd_view(args: argparse.Namespace) -> int:
     from surround_reid_ros.evaluation.visualize import render_strip
 
@@ -384,6 +430,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", type=int, default=32, help="pairs per step (default 32)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
+
+    p = add("eval-tracker", cmd_eval_tracker,
+            "Single-target accuracy (success AUC, precision at 20 px) on the test split, beside OpenCV trackers.")
+    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
+    p.add_argument("--opencv", nargs="*", default=["mil", "kcf", "csrt"], help="OpenCV trackers to run beside")
+    p.add_argument("--per-sequence", type=int, default=0, help="at most this many vehicles per test bag (0: all)")
+    p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
     p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")
