@@ -327,6 +327,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         print(bench_simulate(args.scenario, args.seconds, args.size, args.threads))
         return 0
+    if args.target == "tracker":
+        import torch
+
+        from surround_reid_ros.tracking.bench import bench_tracker
+
+        devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+        for device in devices:
+            print(bench_tracker(tuple(args.configs), tuple(args.targets), args.frames, device,
+                                max(1, args.threads if device == "cpu" else 1)))
+        return 0
     raise UserError(f"unknown benchmark {args.target!r}")
 
 
@@ -454,12 +464,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=_size, help="with --woodscape: image size, a centred crop (e.g. 1280x720)")
     p.add_argument("--out", type=Path, help="with --woodscape: rig YAML to write")
 
-    p = add("bench", cmd_bench, "Measure speed: 'simulate' (camera-frames/s of the simulator, per stage).")
-    p.add_argument("target", choices=["simulate"], help="what to measure")
+    p = add("bench", cmd_bench, "Measure speed: 'simulate' (camera-frames/s of the simulator, per stage) or "
+                                "'tracker' (per-frame tracking cost, batched vs a loop, per stage).")
+    p.add_argument("target", choices=["simulate", "tracker"], help="what to measure")
+    p.add_argument("--configs", nargs="+", default=["light", "resnet50"], choices=["light", "resnet50"],
+                   help="tracker: network configurations")
+    p.add_argument("--targets", nargs="+", type=int, default=[1, 4, 8, 16], help="tracker: targets per frame")
+    p.add_argument("--frames", type=int, default=5, help="tracker: frames averaged")
     p.add_argument("--scenario", default="stop_and_go", help="scenario to simulate (default stop_and_go)")
     p.add_argument("--seconds", type=_positive, default=3.0, help="seconds of scenario (default 3)")
     p.add_argument("--size", type=_size, default=(1280, 720), help="image size WxH (default 1280x720)")
-    p.add_argument("--threads", type=int, default=3, help="render threads (default 3, one per camera)")
+    p.add_argument("--threads", type=int, default=3, help="simulate: render threads (default 3, one per camera); "
+                                                          "tracker: torch threads")
 
     p = add("demo", cmd_demo, "The main job on the built-in default: simulate -> node graph over DDS -> record.")
     p.add_argument("--out", default="demo_output", help="folder for the demo's bags (default demo_output)")

@@ -81,7 +81,7 @@ class SiamRPNTracker:
         boxes = np.asarray(boxes, float).reshape(-1, 4)
         if len(boxes) == 0:
             return []
-        mean = image.reshape(-1, 3).mean(axis=0)
+        mean = np.array(cv2.mean(image)[:3])  # the padding colour (cv2.mean: ~20x faster than numpy)
         centres = (boxes[:, :2] + boxes[:, 2:]) / 2
         sizes = np.maximum(boxes[:, 2:] - boxes[:, :2], 1.0)
         sz = context_size(sizes[:, 0], sizes[:, 1], self.params.context_amount)
@@ -91,25 +91,33 @@ class SiamRPNTracker:
                 for i in range(len(boxes))]
 
     # -- one frame for all targets -------------------------------------------------------
-    @torch.no_grad()
-    def track(self, image: np.ndarray, states: list[TrackState]) -> tuple[np.ndarray, np.ndarray]:
-        """Move every target to this frame: returns boxes (N, 4) and scores C_T (N,); updates states."""
-        if not states:
-            return np.zeros((0, 4)), np.zeros(0)
+    def search_crops(self, image: np.ndarray, states: list[TrackState]) -> tuple[torch.Tensor, np.ndarray]:
+        """The batch of 255 x 255 search crops around the targets, and each crop's scale."""
         p = self.params
-        height, width = image.shape[:2]
-        mean = image.reshape(-1, 3).mean(axis=0)
+        mean = np.array(cv2.mean(image)[:3])  # the padding colour (cv2.mean: ~20x faster than numpy)
         sizes = np.stack([s.size for s in states])
         s_z = context_size(sizes[:, 0], sizes[:, 1], p.context_amount)
-        scale_z = p.exemplar_size / s_z
         s_x = s_z * p.instance_size / p.exemplar_size
         crops = [crop_square(image, st.centre, sx, p.instance_size, mean) for st, sx in zip(states, s_x, strict=True)]
+        return _to_tensor(crops, self.device), p.exemplar_size / s_z
+
+    @torch.no_grad()
+    def forward(self, states: list[TrackState], x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """Scores (N, A*25*25) and box deltas (N, 4, A*25*25) of every target in one pass."""
         kernels = [torch.cat([st.kernels[level] for st in states]) for level in range(len(states[0].kernels))]
-        cls, loc = self.model.track(kernels, _to_tensor(crops, self.device))
+        cls, loc = self.model.track(kernels, x)
         n, a = len(states), self.model.anchor_num
         score = F.softmax(cls.reshape(n, 2, a, SCORE_SIZE, SCORE_SIZE), dim=1)[:, 1].reshape(n, -1).cpu().numpy()
         delta = loc.reshape(n, 4, a, SCORE_SIZE, SCORE_SIZE).reshape(n, 4, -1).cpu().numpy()
+        return score, delta
+
+    def select(self, image_shape: tuple[int, ...], states: list[TrackState], score: np.ndarray, delta: np.ndarray,
+               scale_z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """pysot's post-processing per target: penalties, window, best anchor, smoothed size."""
+        p = self.params
+        height, width = image_shape[:2]
         anchors = self.anchors
+        n = len(states)
         boxes_out, scores_out = np.zeros((n, 4)), np.zeros(n)
         for i, st in enumerate(states):
             dx = delta[i, 0] * anchors[:, 2] + anchors[:, 0] - (p.instance_size // 2)
@@ -136,6 +144,14 @@ class SiamRPNTracker:
             boxes_out[i] = [cx - new_w / 2, cy - new_h / 2, cx + new_w / 2, cy + new_h / 2]
             scores_out[i] = st.score
         return boxes_out, scores_out
+
+    def track(self, image: np.ndarray, states: list[TrackState]) -> tuple[np.ndarray, np.ndarray]:
+        """Move every target to this frame: returns boxes (N, 4) and scores C_T (N,); updates states."""
+        if not states:
+            return np.zeros((0, 4)), np.zeros(0)
+        x, scale_z = self.search_crops(image, states)
+        score, delta = self.forward(states, x)
+        return self.select(image.shape, states, score, delta, scale_z)
 
 
 def _change(r: np.ndarray) -> np.ndarray:

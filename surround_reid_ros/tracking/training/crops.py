@@ -80,7 +80,7 @@ def build_crop_cache(bags: list[Path], out: Path, every: int = 3, min_visible: f
                     continue
                 image = cv2.imdecode(np.frombuffer(ts.deserialize(raw.data, raw.msgtype).data, np.uint8),
                                      cv2.IMREAD_COLOR)
-                mean = image.reshape(-1, 3).mean(axis=0)
+                mean = np.array(cv2.mean(image)[:3])  # the padding colour (cv2.mean: ~20x faster than numpy)
                 for oid, box in objects:
                     crop, box_c = context_crop(image, box, mean)
                     images[len(entries)] = crop

@@ -1,0 +1,88 @@
+"""`surround-reid bench tracker`: per-frame cost of one camera's tracking at 1, 4, 8 and 16
+targets at 1280x720, by stage (decode, crop, backbone, heads, post-process), batched against a
+loop of single-target calls measured in the same process, for the light and the ResNet-50
+configurations."""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+import torch
+
+from surround_reid_ros.tracking.model import ModelConfig, SiamRPNPP
+from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker
+
+STAGES = ("decode", "crop", "backbone", "heads", "post")
+
+
+def _frame() -> bytes:
+    """A 1280x720 JPEG with texture (the cost of decoding depends on content)."""
+    rng = np.random.default_rng(0)
+    image = cv2.GaussianBlur(rng.integers(0, 255, (720, 1280, 3), dtype=np.uint8), (0, 0), 3)
+    return cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 85])[1].tobytes()
+
+
+def _time_frame(tracker: SiamRPNTracker, jpeg: bytes, states, batched: bool) -> dict[str, float]:
+    t: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+    clock = time.perf_counter
+    t0 = clock()
+    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    t["decode"] = clock() - t0
+    groups = [states] if batched else [[s] for s in states]
+    model = tracker.model
+    for group in groups:
+        t0 = clock()
+        x, scale_z = tracker.search_crops(image, group)
+        t1 = clock()
+        with torch.no_grad():
+            feats = model.neck(model.backbone(x))
+            t2 = clock()
+            kernels = [torch.cat([s.kernels[level] for s in group]) for level in range(len(group[0].kernels))]
+            cls, loc = model.rpn(kernels, feats)
+            t3 = clock()
+        n, a = len(group), model.anchor_num
+        score = torch.softmax(cls.reshape(n, 2, a, 25, 25), dim=1)[:, 1].reshape(n, -1).numpy()
+        delta = loc.reshape(n, 4, -1).numpy()
+        tracker.select(image.shape, group, score, delta, scale_z)
+        t4 = clock()
+        t["crop"] += t1 - t0
+        t["backbone"] += t2 - t1
+        t["heads"] += t3 - t2
+        t["post"] += t4 - t3
+    return t
+
+
+def bench_tracker(configs: tuple[str, ...] = ("light", "resnet50"), targets: tuple[int, ...] = (1, 4, 8, 16),
+                  frames: int = 5, device: str = "cpu", threads: int = 2) -> str:
+    torch.set_num_threads(threads)
+    jpeg = _frame()
+    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    rng = np.random.default_rng(1)
+    lines = [f"tracking cost per frame of one camera, 1280x720, device {device}, {threads} thread(s), "
+             f"mean of {frames} frames (ms)"]
+    header = f"{'config':<9} {'targets':>7} {'mode':<8} " + " ".join(f"{s:>8}" for s in STAGES) + \
+        f" {'total':>8} {'fps':>6} {'batched/loop':>12}"
+    lines.append(header)
+    for name in configs:
+        model = SiamRPNPP(ModelConfig() if name == "light" else ModelConfig.resnet50()).to(device).eval()
+        tracker = SiamRPNTracker(model, device=device)
+        reps = frames if name == "light" else max(1, frames // 3)
+        for n in targets:
+            xy = rng.uniform([100, 100], [1100, 560], (n, 2))
+            wh = rng.uniform(40, 160, (n, 2))
+            boxes = np.concatenate([xy, xy + wh], axis=1)
+            totals = {}
+            for batched in (False, True):
+                states = tracker.init(image, boxes)
+                _time_frame(tracker, jpeg, states, batched)  # warm-up
+                runs = [_time_frame(tracker, jpeg, states, batched) for _ in range(reps)]
+                mean = {s: 1e3 * float(np.mean([r[s] for r in runs])) for s in STAGES}
+                total = sum(mean.values())
+                totals[batched] = total
+                ratio = f"{totals[True] / totals[False]:.2f}" if batched else ""
+                lines.append(f"{name:<9} {n:>7} {'batched' if batched else 'loop':<8} "
+                             + " ".join(f"{mean[s]:8.1f}" for s in STAGES) + f" {total:8.1f} {1e3 / total:6.1f}"
+                             f" {ratio:>12}")
+    return "\n".join(lines)
