@@ -244,7 +244,8 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     test_dir = args.benchmark / "test"
     bags = sorted(p for p in test_dir.iterdir() if (p / "metadata.yaml").exists()) if test_dir.is_dir() else []
     if not bags:
-        raise UserError(f"no test sequences under {test_dir}; run: surround-reid simulate --benchmark {args.benchmark}")
+        raise UserError(f"no test sequences under {test_dir}; "
+                        f"run: surround-reid simulate --benchmark {args.benchmark}")
     sequences = []
     for bag in bags:
         found = target_sequences(bag)
@@ -270,6 +271,21 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
         print(f"eval-tracker: {name}: AUC {score.auc:.3f}", file=sys.stderr, flush=True)
     print(format_table(["tracker", "success AUC", "precision@20px", "frames", "fps"], rows,
                        title="single-target accuracy on the test split (OTB protocol)"))
+    return 0
+
+
+def cmd_ablate(args: argparse.Namespace) -> int:
+    import torch
+
+    from surround_reid_ros.tracking.ablation import ablate_single_camera, siamrpn_tracker_factory
+
+    if args.study != "single-camera":
+        raise UserError("the multi-camera ablation comes with the fusion node (issue 5)")
+    if not (args.benchmark / "test").is_dir():
+        raise UserError(f"no test split under {args.benchmark}; "
+                        f"run: surround-reid simulate --benchmark {args.benchmark}")
+    torch.set_num_threads(args.threads)
+    print(ablate_single_camera(args.benchmark, siamrpn_tracker_factory(args.weights), args.max_sequences))
     return 0
 
 
@@ -447,6 +463,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--opencv", nargs="*", default=["mil", "kcf", "csrt"], help="OpenCV trackers to run beside")
     p.add_argument("--per-sequence", type=int, default=0, help="at most this many vehicles per test bag (0: all)")
+    p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
+
+    p = add("ablate", cmd_ablate, "Reproduce the paper's ablation tables on the test split (single-camera: "
+                                  "Tables 1 and 2).")
+    p.add_argument("study", choices=["single-camera", "multi-camera"], help="which tables")
+    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
+    p.add_argument("--max-sequences", type=int, help="only the first N test sequences (quick look)")
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")

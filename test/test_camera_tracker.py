@@ -100,3 +100,20 @@ def test_bad_detections_are_skipped_and_counted() -> None:
     out = tracker.step(IMAGE, [det(np.nan, 0, 10, 10), det(50, 50, 40, 60), det(-100, -100, -50, -50),
                                det(10, 10, 60, 60)])
     assert len(out) == 1 and tracker.stats.skipped_detections == 3
+
+
+def test_bytetrack_peer_keeps_ids_of_moving_boxes() -> None:
+    from surround_reid_ros.tracking.bytetrack import ByteTracker
+
+    tracker = ByteTracker()
+    ids_seen = []
+    for k in range(12):
+        dets = [det(100 + 5 * k, 100, 180 + 5 * k, 160, 0.9), det(600 - 4 * k, 300, 700 - 4 * k, 380, 0.65 if k % 3
+                                                                 else 0.9)]
+        out = tracker.step(IMAGE, dets)
+        ids_seen.append(sorted(t.local_id for t in out if t.state == TRACKED))
+    assert ids_seen[-1] == [1, 2] and all(ids in ([], [1], [2], [1, 2]) for ids in ids_seen)
+    # a box with no detection for longer than max_lost is dropped
+    for _ in range(tracker.params.max_lost + 2):
+        out = tracker.step(IMAGE, [])
+    assert tracker.tracks == []

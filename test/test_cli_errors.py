@@ -22,7 +22,7 @@ def test_every_command_has_help() -> None:
     top = run_cli("--help")
     assert top.returncode == 0
     commands = ["play", "record", "launch", "node", "info", "pattern-bag", "simulate", "eval", "rig", "bench",
-                "demo"]
+                "train-tracker", "eval-tracker", "ablate", "view", "demo"]
     for command in commands:
         assert command in top.stdout
         result = run_cli(command, "--help")

@@ -414,3 +414,14 @@ def test_plot_results_writes_a_png(tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
     path = plot_results(evaluate(left_then_front(9)), tmp_path / "scores.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_metrics_of_two_sequences_add_up() -> None:
+    from surround_reid_ros.evaluation import FrameData, evaluate
+
+    a = evaluate([FrameData.from_objects("front", 0, [(1, (0, 0, 10, 10))], [(7, (0, 0, 10, 10))]),
+                  FrameData.from_objects("front", 1, [(1, (0, 0, 10, 10))], [(8, (0, 0, 10, 10))])], mode="local")
+    b = evaluate([FrameData.from_objects("front", 0, [(1, (0, 0, 10, 10))], [])], mode="local")
+    total = a.per_camera["front"] + b.per_camera["front"]
+    assert (total.matches, total.idsw, total.fn, total.num_gt) == (2, 1, 1, 3)
+    assert total.ic == 0.5 and total.recall == 2 / 3

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Hashable, Iterable, Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
 import numpy as np
@@ -55,6 +55,10 @@ class Metrics:
     idtp: int  # frames of agreement under the best one-to-one gt/pred identity matching (Ristani et al.)
     handovers: int  # camera changes between consecutive matches of a target, counted at the arrival camera
     handovers_correct: int  # those that kept the pred id
+
+    def __add__(self, other: Metrics) -> Metrics:
+        """Counts of two independent sequences together (rates are then computed over both)."""
+        return Metrics(*(getattr(self, f.name) + getattr(other, f.name) for f in fields(self)))
 
     @property
     def ic(self) -> float:

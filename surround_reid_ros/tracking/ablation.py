@@ -1,0 +1,138 @@
+"""`surround-reid ablate single-camera`: the paper's Tables 1 and 2 on the benchmark's test split.
+
+Every variant runs the same CameraTracker offline over the test bags (the code the
+camera_tracker node runs), and is scored on local ids per camera with the project's scorer:
+IC beside recall and IDF1, and the paper's numbers beside ours.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from surround_reid_ros.evaluation.metrics import Metrics, evaluate
+from surround_reid_ros.evaluation.report import format_paper_table
+from surround_reid_ros.evaluation.tables import FrameData
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.topics import CAMERAS, detections_topic, ground_truth_topic, image_topic
+from surround_reid_ros.tracking.bytetrack import ByteTracker
+from surround_reid_ros.tracking.camera_tracker import (
+    OCCLUDED,
+    TRACKED,
+    CameraTracker,
+    CameraTrackerParams,
+    DetectionInput,
+)
+
+PAPER_TABLE1 = {"Default": (0.82, 0.81, 0.87), "+IoU_T+C_T": (0.88, 0.91, 0.90), "+IoU_R+C_R": (0.94, 0.96, 0.97)}
+PAPER_TABLE2 = {0: (0.83, 0.81, 0.80), 2: (0.85, 0.83, 0.84), 3: (0.92, 0.90, 0.93), 4: (0.94, 0.96, 0.97),
+                5: (0.93, 0.91, 0.92)}
+REPORTED = (TRACKED, OCCLUDED)
+
+
+def camera_frames(bag: Path, camera: str):
+    """(stamp, JPEG, detections, ground truth ids, ground truth boxes) per frame of one camera."""
+    reader = open_reader(bag)
+    try:
+        items: dict[int, dict] = {}
+        for raw in iter_raw(reader, [image_topic(camera), detections_topic(camera), ground_truth_topic(camera)]):
+            msg = ts.deserialize(raw.data, raw.msgtype)
+            slot = items.setdefault(raw.timestamp_ns, {})
+            if raw.topic.endswith("/compressed"):
+                slot["jpeg"] = bytes(msg.data)
+            elif raw.topic.endswith("/detections"):
+                slot["dets"] = [DetectionInput(np.array([d.box.x_min, d.box.y_min, d.box.x_max, d.box.y_max]),
+                                               float(d.score)) for d in msg.detections]
+            else:
+                slot["gt"] = ([int(o.object_id) for o in msg.objects],
+                              [(o.box.x_min, o.box.y_min, o.box.x_max, o.box.y_max) for o in msg.objects])
+        for stamp in sorted(items):
+            s = items[stamp]
+            if "jpeg" in s:
+                yield stamp, s["jpeg"], s.get("dets", []), *s.get("gt", ([], []))
+    finally:
+        reader.close()
+
+
+def run_variant(make: Callable[[], object], bags: list[Path]) -> dict[str, Metrics]:
+    """Local-id scores per camera, summed over the bags (each bag scored on its own: ids restart)."""
+    totals: dict[str, Metrics] = {}
+    for bag in bags:
+        frames = []
+        for cam in CAMERAS:
+            tracker = make()
+            for stamp, jpeg, dets, gt_ids, gt_boxes in camera_frames(bag, cam):
+                image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+                out = [t for t in tracker.step(image, dets) if t.state in REPORTED]
+                frames.append(FrameData(cam, stamp, np.array(gt_ids, np.int64),
+                                        np.array(gt_boxes, float).reshape(-1, 4),
+                                        np.array([t.local_id for t in out], np.int64),
+                                        np.array([t.box for t in out], float).reshape(-1, 4)))
+        result = evaluate(frames, mode="local")
+        for cam, metrics in result.per_camera.items():
+            totals[cam] = totals[cam] + metrics if cam in totals else metrics
+    return totals
+
+
+def _row(name: str, per_camera: dict[str, Metrics], paper: tuple[float, float, float] | None) -> tuple[str, dict]:
+    row: dict[str, float] = {f"IC_{c}": per_camera[c].ic for c in CAMERAS if c in per_camera}
+    overall = _total(per_camera)
+    row["recall"] = overall.recall
+    row["IDF1"] = overall.idf1
+    if paper:
+        row.update({f"paper IC_{c}": v for c, v in zip(CAMERAS, paper, strict=True)})
+    return name, row
+
+
+def _total(per_camera: dict[str, Metrics]) -> Metrics:
+    values = list(per_camera.values())
+    total = values[0]
+    for m in values[1:]:
+        total = total + m
+    return total
+
+
+def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrackerParams], object],
+                         max_sequences: int | None = None, progress: bool = True) -> str:
+    bags = sorted(p for p in (benchmark / "test").iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
+    base = CameraTrackerParams()
+    columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
+               "paper IC_right")
+
+    def variant(name: str, make: Callable[[], object], paper) -> tuple[str, dict]:
+        begin = time.monotonic()
+        row = _row(name, run_variant(make, bags), paper)
+        if progress:
+            print(f"ablate: {name}: IC {[round(row[1].get(f'IC_{c}', float('nan')), 3) for c in CAMERAS]} "
+                  f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
+        return row
+
+    table1 = [variant(name, lambda metric=metric: tracker_factory(replace(base, template_update=metric)),
+                      PAPER_TABLE1[name])
+              for name, metric in (("Default", "none"), ("+IoU_T+C_T", "iou_t"), ("+IoU_R+C_R", "iou_r"))]
+    table1.append(variant("ByteTrack (peer)", ByteTracker, None))
+    table2 = [variant(f"N={n}", lambda n=n: tracker_factory(replace(base, n_occluded=n)), PAPER_TABLE2[n])
+              for n in (0, 2, 3, 4, 5)]
+    return "\n\n".join([
+        format_paper_table("Table 1: template update (IC on local ids, test split)", table1, columns),
+        format_paper_table("Table 2: frames N an occluded vehicle keeps its id", table2, columns),
+    ])
+
+
+def siamrpn_tracker_factory(weights: Path | None = None, device: str = "cpu"):
+    from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker
+    from surround_reid_ros.tracking.weights import load_tracker_model
+
+    model = load_tracker_model(weights, device)
+
+    def make(params: CameraTrackerParams) -> CameraTracker:
+        return CameraTracker(SiamRPNTracker(model, device=device), params)
+
+    return make
