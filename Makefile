@@ -10,7 +10,7 @@ MSG_SRC := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/packa
 PKG_SRC := setup.py setup.cfg package.xml resource/surround_reid_ros $(wildcard params/*.yaml) $(wildcard launch/*.py)
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test lint bench clean distclean help
+.PHONY: setup demo test lint bench-env clean distclean help
 
 help:  ## list targets
 	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -41,8 +41,16 @@ $(STAMPS)/package: $(STAMPS)/deps $(PKG_SRC)
 	$(VPY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
 	@touch $@
 
+bench-env: .venv-bench/.stamp  ## environment with OpenCV contrib trackers for eval-tracker comparisons
+
+.venv-bench/.stamp: requirements-bench.txt setup.py
+	test -x .venv-bench/bin/python || $(PYTHON) -m venv .venv-bench
+	.venv-bench/bin/python -m pip install --disable-pip-version-check -q -r requirements-bench.txt
+	.venv-bench/bin/python -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
+	@touch $@
+
 clean:  ## remove build outputs (keeps .venv)
 	rm -rf build *.egg-info $(STAMPS)/msgs $(STAMPS)/package
 
 distclean: clean  ## remove .venv too
-	rm -rf $(VENV)
+	rm -rf $(VENV) .venv-bench

@@ -117,3 +117,24 @@ def test_tracking_step_follows_the_score_map() -> None:
     assert anchor_grid().shape == (5, 25, 25, 4)
     assert state.centre == pytest.approx([600 + 3 * 8 / scale, 300 + 2 * 8 / scale])
     assert scores[0] > 0.99 and boxes.shape == (1, 4)
+
+
+def test_folding_batch_norm_keeps_the_function() -> None:
+    import copy
+
+    from surround_reid_ros.tracking.model import fold_batchnorm
+
+    torch.manual_seed(0)
+    model = SiamRPNPP(ModelConfig()).eval()
+    for m in model.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):  # non-trivial statistics
+            m.running_mean.uniform_(-1, 1)
+            m.running_var.uniform_(0.5, 2)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.uniform_(-1, 1)
+    folded = fold_batchnorm(copy.deepcopy(model)).eval()
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded.modules())
+    z, x = torch.rand(2, 3, 127, 127) * 255, torch.rand(2, 3, 255, 255) * 255
+    with torch.no_grad():
+        for a, b in zip(model(z, x), folded(z, x), strict=True):
+            assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)

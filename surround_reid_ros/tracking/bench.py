@@ -36,15 +36,16 @@ def _time_frame(tracker: SiamRPNTracker, jpeg: bytes, states, batched: bool) -> 
         t0 = clock()
         x, scale_z = tracker.search_crops(image, group)
         t1 = clock()
-        with torch.no_grad():
+        with torch.inference_mode():
             feats = model.neck(model.backbone(x))
             t2 = clock()
             kernels = [torch.cat([s.kernels[level] for s in group]) for level in range(len(group[0].kernels))]
             cls, loc = model.rpn(kernels, feats)
             t3 = clock()
         n, a = len(group), model.anchor_num
-        score = torch.softmax(cls.reshape(n, 2, a, 25, 25), dim=1)[:, 1].reshape(n, -1).numpy()
-        delta = loc.reshape(n, 4, -1).numpy()
+        with torch.inference_mode():
+            score = torch.softmax(cls.reshape(n, 2, a, 25, 25), dim=1)[:, 1].reshape(n, -1).numpy()
+            delta = loc.reshape(n, 4, -1).numpy()
         tracker.select(image.shape, group, score, delta, scale_z)
         t4 = clock()
         t["crop"] += t1 - t0

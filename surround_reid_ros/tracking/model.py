@@ -58,3 +58,24 @@ class SiamRPNPP(nn.Module):
 
     def forward(self, z: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.track(self.template(z), x)
+
+
+def fold_batchnorm(module: nn.Module) -> nn.Module:
+    """Fold every Conv2d -> BatchNorm2d pair inside nn.Sequential containers into the convolution
+    (inference only: the result computes the same function with one layer less per pair)."""
+    for child in module.children():
+        fold_batchnorm(child)
+    if isinstance(module, nn.Sequential):
+        layers = list(module)
+        for i in range(len(layers) - 1):
+            conv, bn = layers[i], layers[i + 1]
+            if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d):
+                scale = bn.weight.detach() / torch.sqrt(bn.running_var + bn.eps)
+                fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
+                                  conv.dilation, conv.groups, bias=True)
+                fused.weight.data = conv.weight.detach() * scale.reshape(-1, 1, 1, 1)
+                bias = conv.bias.detach() if conv.bias is not None else torch.zeros_like(bn.running_mean)
+                fused.bias.data = (bias - bn.running_mean) * scale + bn.bias.detach()
+                module[i] = fused
+                module[i + 1] = nn.Identity()
+    return module

@@ -9,6 +9,7 @@ batched forward pass per frame; their kernels (template features) live with them
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import cv2
@@ -17,7 +18,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 
 from surround_reid_ros.tracking.anchors import EXEMPLAR_SIZE, INSTANCE_SIZE, SCORE_SIZE, anchor_grid
-from surround_reid_ros.tracking.model import SiamRPNPP
+from surround_reid_ros.tracking.model import SiamRPNPP, fold_batchnorm
 
 
 @dataclass(frozen=True)
@@ -51,8 +52,10 @@ def crop_square(image: np.ndarray, centre: tuple[float, float], side: float, out
 
 
 def _to_tensor(crops: list[np.ndarray], device: torch.device) -> torch.Tensor:
-    arr = np.stack(crops).astype(np.float32)  # pysot feeds 0..255 BGR
-    return torch.from_numpy(arr).permute(0, 3, 1, 2).contiguous().to(device)
+    """(N, 3, H, W) float tensor, 0..255 BGR as pysot feeds it, in channels-last memory (the HWC
+    crops already are; oneDNN's depthwise convolutions run about twice as fast on it)."""
+    arr = np.stack(crops).astype(np.float32)
+    return torch.from_numpy(arr).permute(0, 3, 1, 2).to(device).contiguous(memory_format=torch.channels_last)
 
 
 @dataclass
@@ -67,7 +70,8 @@ class TrackState:
 
 class SiamRPNTracker:
     def __init__(self, model: SiamRPNPP, params: TrackerParams | None = None, device: str = "cpu") -> None:
-        self.model = model.eval()
+        # inference copy: batch norms folded into the convolutions, channels-last weights
+        self.model = fold_batchnorm(copy.deepcopy(model)).eval().to(memory_format=torch.channels_last)
         self.params = params or TrackerParams()
         self.device = torch.device(device)
         self.anchors = anchor_grid().reshape(-1, 4)  # (A*25*25, 4), (cx, cy, w, h) in crop pixels
@@ -75,7 +79,7 @@ class SiamRPNTracker:
         self.window = np.tile(np.outer(hanning, hanning).ravel(), self.model.anchor_num)
 
     # -- templates ------------------------------------------------------------------------
-    @torch.no_grad()
+    @torch.inference_mode()
     def init(self, image: np.ndarray, boxes: np.ndarray) -> list[TrackState]:
         """New targets from boxes (N, 4) x_min, y_min, x_max, y_max: their exemplar kernels."""
         boxes = np.asarray(boxes, float).reshape(-1, 4)
@@ -101,7 +105,7 @@ class SiamRPNTracker:
         crops = [crop_square(image, st.centre, sx, p.instance_size, mean) for st, sx in zip(states, s_x, strict=True)]
         return _to_tensor(crops, self.device), p.exemplar_size / s_z
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def forward(self, states: list[TrackState], x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
         """Scores (N, A*25*25) and box deltas (N, 4, A*25*25) of every target in one pass."""
         kernels = [torch.cat([st.kernels[level] for st in states]) for level in range(len(states[0].kernels))]
