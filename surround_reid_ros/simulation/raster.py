@@ -70,6 +70,45 @@ def _clip_cone(points: np.ndarray, cos_clip: float) -> np.ndarray:
     return np.array(out) if out else np.empty((0, 3))
 
 
+class MeshBank:
+    """Every mesh a rasteriser draws, stacked once, so that each frame gathers faces by index
+    instead of concatenating the arrays of a few hundred meshes again."""
+
+    def __init__(self) -> None:
+        self._slot: dict[int, int] = {}
+        self._meshes: list[Mesh] = []  # keeps the meshes alive while their id() is a key
+
+    def register(self, meshes: list[Mesh]) -> None:
+        new = [m for m in {id(m): m for m in meshes}.values() if id(m) not in self._slot]
+        if not new:
+            return
+        for m in new:
+            self._slot[id(m)] = len(self._meshes)
+            self._meshes.append(m)
+        ms = self._meshes
+        self.count = np.array([m.faces for m in ms])
+        self.start = np.concatenate([[0], np.cumsum(self.count)[:-1]])
+        self.normal = np.concatenate([m.normal for m in ms])
+        self.centre = np.concatenate([m.centre for m in ms])
+        self.parent = np.concatenate([m.parent for m in ms])  # local to its mesh
+        self.two_sided = np.concatenate([m.two_sided for m in ms])
+        self.detail = np.concatenate([m.detail for m in ms])
+        self.writes_id = np.concatenate([m.writes_id for m in ms])
+        self.points = np.array([m.boundary.shape[1] for m in ms])
+        self.boundary: dict[int, np.ndarray] = {}
+        self.boundary_row = np.zeros(len(self.normal), np.int64)  # row of each face in its size's stack
+        for size in np.unique(self.points):
+            members = np.flatnonzero(self.points == size)
+            self.boundary[int(size)] = np.concatenate([ms[i].boundary for i in members])
+            rows = np.concatenate([[0], np.cumsum(self.count[members])[:-1]])
+            for i, row in zip(members, rows, strict=True):
+                self.boundary_row[self.start[i]:self.start[i] + self.count[i]] = row + np.arange(self.count[i])
+
+    def slots(self, meshes: list[Mesh]) -> np.ndarray:
+        self.register(meshes)
+        return np.array([self._slot[id(m)] for m in meshes])
+
+
 class FisheyeRasterizer:
     """Draws SceneObjects into one camera's image and id buffer."""
 
@@ -78,6 +117,7 @@ class FisheyeRasterizer:
         """``antialias=False`` fills with hard edges, for a caller that blurs the image as its lens does."""
         self.camera = camera
         self.line = cv2.LINE_AA if antialias else cv2.LINE_8
+        self.bank = MeshBank()
         self.cos_clip = float(np.cos(theta_clip))
         self.theta_clip = theta_clip
         self.theta_visible = theta_visible if theta_visible is not None else theta_clip
@@ -112,18 +152,21 @@ class FisheyeRasterizer:
             return []
         apparent = self._pixels_per_radian * radius[kept] / np.maximum(dist[kept], 1e-3)
         max_detail = np.where(apparent >= SMALL_DECALS_PX, 2, np.where(apparent >= ANY_DECALS_PX, 1, 0))
-        meshes = [objects[i].mesh for i in kept]
-        counts = np.array([m.faces for m in meshes])
+        bank = self.bank
+        slots = bank.slots([objects[i].mesh for i in kept])
+        counts = bank.count[slots]
         offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
         owner = np.repeat(np.arange(len(kept)), counts)  # index into kept, per face
+        local = np.arange(len(owner)) - offsets[owner]
+        gidx = bank.start[slots][owner] + local  # the faces in the bank
         rot_f, trans_f = rots[kept][owner], trans[kept][owner]
-        normal = np.einsum("fij,fj->fi", rot_f, np.concatenate([m.normal for m in meshes]))
-        centre = np.einsum("fij,fj->fi", rot_f, np.concatenate([m.centre for m in meshes])) + trans_f
-        parent = np.concatenate([np.where(m.parent >= 0, m.parent + off, -1) for m, off in zip(meshes, offsets,
-                                                                                                strict=True)])
+        normal = np.einsum("fij,fj->fi", rot_f, bank.normal[gidx])
+        centre = np.einsum("fij,fj->fi", rot_f, bank.centre[gidx]) + trans_f
+        local_parent = bank.parent[gidx]
+        parent = np.where(local_parent >= 0, local_parent + offsets[owner], -1)
         has_parent = parent >= 0
-        visible = (np.einsum("ij,ij->i", normal, centre) < 0) | np.concatenate([m.two_sided for m in meshes])
-        visible &= np.concatenate([m.detail for m in meshes]) <= max_detail[owner]
+        visible = (np.einsum("ij,ij->i", normal, centre) < 0) | bank.two_sided[gidx]
+        visible &= bank.detail[gidx] <= max_detail[owner]
         visible[has_parent] &= visible[parent[has_parent]]
         anchor = np.where(has_parent, parent, np.arange(len(parent)))
         depth = np.linalg.norm(centre[anchor], axis=1)
@@ -131,18 +174,12 @@ class FisheyeRasterizer:
         # objects far to near; inside an object faces far to near, decals right after their face
         order = faces[np.lexsort((has_parent[faces], -depth[faces], -dist[kept][owner[faces]]))]
         # transform and project the boundaries, one batch per boundary length
-        local = np.arange(len(owner)) - offsets[owner]
-        sizes = np.array([m.boundary.shape[1] for m in meshes])
-        points = sizes[owner]
+        points = bank.points[slots][owner]
         polys: dict[int, np.ndarray] = {}
         clipped_src: dict[int, np.ndarray] = {}
         for n_pts in np.unique(points[order]):
             group = order[points[order] == n_pts]
-            members = np.flatnonzero(sizes == n_pts)  # objects whose faces have n_pts boundary points
-            stacked = np.concatenate([meshes[i].boundary for i in members])
-            start = np.zeros(len(meshes), np.int64)
-            start[members] = np.concatenate([[0], np.cumsum(counts[members])[:-1]])
-            boundary = stacked[start[owner[group]] + local[group]]
+            boundary = bank.boundary[int(n_pts)][bank.boundary_row[gidx[group]]]
             pts = np.matmul(boundary, rot_f[group].transpose(0, 2, 1)) + trans_f[group][:, None, :]
             uv, th = self._project_theta(pts)
             inside = th <= self.theta_clip
@@ -159,14 +196,16 @@ class FisheyeRasterizer:
             for k in np.flatnonzero(wanted & ~full & inside.any(axis=1)):
                 clipped_src[int(group[k])] = pts[k]
         return self._fill_all(image, ids, [objects[i] for i in kept], owner, local, order, polys, clipped_src,
-                              dist[kept], record)
+                              dist[kept], record, bank.writes_id[gidx])
 
     def _fill_all(self, image, ids, objs: list[SceneObject], owner, local, order, polys, clipped_src, dist,
-                  record: bool) -> list[DrawnObject]:
+                  record: bool, writes_id: np.ndarray) -> list[DrawnObject]:
         results: dict[int, DrawnObject] = {}
         vehicle_drawn = False
         colours = [o.colours.tolist() for o in objs]
-        writes = [o.mesh.writes_id for o in objs]
+        writes = writes_id.tolist()
+        owners = owner.tolist()
+        locals_ = local.tolist()
         for f in order.tolist():
             entry = polys.get(f)
             if entry is None:
@@ -178,7 +217,7 @@ class FisheyeRasterizer:
                     continue
                 entry = (np.round(self._project_theta(clipped)[0] * SCALE).astype(np.int32), False)
             poly, convex = entry
-            o, face = owner[f], local[f]
+            o, face = owners[f], locals_[f]
             obj = objs[o]
             colour = colours[o][face]
             if convex:
@@ -187,7 +226,7 @@ class FisheyeRasterizer:
                 cv2.fillPoly(image, [poly], colour, self.line, SHIFT)
             oid = obj.object_id
             # static scenery only needs to write (zeros) over vehicles already drawn behind it
-            if ids is not None and writes[o][face] and (oid > 0 or vehicle_drawn):
+            if ids is not None and writes[f] and (oid > 0 or vehicle_drawn):
                 if convex:
                     cv2.fillConvexPoly(ids, poly, oid, cv2.LINE_8, SHIFT)
                 else:
@@ -197,7 +236,7 @@ class FisheyeRasterizer:
                 result = results.get(o)
                 if result is None:
                     result = results[o] = DrawnObject(oid, distance=float(dist[o]))
-                if writes[o][face]:  # the silhouette: base faces and wheels (other decals lie inside)
+                if writes[f]:  # the silhouette: base faces and wheels (other decals lie inside)
                     result.polygons.append(poly)
         for result in results.values():
             allpts = np.concatenate(result.polygons) / SCALE if result.polygons else np.zeros((1, 2))

@@ -78,6 +78,7 @@ class CameraPipeline:
         self.sensor = CameraSensor(self.camera, self.world.lighting, rng, jpeg_quality=self.jpeg_quality)
         self.raster = FisheyeRasterizer(self.camera, theta_visible=self.sensor.theta_circle + np.radians(2),
                                         antialias=False)  # the sensor's lens blur smooths the edges
+        self.raster.bank.register(self.world.meshes())
         self.truth = TruthExtractor(self.camera, self.sensor.outside, theta_circle=self.sensor.theta_circle)
         self.detector = SimulatedDetector(self.camera.width, self.camera.height,
                                           np.random.default_rng([self.seed, 104729, self.index]),

@@ -84,6 +84,11 @@ class World:
     sun_factor: np.ndarray  # per frame: passing clouds
     _static_cache: dict = field(default_factory=dict)
 
+    def meshes(self) -> list:
+        """Every mesh of the world (to register with a rasteriser up front)."""
+        return [p.mesh for p in self.ground] + [p.mesh for p in self.scenery] + [v.appearance.mesh
+                                                                                 for v in self.vehicles]
+
     def _to_ego(self, k: int, x: float, y: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
         ex, ey, eyaw = self.ego.x[k], self.ego.y[k], self.ego.yaw[k]
         back = rot_z(-eyaw)
