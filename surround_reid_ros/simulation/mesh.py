@@ -138,7 +138,3 @@ class Mesh:
     @property
     def faces(self) -> int:
         return len(self.material)
-
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        pts = self.boundary.reshape(-1, 3)
-        return pts.min(axis=0), pts.max(axis=0)
