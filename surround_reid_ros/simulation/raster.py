@@ -196,16 +196,31 @@ class FisheyeRasterizer:
             for k in np.flatnonzero(wanted & ~full & inside.any(axis=1)):
                 clipped_src[int(group[k])] = pts[k]
         return self._fill_all(image, ids, [objects[i] for i in kept], owner, local, order, polys, clipped_src,
-                              dist[kept], record, bank.writes_id[gidx])
+                              dist[kept], record, bank.writes_id[gidx], has_parent)
 
     def _fill_all(self, image, ids, objs: list[SceneObject], owner, local, order, polys, clipped_src, dist,
-                  record: bool, writes_id: np.ndarray) -> list[DrawnObject]:
+                  record: bool, writes_id: np.ndarray, is_decal: np.ndarray) -> list[DrawnObject]:
+        """Fill faces in order. An object's base faces are filled one by one; its decals (which lie
+        inside its base faces and do not overlap each other) after them, one call per colour."""
         results: dict[int, DrawnObject] = {}
         vehicle_drawn = False
         colours = [o.colours.tolist() for o in objs]
         writes = writes_id.tolist()
+        decal = is_decal.tolist()
         owners = owner.tolist()
         locals_ = local.tolist()
+        groups: dict[tuple, list[np.ndarray]] = {}
+        id_decals: list[np.ndarray] = []  # wheels: decals that reach outside their face
+        current = -1
+
+        def flush() -> None:
+            for colour, group in groups.items():
+                cv2.fillPoly(image, group, colour, self.line, SHIFT)
+            if id_decals and ids is not None:
+                cv2.fillPoly(ids, id_decals, int(objs[current].object_id), cv2.LINE_8, SHIFT)
+            groups.clear()
+            id_decals.clear()
+
         for f in order.tolist():
             entry = polys.get(f)
             if entry is None:
@@ -217,14 +232,26 @@ class FisheyeRasterizer:
                     continue
                 entry = (np.round(self._project_theta(clipped)[0] * SCALE).astype(np.int32), False)
             poly, convex = entry
-            o, face = owners[f], locals_[f]
-            obj = objs[o]
-            colour = colours[o][face]
+            o = owners[f]
+            if o != current:
+                flush()
+                current = o
+            oid = objs[o].object_id
+            colour = colours[o][locals_[f]]
+            if record and oid > 0 and writes[f]:  # the silhouette: base faces and wheels
+                result = results.get(o)
+                if result is None:
+                    result = results[o] = DrawnObject(oid, distance=float(dist[o]))
+                result.polygons.append(poly)
+            if decal[f]:
+                groups.setdefault(tuple(colour), []).append(poly)
+                if writes[f] and (oid > 0 or vehicle_drawn):
+                    id_decals.append(poly)
+                continue
             if convex:
                 cv2.fillConvexPoly(image, poly, colour, self.line, SHIFT)
             else:
                 cv2.fillPoly(image, [poly], colour, self.line, SHIFT)
-            oid = obj.object_id
             # static scenery only needs to write (zeros) over vehicles already drawn behind it
             if ids is not None and writes[f] and (oid > 0 or vehicle_drawn):
                 if convex:
@@ -232,12 +259,7 @@ class FisheyeRasterizer:
                 else:
                     cv2.fillPoly(ids, [poly], oid, cv2.LINE_8, SHIFT)
                 vehicle_drawn |= oid > 0
-            if record and oid > 0:
-                result = results.get(o)
-                if result is None:
-                    result = results[o] = DrawnObject(oid, distance=float(dist[o]))
-                if writes[f]:  # the silhouette: base faces and wheels (other decals lie inside)
-                    result.polygons.append(poly)
+        flush()
         for result in results.values():
             allpts = np.concatenate(result.polygons) / SCALE if result.polygons else np.zeros((1, 2))
             lo, hi = allpts.min(axis=0), allpts.max(axis=0)
