@@ -14,6 +14,9 @@ from torch import nn
 def xcorr_depthwise(search: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
     """Per-sample, per-channel correlation: (B, C, H, W) * (B, C, h, w) -> (B, C, H-h+1, W-w+1)."""
     b, c = kernel.shape[:2]
+    # grouped convolution over the folded batch: plain contiguous memory is ~5x faster here than
+    # the channels-last layout the rest of the network runs in
+    search, kernel = search.contiguous(), kernel.contiguous()
     out = F.conv2d(search.reshape(1, b * c, *search.shape[2:]), kernel.reshape(b * c, 1, *kernel.shape[2:]),
                    groups=b * c)
     return out.reshape(b, c, *out.shape[2:])
