@@ -88,7 +88,11 @@ def _describe_exit(code: int) -> str:
     return f"exited with status {code}"
 
 
-def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = False, grace_s: float = 5.0) -> int:
+def _ignore_interrupts() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = False, grace_s: float = 15.0) -> int:
     procs: dict[NodeEntry, subprocess.Popen[bytes]] = {}
     status = 0
     try:
@@ -97,7 +101,9 @@ def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = Fals
                    "--namespace", entry.namespace, "--params", str(graph.params_file)]
             if use_sim_time:
                 cmd.append("--use-sim-time")
-            procs[entry] = subprocess.Popen(cmd, env=dict(os.environ))
+            # children ignore Ctrl-C until their own handler is in place (a node still importing
+            # torch must not die with a traceback); the shutdown below repeats the signal
+            procs[entry] = subprocess.Popen(cmd, env=dict(os.environ), preexec_fn=_ignore_interrupts)
         _log(f"graph up: {len(procs)} node process(es): "
              + ", ".join(f"{e.fqn} (pid {p.pid})" for e, p in procs.items()))
         while not stop.is_set():
@@ -111,14 +117,14 @@ def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = Fals
                 break
             stop.wait(0.1)
     finally:
-        for proc in procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
         deadline = time.monotonic() + grace_s
+        while time.monotonic() < deadline and any(p.poll() is None for p in procs.values()):
+            for proc in procs.values():
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)
+            time.sleep(0.25)
         for entry, proc in procs.items():
-            try:
-                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
+            if proc.poll() is None:
                 _log(f"node {entry.fqn} did not stop within {grace_s:.0f} s; killing it")
                 proc.kill()
                 proc.wait()
