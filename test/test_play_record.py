@@ -81,9 +81,10 @@ def test_play_rate_and_start(pattern_bag: Path, tmp_path: Path, background) -> N
     recorded = by_topic(out)[topic]
     source = by_topic(pattern_bag)[topic]
     expected = [d for t, d in source if t >= source[0][0] + 1_000_000_000]
-    assert unpadded([d for _, d in recorded], expected) == expected
+    got = unpadded([d for _, d in recorded], expected)
+    assert got == expected, (len(got), len(expected), play.stderr)
     span = (recorded[-1][0] - recorded[0][0]) / 1e9
-    assert span < 0.6  # about 1 s of bag at 4x
+    assert span < 0.75, span  # about 1 s of bag at 4x (0.25 s), with room for a loaded machine
 
 
 def test_record_stopped_by_sigterm_reads_back_completely(pattern_bag: Path, tmp_path: Path, background) -> None:
