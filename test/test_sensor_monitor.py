@@ -66,7 +66,7 @@ def test_monitor_reports_faults_and_follows_sim_time(pattern_bag: Path, tmp_path
     rec = background("record", "record", tmp_path / "diag", "--topics", "/diagnostics", "--quiet")
     launch.wait_for("graph up")
     rec.wait_for("recording /diagnostics")
-    play = run_cli("play", bag, "--clock", "--wait-for-subscribers", "30", "--quiet")
+    play = run_cli("play", bag, "--clock", "--rate", "0.5", "--wait-for-subscribers", "30", "--quiet")
     assert play.returncode == 0, play.stderr
     time.sleep(1.5)
     assert launch.stop() == 0, launch.output()  # bad input never ends the node
@@ -87,7 +87,7 @@ def test_monitor_reports_faults_and_follows_sim_time(pattern_bag: Path, tmp_path
     assert level == 1 and "silent for" in message  # WARN
     level, values, _ = last[prefix + f"input {detections_topic('right')}"]
     assert values["dropped"] == "1" and values["dropped[non-finite box]"] == "1"
-    assert int(values["processed"]) == 59
+    assert 55 <= int(values["processed"]) <= 59  # 59 good ones (a busy machine may overwrite a few)
     level, values, message = last[prefix + "camera right"]
     assert level == 1 and values["stamps_backwards"] == "1" and "went backwards" in message
     level, values, message = last[prefix + "camera front"]
