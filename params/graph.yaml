@@ -6,9 +6,15 @@
 surround_reid_launch:
   ros__parameters:
     namespace: /surround_reid
-    nodes: [sensor_monitor]
+    nodes: [sensor_monitor, tracker_front, tracker_left, tracker_right]
     sensor_monitor:
       type: sensor_monitor
+    tracker_front:
+      type: camera_tracker
+    tracker_left:
+      type: camera_tracker
+    tracker_right:
+      type: camera_tracker
 
 /surround_reid/sensor_monitor:
   ros__parameters:
@@ -16,3 +22,15 @@ surround_reid_launch:
     sync_queue_size: 30             # integer: messages kept per topic waiting for a stamp partner
     diagnostics_period: 1.0         # double, s: between /diagnostics messages
     stall_timeout: 2.0              # double, s: an input silent this long is reported
+
+# Camera trackers: SiamRPN++ (the shipped light weights) with the quality evaluation mechanism.
+# Every parameter of camera_tracker is listed in README ("Parameters"); these set the camera.
+/surround_reid/tracker_front:
+  ros__parameters:
+    camera: front
+/surround_reid/tracker_left:
+  ros__parameters:
+    camera: left
+/surround_reid/tracker_right:
+  ros__parameters:
+    camera: right

@@ -359,7 +359,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from surround_reid_ros.demo import run_demo
 
-    return run_demo(Path(args.out), duration_s=args.duration, scenario=args.scenario, seed=args.seed)
+    return run_demo(Path(args.out), duration_s=args.duration, scenario=args.scenario, seed=args.seed, rate=args.rate)
 
 
 # -- parser --------------------------------------------------------------------
@@ -506,6 +506,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, default=4.0, help="seconds of input (default 4)")
     p.add_argument("--scenario", default="crossing", help="scenario to simulate (default crossing)")
     p.add_argument("--seed", type=int, default=1, help="seed of the scenario (default 1)")
+    p.add_argument("--rate", type=_positive, default=0.2, help="replay speed (default 0.2: CPU trackers' pace)")
     return parser
 
 

@@ -2,10 +2,11 @@
 
 Today that is: simulate a short surround-view scenario through the WoodScape rig
 (vehicles crossing in front of the ego from the left camera to the right one),
-start the node graph in its own process, replay the bag over DDS with /clock,
-record the graph's /diagnostics, report what the graph saw, and draw an image
-strip of the ground truth. The re-ID stages (camera trackers, fusion) are not
-built yet, so there is nothing to score: the demo says so instead of printing
+start the node graph (sensor monitor and the three camera trackers) in its own
+process, replay the bag over DDS with /clock, record the tracklets and
+/diagnostics, report what the graph saw, score the trackers' local ids against the
+ground truth, and draw an image strip of the ground truth. The fusion node is not
+built yet, so there are no global ids: the demo says so instead of printing
 numbers it does not have.
 """
 
@@ -21,10 +22,16 @@ from pathlib import Path
 
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader, summarize
-from surround_reid_ros.io.topics import CAMERAS, DIAGNOSTICS_TOPIC, camera_info_topic, detections_topic, image_topic
+from surround_reid_ros.io.topics import (
+    CAMERAS,
+    DIAGNOSTICS_TOPIC,
+    camera_info_topic,
+    detections_topic,
+    image_topic,
+    tracklets_topic,
+)
 
 NOT_YET = (
-    "camera_tracker nodes: SiamRPN++ with the quality evaluation mechanism (issue 4)",
     "fusion node: attention-BDBnet gallery, spatial constraint, global ids (issue 5)",
 )
 
@@ -65,7 +72,7 @@ def last_camera_statuses(bag: Path) -> dict[str, dict[str, str]]:
     return latest
 
 
-def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", seed: int = 1) -> int:
+def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", seed: int = 1, rate: float = 0.2) -> int:
     # The demo's processes talk only to each other: keep discovery on this machine.
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     out.mkdir(parents=True, exist_ok=True)
@@ -74,6 +81,9 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
         if path.exists():
             shutil.rmtree(path)
 
+    from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
+    from surround_reid_ros.evaluation.metrics import evaluate
+    from surround_reid_ros.evaluation.report import format_metrics_table
     from surround_reid_ros.evaluation.visualize import render_strip
     from surround_reid_ros.simulation.sequence import simulate_sequence
 
@@ -82,19 +92,21 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
     info = simulate_sequence(input_bag, scenario, seed, duration_s)
     print(summarize(input_bag).format())
 
-    _step("2/5 starting the node graph (surround-reid launch --use-sim-time) and the recorder")
+    _step("2/5 starting the node graph (surround-reid launch --use-sim-time: sensor monitor, three camera "
+          "trackers) and the recorder")
     launch = subprocess.Popen(_cli("launch", "--use-sim-time"))
-    record = subprocess.Popen(_cli("record", str(recorded), "--topics", DIAGNOSTICS_TOPIC, "--quiet"))
+    outputs = [DIAGNOSTICS_TOPIC] + [tracklets_topic(cam) for cam in CAMERAS]
+    record = subprocess.Popen(_cli("record", str(recorded), "--topics", *outputs, "--quiet"))
     try:
         sensor_topics = [t for cam in CAMERAS for t in (image_topic(cam), camera_info_topic(cam),
                                                         detections_topic(cam))]
-        _step("3/5 replaying the bag over DDS with /clock")
-        play = subprocess.run(_cli("play", str(input_bag), "--clock", "--wait-for-subscribers", "30",
-                                   "--topics", *sensor_topics))
+        _step(f"3/5 replaying the bag over DDS with /clock at {rate}x (the CPU trackers' pace on 2 cores)")
+        play = subprocess.run(_cli("play", str(input_bag), "--clock", "--rate", str(rate),
+                                   "--wait-for-subscribers", "60", "--topics", *sensor_topics))
         if play.returncode != 0:
             print("demo: play failed", file=sys.stderr)
             return 1
-        time.sleep(2.5)  # let the monitor publish diagnostics of the last frames
+        time.sleep(3.0)  # the trackers finish their last frame, the monitor reports
         if launch.poll() is not None:
             print(f"demo: the node graph died (status {launch.returncode})", file=sys.stderr)
             return 1
@@ -105,24 +117,29 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
         print(f"demo: launch exited {launch_status}, record exited {record_status}", file=sys.stderr)
         return 1
 
-    _step(f"4/5 what the graph reported on /diagnostics (recorded in {recorded})")
+    _step(f"4/5 what the graph reported (recorded in {recorded})")
     statuses = last_camera_statuses(recorded)
-    print(f"{'camera':<8} {'frames in bag':>13} {'synced':>7} {'unmatched':>9} {'late':>5} "
-          f"{'image Hz':>9} {'lost':>5}  status")
+    print(f"{'camera':<8} {'frames in bag':>13} {'synced':>7} {'tracked':>7} {'dropped':>7} {'image Hz':>9}  status")
     ok = True
     for cam in CAMERAS:
         cam_status = statuses.get(f"/surround_reid/sensor_monitor: camera {cam}", {})
         image_status = statuses.get(f"/surround_reid/sensor_monitor: input {image_topic(cam)}", {})
+        tracker = statuses.get(f"/surround_reid/tracker_{cam}: tracker {cam}", {})
         synced = int(cam_status.get("synced_frames", 0))
         ok &= synced == info.frames
-        print(f"{cam:<8} {info.frames:>13} {synced:>7} {cam_status.get('unmatched', '?'):>9} "
-              f"{cam_status.get('late', '?'):>5} {image_status.get('rate_hz', '?'):>9} "
-              f"{image_status.get('lost', '?'):>5}  {cam_status.get('_message', 'no status')}")
+        print(f"{cam:<8} {info.frames:>13} {synced:>7} {tracker.get('frames_tracked', '?'):>7} "
+              f"{tracker.get('frames_dropped_behind', '?'):>7} {image_status.get('rate_hz', '?'):>9}  "
+              f"{cam_status.get('_message', 'no status')}")
+    scores = read_bag_outputs(recorded, input_bag)
+    if scores.local:
+        result = evaluate(frames_for(scores, "local"), mode="local")
+        print()
+        print(format_metrics_table(result, title="camera trackers, local ids, against the ground truth"))
     strip = render_strip(input_bag, out / "ground_truth_strip.png", source="gt", moments=4)
     _step(f"5/5 image strip of the ground truth (boxes coloured by vehicle id): {strip}")
     print(f"{info.gt_objects} labelled boxes of {info.vehicles} vehicles; the simulated detector reported "
           f"{info.detections} boxes")
-    print("\nNot built yet, so there is no tracker output to score and no IC table:")
+    print("\nNot built yet, so there are no global ids and no cross-camera IC:")
     for item in NOT_YET:
         print(f"  - {item}")
     if not ok:

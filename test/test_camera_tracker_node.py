@@ -1,0 +1,103 @@
+"""The camera_tracker node over DDS: a simulated bag in, tracklets out with the image's stamps;
+bad detections counted, never fatal."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import run_cli
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
+from surround_reid_ros.io.topics import detections_topic, image_topic, tracklets_topic
+from surround_reid_ros.tracking.weights import SHIPPED
+
+GRAPH = """
+surround_reid_launch:
+  ros__parameters:
+    namespace: /surround_reid
+    nodes: [tracker_front]
+    tracker_front:
+      type: camera_tracker
+/surround_reid/tracker_front:
+  ros__parameters:
+    camera: front
+    weights: "{weights}"
+    threads: 1
+"""
+
+
+@pytest.fixture(scope="module")
+def front_bag(tmp_path_factory) -> Path:
+    """1 s of the crossing scenario, front camera only, one detection made NaN."""
+    from surround_reid_ros.simulation.sequence import simulate_sequence
+
+    root = tmp_path_factory.mktemp("tracker_node")
+    full = root / "full"
+    simulate_sequence(full, "crossing", seed=1, duration=1.0, progress=False)
+    out = root / "front"
+    reader = open_reader(full)
+    topics = [image_topic("front"), detections_topic("front")]
+    with BagWriter(out) as bag:
+        for t in topics:
+            bag.add_topic(t, next(c.msgtype for c in reader.connections if c.topic == t))
+        for k, raw in enumerate(iter_raw(reader, topics)):
+            data = raw.data
+            if raw.topic.endswith("detections") and k == 21:
+                msg = ts.deserialize(data, raw.msgtype)
+                if msg.detections:
+                    msg.detections[0].box.x_min = math.nan
+                    data = ts.serialize(msg, raw.msgtype)
+            bag.write_raw(raw.topic, raw.timestamp_ns, data)
+    reader.close()
+    return out
+
+
+def weights_file() -> Path:
+    if not SHIPPED.exists():
+        pytest.fail(f"the package must ship tracker weights at {SHIPPED}")
+    return SHIPPED
+
+
+def test_tracker_node_publishes_tracklets_per_frame(front_bag: Path, tmp_path: Path, background) -> None:
+    params = tmp_path / "graph.yaml"
+    params.write_text(GRAPH.format(weights=weights_file()))
+    launch = background("launch", "launch", "--params", params)
+    rec = background("record", "record", tmp_path / "out", "--topics", tracklets_topic("front"), "/diagnostics",
+                     "--quiet")
+    launch.wait_for("graph up", timeout=60)
+    play = run_cli("play", front_bag, "--rate", "0.25", "--wait-for-subscribers", "60", "--quiet", timeout=120)
+    assert play.returncode == 0, play.stderr
+    deadline = time.monotonic() + 30
+    while "recording" not in rec.output() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(3.0)
+    assert launch.stop() == 0, launch.output()
+    assert rec.stop() == 0
+    image_stamps = []
+    reader = open_reader(front_bag)
+    for raw in iter_raw(reader, [image_topic("front")]):
+        image_stamps.append(raw.timestamp_ns)
+    reader.close()
+    reader = open_reader(tmp_path / "out")
+    stamps, ids = [], set()
+    status = {}
+    for raw in iter_raw(reader):
+        msg = ts.deserialize(raw.data, raw.msgtype)
+        if raw.topic == "/diagnostics":
+            for st in msg.status:
+                if st.name.endswith("tracker front"):
+                    status = {kv.key: kv.value for kv in st.values}
+            continue
+        stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        assert msg.camera == "front" and msg.header.frame_id == "front_camera_optical_frame"
+        ids |= {t.local_id for t in msg.tracklets}
+    reader.close()
+    assert set(stamps) <= set(image_stamps)  # every tracklet array carries its image's stamp
+    assert len(stamps) >= 0.8 * len(image_stamps)  # at 0.25x the node keeps up (frames dropped are counted)
+    assert stamps == sorted(stamps) and ids
+    assert int(status["skipped_detections"]) >= 1  # the NaN box was counted and skipped
+    assert int(status["frames_tracked"]) == len(stamps)
