@@ -38,9 +38,16 @@ def cmd_play(args: argparse.Namespace) -> int:
     from surround_reid_ros.io.player import BagPlayer, PlayOptions
     from surround_reid_ros.runtime.session import StopFlag, ros_context
 
+    subscribers = {}
+    for item in args.subscribers or []:
+        topic, _, count = item.rpartition("=")
+        if not topic or not count.isdigit():
+            raise UserError(f"--subscribers takes TOPIC=N, got {item!r}")
+        subscribers[topic] = int(count)
     options = PlayOptions(rate=args.rate, start_s=args.start, loop=args.loop, clock=args.clock,
                           clock_hz=args.clock_hz, topics=args.topics,
-                          wait_for_subscribers_s=args.wait_for_subscribers, progress=not args.quiet)
+                          wait_for_subscribers_s=args.wait_for_subscribers, subscribers=subscribers,
+                          progress=not args.quiet)
     options.validate()
     stop = StopFlag()
     stop.install()
@@ -386,6 +393,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S seconds of the bag")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SEC",
                    help="wait up to SEC for every topic to have a subscriber before starting")
+    p.add_argument("--subscribers", nargs="+", metavar="TOPIC=N",
+                   help="with --wait-for-subscribers: topics that must have N subscribers")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
     p = add("record", cmd_record, "Record DDS topics into a rosbag2 MCAP directory until Ctrl-C or SIGTERM.")

@@ -53,12 +53,14 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence[str]], title: st
 
 
 def format_metrics_table(result: EvaluationResult, title: str | None = None, digits: int = 3) -> str:
-    """One row per camera and an overall row, with the columns of METRIC_COLUMNS."""
+    """One row per camera and an overall row, with the columns of METRIC_COLUMNS (without the
+    hand-over columns for local ids: a local id never crosses cameras)."""
+    columns = [c for c in METRIC_COLUMNS if result.mode != "local" or not c[1].startswith("handover")]
     named: list[tuple[str, Metrics]] = [*result.per_camera.items(), ("overall", result.overall)]
-    rows = [[name] + [format_value(getattr(m, attr), digits) for _, attr in METRIC_COLUMNS] for name, m in named]
+    rows = [[name] + [format_value(getattr(m, attr), digits) for _, attr in columns] for name, m in named]
     if title is None:
         title = f"{result.mode} identities, IoU >= {result.iou_threshold:g}"
-    return format_table(["camera"] + [h for h, _ in METRIC_COLUMNS], rows, title, rule_before=[len(rows) - 1])
+    return format_table(["camera"] + [h for h, _ in columns], rows, title, rule_before=[len(rows) - 1])
 
 
 def paper_row(result: EvaluationResult, extra: Sequence[str] = ("recall", "idf1")) -> dict[str, Value]:

@@ -32,6 +32,7 @@ class PlayOptions:
     clock_hz: float = 100.0
     topics: Sequence[str] | None = None
     wait_for_subscribers_s: float = 0.0
+    subscribers: dict[str, int] = field(default_factory=dict)  # topics that need more than one subscriber
     depth: int = 100
     progress: bool = True
 
@@ -85,11 +86,15 @@ class BagPlayer:
             self.publishers[topic] = node.create_publisher(cls, topic, reliable_qos(options.depth))
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, reliable_qos()) if options.clock else None
 
+    def _waiting_for(self) -> list[str]:
+        want = self.options.subscribers
+        return [t for t, p in self.publishers.items() if p.get_subscription_count() < want.get(t, 1)]
+
     def wait_for_subscribers(self, should_stop: Callable[[], bool]) -> bool:
-        """Wait until every publisher has a matched subscription; False on timeout."""
+        """Wait until every publisher has its matched subscriptions (1, or as ``subscribers`` says)."""
         deadline = time.monotonic() + self.options.wait_for_subscribers_s
         while time.monotonic() < deadline and not should_stop():
-            if all(p.get_subscription_count() > 0 for p in self.publishers.values()):
+            if not self._waiting_for():
                 time.sleep(0.2)  # discovery reports a match slightly before data can flow
                 return True
             time.sleep(0.05)
@@ -105,8 +110,8 @@ class BagPlayer:
         opts = self.options
         stats = PlayStats(published={t: 0 for t in self.topics})
         if opts.wait_for_subscribers_s > 0 and not self.wait_for_subscribers(should_stop):
-            missing = [t for t, p in self.publishers.items() if p.get_subscription_count() == 0]
-            self.node.get_logger().warning(f"no subscriber after {opts.wait_for_subscribers_s:.1f} s on: {missing}")
+            self.node.get_logger().warning(f"too few subscribers after {opts.wait_for_subscribers_s:.1f} s on: "
+                                           f"{self._waiting_for()}")
         begin = time.monotonic()
         clock_period = 1.0 / opts.clock_hz
         first_ns = self.start_ns + int(opts.start_s * 1e9)
