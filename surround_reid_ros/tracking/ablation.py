@@ -7,10 +7,12 @@ IC beside recall and IDF1, and the paper's numbers beside ours.
 
 from __future__ import annotations
 
+import operator
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from functools import reduce
 from pathlib import Path
 
 import cv2
@@ -83,20 +85,12 @@ def run_variant(make: Callable[[], object], bags: list[Path]) -> dict[str, Metri
 
 def _row(name: str, per_camera: dict[str, Metrics], paper: tuple[float, float, float] | None) -> tuple[str, dict]:
     row: dict[str, float] = {f"IC_{c}": per_camera[c].ic for c in CAMERAS if c in per_camera}
-    overall = _total(per_camera)
+    overall = reduce(operator.add, per_camera.values())
     row["recall"] = overall.recall
     row["IDF1"] = overall.idf1
     if paper:
         row.update({f"paper IC_{c}": v for c, v in zip(CAMERAS, paper, strict=True)})
     return name, row
-
-
-def _total(per_camera: dict[str, Metrics]) -> Metrics:
-    values = list(per_camera.values())
-    total = values[0]
-    for m in values[1:]:
-        total = total + m
-    return total
 
 
 def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrackerParams], object],
