@@ -1,0 +1,24 @@
+"""The single-camera ablation runs end to end on a tiny test split and prints the paper's layout."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from surround_reid_ros.simulation.sequence import simulate_sequence
+from surround_reid_ros.tracking.ablation import ablate_single_camera, run_variant, siamrpn_tracker_factory
+from surround_reid_ros.tracking.bytetrack import ByteTracker
+from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
+
+
+def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
+    bag = tmp_path / "bench" / "test" / "crossing_tiny"
+    simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)
+    peer = run_variant(ByteTracker, [bag])
+    assert set(peer) == {"front", "left", "right"}
+    assert sum(m.num_gt for m in peer.values()) > 0
+    make = siamrpn_tracker_factory()
+    ours = run_variant(lambda: make(CameraTrackerParams()), [bag])
+    assert sum(m.matches for m in ours.values()) > 0  # the shipped tracker follows something
+    text = ablate_single_camera(tmp_path / "bench", make, progress=False)
+    assert "Table 1" in text and "Table 2" in text and "ByteTrack (peer)" in text and "N=4" in text
+    assert "0.940" in text  # the paper's +IoU_R+C_R IC_front, printed beside ours
