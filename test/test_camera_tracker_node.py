@@ -69,11 +69,9 @@ def test_tracker_node_publishes_tracklets_per_frame(front_bag: Path, tmp_path: P
     rec = background("record", "record", tmp_path / "out", "--topics", tracklets_topic("front"), "/diagnostics",
                      "--quiet")
     launch.wait_for("graph up", timeout=60)
+    rec.wait_for(f"recording {tracklets_topic('front')}", timeout=60)  # the recorder is ready before replay
     play = run_cli("play", front_bag, "--rate", "0.25", "--wait-for-subscribers", "60", "--quiet", timeout=120)
     assert play.returncode == 0, play.stderr
-    deadline = time.monotonic() + 30
-    while "recording" not in rec.output() and time.monotonic() < deadline:
-        time.sleep(0.1)
     time.sleep(3.0)
     assert launch.stop() == 0, launch.output()
     assert rec.stop() == 0

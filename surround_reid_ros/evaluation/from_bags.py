@@ -17,6 +17,7 @@ from surround_reid_ros.errors import BagError
 from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, camera_of, lookup
 
 GT_TYPE = "surround_reid_msgs/msg/GroundTruthArray"
@@ -36,10 +37,6 @@ class BagOutputs:
     @property
     def cameras(self) -> list[str]:
         return sorted({cam for cam, _ in self.ground_truth})
-
-
-def _stamp(msg) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 def _box(b) -> tuple[float, float, float, float]:
@@ -64,21 +61,21 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
                     continue
                 if raw.msgtype == GT_TYPE and (gt_bag is None or not is_run):
                     msg = ts.deserialize(raw.data, raw.msgtype)
-                    ids, boxes = gt[(msg.camera or camera_of(raw.topic), _stamp(msg))]
+                    ids, boxes = gt[(msg.camera or camera_of(raw.topic), stamp_ns(msg.header))]
                     for o in msg.objects:
                         if o.visible_fraction >= min_visibility:
                             ids.append(int(o.object_id))
                             boxes.append(_box(o.box))
                 elif raw.msgtype == TRACKLET_TYPE and is_run:
                     msg = ts.deserialize(raw.data, raw.msgtype)
-                    ids, boxes = local[(msg.camera or camera_of(raw.topic), _stamp(msg))]
+                    ids, boxes = local[(msg.camera or camera_of(raw.topic), stamp_ns(msg.header))]
                     for t in msg.tracklets:
                         if t.state in states:
                             ids.append(int(t.local_id))
                             boxes.append(_box(t.box))
                 elif raw.msgtype == GLOBAL_TYPE and is_run and raw.topic == GLOBAL_IDS_TOPIC:
                     msg = ts.deserialize(raw.data, raw.msgtype)
-                    ids, boxes = glob[(msg.camera, _stamp(msg))]
+                    ids, boxes = glob[(msg.camera, stamp_ns(msg.header))]
                     for t in msg.tracks:
                         if t.tracklet_state in states:
                             ids.append(int(t.global_id))

@@ -14,6 +14,7 @@ import numpy as np
 from surround_reid_ros.errors import BagError
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.topics import (
     CAMERAS,
     GLOBAL_IDS_TOPIC,
@@ -31,10 +32,6 @@ def id_colour(object_id: int) -> tuple[int, int, int]:
     hue = (object_id * 0.61803398875) % 1.0
     r, g, b = colorsys.hsv_to_rgb(hue, 0.85, 1.0)
     return int(255 * b), int(255 * g), int(255 * r)
-
-
-def _stamp(msg) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 def _boxes(msg, source: str) -> list[tuple[int, tuple[float, float, float, float]]]:
@@ -65,7 +62,7 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
         boxes: dict[tuple[str, int], list] = {}
         for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS] + topics):
             msg = ts.deserialize(raw.data, raw.msgtype)
-            stamp = _stamp(msg)
+            stamp = stamp_ns(msg.header)
             if stamp not in picked:
                 continue
             cam = raw.topic.split("/")[2] if raw.topic.startswith("/cameras/") else getattr(msg, "camera", "")

@@ -19,12 +19,12 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray, Tracklet, TrackletArray, WheelKeypoint
+from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos
 from surround_reid_ros.io.stamp_sync import ExactStampSync
 from surround_reid_ros.io.topics import detections_topic, image_topic, optical_frame, tracklets_topic
 from surround_reid_ros.nodes.base import OK, WARN, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
-from surround_reid_ros.nodes.sensor_monitor import stamp_ns
 from surround_reid_ros.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
 
 _DEFAULTS = CameraTrackerParams()

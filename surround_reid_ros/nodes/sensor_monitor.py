@@ -19,6 +19,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray
+from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.stamp_sync import ExactStampSync
 from surround_reid_ros.io.topics import CAMERAS, camera_info_topic, detections_topic, image_topic
 from surround_reid_ros.nodes.base import OK, WARN, BadMessage, SurroundNode
@@ -26,10 +27,6 @@ from surround_reid_ros.nodes.parameters import ParamSpec
 
 _JPEG_MAGIC = b"\xff\xd8"
 _PNG_MAGIC = b"\x89PNG"
-
-
-def stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 def check_detections(msg: DetectionArray, width: int | None, height: int | None) -> None:

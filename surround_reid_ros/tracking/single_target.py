@@ -21,6 +21,7 @@ import numpy as np
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic, image_topic
+from surround_reid_ros.tracking.quality import box_iou
 
 THRESHOLDS = np.linspace(0, 1, 21)
 
@@ -60,14 +61,6 @@ def target_sequences(bag: Path, min_frames: int = 20, min_visible: float = 0.3,
     return out
 
 
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    w = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    h = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = w * h
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
-
-
 @dataclass
 class SingleTargetScore:
     name: str
@@ -105,7 +98,7 @@ def score_tracker(name: str, make: Callable[[], tuple[Callable, Callable]], sequ
                 ious.append(0.0)
                 errors.append(np.inf)
                 continue
-            ious.append(_iou(box, gt))
+            ious.append(float(box_iou(box, gt)[0]))
             errors.append(float(np.linalg.norm((box[:2] + box[2:]) / 2 - (gt[:2] + gt[2:]) / 2)))
     ious_a, errors_a = np.array(ious), np.array(errors)
     success = [(ious_a > t).mean() for t in THRESHOLDS] if len(ious_a) else [0.0]
