@@ -38,6 +38,10 @@ class ScriptedTargets:
             s["box"] = s["box"] + self.velocity
         return np.stack([s["box"] for s in states]), np.full(len(states), self.score)
 
+    def correct(self, states, boxes):
+        for s, b in zip(states, boxes, strict=True):
+            s["box"] = np.array(b, float)
+
 
 def det(x0, y0, x1, y1, score=0.9) -> DetectionInput:
     return DetectionInput(np.array([x0, y0, x1, y1], float), score)
@@ -70,6 +74,30 @@ def test_template_update_when_quality_stays_low() -> None:
     for _ in range(6):
         tracker.step(IMAGE, [det(100, 100, 200, 180)])
     assert single.inits == 1
+
+
+def test_matched_detection_corrects_the_box_and_the_next_search() -> None:
+    single = ScriptedTargets(velocity=(20.0, 0.0))
+    tracker = CameraTracker(single, CameraTrackerParams(detection_weight=0.75, template_update="none"))
+    tracker.step(IMAGE, [det(100, 100, 300, 200)])
+    out = tracker.step(IMAGE, [det(100, 100, 300, 200)])  # the target drifted 20 px right, the vehicle did not
+    np.testing.assert_allclose(out[0].box, [105, 100, 305, 200])  # 0.25 x tracker + 0.75 x detection
+    np.testing.assert_allclose(tracker.tracks[0].target["box"], out[0].box)  # next search starts there
+    plain = CameraTracker(ScriptedTargets(velocity=(20.0, 0.0)), CameraTrackerParams(detection_weight=0.0))
+    plain.step(IMAGE, [det(100, 100, 300, 200)])
+    np.testing.assert_allclose(plain.step(IMAGE, [det(100, 100, 300, 200)])[0].box, [120, 100, 320, 200])
+
+
+def test_drifted_track_recovers_its_detection_instead_of_a_new_id() -> None:
+    def run(recover_iou: float) -> list[int]:
+        tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(recover_iou=recover_iou, new_track_iou=0.3))
+        tracker.step(IMAGE, [det(100, 100, 200, 200)])
+        # the vehicle grew fast (approaching): IoU 0.19 < match_iou, the track's centre inside the detection
+        tracker.step(IMAGE, [det(60, 60, 290, 290)])
+        return [t.local_id for t in tracker.step(IMAGE, [det(60, 60, 290, 290)])]
+
+    assert run(0.05) == [1]
+    assert run(0.0) == [1, 2]  # without the second stage the detection starts a second track
 
 
 def test_occluded_track_keeps_its_id_for_n_frames_then_goes() -> None:

@@ -55,6 +55,10 @@ class CameraTrackerNode(SurroundNode):
         _p("min_score", "least detection score that starts a track", min=0.0, max=1.0),
         _p("confirm_hits", "supported frames before a track is reported as tracked", min=1, max=100),
         _p("max_unsupported", "frames without detections before a track is lost", min=1, max=10000),
+        _p("detection_weight", "weight of the matched detection in a track's box (0: the tracker's box)",
+           min=0.0, max=1.0),
+        _p("recover_iou", "second association stage: least IoU for a drifted track whose centre lies in a "
+           "detection (0: off)", min=0.0, max=1.0),
     )
 
     def __init__(self, node_name: str = "camera_tracker", **kwargs: Any) -> None:

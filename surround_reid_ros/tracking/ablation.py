@@ -37,6 +37,13 @@ PAPER_TABLE1 = {"Default": (0.82, 0.81, 0.87), "+IoU_T+C_T": (0.88, 0.91, 0.90),
 PAPER_TABLE2 = {0: (0.83, 0.81, 0.80), 2: (0.85, 0.83, 0.84), 3: (0.92, 0.90, 0.93), 4: (0.94, 0.96, 0.97),
                 5: (0.93, 0.91, 0.92)}
 REPORTED = (TRACKED, OCCLUDED)
+# Table 1's gates, each with the thresholds that did best for it on four train sequences
+# (crossing_00, cut_in_00, overtaken_right_00, oncoming_00); the IoU_R ones are the defaults.
+TABLE1_GATES: dict[str, dict] = {
+    "Default": {"template_update": "none"},
+    "+IoU_T+C_T": {"template_update": "iou_t", "t1": 0.9, "t2": 0.8},
+    "+IoU_R+C_R": {"template_update": "iou_r"},
+}
 
 
 def camera_frames(bag: Path, camera: str):
@@ -108,9 +115,8 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
         return row
 
-    table1 = [variant(name, lambda metric=metric: tracker_factory(replace(base, template_update=metric)),
-                      PAPER_TABLE1[name])
-              for name, metric in (("Default", "none"), ("+IoU_T+C_T", "iou_t"), ("+IoU_R+C_R", "iou_r"))]
+    table1 = [variant(name, lambda gate=gate: tracker_factory(replace(base, **gate)), PAPER_TABLE1[name])
+              for name, gate in TABLE1_GATES.items()]
     table1.append(variant("ByteTrack (peer)", ByteTracker, None))
     table2 = [variant(f"N={n}", lambda n=n: tracker_factory(replace(base, n_occluded=n)), PAPER_TABLE2[n])
               for n in (0, 2, 3, 4, 5)]

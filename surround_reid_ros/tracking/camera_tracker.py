@@ -5,12 +5,17 @@ camera_tracker node and the offline ablation call the same ``CameraTracker.step`
 Per frame:
 1. every active target is tracked in one batched pass (C_T per target);
 2. IoU_R against the target's previous box, C_R = C_T x IoU_R;
-3. detections are matched to tracks (Hungarian on IoU, at least ``match_iou``);
+3. detections are matched to tracks in two stages: Hungarian on IoU (at least ``match_iou``),
+   then, among what is left, a drifted track whose box centre lies inside a detection
+   (IoU at least ``recover_iou``): a vehicle that grows fast as it approaches keeps its id;
 4. template update (Eq. 3): a matched track whose M-frame means fall below T1 and T2 gets
    its template re-initialised from the detection, and that frame is tracked again (Fig. 4);
+   then every matched track's box moves towards its detection by ``detection_weight`` and the
+   tracker's state with it (the next search crop is centred and sized on the corrected box);
 5. occlusion (Eq. 4): of two tracks with OC > T_O the one with lower C_R is occluded; it keeps
    tracker and id for up to N consecutive occluded frames, then is removed for good;
-6. detections no track explains start new tracks (new targets for the fusion node);
+6. detections no track explains (IoU with every track below ``new_track_iou``) start new
+   tracks (new targets for the fusion node);
 7. a track that no detection has supported for ``max_unsupported`` frames is lost.
 """
 
@@ -42,21 +47,25 @@ class SingleTargetTracker(Protocol):
 
     def track(self, image: np.ndarray, states: list) -> tuple[np.ndarray, np.ndarray]: ...
 
+    def correct(self, states: list, boxes: np.ndarray) -> None: ...
+
 
 @dataclass(frozen=True)
 class CameraTrackerParams:
     r: float = 64.0  # side of the squares of IoU_R, pixels
     m: int = 5  # frames averaged by the template update rule
-    t1: float = 0.6  # IoU_R (or IoU_T) threshold of the update rule
-    t2: float = 0.5  # C_R (or C_T) threshold
+    t1: float = 0.8  # IoU_R (or IoU_T) threshold of the update rule
+    t2: float = 0.7  # C_R (or C_T) threshold
     template_update: UpdateMetric = "iou_r"  # "none" (Default), "iou_t", "iou_r"
-    t_o: float = 0.5  # occlusion coefficient of severe occlusion
+    t_o: float = 0.7  # occlusion coefficient of severe occlusion
     n_occluded: int = 4  # frames an occluded track keeps its tracker and id
     match_iou: float = 0.3  # least IoU between a track and the detection that supports it
-    new_track_iou: float = 0.3  # a detection overlapping a track this much does not start another
+    new_track_iou: float = 0.1  # a detection overlapping a track this much does not start another
     min_score: float = 0.5  # least detection score to start a track
     confirm_hits: int = 2  # supported frames before a tentative track is reported as tracked
     max_unsupported: int = 15  # frames without detection support before a track is lost
+    detection_weight: float = 0.8  # weight of the matched detection in a track's box (0: tracker's box only)
+    recover_iou: float = 0.05  # second association stage: least IoU that lets a drifted track claim a detection
 
 
 @dataclass(frozen=True)
@@ -147,6 +156,12 @@ class CameraTracker:
                 t = self.tracks[i]
                 t.box, t.tracking_confidence = box, float(c_t)
                 t.reid_confidence = float(c_t * t.iou_r)
+        if matches and p.detection_weight > 0:  # the matched detection corrects the box (and next search)
+            idx = [ti for ti, _ in matches]
+            for ti, di in matches:
+                t = self.tracks[ti]
+                t.box = (1 - p.detection_weight) * t.box + p.detection_weight * dets[di].box
+            self.single.correct([self.tracks[i].target for i in idx], np.stack([self.tracks[i].box for i in idx]))
         # 5: occlusion
         report: list[Track] = []
         if self.tracks:
@@ -210,5 +225,18 @@ class CameraTracker:
         iou = iou_matrix(np.stack([t.box for t in self.tracks]), np.stack([d.box for d in dets]))
         rows, cols = linear_sum_assignment(-iou)
         matches = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if iou[r, c] >= self.params.match_iou]
+        if self.params.recover_iou > 0:  # a drifted track whose centre lies in a leftover detection keeps its id
+            tracks_left = [i for i in range(len(self.tracks)) if i not in {r for r, _ in matches}]
+            dets_left = [j for j in range(len(dets)) if j not in {c for _, c in matches}]
+            if tracks_left and dets_left:
+                sub = iou[np.ix_(tracks_left, dets_left)]
+                centres = np.stack([(self.tracks[i].box[:2] + self.tracks[i].box[2:]) / 2 for i in tracks_left])
+                boxes = np.stack([dets[j].box for j in dets_left])
+                inside = ((centres[:, None, 0] >= boxes[None, :, 0]) & (centres[:, None, 0] <= boxes[None, :, 2])
+                          & (centres[:, None, 1] >= boxes[None, :, 1]) & (centres[:, None, 1] <= boxes[None, :, 3]))
+                sub = np.where(inside & (sub >= self.params.recover_iou), sub, 0.0)
+                for r, c in zip(*linear_sum_assignment(-sub), strict=True):
+                    if sub[r, c] > 0:
+                        matches.append((tracks_left[r], dets_left[c]))
         used = {c for _, c in matches}
         return matches, [j for j in range(len(dets)) if j not in used]

@@ -149,6 +149,14 @@ class SiamRPNTracker:
             scores_out[i] = st.score
         return boxes_out, scores_out
 
+    def correct(self, states: list[TrackState], boxes: np.ndarray) -> None:
+        """Move targets to measured boxes (N, 4) without touching their templates: the next
+        search crop is centred and sized on them."""
+        boxes = np.asarray(boxes, float).reshape(-1, 4)
+        for st, box in zip(states, boxes, strict=True):
+            st.centre = (box[:2] + box[2:]) / 2
+            st.size = np.maximum(box[2:] - box[:2], 1.0)
+
     def track(self, image: np.ndarray, states: list[TrackState]) -> tuple[np.ndarray, np.ndarray]:
         """Move every target to this frame: returns boxes (N, 4) and scores C_T (N,); updates states."""
         if not states:
