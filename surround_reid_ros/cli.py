@@ -292,7 +292,11 @@ def cmd_ablate(args: argparse.Namespace) -> int:
         raise UserError(f"no test split under {args.benchmark}; "
                         f"run: surround-reid simulate --benchmark {args.benchmark}")
     torch.set_num_threads(args.threads)
-    print(ablate_single_camera(args.benchmark, siamrpn_tracker_factory(args.weights), args.max_sequences))
+    print(ablate_single_camera(args.benchmark, siamrpn_tracker_factory(args.weights), args.max_sequences,
+                               json_path=args.json, plot_path=args.plot))
+    for path in (args.json, args.plot):
+        if path is not None:
+            print(f"ablate: wrote {path}", file=sys.stderr)
     return 0
 
 
@@ -480,6 +484,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--max-sequences", type=int, help="only the first N test sequences (quick look)")
+    p.add_argument("--json", type=Path, help="also write the tables' numbers to this JSON file")
+    p.add_argument("--plot", type=Path, help="also draw the tables to this PNG")
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")

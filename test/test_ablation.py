@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from surround_reid_ros.simulation.sequence import simulate_sequence
@@ -19,6 +20,12 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     make = siamrpn_tracker_factory()
     ours = run_variant(lambda: make(CameraTrackerParams()), [bag])
     assert sum(m.matches for m in ours.values()) > 0  # the shipped tracker follows something
-    text = ablate_single_camera(tmp_path / "bench", make, progress=False)
+    text = ablate_single_camera(tmp_path / "bench", make, progress=False, json_path=tmp_path / "t.json",
+                                plot_path=tmp_path / "t.png")
+    numbers = json.loads((tmp_path / "t.json").read_text())
+    assert numbers["test_sequences"] == ["crossing_tiny"]
+    assert set(numbers["table1"]) == {"Default", "+IoU_T+C_T", "+IoU_R+C_R", "ByteTrack (peer)"}
+    assert numbers["table2"]["N=4"]["paper IC_front"] == 0.94
+    assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     assert "Table 1" in text and "Table 2" in text and "ByteTrack (peer)" in text and "N=4" in text
     assert "0.940" in text  # the paper's +IoU_R+C_R IC_front, printed beside ours

@@ -138,3 +138,16 @@ def test_folding_batch_norm_keeps_the_function() -> None:
     with torch.no_grad():
         for a, b in zip(model(z, x), folded(z, x), strict=True):
             assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)
+
+
+def test_bench_tracker_reports_every_stage_batched_against_the_loop() -> None:
+    from surround_reid_ros.tracking.bench import STAGES, bench_tracker
+
+    text = bench_tracker(("light",), (1, 3), frames=1, device="cpu", threads=1)
+    rows = [line.split() for line in text.splitlines()[2:]]
+    assert [(r[0], r[1], r[2]) for r in rows] == [("light", "1", "loop"), ("light", "1", "batched"),
+                                                  ("light", "3", "loop"), ("light", "3", "batched")]
+    for r in rows:
+        stages = [float(v) for v in r[3:3 + len(STAGES)]]
+        assert all(v >= 0 for v in stages) and abs(sum(stages) - float(r[3 + len(STAGES)])) < 0.3
+    assert float(rows[3][-1]) > 0  # the batched / loop ratio

@@ -7,6 +7,7 @@ IC beside recall and IDF1, and the paper's numbers beside ours.
 
 from __future__ import annotations
 
+import json
 import operator
 import sys
 import time
@@ -100,8 +101,38 @@ def _row(name: str, per_camera: dict[str, Metrics], paper: tuple[float, float, f
     return name, row
 
 
+def plot_ablation(table1: list[tuple[str, dict]], table2: list[tuple[str, dict]], path: Path) -> Path:
+    """Table 1 as bars and Table 2 as IC against N, ours (solid) beside the paper's (dashed)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(11, 3.8), layout="constrained")
+    FigureCanvasAgg(figure)
+    bars, lines = figure.subplots(1, 2)
+    width = 0.27
+    for k, cam in enumerate(CAMERAS):
+        xs = [i + (k - 1) * width for i in range(len(table1))]
+        bars.bar(xs, [row.get(f"IC_{cam}", np.nan) for _, row in table1], width, label=f"IC_{cam}")
+        bars.scatter(xs, [row.get(f"paper IC_{cam}", np.nan) for _, row in table1], marker="_", s=200,
+                     color="black", label="paper" if k == 0 else None)
+    bars.set_xticks(range(len(table1)), [name for name, _ in table1], fontsize=8)
+    bars.set_ylim(0.75, 1.0)
+    bars.set_title("Table 1: template update")
+    bars.legend(fontsize=8, loc="lower right")
+    ns = [int(name.removeprefix("N=")) for name, _ in table2]
+    for cam in CAMERAS:
+        line = lines.plot(ns, [row[f"IC_{cam}"] for _, row in table2], marker="o", label=f"IC_{cam}")[0]
+        lines.plot(ns, [row[f"paper IC_{cam}"] for _, row in table2], linestyle="--", color=line.get_color())
+    lines.set_xlabel("N (frames an occluded vehicle keeps its id)")
+    lines.set_title("Table 2: ours (solid), paper (dashed)")
+    lines.legend(fontsize=8)
+    figure.savefig(path, dpi=100)
+    return path
+
+
 def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrackerParams], object],
-                         max_sequences: int | None = None, progress: bool = True) -> str:
+                         max_sequences: int | None = None, progress: bool = True, json_path: Path | None = None,
+                         plot_path: Path | None = None) -> str:
     bags = sorted(p for p in (benchmark / "test").iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     base = CameraTrackerParams()
     columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
@@ -120,6 +151,11 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
     table1.append(variant("ByteTrack (peer)", ByteTracker, None))
     table2 = [variant(f"N={n}", lambda n=n: tracker_factory(replace(base, n_occluded=n)), PAPER_TABLE2[n])
               for n in (0, 2, 3, 4, 5)]
+    if json_path is not None:
+        json_path.write_text(json.dumps({"test_sequences": [b.name for b in bags], "table1": dict(table1),
+                                         "table2": dict(table2)}, indent=1))
+    if plot_path is not None:
+        plot_ablation(table1, table2, plot_path)
     return "\n\n".join([
         format_paper_table("Table 1: template update (IC on local ids, test split)", table1, columns),
         format_paper_table("Table 2: frames N an occluded vehicle keeps its id", table2, columns),

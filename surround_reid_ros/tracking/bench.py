@@ -26,7 +26,13 @@ def _frame() -> bytes:
 
 def _time_frame(tracker: SiamRPNTracker, jpeg: bytes, states, batched: bool) -> dict[str, float]:
     t: dict[str, float] = dict.fromkeys(STAGES, 0.0)
-    clock = time.perf_counter
+    cuda = tracker.device.type == "cuda"
+
+    def clock() -> float:  # GPU work is asynchronous: wait for it before reading the time
+        if cuda:
+            torch.cuda.synchronize()
+        return time.perf_counter()
+
     t0 = clock()
     image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
     t["decode"] = clock() - t0
@@ -44,8 +50,8 @@ def _time_frame(tracker: SiamRPNTracker, jpeg: bytes, states, batched: bool) -> 
             t3 = clock()
         n, a = len(group), model.anchor_num
         with torch.inference_mode():
-            score = torch.softmax(cls.reshape(n, 2, a, 25, 25), dim=1)[:, 1].reshape(n, -1).numpy()
-            delta = loc.reshape(n, 4, -1).numpy()
+            score = torch.softmax(cls.reshape(n, 2, a, 25, 25), dim=1)[:, 1].reshape(n, -1).cpu().numpy()
+            delta = loc.reshape(n, 4, -1).cpu().numpy()
         tracker.select(image.shape, group, score, delta, scale_z)
         t4 = clock()
         t["crop"] += t1 - t0
