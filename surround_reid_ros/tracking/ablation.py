@@ -116,9 +116,9 @@ def plot_ablation(table1: list[tuple[str, dict]], table2: list[tuple[str, dict]]
         bars.scatter(xs, [row.get(f"paper IC_{cam}", np.nan) for _, row in table1], marker="_", s=200,
                      color="black", label="paper" if k == 0 else None)
     bars.set_xticks(range(len(table1)), [name for name, _ in table1], fontsize=8)
-    bars.set_ylim(0.75, 1.0)
+    bars.set_ylim(0.75, 1.04)
     bars.set_title("Table 1: template update")
-    bars.legend(fontsize=8, loc="lower right")
+    bars.legend(fontsize=7, loc="upper left", ncol=4)
     ns = [int(name.removeprefix("N=")) for name, _ in table2]
     for cam in CAMERAS:
         line = lines.plot(ns, [row[f"IC_{cam}"] for _, row in table2], marker="o", label=f"IC_{cam}")[0]
