@@ -48,10 +48,8 @@ def _time_frame(tracker: SiamRPNTracker, jpeg: bytes, states, batched: bool) -> 
             kernels = [torch.cat([s.kernels[level] for s in group]) for level in range(len(group[0].kernels))]
             cls, loc = model.rpn(kernels, feats)
             t3 = clock()
-        n, a = len(group), model.anchor_num
         with torch.inference_mode():
-            score = torch.softmax(cls.reshape(n, 2, a, 25, 25), dim=1)[:, 1].reshape(n, -1).cpu().numpy()
-            delta = loc.reshape(n, 4, -1).cpu().numpy()
+            score, delta = tracker.decode(cls, loc)
         tracker.select(image.shape, group, score, delta, scale_z)
         t4 = clock()
         t["crop"] += t1 - t0

@@ -32,6 +32,7 @@ from surround_reid_ros.tracking.quality import (
     OcclusionCounter,
     TemplateUpdateGate,
     UpdateMetric,
+    box_centres,
     box_iou,
     iou_r,
     occluded,
@@ -157,11 +158,10 @@ class CameraTracker:
                 t.box, t.tracking_confidence = box, float(c_t)
                 t.reid_confidence = float(c_t * t.iou_r)
         if matches and p.detection_weight > 0:  # the matched detection corrects the box (and next search)
-            idx = [ti for ti, _ in matches]
-            for ti, di in matches:
-                t = self.tracks[ti]
+            matched = [self.tracks[ti] for ti, _ in matches]
+            for t, (_, di) in zip(matched, matches, strict=True):
                 t.box = (1 - p.detection_weight) * t.box + p.detection_weight * dets[di].box
-            self.single.correct([self.tracks[i].target for i in idx], np.stack([self.tracks[i].box for i in idx]))
+            self.single.correct([t.target for t in matched], np.stack([t.box for t in matched]))
         # 5: occlusion
         report: list[Track] = []
         if self.tracks:
@@ -226,14 +226,14 @@ class CameraTracker:
         rows, cols = linear_sum_assignment(-iou)
         matches = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if iou[r, c] >= self.params.match_iou]
         if self.params.recover_iou > 0:  # a drifted track whose centre lies in a leftover detection keeps its id
-            tracks_left = [i for i in range(len(self.tracks)) if i not in {r for r, _ in matches}]
-            dets_left = [j for j in range(len(dets)) if j not in {c for _, c in matches}]
+            tracks_used, dets_used = {r for r, _ in matches}, {c for _, c in matches}
+            tracks_left = [i for i in range(len(self.tracks)) if i not in tracks_used]
+            dets_left = [j for j in range(len(dets)) if j not in dets_used]
             if tracks_left and dets_left:
                 sub = iou[np.ix_(tracks_left, dets_left)]
-                centres = np.stack([(self.tracks[i].box[:2] + self.tracks[i].box[2:]) / 2 for i in tracks_left])
-                boxes = np.stack([dets[j].box for j in dets_left])
-                inside = ((centres[:, None, 0] >= boxes[None, :, 0]) & (centres[:, None, 0] <= boxes[None, :, 2])
-                          & (centres[:, None, 1] >= boxes[None, :, 1]) & (centres[:, None, 1] <= boxes[None, :, 3]))
+                centres = box_centres(np.stack([self.tracks[i].box for i in tracks_left]))[:, None, :]
+                boxes = np.stack([dets[j].box for j in dets_left])[None]
+                inside = ((centres >= boxes[..., :2]) & (centres <= boxes[..., 2:])).all(axis=-1)
                 sub = np.where(inside & (sub >= self.params.recover_iou), sub, 0.0)
                 for r, c in zip(*linear_sum_assignment(-sub), strict=True):
                     if sub[r, c] > 0:

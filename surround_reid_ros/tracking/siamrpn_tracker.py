@@ -109,10 +109,13 @@ class SiamRPNTracker:
     def forward(self, states: list[TrackState], x: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
         """Scores (N, A*25*25) and box deltas (N, 4, A*25*25) of every target in one pass."""
         kernels = [torch.cat([st.kernels[level] for st in states]) for level in range(len(states[0].kernels))]
-        cls, loc = self.model.track(kernels, x)
-        n, a = len(states), self.model.anchor_num
+        return self.decode(*self.model.track(kernels, x))
+
+    def decode(self, cls: torch.Tensor, loc: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """The heads' outputs as host arrays: foreground probability (N, A*25*25), deltas (N, 4, A*25*25)."""
+        n, a = cls.shape[0], self.model.anchor_num
         score = F.softmax(cls.reshape(n, 2, a, SCORE_SIZE, SCORE_SIZE), dim=1)[:, 1].reshape(n, -1).cpu().numpy()
-        delta = loc.reshape(n, 4, a, SCORE_SIZE, SCORE_SIZE).reshape(n, 4, -1).cpu().numpy()
+        delta = loc.reshape(n, 4, -1).cpu().numpy()
         return score, delta
 
     def select(self, image_shape: tuple[int, ...], states: list[TrackState], score: np.ndarray, delta: np.ndarray,
