@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -149,5 +150,23 @@ class BagPlayer:
             stats.loops += 1
             if not opts.loop or should_stop():
                 break
+        self.flush()
         stats.wall_s = time.monotonic() - begin
         return stats
+
+    def flush(self, timeout_s: float = 5.0) -> bool:
+        """Wait until reliable subscribers acknowledged everything published.
+
+        Without it the process can exit while the last samples still wait for a
+        retransmission, and a recorder misses the bag's tail.
+        """
+        pubs = list(self.publishers.values()) + ([self.clock_pub] if self.clock_pub is not None else [])
+        deadline = time.monotonic() + timeout_s
+        acked = True
+        for pub in pubs:
+            left = max(deadline - time.monotonic(), 0.0)
+            acked &= pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        if not acked:
+            self.node.get_logger().warning(f"play: not every subscriber acknowledged the last messages "
+                                           f"within {timeout_s:.1f} s")
+        return acked
