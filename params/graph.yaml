@@ -6,7 +6,7 @@
 surround_reid_launch:
   ros__parameters:
     namespace: /surround_reid
-    nodes: [sensor_monitor, tracker_front, tracker_left, tracker_right]
+    nodes: [sensor_monitor, tracker_front, tracker_left, tracker_right, fusion]
     sensor_monitor:
       type: sensor_monitor
     tracker_front:
@@ -15,6 +15,8 @@ surround_reid_launch:
       type: camera_tracker
     tracker_right:
       type: camera_tracker
+    fusion:
+      type: fusion
 
 /surround_reid/sensor_monitor:
   ros__parameters:
@@ -34,3 +36,10 @@ surround_reid_launch:
 /surround_reid/tracker_right:
   ros__parameters:
     camera: right
+
+# Fusion: attention-BDBnet gallery (s1), ground-plane spatial constraint (s2) and the paper's
+# ordered camera-pair rules -> /surround_reid/global_ids. Every parameter is listed in README
+# ("Parameters"); the image sides default to the rig's overlap geometry (negative = computed).
+/surround_reid/fusion:
+  ros__parameters:
+    cameras: [front, left, right]

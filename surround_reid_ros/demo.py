@@ -1,13 +1,12 @@
 """`make demo`: the main job on the built-in default, as far as the project has built it.
 
-Today that is: simulate a short surround-view scenario through the WoodScape rig
-(vehicles crossing in front of the ego from the left camera to the right one),
-start the node graph (sensor monitor and the three camera trackers) in its own
-process, replay the bag over DDS with /clock, record the tracklets and
-/diagnostics, report what the graph saw, score the trackers' local ids against the
-ground truth, and draw an image strip of the ground truth. The fusion node is not
-built yet, so there are no global ids: the demo says so instead of printing
-numbers it does not have.
+Simulate a short surround-view scenario through the WoodScape rig (vehicles crossing in
+front of the ego from the left camera to the right one), start the node graph (sensor
+monitor, the three camera trackers and the fusion node) in its own process, replay the bag
+over DDS with /clock, record the tracklets, the global ids and /diagnostics, report what the
+graph saw, score the global ids (IC per camera, recall, hand-over accuracy) and the trackers'
+local ids against the ground truth, and draw an image strip of the three cameras with the
+boxes coloured by global id.
 """
 
 from __future__ import annotations
@@ -25,14 +24,11 @@ from surround_reid_ros.io.bag import iter_raw, open_reader, summarize
 from surround_reid_ros.io.topics import (
     CAMERAS,
     DIAGNOSTICS_TOPIC,
+    GLOBAL_IDS_TOPIC,
     camera_info_topic,
     detections_topic,
     image_topic,
     tracklets_topic,
-)
-
-NOT_YET = (
-    "fusion node: attention-BDBnet gallery, spatial constraint, global ids (issue 5)",
 )
 
 
@@ -92,24 +88,25 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
     info = simulate_sequence(input_bag, scenario, seed, duration_s)
     print(summarize(input_bag).format())
 
-    _step("2/5 starting the node graph (surround-reid launch --use-sim-time: sensor monitor and three camera "
-          "trackers on one executor) and the recorder")
+    _step("2/5 starting the node graph (surround-reid launch --use-sim-time: sensor monitor, three camera "
+          "trackers and the fusion node on one executor) and the recorder")
     launch = subprocess.Popen(_cli("launch", "--use-sim-time"))
-    outputs = [DIAGNOSTICS_TOPIC] + [tracklets_topic(cam) for cam in CAMERAS]
+    outputs = [DIAGNOSTICS_TOPIC, GLOBAL_IDS_TOPIC] + [tracklets_topic(cam) for cam in CAMERAS]
     record = subprocess.Popen(_cli("record", str(recorded), "--topics", *outputs, "--quiet"))
     try:
         sensor_topics = [t for cam in CAMERAS for t in (image_topic(cam), camera_info_topic(cam),
                                                         detections_topic(cam))]
         _step(f"3/5 replaying the bag over DDS with /clock at {rate}x (the CPU trackers' pace on 2 cores)")
-        # images and detections wait for both the monitor and their camera's tracker
-        both = [f"{t}=2" for cam in CAMERAS for t in (image_topic(cam), detections_topic(cam))]
+        # images wait for the monitor, their camera's tracker and the fusion node; detections for the
+        # monitor and the tracker
+        both = [f"{image_topic(cam)}=3" for cam in CAMERAS] + [f"{detections_topic(cam)}=2" for cam in CAMERAS]
         play = subprocess.run(_cli("play", str(input_bag), "--clock", "--rate", str(rate),
                                    "--wait-for-subscribers", "90", "--subscribers", *both,
                                    "--topics", *sensor_topics))
         if play.returncode != 0:
             print("demo: play failed", file=sys.stderr)
             return 1
-        time.sleep(3.0)  # the trackers finish their last frame, the monitor reports
+        time.sleep(3.0)  # the trackers and the fusion node finish their last frame, the monitor reports
         if launch.poll() is not None:
             print(f"demo: the node graph died (status {launch.returncode})", file=sys.stderr)
             return 1
@@ -133,18 +130,27 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
         print(f"{cam:<8} {info.frames:>13} {synced:>7} {tracker.get('frames_tracked', '?'):>7} "
               f"{tracker.get('frames_dropped_behind', '?'):>7} {image_status.get('rate_hz', '?'):>9}  "
               f"{cam_status.get('_message', 'no status')}")
+    fusion = statuses.get("/surround_reid/fusion: fusion", {})
+    print(f"fusion: {fusion.get('frames_fused', '?')} frames fused, {fusion.get('new_targets', '?')} new targets, "
+          f"{fusion.get('ids_inherited', '?')} inherited an id, {fusion.get('new_ids', '?')} new global ids "
+          f"({fusion.get('_message', 'no status')})")
     scores = read_bag_outputs(recorded, input_bag)
+    if not scores.global_:
+        print("demo: the fusion node published no global ids", file=sys.stderr)
+        ok = False
+    else:
+        result = evaluate(frames_for(scores, "global"), mode="global")
+        print()
+        print(format_metrics_table(result, title="the graph's global ids against the ground truth "
+                                                 "(IC = 1 - IDSW/ID, paper Eq. 8)"))
     if scores.local:
         result = evaluate(frames_for(scores, "local"), mode="local")
         print()
-        print(format_metrics_table(result, title="camera trackers, local ids, against the ground truth"))
-    strip = render_strip(input_bag, out / "ground_truth_strip.png", source="gt", moments=4)
-    _step(f"5/5 image strip of the ground truth (boxes coloured by vehicle id): {strip}")
+        print(format_metrics_table(result, title="camera trackers alone, local ids"))
+    strip = render_strip(input_bag, out / "global_ids_strip.png", source="global", moments=4, boxes_bag=recorded)
+    _step(f"5/5 image strip of the three cameras, boxes coloured by global id: {strip}")
     print(f"{info.gt_objects} labelled boxes of {info.vehicles} vehicles; the simulated detector reported "
           f"{info.detections} boxes")
-    print("\nNot built yet, so there are no global ids and no cross-camera IC:")
-    for item in NOT_YET:
-        print(f"  - {item}")
     if not ok:
         print("\ndemo: the graph lost more than a tenth of the frames (see the table above)", file=sys.stderr)
         return 1

@@ -8,6 +8,8 @@ uint8 RULE_LEFT_FRONT=4    # new in left camera, matched against front
 uint8 RULE_FRONT_LEFT=5    # new on the left side of front camera, matched against left
 uint8 RULE_FRONT_RIGHT=6   # new on the right side of front camera, matched against right
 uint8 RULE_RIGHT_FRONT=7   # new in right camera, matched against front
+uint8 RULE_LEFT_RIGHT=8    # new on the outer side of left, matched against right's outer side (rear overlap)
+uint8 RULE_RIGHT_LEFT=9    # new on the outer side of right, matched against left's outer side (rear overlap)
 
 uint32 global_id
 string camera

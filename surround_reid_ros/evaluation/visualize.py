@@ -47,7 +47,9 @@ def _boxes(msg, source: str) -> list[tuple[int, tuple[float, float, float, float
 
 
 def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: int = 4,
-                 width: int = 640) -> Path:
+                 width: int = 640, boxes_bag: str | Path | None = None) -> Path:
+    """Images of ``bag`` at ``moments`` stamps, three cameras a row, with the boxes of ``source``
+    (read from ``boxes_bag`` when given: a recorded output beside its input bag)."""
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}")
     topics = {"gt": [ground_truth_topic(c) for c in CAMERAS], "detections": [detections_topic(c) for c in CAMERAS],
@@ -60,19 +62,27 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
         picked = {stamps[int(i)] for i in np.linspace(0, len(stamps) - 1, moments)}
         images: dict[tuple[str, int], np.ndarray] = {}
         boxes: dict[tuple[str, int], list] = {}
-        for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS] + topics):
+        for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS] + ([] if boxes_bag else topics)):
             msg = ts.deserialize(raw.data, raw.msgtype)
             stamp = stamp_ns(msg.header)
             if stamp not in picked:
                 continue
-            cam = raw.topic.split("/")[2] if raw.topic.startswith("/cameras/") else getattr(msg, "camera", "")
             if raw.topic.endswith("/compressed"):
-                images[(cam, stamp)] = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_COLOR)
+                images[(raw.topic.split("/")[2], stamp)] = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8),
+                                                                        cv2.IMREAD_COLOR)
             else:
-                cam = msg.camera
-                boxes.setdefault((cam, stamp), []).extend(_boxes(msg, source))
+                boxes.setdefault((msg.camera, stamp), []).extend(_boxes(msg, source))
     finally:
         reader.close()
+    if boxes_bag is not None:
+        reader = open_reader(boxes_bag)
+        try:
+            for raw in iter_raw(reader, topics):
+                msg = ts.deserialize(raw.data, raw.msgtype)
+                if stamp_ns(msg.header) in picked:
+                    boxes.setdefault((msg.camera, stamp_ns(msg.header)), []).extend(_boxes(msg, source))
+        finally:
+            reader.close()
     rows = []
     for stamp in sorted(picked):
         row = []

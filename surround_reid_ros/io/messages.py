@@ -72,3 +72,16 @@ def camera_info(hdr: Any, fields: dict[str, Any]) -> Any:
         distortion_model=fields["distortion_model"], d=np.asarray(fields["d"], float),
         k=np.asarray(fields["k"], float), r=np.asarray(fields["r"], float), p=np.asarray(fields["p"], float),
         binning_x=0, binning_y=0, roi=roi)
+
+
+def tracklet(local_id: int, box: Sequence[float], state: int, front: Any, rear: Any, tracking_confidence: float = 1.0,
+             iou_r: float = 1.0, age: int = 0, is_new: bool = False) -> Any:
+    return _t("surround_reid_msgs/msg/Tracklet")(
+        local_id=int(local_id), box=pixel_box(box), tracking_confidence=float(tracking_confidence), iou_r=float(iou_r),
+        reid_confidence=float(tracking_confidence * iou_r), occlusion_coefficient=0.0, state=int(state),
+        frames_occluded=0, age=int(age), is_new=bool(is_new), template_updated=False, front_wheel=front,
+        rear_wheel=rear)
+
+
+def tracklet_array(hdr: Any, camera: str, tracklets: list[Any]) -> Any:
+    return _t("surround_reid_msgs/msg/TrackletArray")(header=hdr, camera=camera, tracklets=tracklets)

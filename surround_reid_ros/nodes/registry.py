@@ -8,6 +8,7 @@ from typing import Any
 NODE_TYPES: dict[str, str] = {
     "sensor_monitor": "surround_reid_ros.nodes.sensor_monitor:SensorMonitor",
     "camera_tracker": "surround_reid_ros.nodes.camera_tracker:CameraTrackerNode",
+    "fusion": "surround_reid_ros.nodes.fusion:FusionNode",
 }
 
 

@@ -59,7 +59,8 @@ def camera_frames(bag: Path, camera: str):
                 slot["jpeg"] = bytes(msg.data)
             elif raw.topic.endswith("/detections"):
                 slot["dets"] = [DetectionInput(np.array([d.box.x_min, d.box.y_min, d.box.x_max, d.box.y_max]),
-                                               float(d.score)) for d in msg.detections]
+                                               float(d.score), (d.front_wheel, d.rear_wheel))
+                                for d in msg.detections]
             else:
                 slot["gt"] = ([int(o.object_id) for o in msg.objects],
                               [(o.box.x_min, o.box.y_min, o.box.x_max, o.box.y_max) for o in msg.objects])

@@ -1,0 +1,88 @@
+"""`surround-reid ablate multi-camera`: the paper's Table 3 on the benchmark's test split.
+
+Each test bag is tracked once by the three CameraTrackers (shipped weights, default
+parameters: the "+IoU_R+C_R, N=4" configuration of Tables 1-2); every row then replays the
+same tracklets through the FusionEngine with its own features and scores, and is scored on
+global ids: IC per camera, recall, IDF1 and hand-over accuracy, the paper's numbers beside.
+
+Rows: Baseline = plain BDB features (fixed Batch DropBlock mask) and appearance only;
++Attention module = attention-BDBnet features, appearance only; +Attention +Spatial = the
+full method (s1 and s2, with the uncertainty gate). One extra row, spatial constraint only,
+shows what the wheel points alone achieve.
+"""
+
+from __future__ import annotations
+
+import json
+import operator
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from functools import reduce
+from pathlib import Path
+
+from surround_reid_ros.evaluation.metrics import Metrics, evaluate
+from surround_reid_ros.evaluation.report import format_paper_table
+from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
+from surround_reid_ros.fusion.offline import fuse, track_bag
+from surround_reid_ros.geometry.rig import Rig
+from surround_reid_ros.io.topics import CAMERAS
+from surround_reid_ros.tracking.camera_tracker import CameraTracker
+
+PAPER_TABLE3 = {"Baseline": (0.84, 0.85, 0.86), "+Attention module": (0.87, 0.92, 0.89),
+                "+Attention +Spatial constraint": (0.94, 0.96, 0.97)}
+COLUMNS = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "hand-over", "paper IC_front", "paper IC_left",
+           "paper IC_right")
+
+
+@dataclass(frozen=True)
+class FusionVariant:
+    name: str
+    features: str | None  # key into the feature sources, None: no appearance
+    params: FusionParams
+
+
+def table3_variants(base: FusionParams) -> list[FusionVariant]:
+    return [
+        FusionVariant("Baseline", "bdb", replace(base, use_spatial=False)),
+        FusionVariant("+Attention module", "attention", replace(base, use_spatial=False)),
+        FusionVariant("+Attention +Spatial constraint", "attention", base),
+        FusionVariant("Spatial constraint only", None, replace(base, use_appearance=False)),
+    ]
+
+
+def _row(name: str, per_camera: dict[str, Metrics]) -> tuple[str, dict]:
+    row: dict[str, float] = {f"IC_{c}": per_camera[c].ic for c in CAMERAS if c in per_camera}
+    overall = reduce(operator.add, per_camera.values())
+    row.update({"recall": overall.recall, "IDF1": overall.idf1, "hand-over": overall.handover_accuracy})
+    paper = PAPER_TABLE3.get(name)
+    if paper:
+        row.update({f"paper IC_{c}": v for c, v in zip(CAMERAS, paper, strict=True)})
+    return name, row
+
+
+def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracker], rig: Rig,
+                        features: dict[str, FeatureSource], base: FusionParams | None = None,
+                        max_sequences: int | None = None, split: str = "test", progress: bool = True,
+                        json_path: Path | None = None) -> str:
+    bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
+    variants = table3_variants(base or FusionParams())
+    totals: dict[str, dict[str, Metrics]] = {v.name: {} for v in variants}
+    begin = time.monotonic()
+    for i, bag in enumerate(bags):
+        frames = track_bag(bag, make_tracker)
+        for v in variants:
+            engine = FusionEngine(rig, features[v.features] if v.features else None, v.params)
+            result = evaluate(fuse(frames, engine), mode="global")
+            for cam, m in result.per_camera.items():
+                acc = totals[v.name]
+                acc[cam] = acc[cam] + m if cam in acc else m
+        if progress:
+            ic = {v.name: [round(totals[v.name][c].ic, 3) for c in CAMERAS if c in totals[v.name]] for v in variants}
+            print(f"ablate: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s); IC so far: {ic}",
+                  file=sys.stderr, flush=True)
+    rows = [_row(v.name, totals[v.name]) for v in variants]
+    if json_path is not None:
+        json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows)}, indent=1))
+    return format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split)", rows, COLUMNS)

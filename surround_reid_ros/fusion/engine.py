@@ -1,0 +1,361 @@
+"""FusionEngine: per-camera tracklets in, globally consistent ids out (paper Sec. 3.2-3.3).
+
+Frames are processed one camera-frame at a time, in stamp order (for frames of one stamp: left,
+front, right — the paper's order, left<->front first, then front<->right). Per frame:
+
+1. a tracklet whose local id is mapped keeps its global id (``RULE_KNOWN``); lost tracklets
+   release their local id;
+2. a tracklet seen for the first time in state tracked/occluded is a *new target* (tentative
+   ones wait until the camera tracker confirms them, so false positives do not spend gallery
+   lookups and ids). Its rule comes from the image side it appears on (``CameraRegions``):
+   outer side of left/right -> its own camera's recently ended ids; elsewhere on left/right ->
+   the front camera's ids; left/right side of the front camera -> the left/right camera's;
+3. each candidate gets s1 = ln(1/D_F + 1) from the gallery and, from the wheel points on the
+   ground, s2 = ln(1/D_K + 1) and an admissibility test (``spatial``); the candidate's last
+   ground observation is moved by its velocity to the new target's stamp and its ellipse grows
+   with the time gap; s = (alpha*s1 + beta*s2)/(alpha+beta) over the scores available;
+4. new targets and admissible candidates are paired greedily by descending s above
+   ``threshold`` (one global id per camera at a time); the rest get new global ids;
+5. features of new targets, and every ``gallery_every`` frames of confirmed good tracks
+   (C_R >= ``gallery_min_quality``, box not cut by the image border), go into the gallery.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from surround_reid_ros.fusion.gallery import Gallery, score_of_distance
+from surround_reid_ros.fusion.regions import (
+    OPPOSITE,
+    RULE_KNOWN,
+    RULE_LEFT_RIGHT,
+    RULE_NEW_ID,
+    RULE_NONE,
+    RULE_RIGHT_LEFT,
+    RULE_SAME_CAMERA,
+    CameraRegions,
+    regions_from_rig,
+)
+from surround_reid_ros.fusion.spatial import GroundWheels, SpatialParams, compare, lift_wheels
+from surround_reid_ros.geometry.rig import Rig
+
+TENTATIVE, TRACKED, OCCLUDED, LOST = 0, 1, 2, 3  # surround_reid_msgs/Tracklet STATE_*
+CAMERA_ORDER = {"left": 0, "front": 1, "right": 2}  # within one stamp (paper: left<->front, then front<->right)
+
+
+class FeatureSource(Protocol):
+    """What the engine needs of the re-ID network (reid.FeatureExtractor provides it)."""
+
+    def extract(self, image: np.ndarray, boxes: np.ndarray) -> np.ndarray: ...
+
+
+class OutOfOrder(ValueError):
+    """A camera frame older than the last one processed for that camera."""
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    alpha: float = 1.0  # weight of s1 (appearance)
+    beta: float = 1.0  # weight of s2 (spatial)
+    threshold: float = 0.6  # least fused score s that inherits an id
+    use_appearance: bool = True
+    use_spatial: bool = True
+    gallery_size: int = 10  # features kept per global id
+    gallery_every: int = 5  # frames between gallery updates of one track
+    gallery_min_quality: float = 0.5  # least C_R of a track whose crop goes into the gallery
+    gallery_ttl_s: float = 10.0  # ids not seen this long leave the gallery
+    border_px: float = 4.0  # a box this close to the image border is cut: no gallery update from it
+    handover_window_s: float = 1.0  # how long after it was last seen a track of another camera is a candidate
+    same_camera_window_s: float = 5.0  # how long an ended track can be re-identified in its own camera
+    own_camera_fallback: bool = False  # also offer a camera's recently ended ids to targets of rules 2 and 3
+    retry_frames: int = 30  # a target that got a new id is associated again during its first frames ...
+    retry_every: int = 3  # ... every this many frames (0 frames: associate once, as the paper does)
+    rear_overlap: bool = True  # outer sides of left and right are matched with each other where the rig overlaps
+
+
+@dataclass(frozen=True)
+class TrackletInput:
+    local_id: int
+    box: np.ndarray  # (4,) x_min, y_min, x_max, y_max
+    state: int
+    reid_confidence: float = 1.0
+    wheels: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))  # (front, rear) x (u, v, visibility)
+
+
+@dataclass
+class GlobalAssignment:
+    global_id: int  # 0: none yet (tentative)
+    local_id: int
+    box: np.ndarray
+    state: int
+    reid_confidence: float
+    ground_position: np.ndarray  # (2,) xy in the vehicle frame, NaN when unknown
+    rule: int = RULE_NONE
+    s1: float = float("nan")
+    s2: float = float("nan")
+    s: float = float("nan")
+
+
+@dataclass
+class _Seen:
+    stamp_ns: int
+    wheels: GroundWheels
+    velocity: np.ndarray  # m/s of the wheel midpoint (zeros until two observations)
+    u: float = float("nan")  # box centre column at the last observation
+
+
+@dataclass
+class _CameraState:
+    local_to_global: dict[int, int] = field(default_factory=dict)
+    seen: dict[int, _Seen] = field(default_factory=dict)  # global id -> last observation in this camera
+    gallery_age: dict[int, int] = field(default_factory=dict)  # local id -> frames since its last gallery feature
+    provisional: dict[int, int] = field(default_factory=dict)  # local id with a new id -> frames since then
+    last_stamp_ns: int = -1
+
+    def live(self) -> set[int]:
+        return set(self.local_to_global.values())
+
+
+@dataclass
+class FusionStats:
+    frames: int = 0
+    new_targets: int = 0
+    inherited: int = 0
+    reassigned: int = 0  # new ids replaced by an inherited one on a retry
+    new_ids: int = 0
+    features: int = 0
+    out_of_order: int = 0
+    by_rule: dict[int, int] = field(default_factory=dict)
+
+
+class FusionEngine:
+    def __init__(self, rig: Rig, features: FeatureSource | None, params: FusionParams | None = None,
+                 regions: CameraRegions | None = None, spatial: SpatialParams | None = None) -> None:
+        self.rig = rig
+        self.features = features
+        self.params = params or FusionParams()
+        self.spatial = spatial or SpatialParams()
+        self.regions = regions or regions_from_rig(rig)
+        self.gallery = Gallery(self.params.gallery_size, self.params.gallery_ttl_s)
+        self.cameras = {name: _CameraState() for name in rig.names}
+        self.stats = FusionStats()
+        self._next_id = 1
+
+    def _new_id(self) -> int:
+        gid, self._next_id = self._next_id, self._next_id + 1
+        self.stats.new_ids += 1
+        return gid
+
+    def _usable_crop(self, camera: str, box: np.ndarray) -> bool:
+        cam = self.rig[camera]
+        b = self.params.border_px
+        return bool(box[0] > b and box[1] > b and box[2] < cam.width - b and box[3] < cam.height - b)
+
+    def process(self, camera: str, stamp_ns: int, tracklets: list[TrackletInput],
+                image: np.ndarray | Callable[[], np.ndarray | None] | None = None) -> list[GlobalAssignment]:
+        """One camera frame; ``image`` (or a function that decodes it) only serves crops when needed."""
+        if camera not in self.cameras:
+            raise ValueError(f"unknown camera {camera!r} (rig has {', '.join(self.cameras)})")
+        state = self.cameras[camera]
+        if stamp_ns < state.last_stamp_ns:
+            self.stats.out_of_order += 1
+            raise OutOfOrder(f"{camera}: frame at {stamp_ns} ns is older than the last one ({state.last_stamp_ns} ns)")
+        state.last_stamp_ns = stamp_ns
+        self.stats.frames += 1
+        cam = self.rig[camera]
+        out: list[GlobalAssignment] = []
+        wheels: list[GroundWheels] = []
+        new: list[int] = []
+        retry: list[int] = []
+        refresh: list[int] = []
+        for tr in tracklets:
+            box = np.asarray(tr.box, float)
+            g = lift_wheels(cam, tr.wheels, float(box[3] - box[1]), self.spatial)
+            wheels.append(g)
+            a = GlobalAssignment(0, tr.local_id, box, tr.state, tr.reid_confidence, g.position())
+            out.append(a)
+            if tr.state == LOST:
+                a.global_id = state.local_to_global.pop(tr.local_id, 0)
+                a.rule = RULE_KNOWN if a.global_id else RULE_NONE
+                state.gallery_age.pop(tr.local_id, None)
+                state.provisional.pop(tr.local_id, None)
+                continue
+            gid = state.local_to_global.get(tr.local_id)
+            if gid is not None:
+                a.global_id, a.rule = gid, RULE_KNOWN
+                self._observe(state, gid, stamp_ns, g, 0.5 * (box[0] + box[2]))
+                if tr.local_id in state.provisional:
+                    age = state.provisional[tr.local_id] = state.provisional[tr.local_id] + 1
+                    if age > self.params.retry_frames:
+                        del state.provisional[tr.local_id]
+                    elif tr.state == TRACKED and age % max(1, self.params.retry_every) == 0:
+                        retry.append(len(out) - 1)
+                        continue
+                age = state.gallery_age.get(tr.local_id, 0) + 1
+                state.gallery_age[tr.local_id] = age
+                if (age >= self.params.gallery_every and tr.state == TRACKED
+                        and tr.reid_confidence >= self.params.gallery_min_quality and self._usable_crop(camera, box)):
+                    refresh.append(len(out) - 1)
+            elif tr.state in (TRACKED, OCCLUDED):
+                new.append(len(out) - 1)
+        targets = new + retry
+        feats = self._extract(image, [out[i].box for i in targets + refresh]) if self.params.use_appearance else None
+        target_feats = feats[: len(targets)] if feats is not None else None
+        matches = self._associate(camera, stamp_ns, [out[i] for i in targets], [wheels[i] for i in targets],
+                                  target_feats, retries=len(retry))
+        for k, i in enumerate(targets):
+            a = out[i]
+            match = matches.get(k)
+            if k >= len(new):  # a retry: keep the id it has unless a candidate now passes
+                if match is None:
+                    continue
+                self._reassign(state, a.local_id, a.global_id, match[0])
+                del state.provisional[a.local_id]
+                self.stats.reassigned += 1
+            elif match is None:
+                a.global_id, a.rule = self._new_id(), RULE_NEW_ID
+                if self.params.retry_frames > 0:
+                    state.provisional[a.local_id] = 0
+            a.global_id, a.rule, a.s1, a.s2, a.s = match if match is not None else (a.global_id, a.rule, a.s1,
+                                                                                   a.s2, a.s)
+            self.stats.by_rule[a.rule] = self.stats.by_rule.get(a.rule, 0) + 1
+            state.local_to_global[a.local_id] = a.global_id
+            state.gallery_age[a.local_id] = 0
+            self._observe(state, a.global_id, stamp_ns, wheels[i], 0.5 * (a.box[0] + a.box[2]))
+            if target_feats is not None and self._usable_crop(camera, a.box):
+                self.gallery.add(a.global_id, target_feats[k], stamp_ns)
+        if feats is not None:
+            for k, i in enumerate(refresh):
+                self.gallery.add(out[i].global_id, feats[len(targets) + k], stamp_ns)
+                state.gallery_age[out[i].local_id] = 0
+        self._forget(stamp_ns)
+        return out
+
+    def _reassign(self, state: _CameraState, local_id: int, old: int, new: int) -> None:
+        """A provisional id gives way to an inherited one: its features and observations follow."""
+        self.gallery.merge(old, new)
+        seen = state.seen.pop(old, None)
+        if seen is not None and new not in state.seen:
+            state.seen[new] = seen
+        state.local_to_global[local_id] = new
+
+    def _extract(self, image, boxes: list[np.ndarray]) -> np.ndarray | None:
+        if not boxes or self.features is None or image is None:
+            return None
+        frame = image() if callable(image) else image
+        if frame is None:
+            return None
+        self.stats.features += len(boxes)
+        return self.features.extract(frame, np.stack(boxes))
+
+    @staticmethod
+    def wheels_of(keypoints: tuple) -> np.ndarray:
+        """(front, rear) WheelKeypoint-like objects (u, v, visibility) -> (2, 3); unknown when absent."""
+        if len(keypoints) != 2:
+            return np.zeros((2, 3))
+        return np.array([[k.u, k.v, k.visibility] for k in keypoints], float)
+
+    def _observe(self, state: _CameraState, gid: int, stamp_ns: int, wheels: GroundWheels, u: float) -> None:
+        """Remember where a global id was last seen in this camera (wheels on the ground, box column)."""
+        self.gallery.seen(gid, stamp_ns)
+        prev = state.seen.get(gid)
+        if not wheels.any and prev is not None:
+            prev.stamp_ns, prev.u = stamp_ns, u  # still there; its ground position is unknown this frame
+            return
+        velocity = np.zeros(2)
+        if prev is not None and prev.wheels.any and wheels.any and stamp_ns > prev.stamp_ns:
+            dt = (stamp_ns - prev.stamp_ns) / 1e9
+            measured = (wheels.position() - prev.wheels.position()) / dt
+            velocity = 0.7 * prev.velocity + 0.3 * measured if np.isfinite(measured).all() else prev.velocity
+        state.seen[gid] = _Seen(stamp_ns, wheels, velocity, u)
+
+    def _candidates(self, camera: str, rule: int, other: str, u: float,
+                    stamp_ns: int) -> list[tuple[int, _Seen, int]]:
+        """(global id, its last observation, the rule that offers it) for what the target's rule allows."""
+        taken = self.cameras[camera].live()
+        pools: list[tuple[str, float, int]] = []  # (camera, window, rule)
+        if rule == RULE_SAME_CAMERA or self.params.own_camera_fallback:
+            pools.append((camera, self.params.same_camera_window_s, RULE_SAME_CAMERA))
+        if rule != RULE_SAME_CAMERA:
+            pools.append((other, self.params.handover_window_s, rule))
+        elif self.params.rear_overlap and self.regions.rear_overlap and camera in OPPOSITE:
+            opposite, rear_rule = OPPOSITE[camera]
+            if opposite in self.cameras:
+                pools.append((opposite, self.params.handover_window_s, rear_rule))
+        found: dict[int, tuple[_Seen, int]] = {}
+        for name, window_s, offered_by in pools:
+            st = self.cameras[name]
+            live = st.live()
+            for gid, seen in st.seen.items():
+                if gid in taken or gid in found:
+                    continue
+                if name == camera:
+                    if gid in live:
+                        continue
+                elif offered_by in (RULE_LEFT_RIGHT, RULE_RIGHT_LEFT) and not self.regions.outer(name, seen.u):
+                    continue  # the rear overlap: only the other camera's outer side
+                if 0 <= (stamp_ns - seen.stamp_ns) / 1e9 <= window_s or (name != camera and gid in live):
+                    found[gid] = (seen, offered_by)
+        return [(gid, seen, offered_by) for gid, (seen, offered_by) in found.items()]
+
+    def _score(self, feature: np.ndarray | None, wheels: GroundWheels, gid: int, seen: _Seen,
+               stamp_ns: int) -> tuple[float, float, float] | None:
+        """(s1, s2, s) of one candidate, or None when the spatial constraint rules it out."""
+        p = self.params
+        s1 = s2 = float("nan")
+        if p.use_appearance and feature is not None and gid in self.gallery:
+            s1 = score_of_distance(self.gallery.distance(feature, gid))
+        if p.use_spatial and seen.wheels.any and wheels.any:
+            dt = max(0.0, (stamp_ns - seen.stamp_ns) / 1e9)
+            if dt <= p.handover_window_s:
+                predicted = seen.wheels.moved(seen.velocity * dt, (self.spatial.speed_sigma_mps * dt) ** 2)
+                match = compare(wheels, predicted, self.spatial)
+                if not match.admissible:
+                    return None
+                s2 = match.s2
+        terms = [(w, v) for w, v in ((p.alpha, s1), (p.beta, s2)) if math.isfinite(v) and w > 0]
+        if not terms:
+            return None
+        s = sum(w * v for w, v in terms) / sum(w for w, _ in terms)
+        return s1, s2, s
+
+    def _associate(self, camera: str, stamp_ns: int, targets: list[GlobalAssignment], wheels: list[GroundWheels],
+                   feats: np.ndarray | None, retries: int = 0) -> dict[int, tuple[int, int, float, float, float]]:
+        """Target index -> (global id, rule, s1, s2, s) for the targets that inherit an id.
+
+        The last ``retries`` targets already hold a (provisional) id of their own."""
+        pairs = []
+        for k, a in enumerate(targets):
+            u = 0.5 * (a.box[0] + a.box[2])
+            rule, other = self.regions.rule(camera, u)
+            if k < len(targets) - retries:
+                a.rule = rule
+                self.stats.new_targets += 1
+            feature = feats[k] if feats is not None else None
+            for gid, seen, offered_by in self._candidates(camera, rule, other, u, stamp_ns):
+                scored = self._score(feature, wheels[k], gid, seen, stamp_ns)
+                if scored is not None and scored[2] >= self.params.threshold:
+                    pairs.append((scored[2], k, gid, scored, offered_by))
+        matches: dict[int, tuple[int, int, float, float, float]] = {}
+        used_ids: set[int] = set()
+        for _s, k, gid, (s1, s2, s), rule in sorted(pairs, key=lambda p: -p[0]):
+            if k in matches or gid in used_ids:
+                continue
+            used_ids.add(gid)
+            matches[k] = (gid, rule, s1, s2, s)
+            self.stats.inherited += 1
+        return matches
+
+    def _forget(self, now_ns: int) -> None:
+        """Drop observations no rule can use any more, and gallery ids unseen for ttl."""
+        keep_ns = int(max(self.params.handover_window_s, self.params.same_camera_window_s) * 1e9)
+        for st in self.cameras.values():
+            live = st.live()
+            for gid in [g for g, s in st.seen.items() if g not in live and now_ns - s.stamp_ns > keep_ns]:
+                del st.seen[gid]
+        self.gallery.evict(now_ns)

@@ -1,0 +1,155 @@
+"""Ground-plane spatial constraint (paper Sec. 3.2, Eq. 6 and Fig. 7).
+
+The wheel-ground keypoints of a target go to the ground plane (z = 0, vehicle frame) through
+the camera model. Each lifted point carries a 2x2 covariance: the keypoint's pixel noise
+pushed through the Jacobian d(ground)/d(pixel) of the camera model, plus an isotropic ground
+term for what pixels do not explain (calibration, the slightly different contact points two
+cameras see). The Jacobian grows with distance from the camera (a pixel covers more ground
+far away, most near the horizon), so the uncertainty ellipse does too: Fig. 7's regions,
+derived rather than drawn.
+
+Beyond the paper: each camera sees the wheels of the vehicle side that faces it, and two
+cameras can face opposite sides (a vehicle ahead and slightly left is seen on its right side by
+the front camera and on its left side by the left one): their contact points are then a track
+width apart although the vehicle is the same. With both wheels of a side lifted, the front-rear
+line gives the heading, the camera's position tells which side it sees, and both points move
+half a track width towards the vehicle's centre line (``half_track_m``): D_f and D_r then
+compare the front and rear axle centres, the same points whichever side a camera sees. A target
+with only one usable wheel keeps its contact point with half a track width of extra uncertainty.
+
+When a camera's seen side is unclear, the comparison tries both.
+
+Two observations of the same wheel are compatible when their difference lies inside the
+joint ellipse: Mahalanobis d^2 = dx^T (S_a + S_b)^-1 dx <= ``gate_chi2`` (chi-square, 2 dof;
+9.21 keeps 99 % of true pairs). A candidate is admissible when every wheel seen by both is.
+D_K = D_f + D_r in metres (when only one wheel pair is available, twice its distance) and
+s2 = ln(1/D_K + 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from surround_reid_ros.geometry.fisheye import FisheyeCamera
+
+VIS_OCCLUDED, VIS_VISIBLE = 2, 3  # surround_reid_msgs/WheelKeypoint VISIBILITY_*
+MIN_DISTANCE_M = 1e-3  # guard of ln(1/D + 1) as D -> 0
+
+
+@dataclass(frozen=True)
+class SpatialParams:
+    pixel_sigma_px: float = 1.5  # keypoint noise: base ...
+    pixel_sigma_rel: float = 0.03  # ... plus this share of the box height
+    ground_sigma_m: float = 0.3  # isotropic ground-plane term (calibration, contact-point definition)
+    gate_chi2: float = 9.21  # chi-square 2 dof, 99 %
+    max_range_m: float = 100.0  # lifted points farther than this from the camera are not used
+    speed_sigma_mps: float = 3.0  # growth of a candidate's uncertainty per second since it was seen
+    half_track_m: float = 0.8  # half the track width: contact points -> axle centres (0: off)
+
+
+@dataclass(frozen=True)
+class GroundWheels:
+    """A target's wheel points on the ground: (2, 2) xy (front, rear), (2, 2, 2) covariances,
+    (2,) which of them are usable; ``across``: for a target whose seen side is unclear, the unit
+    vector across it (its axle centres lie half a track width to one side or the other of xy)."""
+
+    xy: np.ndarray
+    cov: np.ndarray
+    ok: np.ndarray
+    across: np.ndarray | None = None
+    half_track_m: float = 0.0
+
+    def hypotheses(self) -> list[np.ndarray]:
+        """The (2, 2) axle-centre (or contact) points this observation may stand for."""
+        if self.across is None:
+            return [self.xy]
+        shift = self.half_track_m * self.across
+        return [self.xy + shift, self.xy - shift]
+
+    @property
+    def any(self) -> bool:
+        return bool(self.ok.any())
+
+    def position(self) -> np.ndarray:
+        """Mean of the usable wheel points (NaN when none)."""
+        return self.xy[self.ok].mean(axis=0) if self.any else np.full(2, np.nan)
+
+    def moved(self, shift: np.ndarray, extra_var: float) -> GroundWheels:
+        """Shifted by ``shift`` with ``extra_var`` (m^2) added to each covariance (prediction)."""
+        return GroundWheels(self.xy + shift, self.cov + extra_var * np.eye(2), self.ok, self.across, self.half_track_m)
+
+
+def lift_wheels(camera: FisheyeCamera, wheels: np.ndarray, box_height: float, params: SpatialParams) -> GroundWheels:
+    """Wheel points (2, 3) rows (u, v, visibility) of one target -> GroundWheels."""
+    wheels = np.asarray(wheels, float).reshape(2, 3)
+    uv = wheels[:, :2]
+    usable = np.isin(wheels[:, 2], (VIS_VISIBLE, VIS_OCCLUDED)) & np.isfinite(uv).all(axis=1)
+    ground = camera.pixel_to_ground(np.where(usable[:, None], uv, camera.intrinsics.cx))[:, :2]
+    usable &= np.isfinite(ground).all(axis=1)
+    reach = np.linalg.norm(ground - camera.translation[:2], axis=1) if usable.any() else np.full(2, np.inf)
+    usable &= np.nan_to_num(reach, nan=np.inf) <= params.max_range_m
+    xy = np.where(usable[:, None], ground, 0.0)
+    cov = np.tile(np.eye(2) * 1e6, (2, 1, 1))
+    if usable.any():
+        jac = camera.ground_jacobian(xy[usable])
+        sigma = params.pixel_sigma_px + params.pixel_sigma_rel * max(box_height, 0.0)
+        cov[usable] = sigma**2 * jac @ jac.transpose(0, 2, 1) + params.ground_sigma_m**2 * np.eye(2)
+    across = None
+    if params.half_track_m > 0 and usable.all():
+        xy, across = to_axle_centres(xy, camera.translation[:2], params.half_track_m)
+    elif params.half_track_m > 0:
+        cov[usable] += params.half_track_m**2 * np.eye(2)  # one wheel: no heading, the side is unknown
+    return GroundWheels(xy, cov, usable, across, params.half_track_m)
+
+
+def to_axle_centres(wheels_xy: np.ndarray, camera_xy: np.ndarray,
+                    half_track_m: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """(front, rear) contact points of the side a camera sees -> the front and rear axle centres.
+
+    The camera sees the side it stands beside. When it stands less than a track width from the
+    side line's extension, it may be inside the vehicle's width band (a vehicle seen nose- or
+    tail-on) where either side fits: the points stay and the unit vector across the vehicle is
+    returned, so that a comparison can try both sides.
+    """
+    heading = wheels_xy[0] - wheels_xy[1]
+    length = float(np.linalg.norm(heading))
+    if length < 1e-6:
+        return wheels_xy, None
+    left = np.array([-heading[1], heading[0]]) / length  # the vehicle's left, perpendicular to its heading
+    offset = float((camera_xy - wheels_xy.mean(axis=0)) @ left)
+    if abs(offset) < 2 * half_track_m:
+        return wheels_xy, left
+    return wheels_xy - np.sign(offset) * half_track_m * left, None
+
+
+@dataclass(frozen=True)
+class SpatialMatch:
+    d_k: float  # D_f + D_r, metres (NaN: no wheel seen by both)
+    s2: float  # ln(1/D_K + 1) (NaN when d_k is)
+    admissible: bool  # inside the uncertainty region (True when there is nothing to check)
+    mahalanobis2: float  # the largest d^2 of the compared wheels
+
+    @property
+    def available(self) -> bool:
+        return bool(np.isfinite(self.d_k))
+
+
+def compare(a: GroundWheels, b: GroundWheels, params: SpatialParams) -> SpatialMatch:
+    """D_K, s2 and the admissibility of two targets' lifted wheels."""
+    both = a.ok & b.ok
+    if not both.any():
+        return SpatialMatch(float("nan"), float("nan"), True, float("nan"))
+    inverse = np.linalg.inv(a.cov[both] + b.cov[both])
+    best: tuple[float, float] | None = None
+    for pa in a.hypotheses():  # a target seen nose- or tail-on: the side that fits best
+        for pb in b.hypotheses():
+            diff = pa[both] - pb[both]
+            d_k = float(np.linalg.norm(diff, axis=1).sum() * (2 / int(both.sum())))
+            m2 = float(np.einsum("ni,nij,nj->n", diff, inverse, diff).max())
+            if best is None or d_k < best[0]:
+                best = (d_k, m2)
+    d_k, m2 = best
+    s2 = float(np.log(1.0 / max(d_k, MIN_DISTANCE_M) + 1.0))
+    return SpatialMatch(d_k, s2, m2 <= params.gate_chi2, m2)

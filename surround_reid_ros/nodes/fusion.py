@@ -1,0 +1,257 @@
+"""fusion: the three cameras' tracklets in, /surround_reid/global_ids out, through the same
+FusionEngine the offline ablation runs.
+
+Inputs: each camera's tracklets (reliable: an association must not miss a track's first frame)
+and compressed image (sensor-data QoS; kept for ``image_buffer_s`` and decoded only when the
+engine needs crops: a new target or a gallery refresh). Crops are cut from the images rather
+than carried in the tracklets: most frames need none, so the trackers stay unchanged and the
+fusion node decodes an image only a few times per second per camera.
+
+Ordering: frames wait in a short queue and are processed in (stamp, left, front, right) order,
+as the paper associates left<->front before front<->right; a frame is taken once every other
+camera that is not silent has reached its stamp, or after ``reorder_timeout_s`` — so a camera
+that goes silent delays the others by that much, is reported on /diagnostics, and the others
+go on. A frame older than what was already processed for its camera is counted and dropped.
+One GlobalTrackArray is published per processed frame, stamped with the source image's stamp.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from typing import Any
+
+import cv2
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from sensor_msgs.msg import CompressedImage
+
+from surround_reid_msgs.msg import GlobalTrack, GlobalTrackArray, TrackletArray
+from surround_reid_ros.fusion.engine import CAMERA_ORDER, FusionEngine, FusionParams, OutOfOrder, TrackletInput
+from surround_reid_ros.fusion.regions import CameraRegions, regions_from_rig
+from surround_reid_ros.fusion.spatial import SpatialParams
+from surround_reid_ros.io.messages import stamp_ns
+from surround_reid_ros.io.qos import reliable_qos
+from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, image_topic, optical_frame, tracklets_topic
+from surround_reid_ros.nodes.base import OK, WARN, SurroundNode
+from surround_reid_ros.nodes.parameters import ParamSpec
+
+GROUND_FRAME = "base_link"
+_FUSION = FusionParams()
+_SPATIAL = SpatialParams()
+
+
+def _f(name: str, description: str, **limits: Any) -> ParamSpec:
+    return ParamSpec(name, getattr(_FUSION, name), description, **limits)
+
+
+def _s(name: str, description: str, **limits: Any) -> ParamSpec:
+    return ParamSpec(name, getattr(_SPATIAL, name), description, **limits)
+
+
+def tracklet_inputs(msg: TrackletArray) -> list[TrackletInput]:
+    """Tracklets of one message as the engine takes them; non-finite boxes are left out."""
+    out = []
+    for t in msg.tracklets:
+        box = np.array([t.box.x_min, t.box.y_min, t.box.x_max, t.box.y_max], float)
+        if not np.isfinite(box).all() or box[2] < box[0] or box[3] < box[1]:
+            continue
+        out.append(TrackletInput(int(t.local_id), box, int(t.state), float(t.reid_confidence),
+                                 FusionEngine.wheels_of((t.front_wheel, t.rear_wheel))))
+    return out
+
+
+class FusionNode(SurroundNode):
+    """Cross-camera re-ID: attention-BDBnet gallery, spatial constraint, the paper's ordered rules."""
+
+    PARAMETERS = (
+        ParamSpec("cameras", list(CAMERAS), "cameras whose tracklets are fused"),
+        ParamSpec("rig_file", "", "rig parameter file (params/rig_*.yaml); empty: the shipped WoodScape rig at "
+                  "1280x720"),
+        ParamSpec("weights", "", "re-ID weights file; empty: the attention-BDBnet shipped with the package"),
+        ParamSpec("device", "auto", "where the re-ID network runs", choices=("auto", "cpu", "cuda")),
+        ParamSpec("threads", 2, "CPU threads for the re-ID network", min=1, max=64),
+        ParamSpec("front_split_u", -1.0, "front camera: columns left of this are its left side (px; < 0: from the "
+                  "rig's overlap)"),
+        ParamSpec("left_outer_u", -1.0, "left camera: columns left of this are its outer side (px; < 0: from "
+                  "the rig)"),
+        ParamSpec("right_outer_u", -1.0, "right camera: columns right of this are its outer side (px; < 0: "
+                  "from the rig)"),
+        ParamSpec("reorder_timeout_s", 0.3, "longest wait for the other cameras before a frame is processed",
+                  min=0.0, max=10.0),
+        ParamSpec("image_buffer_s", 2.0, "seconds of images kept per camera for crops", min=0.1, max=30.0),
+        _f("alpha", "weight of the appearance score s1", min=0.0),
+        _f("beta", "weight of the spatial score s2", min=0.0),
+        _f("threshold", "least fused score s that inherits a global id", min=0.0),
+        _f("use_appearance", "score candidates by re-ID features (s1)"),
+        _f("use_spatial", "score and gate candidates by the wheel points on the ground (s2)"),
+        _f("gallery_size", "features kept per global id (the latest good ones)", min=1, max=1000),
+        _f("gallery_every", "frames between gallery updates of one track", min=1, max=1000),
+        _f("gallery_min_quality", "least C_R of a track whose crop goes into the gallery", min=0.0, max=1.0),
+        _f("gallery_ttl_s", "seconds unseen after which an id leaves the gallery", min=0.0),
+        _f("border_px", "boxes this close to the image border are cut: no gallery update", min=0.0),
+        _f("handover_window_s", "seconds after it was last seen that another camera's track is a candidate",
+           min=0.0),
+        _f("same_camera_window_s", "seconds an ended track can be re-identified in its own camera", min=0.0),
+        _f("own_camera_fallback", "also offer a camera's recently ended ids to new targets of the cross-camera "
+           "rules"),
+        _f("retry_frames", "frames after a new id during which the target is associated again (0: once, as "
+           "the paper)", min=0, max=10000),
+        _f("retry_every", "frames between those retries", min=1, max=1000),
+        _s("pixel_sigma_px", "wheel point pixel noise: base (px)", min=0.0),
+        _s("pixel_sigma_rel", "wheel point pixel noise: share of the box height", min=0.0),
+        _s("ground_sigma_m", "isotropic ground uncertainty added to each lifted wheel point (m)", min=0.0),
+        _s("gate_chi2", "Mahalanobis gate of the uncertainty region (chi-square, 2 dof)", min=0.0),
+        _s("max_range_m", "wheel points lifted farther than this from the camera are not used (m)", min=0.0),
+        _s("speed_sigma_mps", "growth of a candidate's position uncertainty per second since seen (m/s)",
+           min=0.0),
+    )
+
+    def __init__(self, node_name: str = "fusion", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        import torch
+
+        from surround_reid_ros.geometry.rig import Rig
+        from surround_reid_ros.simulation.sequence import load_rig
+
+        rig_file = str(self.params["rig_file"])
+        rig = Rig.from_yaml(rig_file) if rig_file else load_rig((1280, 720))
+        self.cameras = [str(c) for c in self.params["cameras"]]
+        for c in self.cameras:
+            if c not in rig.names:
+                raise ValueError(f"camera {c!r} is not in the rig ({', '.join(rig.names)})")
+        computed = regions_from_rig(rig)
+        regions = CameraRegions(*(float(self.params[k]) if float(self.params[k]) >= 0 else getattr(computed, k)
+                                  for k in ("front_split_u", "left_outer_u", "right_outer_u")))
+        fusion = FusionParams(**{f: self.params[f] for f in FusionParams.__dataclass_fields__})
+        spatial = SpatialParams(**{f: self.params[f] for f in SpatialParams.__dataclass_fields__})
+        features = None
+        if fusion.use_appearance:
+            from surround_reid_ros.reid.extractor import FeatureExtractor
+
+            torch.set_num_threads(int(self.params["threads"]))
+            device = str(self.params["device"])
+            if device == "auto":
+                device = "cuda" if torch.cuda.is_available() else "cpu"
+            features = FeatureExtractor(str(self.params["weights"]) or None, device=device)
+        self.engine = FusionEngine(rig, features, fusion, regions, spatial)
+        self.reorder_s = float(self.params["reorder_timeout_s"])
+        self.image_buffer_ns = int(float(self.params["image_buffer_s"]) * 1e9)
+        self.images: dict[str, OrderedDict[int, bytes]] = {c: OrderedDict() for c in self.cameras}
+        self.queue: list[tuple[int, int, str, float, TrackletArray]] = []  # (stamp, order, camera, arrival, msg)
+        self.latest: dict[str, int] = {}  # newest tracklet stamp received per camera
+        self.last_arrival: dict[str, float] = {}
+        self.frames_done = 0
+        self.late = 0
+        self.no_image = 0
+        self.step_ms = 0.0
+        self.publisher = self.create_publisher(GlobalTrackArray, GLOBAL_IDS_TOPIC, reliable_qos())
+        for cam in self.cameras:
+            self.subscribe_input(TrackletArray, tracklets_topic(cam), self._on_tracklets, qos=reliable_qos())
+            self.subscribe_input(CompressedImage, image_topic(cam), lambda m, c=cam: self._on_image(c, m))
+        self._work = self.create_timer(0.01, self._guard(self._process), clock=Clock(clock_type=ClockType.STEADY_TIME))
+        r = regions
+        self.get_logger().info(f"fusion: regions front split u={r.front_split_u:.0f}, "
+                               f"left outer u<{r.left_outer_u:.0f}, right outer u>{r.right_outer_u:.0f}; "
+                               f"appearance={'on' if features else 'off'}, "
+                               f"spatial={'on' if fusion.use_spatial else 'off'}")
+
+    def _on_image(self, camera: str, msg: CompressedImage) -> None:
+        buf = self.images[camera]
+        stamp = stamp_ns(msg.header)
+        buf[stamp] = bytes(msg.data)
+        while buf and next(iter(buf)) < stamp - self.image_buffer_ns:
+            buf.popitem(last=False)
+
+    def _on_tracklets(self, msg: TrackletArray) -> None:
+        cam = msg.camera
+        if cam not in self.images:
+            self.warn_throttled(f"camera:{cam}", f"tracklets of unknown camera {cam!r} ignored")
+            return
+        stamp = stamp_ns(msg.header)
+        now = time.monotonic()
+        self.latest[cam] = max(self.latest.get(cam, stamp), stamp)
+        self.last_arrival[cam] = now
+        self.queue.append((stamp, CAMERA_ORDER.get(cam, 9), cam, now, msg))
+
+    def _ready(self, stamp: int, camera: str, arrival: float, now: float) -> bool:
+        if now - arrival >= self.reorder_s:
+            return True
+        for other in self.cameras:
+            if other == camera:
+                continue
+            silent = now - self.last_arrival.get(other, -math.inf) > self.reorder_s
+            if not silent and self.latest.get(other, -1) < stamp:
+                return False
+        return True
+
+    def _process(self) -> None:
+        if not self.queue:
+            return
+        self.queue.sort(key=lambda q: (q[0], q[1]))
+        now = time.monotonic()
+        while self.queue and self._ready(self.queue[0][0], self.queue[0][2], self.queue[0][3], now):
+            stamp, _, cam, _, msg = self.queue.pop(0)
+            self._fuse(stamp, cam, msg)
+
+    def _decoder(self, camera: str, stamp: int):
+        def decode() -> np.ndarray | None:
+            data = self.images[camera].get(stamp)
+            if data is None:
+                self.no_image += 1
+                return None
+            image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+            if image is None:
+                self.no_image += 1
+            return image
+
+        return decode
+
+    def _fuse(self, stamp: int, camera: str, msg: TrackletArray) -> None:
+        t0 = time.monotonic()
+        try:
+            assigned = self.engine.process(camera, stamp, tracklet_inputs(msg), self._decoder(camera, stamp))
+        except OutOfOrder as exc:
+            self.late += 1
+            self.warn_throttled(f"late:{camera}", f"dropped a late frame: {exc}")
+            return
+        self.step_ms = 1e3 * (time.monotonic() - t0)
+        self.frames_done += 1
+        out = GlobalTrackArray(camera=camera, ground_frame_id=GROUND_FRAME)
+        out.header.stamp = msg.header.stamp  # the source image's stamp
+        out.header.frame_id = msg.header.frame_id or optical_frame(camera)
+        for a in assigned:
+            t = GlobalTrack(global_id=int(a.global_id), camera=camera, local_id=int(a.local_id), s1=a.s1, s2=a.s2,
+                            s=a.s, rule=int(a.rule), tracklet_state=int(a.state), reid_confidence=a.reid_confidence)
+            t.box.x_min, t.box.y_min, t.box.x_max, t.box.y_max = (float(v) for v in a.box)
+            t.ground_position.x, t.ground_position.y = float(a.ground_position[0]), float(a.ground_position[1])
+            t.ground_position.z = 0.0 if np.isfinite(a.ground_position).all() else float("nan")
+            out.tracks.append(t)
+        self.publisher.publish(out)
+
+    def extra_statuses(self) -> list[DiagnosticStatus]:
+        s = self.engine.stats
+        values = {"frames_fused": self.frames_done, "queued": len(self.queue), "late_frames_dropped": self.late,
+                  "frames_without_image": self.no_image, "new_targets": s.new_targets, "ids_inherited": s.inherited,
+                  "new_ids": s.new_ids, "features_extracted": s.features, "gallery_ids": len(self.engine.gallery),
+                  "step_ms": round(self.step_ms, 1)}
+        now = time.monotonic()
+        stall = float(self.params["stall_timeout"])
+        silent = [c for c in self.cameras if now - self.last_arrival.get(c, -math.inf) > stall]
+        level = WARN if silent or self.late else OK
+        message = f"no tracklets from {', '.join(silent)}" if silent else (f"{self.late} late frames dropped"
+                                                                          if self.late else "ok")
+        return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: fusion", message=message,
+                                 hardware_id="fusion",
+                                 values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point for `ros2 run surround_reid_ros fusion` on ROS installs."""
+    import sys
+
+    from surround_reid_ros.cli import main as cli_main
+
+    cli_main(["node", "fusion", *(sys.argv[1:] if argv is None else argv)])

@@ -1,0 +1,130 @@
+"""`surround-reid bench graph`: end-to-end latency and throughput of the whole node graph.
+
+The graph runs as it does on the vehicle (``surround-reid launch``, its own process, real DDS).
+This process replays a bag's camera topics and, on the same executor, a probe subscribes to the
+images and to /surround_reid/global_ids: latency is the wall time from an image reaching the
+probe (its publication, within a DDS hop) to the global ids of that image's stamp reaching it;
+throughput is the global-id frames per second of wall time, beside the rate frames were offered
+at. Frames the graph dropped to keep up are counted, not timed. Each replay rate is one run.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from surround_reid_ros.evaluation.report import format_table
+from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, detections_topic, image_topic
+
+
+@dataclass
+class GraphRun:
+    rate: float
+    offered: int = 0  # camera frames replayed
+    fused: int = 0  # GlobalTrackArray messages received
+    wall_s: float = 0.0
+    latencies_ms: list[float] = field(default_factory=list)
+
+    def row(self) -> list[str]:
+        lat = np.array(self.latencies_ms) if self.latencies_ms else np.array([np.nan])
+        return [f"{self.rate:g}x", str(self.offered), str(self.fused), f"{self.fused / max(1, self.offered):.2f}",
+                f"{self.offered / max(self.wall_s, 1e-9):.1f}", f"{self.fused / max(self.wall_s, 1e-9):.1f}",
+                f"{np.percentile(lat, 50):.0f}", f"{np.percentile(lat, 99):.0f}"]
+
+
+def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float) -> GraphRun:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import CompressedImage
+
+    from surround_reid_msgs.msg import GlobalTrackArray
+    from surround_reid_ros.io.messages import stamp_ns
+    from surround_reid_ros.io.player import BagPlayer, PlayOptions
+    from surround_reid_ros.io.qos import reliable_qos, sensor_qos
+
+    cmd = [sys.executable, "-m", "surround_reid_ros", "launch"] + (["--params", str(params)] if params else [])
+    graph = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    run = GraphRun(rate)
+    seen_image: dict[tuple[str, int], float] = {}
+    node = rclpy.create_node("surround_reid_bench_probe")
+    lock = threading.Lock()
+
+    def on_image(cam: str, msg: CompressedImage) -> None:
+        with lock:
+            seen_image.setdefault((cam, stamp_ns(msg.header)), time.monotonic())
+
+    def on_global(msg: GlobalTrackArray) -> None:
+        now = time.monotonic()
+        with lock:
+            run.fused += 1
+            t0 = seen_image.get((msg.camera, stamp_ns(msg.header)))
+        if t0 is not None:
+            run.latencies_ms.append(1e3 * (now - t0))
+
+    for cam in CAMERAS:
+        node.create_subscription(CompressedImage, image_topic(cam), lambda m, c=cam: on_image(c, m), sensor_qos())
+    node.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC, on_global, reliable_qos(1000))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    done = threading.Event()
+
+    def spin() -> None:
+        while not done.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    try:
+        deadline = time.monotonic() + startup_s
+        while node.count_publishers(GLOBAL_IDS_TOPIC) == 0:
+            if graph.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the graph did not come up: {graph.stderr.read()[-2000:] if graph.stderr else ''}")
+            time.sleep(0.2)
+        topics = [t for cam in CAMERAS for t in (image_topic(cam), detections_topic(cam))]
+        player = BagPlayer(node, bag, PlayOptions(rate=rate, topics=topics, wait_for_subscribers_s=60.0,
+                                                  subscribers={image_topic(c): 3 for c in CAMERAS},
+                                                  progress=False))
+        begin = time.monotonic()
+        stats = player.play(lambda: False)
+        run.offered = stats.published.get(image_topic(CAMERAS[0]), 0) * len(CAMERAS)
+        settle = time.monotonic() + 5.0
+        while time.monotonic() < settle and run.fused < run.offered:
+            time.sleep(0.1)
+        run.wall_s = time.monotonic() - begin
+    finally:
+        done.set()
+        spinner.join(timeout=2.0)
+        executor.remove_node(node)
+        node.destroy_node()
+        if graph.poll() is None:
+            graph.send_signal(signal.SIGINT)
+        try:
+            graph.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            graph.kill()
+    return run
+
+
+def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None, startup_s: float = 120.0) -> str:
+    from surround_reid_ros.runtime.session import ros_context
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    runs = []
+    with ros_context():
+        for rate in rates:
+            print(f"bench graph: replaying {bag} at {rate:g}x ...", file=sys.stderr, flush=True)
+            runs.append(_run_once(bag, rate, params, startup_s))
+    import torch
+
+    where = "GPU available to the graph" if torch.cuda.is_available() else "CPU only"
+    headers = ["replay", "frames in", "global-id msgs", "share", "in Hz", "out Hz", "p50 ms", "p99 ms"]
+    return format_table(headers, [r.row() for r in runs],
+                        f"whole graph, image -> global ids ({os.cpu_count()} CPUs, {where})")

@@ -1,0 +1,180 @@
+"""Fusion library: image sides from the rig, the spatial constraint, the gallery, the engine's rules."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from surround_reid_ros.fusion.engine import (
+    LOST,
+    TENTATIVE,
+    TRACKED,
+    FusionEngine,
+    FusionParams,
+    OutOfOrder,
+    TrackletInput,
+)
+from surround_reid_ros.fusion.gallery import Gallery, score_of_distance
+from surround_reid_ros.fusion.regions import (
+    RULE_FRONT_LEFT,
+    RULE_FRONT_RIGHT,
+    RULE_KNOWN,
+    RULE_LEFT_FRONT,
+    RULE_NEW_ID,
+    RULE_RIGHT_FRONT,
+    RULE_SAME_CAMERA,
+    regions_from_rig,
+)
+from surround_reid_ros.fusion.spatial import SpatialParams, compare, lift_wheels
+from surround_reid_ros.simulation.sequence import load_rig
+
+VISIBLE = 3
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return load_rig((1280, 720))
+
+
+@pytest.fixture(scope="module")
+def regions(rig):
+    return regions_from_rig(rig)
+
+
+def image_u(rig, camera: str, xy: tuple[float, float]) -> float:
+    uv, ok = rig[camera].project(np.array([[xy[0], xy[1], 0.0]]))
+    assert ok[0], (camera, xy)
+    return float(uv[0, 0])
+
+
+@pytest.mark.parametrize("xy, camera, rule", [
+    ((7.0, 3.0), "front", RULE_FRONT_LEFT),  # ahead on the left: front's left side, matched with left
+    ((7.0, 3.0), "left", RULE_LEFT_FRONT),  # the same point in the left camera: its inner side, with front
+    ((7.0, -3.0), "front", RULE_FRONT_RIGHT),
+    ((7.0, -3.0), "right", RULE_RIGHT_FRONT),
+    ((-4.0, 3.0), "left", RULE_SAME_CAMERA),  # behind on the left: the left camera's outer side
+    ((-4.0, -3.0), "right", RULE_SAME_CAMERA),
+])
+def test_sides_follow_the_rig_overlap(rig, regions, xy, camera, rule) -> None:
+    assert regions.rule(camera, image_u(rig, camera, xy))[0] == rule
+
+
+def test_sides_are_inside_the_images(rig, regions) -> None:
+    assert 0.3 * rig["front"].width < regions.front_split_u < 0.7 * rig["front"].width
+    assert 0 < regions.left_outer_u < rig["left"].width
+    assert 0 < regions.right_outer_u < rig["right"].width
+
+
+def wheels_px(rig, camera: str, front_xy, rear_xy) -> np.ndarray:
+    pts = np.array([[*front_xy, 0.0], [*rear_xy, 0.0]])
+    uv, ok = rig[camera].project(pts)
+    assert ok.all()
+    return np.column_stack([uv, [VISIBLE, VISIBLE]])
+
+
+def test_lifted_wheels_return_to_the_ground_point_and_uncertainty_grows_with_distance(rig) -> None:
+    params = SpatialParams(ground_sigma_m=0.0, half_track_m=0.0)  # contact points, the pixel-noise part alone
+    near = lift_wheels(rig["left"], wheels_px(rig, "left", (4.0, 2.5), (2.0, 2.5)), 80.0, params)
+    far = lift_wheels(rig["left"], wheels_px(rig, "left", (4.0, 7.0), (2.0, 7.0)), 80.0, params)
+    assert near.ok.all() and far.ok.all()
+    np.testing.assert_allclose(near.xy, [[4.0, 2.5], [2.0, 2.5]], atol=1e-3)
+    np.testing.assert_allclose(far.xy, [[4.0, 7.0], [2.0, 7.0]], atol=1e-3)
+    assert np.linalg.eigvalsh(far.cov[0])[-1] > 4 * np.linalg.eigvalsh(near.cov[0])[-1]
+
+
+def test_contact_points_of_either_side_give_the_same_axle_centres() -> None:
+    heading_x = np.array([[2.0, 0.0], [-1.0, 0.0]])  # a vehicle along x, axle centres at y = 0
+    left_side, right_side = heading_x + [0, 0.8], heading_x - [0, 0.8]
+    from surround_reid_ros.fusion.spatial import to_axle_centres
+
+    np.testing.assert_allclose(to_axle_centres(left_side, np.array([0.0, 5.0]), 0.8)[0], heading_x)
+    np.testing.assert_allclose(to_axle_centres(right_side, np.array([0.0, -5.0]), 0.8)[0], heading_x)
+    same, across = to_axle_centres(left_side, np.array([20.0, 0.5]), 0.8)  # nose-on: which side is unclear
+    np.testing.assert_allclose(same, left_side)
+    np.testing.assert_allclose(np.abs(across), [0.0, 1.0])
+
+
+def test_compare_same_vehicle_in_two_cameras_and_a_neighbour(rig) -> None:
+    params = SpatialParams()
+    front_px = wheels_px(rig, "front", (8.0, 3.0), (5.5, 3.0))
+    in_front = lift_wheels(rig["front"], front_px, 60.0, params)
+    in_left = lift_wheels(rig["left"], wheels_px(rig, "left", (8.0, 3.0), (5.5, 3.0)), 60.0, params)
+    neighbour = lift_wheels(rig["left"], wheels_px(rig, "left", (8.0, 6.5), (5.5, 6.5)), 60.0, params)
+    same = compare(in_front, in_left, params)
+    other = compare(in_front, neighbour, params)
+    assert same.admissible and same.d_k < 0.01
+    assert same.s2 == pytest.approx(math.log(1 / max(same.d_k, 1e-3) + 1))
+    assert not other.admissible and other.d_k == pytest.approx(7.0, abs=0.01)
+    hidden = front_px.copy()
+    hidden[:, 2] = 1  # outside the image: nothing to compare, nothing ruled out
+    nothing = compare(lift_wheels(rig["front"], hidden, 60.0, params), in_left, params)
+    assert nothing.admissible and not nothing.available
+
+
+def test_gallery_keeps_the_latest_features_and_evicts() -> None:
+    gallery = Gallery(size=2, ttl_s=1.0)
+    e = np.eye(3, dtype=np.float32)
+    gallery.add(7, e[0], 0)
+    gallery.add(7, e[1], 10)
+    gallery.add(7, e[2], 20)  # pushes e[0] out
+    assert gallery.count(7) == 2
+    assert gallery.distance(e[1], 7) == pytest.approx(0.0)
+    assert gallery.distance(e[0], 7) == pytest.approx(math.sqrt(2))
+    assert math.isnan(gallery.distance(e[0], 8))
+    assert score_of_distance(0.0) == pytest.approx(math.log(1001))  # D_F -> 0 is guarded
+    assert gallery.evict(int(0.5e9)) == []
+    assert gallery.evict(int(2e9)) == [7] and 7 not in gallery
+
+
+def tracklet(rig, camera: str, local_id: int, front_xy, rear_xy, state: int = TRACKED) -> TrackletInput:
+    w = wheels_px(rig, camera, front_xy, rear_xy)
+    u0, u1 = w[:, 0].min() - 10, w[:, 0].max() + 10
+    v1 = w[:, 1].max() + 2
+    return TrackletInput(local_id, np.array([u0, v1 - 0.8 * (u1 - u0), u1, v1]), state, 0.9, w)
+
+
+def test_engine_hands_ids_over_by_the_spatial_constraint(rig) -> None:
+    engine = FusionEngine(rig, None, FusionParams(use_appearance=False, threshold=0.3))
+    a = ((8.0, 3.0), (5.5, 3.0))  # ahead on the left: seen by left and front
+    c = ((12.0, 6.5), (9.5, 6.5))  # a second vehicle farther out, also in both
+    b = ((9.0, -3.0), (6.5, -3.0))  # ahead on the right: front and right
+    t = 1_000_000_000
+    left = engine.process("left", t, [tracklet(rig, "left", 1, *a), tracklet(rig, "left", 2, *c)])
+    assert [x.rule for x in left] == [RULE_NEW_ID, RULE_NEW_ID]  # nothing in front yet
+    front = engine.process("front", t, [tracklet(rig, "front", 5, *c), tracklet(rig, "front", 6, *b),
+                                        tracklet(rig, "front", 7, *a)])
+    ids = {x.local_id: x for x in front}
+    assert ids[7].global_id == left[0].global_id and ids[7].rule == RULE_FRONT_LEFT
+    assert ids[5].global_id == left[1].global_id
+    assert ids[7].s2 > 2.0 and math.isnan(ids[7].s1)
+    assert ids[6].rule == RULE_NEW_ID and ids[6].global_id not in (left[0].global_id, left[1].global_id)
+    right = engine.process("right", t, [tracklet(rig, "right", 3, *b)])
+    assert right[0].global_id == ids[6].global_id and right[0].rule == RULE_RIGHT_FRONT
+    # next frame: mapped ids are carried over
+    again = engine.process("front", t + 33_000_000, [tracklet(rig, "front", 7, *a)])
+    assert again[0].rule == RULE_KNOWN and again[0].global_id == left[0].global_id
+
+
+def test_engine_waits_for_confirmation_releases_lost_ids_and_refuses_old_frames(rig) -> None:
+    engine = FusionEngine(rig, None, FusionParams(use_appearance=False))
+    a = ((8.0, 3.0), (5.5, 3.0))
+    first = engine.process("left", 0, [tracklet(rig, "left", 1, *a, state=TENTATIVE)])
+    assert first[0].global_id == 0
+    gid = engine.process("left", 10, [tracklet(rig, "left", 1, *a)])[0].global_id
+    assert gid > 0
+    lost = engine.process("left", 20, [tracklet(rig, "left", 1, *a, state=LOST)])
+    assert lost[0].global_id == gid and 1 not in engine.cameras["left"].local_to_global
+    with pytest.raises(OutOfOrder):
+        engine.process("left", 15, [])
+    assert engine.stats.out_of_order == 1
+
+
+def test_same_camera_rule_reidentifies_within_its_own_camera_only(rig) -> None:
+    engine = FusionEngine(rig, None, FusionParams(use_appearance=False, threshold=0.3))
+    behind = ((-3.0, 3.0), (-5.5, 3.0))  # the left camera's outer side
+    gid = engine.process("left", 0, [tracklet(rig, "left", 1, *behind)])[0].global_id
+    engine.process("left", 33_000_000, [tracklet(rig, "left", 1, *behind, state=LOST)])
+    back = engine.process("left", 66_000_000, [tracklet(rig, "left", 2, *behind)])[0]
+    assert back.rule == RULE_SAME_CAMERA and back.global_id == gid

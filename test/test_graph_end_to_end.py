@@ -1,0 +1,66 @@
+"""The whole graph over DDS on a tiny bag: three camera_tracker nodes and the fusion node, the
+shipped weights, global ids scored against the simulator's ground truth."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import run_cli
+from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
+from surround_reid_ros.evaluation.metrics import evaluate
+from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, detections_topic, image_topic, tracklets_topic
+
+GRAPH = """
+surround_reid_launch:
+  ros__parameters:
+    namespace: /surround_reid
+    nodes: [tracker_front, tracker_left, tracker_right, fusion]
+    tracker_front: {type: camera_tracker}
+    tracker_left: {type: camera_tracker}
+    tracker_right: {type: camera_tracker}
+    fusion: {type: fusion}
+/surround_reid/tracker_front: {ros__parameters: {camera: front, threads: 1}}
+/surround_reid/tracker_left: {ros__parameters: {camera: left, threads: 1}}
+/surround_reid/tracker_right: {ros__parameters: {camera: right, threads: 1}}
+/surround_reid/fusion: {ros__parameters: {threads: 1}}
+"""
+
+
+@pytest.fixture(scope="module")
+def crossing_bag(tmp_path_factory) -> Path:
+    from surround_reid_ros.simulation.sequence import simulate_sequence
+
+    out = tmp_path_factory.mktemp("e2e") / "crossing"
+    simulate_sequence(out, "crossing", seed=1, duration=1.5, progress=False)
+    return out
+
+
+def test_graph_gives_one_global_id_per_vehicle(crossing_bag: Path, tmp_path: Path, background) -> None:
+    params = tmp_path / "graph.yaml"
+    params.write_text(GRAPH)
+    launch = background("launch", "launch", "--params", params)
+    rec = background("record", "record", tmp_path / "out", "--topics", GLOBAL_IDS_TOPIC,
+                     *[tracklets_topic(c) for c in CAMERAS], "--quiet")
+    launch.wait_for("graph up", timeout=90)
+    rec.wait_for(f"recording {GLOBAL_IDS_TOPIC}", timeout=60)
+    subscribers = [f"{image_topic(c)}=2" for c in CAMERAS]  # each camera's tracker and the fusion node
+    play = run_cli("play", crossing_bag, "--rate", "0.15", "--wait-for-subscribers", "60", "--quiet",
+                   "--topics", *[t for c in CAMERAS for t in (image_topic(c), detections_topic(c))],
+                   "--subscribers", *subscribers, timeout=180)
+    assert play.returncode == 0, play.stderr
+    time.sleep(3.0)
+    assert launch.stop() == 0, launch.output()
+    assert rec.stop() == 0
+
+    outputs = read_bag_outputs(tmp_path / "out", crossing_bag)
+    frames = frames_for(outputs, "global")
+    per_camera = {c: sum(f.camera == c for f in frames) for c in CAMERAS}
+    assert min(per_camera.values()) >= 0.8 * 45, per_camera  # 1.5 s at 30 fps per camera, few dropped
+    result = evaluate(frames, mode="global")
+    overall = result.overall
+    assert overall.recall > 0.5, overall
+    assert overall.handovers_correct >= 1, overall  # a vehicle kept its id from one camera to the next
+    assert overall.ic > 0.8, {c: m.ic for c, m in result.per_camera.items()}
