@@ -17,7 +17,8 @@ setup(
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
     ],
     package_data={PACKAGE: ["py.typed", "tracking/weights/*.pt", "tracking/weights/*.json",
-                            "tracking/weights/*.jsonl"]},
+                            "tracking/weights/*.jsonl", "reid/weights/*.pt",
+                            "reid/weights/*.json", "reid/weights/*.jsonl"]},
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="surround_reid_ros maintainers",
@@ -31,6 +32,7 @@ setup(
             # One executable per node type, for `ros2 run` / launch_ros on ROS installs.
             "sensor_monitor = surround_reid_ros.nodes.sensor_monitor:main",
             "camera_tracker = surround_reid_ros.nodes.camera_tracker:main",
+            "fusion = surround_reid_ros.nodes.fusion:main",
         ],
     },
 )

@@ -234,6 +234,53 @@ def cmd_train_tracker(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train_reid(args: argparse.Namespace) -> int:
+    from surround_reid_ros.reid.data import crops_for_split
+    from surround_reid_ros.reid.model import ReidConfig
+    from surround_reid_ros.reid.train import TrainConfig, train
+
+    crops = crops_for_split(args.benchmark, "train", args.crops)
+    print(f"train-reid: {len(crops)} crops of {len(crops.identity_names)} identities in {args.crops}",
+          file=sys.stderr)
+    model = ReidConfig(backbone=args.backbone, light_width=args.width, drop=args.drop)
+    config = TrainConfig(model=model, iterations=args.iterations, minutes=args.minutes, seed=args.seed,
+                         threads=args.threads)
+    weights = train(args.crops, args.out, config, device=args.device)
+    size_mb = weights.stat().st_size / 1e6
+    print(f"train-reid: weights {weights} ({size_mb:.1f} MB), log {args.out / 'train_log.jsonl'}")
+    return 0
+
+
+def cmd_eval_reid(args: argparse.Namespace) -> int:
+    import time
+
+    import torch
+
+    from surround_reid_ros.evaluation.report import format_table, format_value
+    from surround_reid_ros.reid.data import crops_for_split
+    from surround_reid_ros.reid.evaluate import embed_crops, evaluate_features
+    from surround_reid_ros.reid.extractor import load_reid_model
+
+    torch.set_num_threads(args.threads)
+    crops = crops_for_split(args.benchmark, "test", args.crops)
+    print(f"eval-reid: {len(crops)} test crops of {len(crops.identity_names)} identities", file=sys.stderr)
+    rows = []
+    for path in args.weights or [None]:
+        model = load_reid_model(path, args.device)
+        begin = time.monotonic()
+        features = embed_crops(model, crops.images, device=args.device)
+        ms = 1000 * (time.monotonic() - begin) / max(1, len(crops))
+        score = evaluate_features(features, crops.identities, crops.cameras, crops.frames, args.queries)
+        name = "shipped" if path is None else f"{path.parent.name}/{path.stem}"
+        cfg = model.config
+        rows.append([name, cfg.drop, cfg.backbone, str(cfg.feature_dim), format_value(score.mAP),
+                     format_value(score.cmc[1]), format_value(score.cmc[5]), str(score.queries), f"{ms:.1f}"])
+        print(f"eval-reid: {name}: mAP {score.mAP:.3f}, rank-1 {score.cmc[1]:.3f}", file=sys.stderr, flush=True)
+    print(format_table(["weights", "drop", "backbone", "dim", "mAP", "rank-1", "rank-5", "queries", "ms/crop"],
+                       rows, title="cross-camera re-ID on the test split (same-camera matches excluded)"))
+    return 0
+
+
 def cmd_eval_tracker(args: argparse.Namespace) -> int:
     import cv2
     import torch
@@ -286,14 +333,27 @@ def cmd_ablate(args: argparse.Namespace) -> int:
 
     from surround_reid_ros.tracking.ablation import ablate_single_camera, siamrpn_tracker_factory
 
-    if args.study != "single-camera":
-        raise UserError("the multi-camera ablation comes with the fusion node (issue 5)")
-    if not (args.benchmark / "test").is_dir():
-        raise UserError(f"no test split under {args.benchmark}; "
+    split = "test" if args.study == "single-camera" else args.split
+    if not (args.benchmark / split).is_dir():
+        raise UserError(f"no {split} split under {args.benchmark}; "
                         f"run: surround-reid simulate --benchmark {args.benchmark}")
     torch.set_num_threads(args.threads)
-    print(ablate_single_camera(args.benchmark, siamrpn_tracker_factory(args.weights), args.max_sequences,
-                               json_path=args.json, plot_path=args.plot))
+    if args.study == "single-camera":
+        print(ablate_single_camera(args.benchmark, siamrpn_tracker_factory(args.weights), args.max_sequences,
+                                   json_path=args.json, plot_path=args.plot))
+    else:
+        from surround_reid_ros.fusion.ablation import ablate_multi_camera
+        from surround_reid_ros.reid.extractor import FeatureExtractor
+        from surround_reid_ros.simulation.sequence import load_rig
+        from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
+
+        if not args.baseline_weights.is_file():
+            raise UserError(f"baseline (plain BDB) weights {args.baseline_weights} not found; train them with: "
+                            f"surround-reid train-reid --drop batch --out {args.baseline_weights.parent}")
+        make = siamrpn_tracker_factory(args.weights)
+        features = {"attention": FeatureExtractor(args.reid_weights), "bdb": FeatureExtractor(args.baseline_weights)}
+        print(ablate_multi_camera(args.benchmark, lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
+                                  features, max_sequences=args.max_sequences, split=split, json_path=args.json))
     for path in (args.json, args.plot):
         if path is not None:
             print(f"ablate: wrote {path}", file=sys.stderr)
@@ -363,6 +423,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
         for device in devices:
             print(bench_tracker(tuple(args.configs), tuple(args.targets), args.frames, device,
                                 max(1, args.threads if device == "cpu" else 1)))
+        return 0
+    if args.target == "graph":
+        from surround_reid_ros.runtime.bench_graph import bench_graph
+
+        bag = args.bag
+        if bag is None:
+            candidates = sorted((Path("bags/benchmark") / "test").glob("*/metadata.yaml"))
+            if not candidates:
+                raise UserError("bench graph needs a bag: --bag DIR, or generate the benchmark with: "
+                                "surround-reid simulate --benchmark bags/benchmark")
+            bag = candidates[0].parent
+        print(bench_graph(Path(bag), tuple(args.rates), args.params))
         return 0
     raise UserError(f"unknown benchmark {args.target!r}")
 
@@ -470,6 +542,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
 
+    p = add("train-reid", cmd_train_reid,
+            "Train the attention-BDBnet re-ID network on vehicle crops of the benchmark's train split "
+            "(resumes if stopped).")
+    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--out", type=Path, default=Path("runs/reid"), help="run folder: checkpoint, log, weights")
+    p.add_argument("--crops", type=Path, default=Path("runs/reid/crops_train"),
+                   help="crop cache of the train split (built on first use)")
+    p.add_argument("--drop", choices=("none", "batch", "attention"), default="attention",
+                   help="feature-dropping branch: none, batch (BDB) or attention (default)")
+    p.add_argument("--backbone", choices=("light", "resnet50"), default="light", help="backbone (default light)")
+    p.add_argument("--width", choices=("0.5", "1.0"), default="0.5", help="light backbone width (default 0.5)")
+    p.add_argument("--minutes", type=_positive, default=25.0, help="wall-clock budget (default 25)")
+    p.add_argument("--iterations", type=int, default=100_000, help="maximum steps (default 100000)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
+    p.add_argument("--threads", type=int, default=2,
+                   help="torch threads (default 2; use 1 when another process holds a core: 2 threads on one "
+                        "free core run several times slower)")
+
+    p = add("eval-reid", cmd_eval_reid,
+            "Cross-camera re-ID accuracy (mAP, CMC rank-1/5) of re-ID weights on the benchmark's test split.")
+    p.add_argument("weights", type=Path, nargs="*", help="weights files (default: the shipped model)")
+    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--crops", type=Path, default=Path("runs/reid/crops_test"),
+                   help="crop cache of the test split (built on first use)")
+    p.add_argument("--queries", choices=("one", "all"), default="one",
+                   help="one query per identity and camera (default) or every crop")
+    p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+
     p = add("eval-tracker", cmd_eval_tracker,
             "Single-target accuracy (success AUC, precision at 20 px) on the test split, beside OpenCV trackers.")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
@@ -479,14 +581,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
 
     p = add("ablate", cmd_ablate, "Reproduce the paper's ablation tables on the test split (single-camera: "
-                                  "Tables 1 and 2).")
+                                  "Tables 1 and 2; multi-camera: Table 3).")
     p.add_argument("study", choices=["single-camera", "multi-camera"], help="which tables")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--max-sequences", type=int, help="only the first N test sequences (quick look)")
     p.add_argument("--json", type=Path, help="also write the tables' numbers to this JSON file")
-    p.add_argument("--plot", type=Path, help="also draw the tables to this PNG")
+    p.add_argument("--plot", type=Path, help="also draw the tables to this PNG (single-camera)")
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
+    p.add_argument("--reid-weights", type=Path, help="multi-camera: attention-BDBnet weights (default: shipped)")
+    p.add_argument("--baseline-weights", type=Path, default=Path("runs/reid/batch/bdb_batch_light.pt"),
+                   help="multi-camera: plain BDB weights of the Baseline row (default "
+                        "runs/reid/batch/bdb_batch_light.pt, from surround-reid train-reid --drop batch)")
+    p.add_argument("--split", choices=["test", "train"], default="test",
+                   help="multi-camera: which split (train: for tuning the fusion parameters; default test)")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
     p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")
@@ -503,9 +611,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=_size, help="with --woodscape: image size, a centred crop (e.g. 1280x720)")
     p.add_argument("--out", type=Path, help="with --woodscape: rig YAML to write")
 
-    p = add("bench", cmd_bench, "Measure speed: 'simulate' (camera-frames/s of the simulator, per stage) or "
-                                "'tracker' (per-frame tracking cost, batched vs a loop, per stage).")
-    p.add_argument("target", choices=["simulate", "tracker"], help="what to measure")
+    p = add("bench", cmd_bench, "Measure speed: 'simulate' (camera-frames/s of the simulator, per stage), "
+                                "'tracker' (per-frame tracking cost, batched vs a loop, per stage) or 'graph' "
+                                "(end-to-end latency and throughput of the node graph over DDS).")
+    p.add_argument("target", choices=["simulate", "tracker", "graph"], help="what to measure")
+    p.add_argument("--bag", type=Path, help="graph: bag to replay (default: the first test sequence of "
+                                            "bags/benchmark)")
+    p.add_argument("--rates", nargs="+", type=_positive, default=[0.1, 0.2, 0.4],
+                   help="graph: replay rates, one run each (default 0.1 0.2 0.4)")
+    p.add_argument("--params", type=Path, help="graph: params file of the graph (default: the shipped one)")
     p.add_argument("--configs", nargs="+", default=["light", "resnet50"], choices=["light", "resnet50"],
                    help="tracker: network configurations")
     p.add_argument("--targets", nargs="+", type=int, default=[1, 4, 8, 16], help="tracker: targets per frame")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from surround_reid_ros.simulation.sequence import simulate_sequence
+from surround_reid_ros.simulation.sequence import load_rig, simulate_sequence
 from surround_reid_ros.tracking.ablation import ablate_single_camera, run_variant, siamrpn_tracker_factory
 from surround_reid_ros.tracking.bytetrack import ByteTracker
 from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
@@ -29,3 +29,22 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     assert "Table 1" in text and "Table 2" in text and "ByteTrack (peer)" in text and "N=4" in text
     assert "0.940" in text  # the paper's +IoU_R+C_R IC_front, printed beside ours
+
+
+def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
+    from surround_reid_ros.fusion.ablation import ablate_multi_camera
+    from surround_reid_ros.reid.extractor import FeatureExtractor
+
+    bag = tmp_path / "bench" / "test" / "crossing_tiny"
+    simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)
+    make = siamrpn_tracker_factory()
+    features = FeatureExtractor()
+    text = ablate_multi_camera(tmp_path / "bench", lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
+                               {"attention": features, "bdb": features}, progress=False,
+                               json_path=tmp_path / "t3.json")
+    rows = json.loads((tmp_path / "t3.json").read_text())["table3"]
+    assert set(rows) == {"Baseline", "+Attention module", "+Attention +Spatial constraint",
+                         "Spatial constraint only"}
+    assert all(0.0 <= row["recall"] <= 1.0 and row["recall"] > 0 for row in rows.values())
+    assert rows["+Attention +Spatial constraint"]["paper IC_right"] == 0.97
+    assert "Table 3" in text and "hand-over" in text

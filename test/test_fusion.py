@@ -27,7 +27,7 @@ from surround_reid_ros.fusion.regions import (
     RULE_SAME_CAMERA,
     regions_from_rig,
 )
-from surround_reid_ros.fusion.spatial import SpatialParams, compare, lift_wheels
+from surround_reid_ros.fusion.spatial import SpatialParams, compare, lift_wheels, to_axle_centres
 from surround_reid_ros.simulation.sequence import load_rig
 
 VISIBLE = 3
@@ -86,8 +86,8 @@ def test_lifted_wheels_return_to_the_ground_point_and_uncertainty_grows_with_dis
 
 def test_contact_points_of_either_side_give_the_same_axle_centres() -> None:
     heading_x = np.array([[2.0, 0.0], [-1.0, 0.0]])  # a vehicle along x, axle centres at y = 0
-    left_side, right_side = heading_x + [0, 0.8], heading_x - [0, 0.8]
-    from surround_reid_ros.fusion.spatial import to_axle_centres
+    side = np.array([0.0, 0.8])
+    left_side, right_side = heading_x + side, heading_x - side
 
     np.testing.assert_allclose(to_axle_centres(left_side, np.array([0.0, 5.0]), 0.8)[0], heading_x)
     np.testing.assert_allclose(to_axle_centres(right_side, np.array([0.0, -5.0]), 0.8)[0], heading_x)
@@ -104,8 +104,9 @@ def test_compare_same_vehicle_in_two_cameras_and_a_neighbour(rig) -> None:
     neighbour = lift_wheels(rig["left"], wheels_px(rig, "left", (8.0, 6.5), (5.5, 6.5)), 60.0, params)
     same = compare(in_front, in_left, params)
     other = compare(in_front, neighbour, params)
-    assert same.admissible and same.d_k < 0.01
-    assert same.s2 == pytest.approx(math.log(1 / max(same.d_k, 1e-3) + 1))
+    assert same.admissible and same.d_k < 0.01 and same.s2 > 4.0  # ln(1/D_K + 1) with D_K ~ 0
+    in_metres = compare(in_front, neighbour, SpatialParams(normalised=False))
+    assert in_metres.s2 == pytest.approx(math.log(1 / in_metres.d_k + 1))  # the paper's D_K in metres
     assert not other.admissible and other.d_k == pytest.approx(7.0, abs=0.01)
     hidden = front_px.copy()
     hidden[:, 2] = 1  # outside the image: nothing to compare, nothing ruled out
@@ -178,3 +179,11 @@ def test_same_camera_rule_reidentifies_within_its_own_camera_only(rig) -> None:
     engine.process("left", 33_000_000, [tracklet(rig, "left", 1, *behind, state=LOST)])
     back = engine.process("left", 66_000_000, [tracklet(rig, "left", 2, *behind)])[0]
     assert back.rule == RULE_SAME_CAMERA and back.global_id == gid
+
+
+def test_fusion_node_declares_every_engine_parameter() -> None:
+    from surround_reid_ros.nodes.fusion import FusionNode
+
+    declared = {spec.name for spec in FusionNode.PARAMETERS}
+    assert set(FusionParams.__dataclass_fields__) <= declared
+    assert set(SpatialParams.__dataclass_fields__) <= declared

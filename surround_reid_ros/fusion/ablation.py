@@ -43,12 +43,20 @@ class FusionVariant:
     params: FusionParams
 
 
+# Each row with the threshold on s that did best for it on four train sequences (crossing_00,
+# cut_in_00, overtaken_left_00, oncoming_00); the full method's is the default.
+APPEARANCE_ONLY_THRESHOLD = 0.6
+SPATIAL_ONLY_THRESHOLD = 0.4
+
+
 def table3_variants(base: FusionParams) -> list[FusionVariant]:
+    appearance = replace(base, use_spatial=False, threshold=APPEARANCE_ONLY_THRESHOLD)
     return [
-        FusionVariant("Baseline", "bdb", replace(base, use_spatial=False)),
-        FusionVariant("+Attention module", "attention", replace(base, use_spatial=False)),
+        FusionVariant("Baseline", "bdb", appearance),
+        FusionVariant("+Attention module", "attention", appearance),
         FusionVariant("+Attention +Spatial constraint", "attention", base),
-        FusionVariant("Spatial constraint only", None, replace(base, use_appearance=False)),
+        FusionVariant("Spatial constraint only", None, replace(base, use_appearance=False,
+                                                               threshold=SPATIAL_ONLY_THRESHOLD)),
     ]
 
 

@@ -62,7 +62,7 @@ class OutOfOrder(ValueError):
 class FusionParams:
     alpha: float = 1.0  # weight of s1 (appearance)
     beta: float = 1.0  # weight of s2 (spatial)
-    threshold: float = 0.6  # least fused score s that inherits an id
+    threshold: float = 0.5  # least fused score s that inherits an id
     use_appearance: bool = True
     use_spatial: bool = True
     gallery_size: int = 10  # features kept per global id
@@ -74,7 +74,7 @@ class FusionParams:
     same_camera_window_s: float = 5.0  # how long an ended track can be re-identified in its own camera
     own_camera_fallback: bool = False  # also offer a camera's recently ended ids to targets of rules 2 and 3
     retry_frames: int = 30  # a target that got a new id is associated again during its first frames ...
-    retry_every: int = 3  # ... every this many frames (0 frames: associate once, as the paper does)
+    retry_every: int = 1  # ... every this many frames (0 frames: associate once, as the paper does)
     rear_overlap: bool = True  # outer sides of left and right are matched with each other where the rig overlaps
 
 
@@ -204,8 +204,10 @@ class FusionEngine:
             elif tr.state in (TRACKED, OCCLUDED):
                 new.append(len(out) - 1)
         targets = new + retry
-        feats = self._extract(image, [out[i].box for i in targets + refresh]) if self.params.use_appearance else None
-        target_feats = feats[: len(targets)] if feats is not None else None
+        crops = new + refresh  # retries reuse the gallery's latest feature of their id: no crop each frame
+        feats = self._extract(image, [out[i].box for i in crops]) if self.params.use_appearance else None
+        target_feats: list[np.ndarray | None] = [feats[k] if feats is not None else None for k in range(len(new))]
+        target_feats += [self.gallery.latest(out[i].global_id) for i in retry]
         matches = self._associate(camera, stamp_ns, [out[i] for i in targets], [wheels[i] for i in targets],
                                   target_feats, retries=len(retry))
         for k, i in enumerate(targets):
@@ -215,7 +217,7 @@ class FusionEngine:
                 if match is None:
                     continue
                 self._reassign(state, a.local_id, a.global_id, match[0])
-                del state.provisional[a.local_id]
+                state.provisional.pop(a.local_id, None)
                 self.stats.reassigned += 1
             elif match is None:
                 a.global_id, a.rule = self._new_id(), RULE_NEW_ID
@@ -223,18 +225,26 @@ class FusionEngine:
                     state.provisional[a.local_id] = 0
             a.global_id, a.rule, a.s1, a.s2, a.s = match if match is not None else (a.global_id, a.rule, a.s1,
                                                                                    a.s2, a.s)
+            if match is not None:
+                self._confirm(match[0])
             self.stats.by_rule[a.rule] = self.stats.by_rule.get(a.rule, 0) + 1
             state.local_to_global[a.local_id] = a.global_id
             state.gallery_age[a.local_id] = 0
             self._observe(state, a.global_id, stamp_ns, wheels[i], 0.5 * (a.box[0] + a.box[2]))
-            if target_feats is not None and self._usable_crop(camera, a.box):
+            if k < len(new) and target_feats[k] is not None and self._usable_crop(camera, a.box):
                 self.gallery.add(a.global_id, target_feats[k], stamp_ns)
         if feats is not None:
             for k, i in enumerate(refresh):
-                self.gallery.add(out[i].global_id, feats[len(targets) + k], stamp_ns)
+                self.gallery.add(out[i].global_id, feats[len(new) + k], stamp_ns)
                 state.gallery_age[out[i].local_id] = 0
         self._forget(stamp_ns)
         return out
+
+    def _confirm(self, gid: int) -> None:
+        """An id another target inherited is settled: the tracks holding it stop retrying."""
+        for st in self.cameras.values():
+            for local_id in [lid for lid in st.provisional if st.local_to_global.get(lid) == gid]:
+                del st.provisional[local_id]
 
     def _reassign(self, state: _CameraState, local_id: int, old: int, new: int) -> None:
         """A provisional id gives way to an inherited one: its features and observations follow."""
@@ -325,7 +335,7 @@ class FusionEngine:
         return s1, s2, s
 
     def _associate(self, camera: str, stamp_ns: int, targets: list[GlobalAssignment], wheels: list[GroundWheels],
-                   feats: np.ndarray | None, retries: int = 0) -> dict[int, tuple[int, int, float, float, float]]:
+                   feats: list[np.ndarray | None], retries: int = 0) -> dict[int, tuple[int, int, float, float, float]]:
         """Target index -> (global id, rule, s1, s2, s) for the targets that inherit an id.
 
         The last ``retries`` targets already hold a (provisional) id of their own."""
@@ -336,7 +346,7 @@ class FusionEngine:
             if k < len(targets) - retries:
                 a.rule = rule
                 self.stats.new_targets += 1
-            feature = feats[k] if feats is not None else None
+            feature = feats[k]
             for gid, seen, offered_by in self._candidates(camera, rule, other, u, stamp_ns):
                 scored = self._score(feature, wheels[k], gid, seen, stamp_ns)
                 if scored is not None and scored[2] >= self.params.threshold:

@@ -58,6 +58,11 @@ class Gallery:
         entry = self._entries.get(global_id)
         return len(entry.features) if entry else 0
 
+    def latest(self, global_id: int) -> np.ndarray | None:
+        """The id's newest stored feature (None when it has none)."""
+        entry = self._entries.get(global_id)
+        return entry.features[-1] if entry is not None and entry.features else None
+
     def distance(self, feature: np.ndarray, global_id: int) -> float:
         """D_F: distance to the id's nearest stored feature; NaN when the id has none."""
         entry = self._entries.get(global_id)

@@ -22,8 +22,12 @@ When a camera's seen side is unclear, the comparison tries both.
 Two observations of the same wheel are compatible when their difference lies inside the
 joint ellipse: Mahalanobis d^2 = dx^T (S_a + S_b)^-1 dx <= ``gate_chi2`` (chi-square, 2 dof;
 9.21 keeps 99 % of true pairs). A candidate is admissible when every wheel seen by both is.
-D_K = D_f + D_r in metres (when only one wheel pair is available, twice its distance) and
-s2 = ln(1/D_K + 1).
+D_K = D_f + D_r (when only one wheel pair is available, twice its distance) and
+s2 = ln(1/D_K + 1). The paper measures D_f and D_r in metres and notes that the error grows with
+distance from the camera, so that far targets need a looser standard than near ones; with
+``normalised`` (the default, chosen by measurement) each distance is taken in units of its
+uncertainty (sqrt of the Mahalanobis d^2), which is that standard made explicit: the same pair
+of observations scores alike at 5 m and at 50 m. With ``normalised`` off, metres, as the paper.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ class SpatialParams:
     max_range_m: float = 100.0  # lifted points farther than this from the camera are not used
     speed_sigma_mps: float = 3.0  # growth of a candidate's uncertainty per second since it was seen
     half_track_m: float = 0.8  # half the track width: contact points -> axle centres (0: off)
+    normalised: bool = True  # D_K in units of the uncertainty (Mahalanobis) rather than metres
 
 
 @dataclass(frozen=True)
@@ -142,14 +147,16 @@ def compare(a: GroundWheels, b: GroundWheels, params: SpatialParams) -> SpatialM
     if not both.any():
         return SpatialMatch(float("nan"), float("nan"), True, float("nan"))
     inverse = np.linalg.inv(a.cov[both] + b.cov[both])
-    best: tuple[float, float] | None = None
+    best: tuple[float, float, float] | None = None
+    scale = 2 / int(both.sum())  # D_K = D_f + D_r; twice the one distance when only one wheel pair is seen
     for pa in a.hypotheses():  # a target seen nose- or tail-on: the side that fits best
         for pb in b.hypotheses():
             diff = pa[both] - pb[both]
-            d_k = float(np.linalg.norm(diff, axis=1).sum() * (2 / int(both.sum())))
-            m2 = float(np.einsum("ni,nij,nj->n", diff, inverse, diff).max())
-            if best is None or d_k < best[0]:
-                best = (d_k, m2)
-    d_k, m2 = best
-    s2 = float(np.log(1.0 / max(d_k, MIN_DISTANCE_M) + 1.0))
-    return SpatialMatch(d_k, s2, m2 <= params.gate_chi2, m2)
+            m2 = np.einsum("ni,nij,nj->n", diff, inverse, diff)
+            d_k = float(np.linalg.norm(diff, axis=1).sum() * scale)
+            d_norm = float(np.sqrt(m2).sum() * scale)
+            if best is None or d_norm < best[1]:
+                best = (d_k, d_norm, float(m2.max()))
+    d_k, d_norm, m2_max = best
+    s2 = float(np.log(1.0 / max(d_norm if params.normalised else d_k, MIN_DISTANCE_M) + 1.0))
+    return SpatialMatch(d_k, s2, m2_max <= params.gate_chi2, m2_max)

@@ -100,6 +100,8 @@ class FusionNode(SurroundNode):
         _f("retry_frames", "frames after a new id during which the target is associated again (0: once, as "
            "the paper)", min=0, max=10000),
         _f("retry_every", "frames between those retries", min=1, max=1000),
+        _f("rear_overlap", "match the outer sides of left and right with each other where the rig's side cameras "
+           "overlap (beyond the paper)"),
         _s("pixel_sigma_px", "wheel point pixel noise: base (px)", min=0.0),
         _s("pixel_sigma_rel", "wheel point pixel noise: share of the box height", min=0.0),
         _s("ground_sigma_m", "isotropic ground uncertainty added to each lifted wheel point (m)", min=0.0),
@@ -107,6 +109,9 @@ class FusionNode(SurroundNode):
         _s("max_range_m", "wheel points lifted farther than this from the camera are not used (m)", min=0.0),
         _s("speed_sigma_mps", "growth of a candidate's position uncertainty per second since seen (m/s)",
            min=0.0),
+        _s("half_track_m", "half the track width: wheel contact points are moved to the axle centres (m; 0: off)",
+           min=0.0),
+        _s("normalised", "D_K in units of the projection uncertainty instead of metres"),
     )
 
     def __init__(self, node_name: str = "fusion", **kwargs: Any) -> None:

@@ -1,0 +1,1 @@
+"""Vehicle re-identification across the fisheye cameras: attention-BDBnet, its training and feature extraction."""

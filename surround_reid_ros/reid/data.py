@@ -1,0 +1,239 @@
+"""Re-ID data: ground-truth vehicle crops of the benchmark bags, a P x K identity sampler, augmentation.
+
+One identity is one vehicle of one sequence, ``(sequence, object_id)``, across its three
+cameras and all frames. Every ``every``-th frame is kept (consecutive frames at 30 fps are
+near duplicates), boxes that are small or mostly hidden are dropped, each JPEG is decoded
+once, and the crops (already preprocessed by ``preprocess_crop``, the one function the
+extractor also uses) go to a uint8 ``.npy`` memmap with a JSON index beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic, image_topic
+
+CROP_SIZE = 128  # side of the square network input (chosen by measurement, see ``reid.train``)
+PAD_VALUE = 114  # grey of the letterbox padding (BGR, all channels)
+MEAN = np.array([0.406, 0.456, 0.485], np.float32) * 255  # BGR ImageNet statistics
+STD = np.array([0.225, 0.224, 0.229], np.float32) * 255
+
+
+def preprocess_crop(image_bgr: np.ndarray, box_xyxy: Sequence[float], size: int = CROP_SIZE) -> np.ndarray:
+    """The size x size uint8 BGR crop of a box: the box (clipped to the image) scaled so its
+    longer side fills the square, aspect kept, centred on grey padding.
+
+    Aspect-preserving because a side view (wide) and a rear view (square) of one vehicle are
+    then both undistorted; INTER_AREA because most boxes shrink and must not alias.
+    """
+    h_img, w_img = image_bgr.shape[:2]
+    x0, y0, x1, y1 = (float(v) for v in box_xyxy[:4])
+    x0, x1 = max(0, int(np.floor(x0))), min(w_img, int(np.ceil(x1)))
+    y0, y1 = max(0, int(np.floor(y0))), min(h_img, int(np.ceil(y1)))
+    out = np.full((size, size, 3), PAD_VALUE, np.uint8)
+    if x1 - x0 < 1 or y1 - y0 < 1:
+        return out
+    patch = image_bgr[y0:y1, x0:x1]
+    scale = size / max(x1 - x0, y1 - y0)
+    w, h = max(1, min(size, round((x1 - x0) * scale))), max(1, min(size, round((y1 - y0) * scale)))
+    interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+    resized = cv2.resize(patch, (w, h), interpolation=interp)
+    top, left = (size - h) // 2, (size - w) // 2
+    out[top:top + h, left:left + w] = resized
+    return out
+
+
+def to_tensor_batch(crops: np.ndarray | Sequence[np.ndarray]):
+    """(N, H, W, 3) uint8 BGR -> (N, 3, H, W) float32 tensor, normalised."""
+    import torch
+
+    arr = (np.asarray(crops, np.float32) - MEAN) / STD
+    return torch.from_numpy(arr).permute(0, 3, 1, 2).contiguous()
+
+
+@dataclass(frozen=True)
+class ReidCrops:
+    """A crop cache: images (memmap) and, per crop, its identity, camera, frame and sequence."""
+
+    path: Path
+    identities: np.ndarray  # (N,) index into identity_names
+    cameras: np.ndarray  # (N,) index into CAMERAS
+    frames: np.ndarray  # (N,)
+    sequences: np.ndarray  # (N,) index into sequence_names
+    identity_names: list[str]  # "sequence/object_id"
+    sequence_names: list[str]
+
+    @property
+    def images(self) -> np.ndarray:
+        return np.load(self.path / "crops.npy", mmap_mode="r")
+
+    def __len__(self) -> int:
+        return len(self.identities)
+
+
+def _gt_boxes(bag: Path, every: int, min_visible: float, min_side: float) -> tuple[dict, dict]:
+    """Kept ground-truth boxes per (camera, stamp) and the frame number of each stamp."""
+    reader = open_reader(bag)
+    frame_of: dict[int, int] = {}
+    boxes: dict[tuple[str, int], list] = defaultdict(list)
+    try:
+        for raw in iter_raw(reader, [ground_truth_topic(c) for c in CAMERAS]):
+            msg = ts.deserialize(raw.data, raw.msgtype)
+            frame_of.setdefault(raw.timestamp_ns, len(frame_of))
+            if frame_of[raw.timestamp_ns] % every:
+                continue
+            for o in msg.objects:
+                box = (o.box.x_min, o.box.y_min, o.box.x_max, o.box.y_max)
+                if o.visible_fraction >= min_visible and min(box[2] - box[0], box[3] - box[1]) >= min_side:
+                    boxes[(msg.camera, raw.timestamp_ns)].append((int(o.object_id), box))
+    finally:
+        reader.close()
+    return boxes, frame_of
+
+
+def build_reid_crops(bags: Sequence[Path], out: Path, every: int = 5, min_visible: float = 0.5,
+                     min_side: float = 16.0, size: int = CROP_SIZE, progress: bool = True) -> ReidCrops:
+    """Two passes per bag: ground truth (cheap) to count and pick boxes, then images, each decoded once."""
+    out.mkdir(parents=True, exist_ok=True)
+    bags = list(bags)
+    picked = [_gt_boxes(bag, every, min_visible, min_side) for bag in bags]
+    total = sum(len(v) for boxes, _ in picked for v in boxes.values())
+    images = np.lib.format.open_memmap(out / "crops.npy", mode="w+", dtype=np.uint8, shape=(total, size, size, 3))
+    entries: list[tuple[str, int, int, int]] = []  # identity name, camera, frame, sequence
+    begin = time.monotonic()
+    for b, (bag, (boxes, frame_of)) in enumerate(zip(bags, picked, strict=True)):
+        reader = open_reader(bag)
+        try:
+            for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS]):
+                cam = raw.topic.split("/")[2]
+                objects = boxes.get((cam, raw.timestamp_ns))
+                if not objects:
+                    continue
+                data = np.frombuffer(ts.deserialize(raw.data, raw.msgtype).data, np.uint8)
+                image = cv2.imdecode(data, cv2.IMREAD_COLOR)
+                for oid, box in objects:
+                    images[len(entries)] = preprocess_crop(image, box, size)
+                    entries.append((f"{bag.name}/{oid}", CAMERAS.index(cam), frame_of[raw.timestamp_ns], b))
+        finally:
+            reader.close()
+        if progress:
+            print(f"reid crops: {b + 1}/{len(bags)} sequences, {len(entries)}/{total} crops "
+                  f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
+    images.flush()
+    names = sorted({e[0] for e in entries})
+    key = {n: i for i, n in enumerate(names)}
+    index = {"identities": names, "sequences": [bag.name for bag in bags], "size": size, "every": every,
+             "min_visible": min_visible, "min_side": min_side,
+             "columns": ["identity", "camera", "frame", "sequence"],
+             "entries": [[key[n], c, f, s] for n, c, f, s in entries]}
+    (out / "index.json").write_text(json.dumps(index))
+    return load_reid_crops(out)
+
+
+def load_reid_crops(path: Path) -> ReidCrops:
+    index = json.loads((path / "index.json").read_text())
+    e = np.array(index["entries"], np.int64).reshape(-1, 4)
+    return ReidCrops(path, e[:, 0], e[:, 1], e[:, 2], e[:, 3], index["identities"], index["sequences"])
+
+
+def benchmark_bags(benchmark: Path, split: str) -> list[Path]:
+    folder = benchmark / split
+    return sorted(p for p in folder.iterdir() if (p / "metadata.yaml").exists()) if folder.is_dir() else []
+
+
+def crops_for_split(benchmark: Path, split: str, cache: Path, progress: bool = True) -> ReidCrops:
+    """The cached crops of a split, built on first use."""
+    from surround_reid_ros.errors import UserError
+
+    if (cache / "index.json").exists():
+        return load_reid_crops(cache)
+    bags = benchmark_bags(benchmark, split)
+    if not bags:
+        raise UserError(f"no {split} sequences under {benchmark / split}; "
+                        f"run: surround-reid simulate --benchmark {benchmark}")
+    return build_reid_crops(bags, cache, progress=progress)
+
+
+class PKSampler:
+    """Batches of P identities x K crops each, as batch-hard triplet mining needs.
+
+    Identities are drawn without replacement in a shuffled pass (a new pass when fewer than
+    P are left), their crops without replacement when they have K or more, else with.
+    Identities with fewer than ``min_crops`` crops are left out (no positive pair).
+    """
+
+    def __init__(self, identities: np.ndarray, p: int, k: int, rng: np.random.Generator, min_crops: int = 2) -> None:
+        self.p, self.k, self.rng = p, k, rng
+        by_id: dict[int, list[int]] = defaultdict(list)
+        for i, ident in enumerate(np.asarray(identities).tolist()):
+            by_id[ident].append(i)
+        self.members = {i: np.array(v) for i, v in by_id.items() if len(v) >= min_crops}
+        if len(self.members) < p:
+            raise ValueError(f"only {len(self.members)} identities with >= {min_crops} crops, P = {p}")
+        self._queue: list[int] = []
+
+    def batch(self) -> np.ndarray:
+        """Indices of one batch, identity-major: P groups of K."""
+        if len(self._queue) < self.p:
+            self._queue = [int(i) for i in self.rng.permutation(sorted(self.members))]
+        ids, self._queue = self._queue[:self.p], self._queue[self.p:]
+        out = []
+        for ident in ids:
+            members = self.members[ident]
+            out.append(self.rng.choice(members, self.k, replace=len(members) < self.k))
+        return np.concatenate(out)
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        while True:
+            yield self.batch()
+
+
+@dataclass
+class AugmentConfig:
+    flip: float = 0.5  # horizontal flip: mirrors wheel order, but colour/shape cues survive
+    scale: tuple[float, float] = (0.85, 1.1)  # zoom jitter around the crop centre
+    shift: float = 0.08  # translation jitter, share of the side
+    brightness: float = 0.25
+    contrast: float = 0.25
+    saturation: float = 0.2
+    erase: float = 0.5  # probability of random erasing
+    erase_area: tuple[float, float] = (0.02, 0.25)
+
+
+def augment(crop: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
+    """Geometric jitter (affine, grey border like the letterbox), colour jitter, flip, random erasing."""
+    size = crop.shape[0]
+    s = rng.uniform(*cfg.scale)
+    tx, ty = rng.uniform(-cfg.shift, cfg.shift, 2) * size
+    c = (size - 1) / 2
+    m = np.array([[s, 0, c - s * c + tx], [0, s, c - s * c + ty]], np.float32)
+    out = cv2.warpAffine(crop, m, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                         borderValue=(PAD_VALUE,) * 3)
+    if rng.random() < cfg.flip:
+        out = out[:, ::-1]
+    img = out.astype(np.float32)
+    img *= 1 + rng.uniform(-cfg.brightness, cfg.brightness)
+    mean = img.mean()
+    img = (img - mean) * (1 + rng.uniform(-cfg.contrast, cfg.contrast)) + mean
+    grey = img.mean(axis=2, keepdims=True)
+    img = (img - grey) * (1 + rng.uniform(-cfg.saturation, cfg.saturation)) + grey
+    out = np.clip(img, 0, 255).astype(np.uint8)
+    if rng.random() < cfg.erase:
+        area = rng.uniform(*cfg.erase_area) * size * size
+        aspect = np.exp(rng.uniform(np.log(0.3), np.log(3.3)))
+        h = int(min(size, round(np.sqrt(area * aspect))))
+        w = int(min(size, round(np.sqrt(area / aspect))))
+        y, x = rng.integers(0, size - h + 1), rng.integers(0, size - w + 1)
+        out[y:y + h, x:x + w] = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    return out
