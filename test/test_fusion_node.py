@@ -32,6 +32,7 @@ surround_reid_launch:
     weights: "{weights}"
     threads: 1
     stall_timeout: 1.0
+    threshold: 0.4   # the best threshold for exact (ground-truth) wheel points; the default 0.5 is the trackers'
 """
 
 

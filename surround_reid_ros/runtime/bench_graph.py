@@ -30,13 +30,14 @@ class GraphRun:
     rate: float
     offered: int = 0  # camera frames replayed
     fused: int = 0  # GlobalTrackArray messages received
-    wall_s: float = 0.0
+    play_s: float = 0.0  # wall time of the replay
+    out_s: float = 0.0  # wall time from the first image to the last global ids
     latencies_ms: list[float] = field(default_factory=list)
 
     def row(self) -> list[str]:
         lat = np.array(self.latencies_ms) if self.latencies_ms else np.array([np.nan])
         return [f"{self.rate:g}x", str(self.offered), str(self.fused), f"{self.fused / max(1, self.offered):.2f}",
-                f"{self.offered / max(self.wall_s, 1e-9):.1f}", f"{self.fused / max(self.wall_s, 1e-9):.1f}",
+                f"{self.offered / max(self.play_s, 1e-9):.1f}", f"{self.fused / max(self.out_s, 1e-9):.1f}",
                 f"{np.percentile(lat, 50):.0f}", f"{np.percentile(lat, 99):.0f}"]
 
 
@@ -54,6 +55,7 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float) -> 
     graph = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     run = GraphRun(rate)
     seen_image: dict[tuple[str, int], float] = {}
+    last_global = [0.0]
     node = rclpy.create_node("surround_reid_bench_probe")
     lock = threading.Lock()
 
@@ -65,6 +67,7 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float) -> 
         now = time.monotonic()
         with lock:
             run.fused += 1
+            last_global[0] = now
             t0 = seen_image.get((msg.camera, stamp_ns(msg.header)))
         if t0 is not None:
             run.latencies_ms.append(1e3 * (now - t0))
@@ -92,13 +95,15 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float) -> 
         player = BagPlayer(node, bag, PlayOptions(rate=rate, topics=topics, wait_for_subscribers_s=60.0,
                                                   subscribers={image_topic(c): 3 for c in CAMERAS},
                                                   progress=False))
-        begin = time.monotonic()
         stats = player.play(lambda: False)
         run.offered = stats.published.get(image_topic(CAMERAS[0]), 0) * len(CAMERAS)
+        run.play_s = stats.wall_s
         settle = time.monotonic() + 5.0
         while time.monotonic() < settle and run.fused < run.offered:
             time.sleep(0.1)
-        run.wall_s = time.monotonic() - begin
+        with lock:
+            first_image = min(seen_image.values(), default=0.0)
+            run.out_s = max(last_global[0] - first_image, 0.0)
     finally:
         done.set()
         spinner.join(timeout=2.0)
