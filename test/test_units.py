@@ -91,7 +91,8 @@ def test_qos_adaptation_and_bag_round_trip() -> None:
 def test_default_graph_file_loads() -> None:
     graph = load_graph(default_params_file())
     assert [n.fqn for n in graph.nodes] == ["/surround_reid/sensor_monitor", "/surround_reid/tracker_front",
-                                            "/surround_reid/tracker_left", "/surround_reid/tracker_right"]
+                                            "/surround_reid/tracker_left", "/surround_reid/tracker_right",
+                                            "/surround_reid/fusion"]
 
 
 @pytest.mark.parametrize(
