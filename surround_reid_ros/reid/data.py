@@ -22,7 +22,8 @@ import numpy as np
 
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
-from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic, image_topic
+from surround_reid_ros.io.topics import CAMERAS, image_topic
+from surround_reid_ros.simulation.benchmark import labelled_boxes
 
 CROP_SIZE = 128  # side of the square network input (chosen by measurement, see ``reid.train``)
 PAD_VALUE = 114  # grey of the letterbox padding (BGR, all channels)
@@ -82,32 +83,12 @@ class ReidCrops:
         return len(self.identities)
 
 
-def _gt_boxes(bag: Path, every: int, min_visible: float, min_side: float) -> tuple[dict, dict]:
-    """Kept ground-truth boxes per (camera, stamp) and the frame number of each stamp."""
-    reader = open_reader(bag)
-    frame_of: dict[int, int] = {}
-    boxes: dict[tuple[str, int], list] = defaultdict(list)
-    try:
-        for raw in iter_raw(reader, [ground_truth_topic(c) for c in CAMERAS]):
-            msg = ts.deserialize(raw.data, raw.msgtype)
-            frame_of.setdefault(raw.timestamp_ns, len(frame_of))
-            if frame_of[raw.timestamp_ns] % every:
-                continue
-            for o in msg.objects:
-                box = (o.box.x_min, o.box.y_min, o.box.x_max, o.box.y_max)
-                if o.visible_fraction >= min_visible and min(box[2] - box[0], box[3] - box[1]) >= min_side:
-                    boxes[(msg.camera, raw.timestamp_ns)].append((int(o.object_id), box))
-    finally:
-        reader.close()
-    return boxes, frame_of
-
-
 def build_reid_crops(bags: Sequence[Path], out: Path, every: int = 5, min_visible: float = 0.5,
                      min_side: float = 16.0, size: int = CROP_SIZE, progress: bool = True) -> ReidCrops:
     """Two passes per bag: ground truth (cheap) to count and pick boxes, then images, each decoded once."""
     out.mkdir(parents=True, exist_ok=True)
     bags = list(bags)
-    picked = [_gt_boxes(bag, every, min_visible, min_side) for bag in bags]
+    picked = [labelled_boxes(bag, every, min_visible, min_side) for bag in bags]
     total = sum(len(v) for boxes, _ in picked for v in boxes.values())
     images = np.lib.format.open_memmap(out / "crops.npy", mode="w+", dtype=np.uint8, shape=(total, size, size, 3))
     entries: list[tuple[str, int, int, int]] = []  # identity name, camera, frame, sequence

@@ -76,3 +76,34 @@ def write_benchmark(root: str | Path, jobs: int | None = None, only: list[str] |
     index.write_text(json.dumps({"duration_s": DURATION_S, "fps": FPS, "size": list(SIZE),
                                  "sequences": ordered}, indent=1))
     return index
+
+
+def labelled_boxes(bag: Path, every: int, min_visible: float, min_side: float) -> tuple[dict, dict]:
+    """Ground-truth boxes worth learning from, per (camera, stamp): (object id, box array) lists,
+    every ``every``-th frame, at least ``min_visible`` visible and ``min_side`` pixels on the shorter
+    side; and the frame number of each stamp. Reads only the ground-truth topics (cheap), so that
+    the crop caches decode each image once, in a second pass."""
+    from collections import defaultdict
+
+    import numpy as np
+
+    from surround_reid_ros.io import typestore as ts
+    from surround_reid_ros.io.bag import iter_raw, open_reader
+    from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic
+
+    reader = open_reader(bag)
+    frame_of: dict[int, int] = {}
+    boxes: dict[tuple[str, int], list] = defaultdict(list)
+    try:
+        for raw in iter_raw(reader, [ground_truth_topic(c) for c in CAMERAS]):
+            msg = ts.deserialize(raw.data, raw.msgtype)
+            frame_of.setdefault(raw.timestamp_ns, len(frame_of))
+            if frame_of[raw.timestamp_ns] % every:
+                continue
+            for o in msg.objects:
+                box = np.array([o.box.x_min, o.box.y_min, o.box.x_max, o.box.y_max], float)
+                if o.visible_fraction >= min_visible and min(box[2:] - box[:2]) >= min_side:
+                    boxes[(msg.camera, raw.timestamp_ns)].append((int(o.object_id), box))
+    finally:
+        reader.close()
+    return boxes, frame_of

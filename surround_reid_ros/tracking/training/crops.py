@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +19,8 @@ import numpy as np
 
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
-from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic, image_topic
+from surround_reid_ros.io.topics import CAMERAS, image_topic
+from surround_reid_ros.simulation.benchmark import labelled_boxes
 from surround_reid_ros.tracking.anchors import EXEMPLAR_SIZE, INSTANCE_SIZE
 from surround_reid_ros.tracking.siamrpn_tracker import context_size
 
@@ -41,31 +41,11 @@ class CropIndex:
         return np.load(self.path / "crops.npy", mmap_mode="r")
 
 
-def _labelled_boxes(bag: Path, every: int, min_visible: float, min_side: float) -> tuple[dict, dict]:
-    """Ground-truth boxes worth training on, per (camera, stamp), and the frame number of each stamp."""
-    reader = open_reader(bag)
-    frame_of: dict[int, int] = {}
-    boxes: dict[tuple[str, int], list] = defaultdict(list)
-    try:
-        for raw in iter_raw(reader, [ground_truth_topic(c) for c in CAMERAS]):
-            msg = ts.deserialize(raw.data, raw.msgtype)
-            frame_of.setdefault(raw.timestamp_ns, len(frame_of))
-            if frame_of[raw.timestamp_ns] % every:
-                continue
-            for o in msg.objects:
-                box = np.array([o.box.x_min, o.box.y_min, o.box.x_max, o.box.y_max], float)
-                if o.visible_fraction >= min_visible and min(box[2:] - box[:2]) >= min_side:
-                    boxes[(msg.camera, raw.timestamp_ns)].append((int(o.object_id), box))
-    finally:
-        reader.close()
-    return boxes, frame_of
-
-
 def build_crop_cache(bags: list[Path], out: Path, every: int = 3, min_visible: float = 0.5, min_side: float = 14.0,
                      progress: bool = True) -> CropIndex:
     """Two passes: count the boxes (ground truth only), then decode each image once and crop."""
     out.mkdir(parents=True, exist_ok=True)
-    labelled = [_labelled_boxes(bag, every, min_visible, min_side) for bag in bags]
+    labelled = [labelled_boxes(bag, every, min_visible, min_side) for bag in bags]
     total = sum(len(v) for boxes, _ in labelled for v in boxes.values())
     images = np.lib.format.open_memmap(out / "crops.npy", mode="w+", dtype=np.uint8, shape=(total, CROP, CROP, 3))
     entries = []
