@@ -284,8 +284,7 @@ class FusionEngine:
             velocity = 0.7 * prev.velocity + 0.3 * measured if np.isfinite(measured).all() else prev.velocity
         state.seen[gid] = _Seen(stamp_ns, wheels, velocity, u)
 
-    def _candidates(self, camera: str, rule: int, other: str, u: float,
-                    stamp_ns: int) -> list[tuple[int, _Seen, int]]:
+    def _candidates(self, camera: str, rule: int, other: str, stamp_ns: int) -> list[tuple[int, _Seen, int]]:
         """(global id, its last observation, the rule that offers it) for what the target's rule allows."""
         taken = self.cameras[camera].live()
         pools: list[tuple[str, float, int]] = []  # (camera, window, rule)
@@ -347,7 +346,7 @@ class FusionEngine:
                 a.rule = rule
                 self.stats.new_targets += 1
             feature = feats[k]
-            for gid, seen, offered_by in self._candidates(camera, rule, other, u, stamp_ns):
+            for gid, seen, offered_by in self._candidates(camera, rule, other, stamp_ns):
                 scored = self._score(feature, wheels[k], gid, seen, stamp_ns)
                 if scored is not None and scored[2] >= self.params.threshold:
                     pairs.append((scored[2], k, gid, scored, offered_by))

@@ -20,7 +20,7 @@ ground, so a target's side is decided by the bottom centre of its box.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,10 +30,6 @@ from surround_reid_ros.geometry.rig import Rig
 RULE_NONE, RULE_KNOWN, RULE_NEW_ID, RULE_SAME_CAMERA = 0, 1, 2, 3
 RULE_LEFT_FRONT, RULE_FRONT_LEFT, RULE_FRONT_RIGHT, RULE_RIGHT_FRONT = 4, 5, 6, 7
 RULE_LEFT_RIGHT, RULE_RIGHT_LEFT = 8, 9
-RULE_NAMES = {RULE_NONE: "none", RULE_KNOWN: "known", RULE_NEW_ID: "new id", RULE_SAME_CAMERA: "same camera",
-              RULE_LEFT_FRONT: "left->front", RULE_FRONT_LEFT: "front->left", RULE_FRONT_RIGHT: "front->right",
-              RULE_RIGHT_FRONT: "right->front", RULE_LEFT_RIGHT: "left->right (rear)",
-              RULE_RIGHT_LEFT: "right->left (rear)"}
 OPPOSITE = {"left": ("right", RULE_LEFT_RIGHT), "right": ("left", RULE_RIGHT_LEFT)}
 
 
@@ -46,9 +42,6 @@ class CameraRegions:
     left_outer_u: float
     right_outer_u: float
     rear_overlap: bool = False  # the outer sides of left and right see common ground (behind the ego)
-
-    def to_dict(self) -> dict[str, float | bool]:
-        return {k: (v if isinstance(v, bool) else float(v)) for k, v in asdict(self).items()}
 
     def outer(self, camera: str, u: float) -> bool:
         """Whether column u of the left or right camera is on its outer side."""
