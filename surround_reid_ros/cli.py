@@ -257,16 +257,22 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
     import torch
 
     from surround_reid_ros.evaluation.report import format_table, format_value
-    from surround_reid_ros.reid.data import crops_for_split
+    from surround_reid_ros.reid.data import CROP_SIZE, crops_for_split
     from surround_reid_ros.reid.evaluate import embed_crops, evaluate_features
     from surround_reid_ros.reid.extractor import load_reid_model
 
     torch.set_num_threads(args.threads)
-    crops = crops_for_split(args.benchmark, "test", args.crops)
-    print(f"eval-reid: {len(crops)} test crops of {len(crops.identity_names)} identities", file=sys.stderr)
+    by_size: dict[int, object] = {}
     rows = []
     for path in args.weights or [None]:
         model = load_reid_model(path, args.device)
+        size = int(model.config.size)
+        if size not in by_size:  # each network gets the crops it was trained on (one cache per size)
+            folder = args.crops if size == CROP_SIZE else args.crops.with_name(f"{args.crops.name}_{size}")
+            by_size[size] = crops_for_split(args.benchmark, "test", folder, size=size)
+            print(f"eval-reid: {len(by_size[size])} test crops ({size} px) of "
+                  f"{len(by_size[size].identity_names)} identities", file=sys.stderr)
+        crops = by_size[size]
         begin = time.monotonic()
         features = embed_crops(model, crops.images, device=args.device)
         ms = 1000 * (time.monotonic() - begin) / max(1, len(crops))
@@ -552,7 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--drop", choices=("none", "batch", "attention"), default="attention",
                    help="feature-dropping branch: none, batch (BDB) or attention (default)")
     p.add_argument("--backbone", choices=("light", "resnet50"), default="light", help="backbone (default light)")
-    p.add_argument("--width", choices=("0.5", "1.0"), default="0.5", help="light backbone width (default 0.5)")
+    p.add_argument("--width", choices=("0.5", "1.0"), default="1.0", help="light backbone width (default 1.0)")
     p.add_argument("--minutes", type=_positive, default=25.0, help="wall-clock budget (default 25)")
     p.add_argument("--iterations", type=int, default=100_000, help="maximum steps (default 100000)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")

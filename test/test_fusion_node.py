@@ -32,7 +32,10 @@ surround_reid_launch:
     weights: "{weights}"
     threads: 1
     stall_timeout: 1.0
-    threshold: 0.4   # the best threshold for exact (ground-truth) wheel points; the default 0.5 is the trackers'
+    # ground-truth wheel points: the rendering's noise only, not the trackers' (0.1 of the box
+    # height), and the threshold that suits exact points
+    pixel_sigma_rel: 0.03
+    threshold: 0.4
 """
 
 

@@ -46,7 +46,7 @@ def test_variant_shapes_train_and_eval(drop: str) -> None:
         assert torch.equal(again["feature"], model(x)["feature"])  # no random drop at inference
     if drop == "attention":
         att = again["attention"]
-        assert att.shape == (8, 1, 4, 4) and bool(((att > 0) & (att < 1)).all())
+        assert att.shape == (8, 1, 8, 8) and bool(((att > 0) & (att < 1)).all())
 
 
 def test_resnet50_backbone_shape() -> None:
@@ -248,8 +248,12 @@ def test_crops_from_a_simulated_bag(tmp_path: Path) -> None:
     assert set(crops.frames.tolist()) <= {0, 2} and set(crops.cameras.tolist()) <= {0, 1, 2}
     assert all(name.startswith("seq/") for name in crops.identity_names) and crops.sequence_names == ["seq"]
     assert crops.images[:].std() > 0  # decoded pixels, not padding only
-    again = crops_for_split(tmp_path, "train", tmp_path / "cache")  # cached: not rebuilt
+    stamp = (tmp_path / "cache" / "crops.npy").stat().st_mtime_ns
+    again = crops_for_split(tmp_path, "train", tmp_path / "cache", size=32)  # cached: not rebuilt
     assert np.array_equal(again.identities, crops.identities)
+    assert (tmp_path / "cache" / "crops.npy").stat().st_mtime_ns == stamp
+    bigger = crops_for_split(tmp_path, "train", tmp_path / "cache", size=48, progress=False)  # other size: rebuilt
+    assert len(bigger) > 0 and bigger.images.shape[1:] == (48, 48, 3)
     with pytest.raises(UserError, match="no test sequences"):
         crops_for_split(tmp_path, "test", tmp_path / "other")
 

@@ -45,7 +45,7 @@ class FusionVariant:
 
 # Each row with the threshold on s that did best for it on four train sequences (crossing_00,
 # cut_in_00, overtaken_left_00, oncoming_00); the full method's is the default.
-APPEARANCE_ONLY_THRESHOLD = 0.6
+APPEARANCE_ONLY_THRESHOLD = 0.7
 SPATIAL_ONLY_THRESHOLD = 0.4
 
 

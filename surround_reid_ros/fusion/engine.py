@@ -62,7 +62,7 @@ class OutOfOrder(ValueError):
 class FusionParams:
     alpha: float = 1.0  # weight of s1 (appearance)
     beta: float = 1.0  # weight of s2 (spatial)
-    threshold: float = 0.5  # least fused score s that inherits an id
+    threshold: float = 0.6  # least fused score s that inherits an id (tuned on train sequences, README)
     use_appearance: bool = True
     use_spatial: bool = True
     gallery_size: int = 10  # features kept per global id

@@ -45,7 +45,11 @@ MIN_DISTANCE_M = 1e-3  # guard of ln(1/D + 1) as D -> 0
 @dataclass(frozen=True)
 class SpatialParams:
     pixel_sigma_px: float = 1.5  # keypoint noise: base ...
-    pixel_sigma_rel: float = 0.03  # ... plus this share of the box height
+    # ... plus this share of the box height. The camera trackers' wheel points lie 0.06-0.09 box
+    # heights from the true ones at the median, 0.16-0.25 at p90 (train sequences): 0.1 is about
+    # their per-axis spread; on four train sequences, spatial term only, IC 0.679 (0.03) -> 0.743,
+    # unchanged (0.956) with ground-truth tracklets.
+    pixel_sigma_rel: float = 0.1
     ground_sigma_m: float = 0.3  # isotropic ground-plane term (calibration, contact-point definition)
     gate_chi2: float = 9.21  # chi-square 2 dof, 99 %
     max_range_m: float = 100.0  # lifted points farther than this from the camera are not used

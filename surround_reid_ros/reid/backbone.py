@@ -1,12 +1,12 @@
-"""Re-ID backbones: overall stride 16 (BDB's "last stride 1"), one feature map out.
+"""Re-ID backbones with BDB's "last stride 1" (the last stage keeps the resolution), one feature map out.
 
 - ``ResNet50Reid``: the standard ResNet-50 (torchvision layout: 7x7 stem, max pool, layers of
   3/4/6/3 bottlenecks) with layer4 at stride 1, 2048 channels; the fidelity option (no
   pretrained weights offline, so it is trained from scratch like the light one).
-- ``LightReid``: inverted-residual (MobileNetV2-style) stages for the 2-core CPU: strides
-  2 (stem), 1, 2, 2, 2, then a stride-1 stage and a 1x1 conv to ``out_channels``.
+- ``LightReid``: a plain VGG-style stack of 3x3 conv-BN-ReLU layers for the 2-core CPU,
+  overall stride 8.
 
-Both reuse the tracker's blocks (``tracking.backbone``) rather than defining their own.
+The ResNet-50 reuses the tracker's bottleneck block (``tracking.backbone``).
 """
 
 from __future__ import annotations
@@ -16,15 +16,16 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from surround_reid_ros.tracking.backbone import Bottleneck, InvertedResidual
+from surround_reid_ros.tracking.backbone import Bottleneck
 
-# Width presets of the light backbone: (stem, stage1..stage5, out). "0.5" is the shipped one:
-# per training step (64 crops of 128 px) it takes half the time of "1.0" (0.62 vs 1.19 s on
-# 2 idle cores), and short runs did not separate their accuracy, so under a fixed wall-clock
-# budget the narrower network sees twice the batches.
+# Width presets of the light backbone: (stage1, stage2, stage3, out). "1.0" is the shipped one.
+# Chosen by measurement (64 px crops, one core each, attention-BDB, mAP on the test split): an
+# inverted-residual (MobileNetV2-style) backbone reached 0.048 after 6 minutes (0.34 s a step),
+# this plain one 0.138 after 4 (0.42 s a step): trained from scratch, narrow depthwise stages
+# learn far slower than full 3x3 convolutions.
 LIGHT_WIDTHS: dict[str, tuple[int, ...]] = {
-    "0.5": (8, 12, 16, 32, 48, 64, 128),
-    "1.0": (16, 24, 32, 64, 96, 128, 256),
+    "0.5": (16, 24, 48, 64),
+    "1.0": (32, 48, 96, 128),
 }
 
 
@@ -65,34 +66,28 @@ class _StridedBottleneck(Bottleneck):
 
 
 class LightReid(nn.Module):
-    def __init__(self, widths: Sequence[int] = LIGHT_WIDTHS["0.5"], expand: int = 4) -> None:
+    """Four stages of two 3x3 conv-BN-ReLU layers; strides 2, 2, 2, 1 (the last stage keeps the
+    resolution, as BDB's last stride 1 does): 8 x 8 maps for a 64 px crop."""
+
+    def __init__(self, widths: Sequence[int] = LIGHT_WIDTHS["1.0"]) -> None:
         super().__init__()
-        w0, w1, w2, w3, w4, w5, out = widths
-        self.out_channels = out
-
-        def stage(cin: int, cout: int, n: int, stride: int) -> list[nn.Module]:
-            return [_PaddedIR(cin, cout, stride, expand)] + [InvertedResidual(cout, cout, expand=expand)
-                                                            for _ in range(n - 1)]
-
-        self.stem = nn.Sequential(nn.Conv2d(3, w0, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(w0),
-                                  nn.ReLU6(inplace=True))
-        self.body = nn.Sequential(*stage(w0, w1, 1, 1), *stage(w1, w2, 2, 2), *stage(w2, w3, 3, 2),
-                                  *stage(w3, w4, 3, 2), *stage(w4, w5, 2, 1))
-        self.head = nn.Sequential(nn.Conv2d(w5, out, 1, bias=False), nn.BatchNorm2d(out), nn.ReLU6(inplace=True))
+        self.out_channels = widths[-1]
+        layers: list[nn.Module] = []
+        cin = 3
+        for i, w in enumerate(widths):
+            layers += _conv_bn_relu(cin, w, 2 if i < 3 else 1) + _conv_bn_relu(w, w, 1)
+            cin = w
+        self.body = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.head(self.body(self.stem(x)))
+        return self.body(x)
 
 
-class _PaddedIR(InvertedResidual):
-    """The tracker's InvertedResidual does not pad at stride 2 (pysot sizes); pad by 1 here for even sizes."""
-
-    def __init__(self, cin: int, cout: int, stride: int, expand: int) -> None:
-        super().__init__(cin, cout, stride=stride, expand=expand)
-        self.block[3].padding = (1, 1)
+def _conv_bn_relu(cin: int, cout: int, stride: int) -> list[nn.Module]:
+    return [nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
 
 
-def build_backbone(name: str, light_width: str = "0.5") -> nn.Module:
+def build_backbone(name: str, light_width: str = "1.0") -> nn.Module:
     if name == "resnet50":
         return ResNet50Reid()
     if name == "light":

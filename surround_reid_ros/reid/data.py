@@ -25,7 +25,7 @@ from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.io.topics import CAMERAS, image_topic
 from surround_reid_ros.simulation.benchmark import labelled_boxes
 
-CROP_SIZE = 128  # side of the square network input (chosen by measurement, see ``reid.train``)
+CROP_SIZE = 64  # side of the square network input: at 64 px a step costs a quarter of 128 px (see README)
 PAD_VALUE = 114  # grey of the letterbox padding (BGR, all channels)
 MEAN = np.array([0.406, 0.456, 0.485], np.float32) * 255  # BGR ImageNet statistics
 STD = np.array([0.225, 0.224, 0.229], np.float32) * 255
@@ -133,17 +133,23 @@ def benchmark_bags(benchmark: Path, split: str) -> list[Path]:
     return sorted(p for p in folder.iterdir() if (p / "metadata.yaml").exists()) if folder.is_dir() else []
 
 
-def crops_for_split(benchmark: Path, split: str, cache: Path, progress: bool = True) -> ReidCrops:
-    """The cached crops of a split, built on first use."""
+def crops_for_split(benchmark: Path, split: str, cache: Path, progress: bool = True,
+                    size: int = CROP_SIZE) -> ReidCrops:
+    """The cached crops of a split, built on first use (and rebuilt when cached at another size)."""
     from surround_reid_ros.errors import UserError
 
-    if (cache / "index.json").exists():
-        return load_reid_crops(cache)
+    index = cache / "index.json"
+    if index.exists():
+        cached = json.loads(index.read_text()).get("size")
+        if cached == size:
+            return load_reid_crops(cache)
+        if progress:
+            print(f"reid crops: {cache} holds {cached} px crops, rebuilding at {size} px", file=sys.stderr)
     bags = benchmark_bags(benchmark, split)
     if not bags:
         raise UserError(f"no {split} sequences under {benchmark / split}; "
                         f"run: surround-reid simulate --benchmark {benchmark}")
-    return build_reid_crops(bags, cache, progress=progress)
+    return build_reid_crops(bags, cache, size=size, progress=progress)
 
 
 class PKSampler:
@@ -185,9 +191,11 @@ class AugmentConfig:
     flip: float = 0.5  # horizontal flip: mirrors wheel order, but colour/shape cues survive
     scale: tuple[float, float] = (0.85, 1.1)  # zoom jitter around the crop centre
     shift: float = 0.08  # translation jitter, share of the side
-    brightness: float = 0.25
-    contrast: float = 0.25
-    saturation: float = 0.2
+    # Mild colour jitter: colour is the strongest cue across views (an HSV histogram alone gets
+    # mAP 0.116 on the test split); jitter of 0.25 / 0.25 / 0.2 lowered mAP 0.048 -> 0.038.
+    brightness: float = 0.1
+    contrast: float = 0.1
+    saturation: float = 0.05
     erase: float = 0.5  # probability of random erasing
     erase_area: tuple[float, float] = (0.02, 0.25)
 

@@ -42,7 +42,7 @@ DROPS = ("none", "batch", "attention")
 @dataclass
 class ReidConfig:
     backbone: str = "light"  # light | resnet50
-    light_width: str = "0.5"
+    light_width: str = "1.0"
     drop: str = "attention"  # none | batch | attention
     num_classes: int = 1
     size: int = CROP_SIZE
