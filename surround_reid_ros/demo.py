@@ -133,7 +133,7 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
     fusion = statuses.get("/surround_reid/fusion: fusion", {})
     print(f"fusion: {fusion.get('frames_fused', '?')} frames fused, {fusion.get('new_targets', '?')} new targets, "
           f"{fusion.get('ids_inherited', '?')} inherited an id, {fusion.get('new_ids', '?')} new global ids "
-          f"({fusion.get('_message', 'no status')})")
+          f"(its last status, once the replay had ended: {fusion.get('_message', 'no status')})")
     scores = read_bag_outputs(recorded, input_bag)
     if not scores.global_:
         print("demo: the fusion node published no global ids", file=sys.stderr)
