@@ -359,7 +359,8 @@ def cmd_ablate(args: argparse.Namespace) -> int:
         make = siamrpn_tracker_factory(args.weights)
         features = {"attention": FeatureExtractor(args.reid_weights), "bdb": FeatureExtractor(args.baseline_weights)}
         print(ablate_multi_camera(args.benchmark, lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
-                                  features, max_sequences=args.max_sequences, split=split, json_path=args.json))
+                                  features, max_sequences=args.max_sequences, split=split, json_path=args.json,
+                                  plot_path=args.plot))
     for path in (args.json, args.plot):
         if path is not None:
             print(f"ablate: wrote {path}", file=sys.stderr)
@@ -593,7 +594,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--max-sequences", type=int, help="only the first N test sequences (quick look)")
     p.add_argument("--json", type=Path, help="also write the tables' numbers to this JSON file")
-    p.add_argument("--plot", type=Path, help="also draw the tables to this PNG (single-camera)")
+    p.add_argument("--plot", type=Path, help="also draw the tables to this PNG")
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
     p.add_argument("--reid-weights", type=Path, help="multi-camera: attention-BDBnet weights (default: shipped)")
     p.add_argument("--baseline-weights", type=Path, default=Path("runs/reid/batch/bdb_batch_light.pt"),

@@ -112,3 +112,23 @@ def plot_results(result: EvaluationResult, path: str | Path, title: str | None =
     path = Path(path)
     figure.savefig(path, dpi=100)
     return path
+
+
+def ic_bars(axes, rows: Sequence[Row], title: str, ylim: tuple[float, float] = (0.0, 1.04)) -> None:
+    """IC per camera of each row as grouped bars, the paper's values (``paper IC_<cam>``) as black
+    ticks over them: the picture of the paper's ablation tables."""
+    width = 0.27
+    for k, cam in enumerate(CAMERAS):
+        xs = [i + (k - 1) * width for i in range(len(rows))]
+        axes.bar(xs, [row.get(f"IC_{cam}", math.nan) for _, row in rows], width, label=f"IC_{cam}")
+        axes.scatter(xs, [row.get(f"paper IC_{cam}", math.nan) for _, row in rows], marker="_", s=200,
+                     color="black", label="paper" if k == 0 else None)
+    axes.set_xticks(range(len(rows)), tick_labels(rows), fontsize=8)
+    axes.set_ylim(*ylim)
+    axes.set_title(title)
+    axes.legend(fontsize=7, loc="upper left", ncol=4)
+
+
+def tick_labels(rows: Sequence[Row]) -> list[str]:
+    """Row names for an axis, long ones broken before each "+" and at "constraint" so they do not collide."""
+    return [name.replace(" +", "\n+").replace(" constraint", "\nconstraint") for name, _ in rows]

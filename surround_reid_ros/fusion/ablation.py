@@ -23,7 +23,7 @@ from functools import reduce
 from pathlib import Path
 
 from surround_reid_ros.evaluation.metrics import Metrics, evaluate
-from surround_reid_ros.evaluation.report import format_paper_table
+from surround_reid_ros.evaluation.report import format_paper_table, ic_bars, tick_labels
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import fuse, track_bag
 from surround_reid_ros.geometry.rig import Rig
@@ -70,10 +70,31 @@ def _row(name: str, per_camera: dict[str, Metrics]) -> tuple[str, dict]:
     return name, row
 
 
+def plot_table3(rows: list[tuple[str, dict]], path: Path) -> Path:
+    """Table 3 as bars (IC per camera, the paper's values as ticks) beside recall, IDF1 and hand-over."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(12, 3.8), layout="constrained")
+    FigureCanvasAgg(figure)
+    bars, others = figure.subplots(1, 2)
+    ic_bars(bars, rows, "Table 3: IC on global ids")
+    width = 0.27
+    for k, key in enumerate(("recall", "IDF1", "hand-over")):
+        xs = [i + (k - 1) * width for i in range(len(rows))]
+        others.bar(xs, [row.get(key, float("nan")) for _, row in rows], width, label=key)
+    others.set_xticks(range(len(rows)), tick_labels(rows), fontsize=8)
+    others.set_ylim(0.0, 1.04)
+    others.set_title("recall, IDF1 and hand-over accuracy")
+    others.legend(fontsize=7, loc="upper left", ncol=3)
+    figure.savefig(path, dpi=100)
+    return path
+
+
 def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracker], rig: Rig,
                         features: dict[str, FeatureSource], base: FusionParams | None = None,
                         max_sequences: int | None = None, split: str = "test", progress: bool = True,
-                        json_path: Path | None = None) -> str:
+                        json_path: Path | None = None, plot_path: Path | None = None) -> str:
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     variants = table3_variants(base or FusionParams())
     totals: dict[str, dict[str, Metrics]] = {v.name: {} for v in variants}
@@ -93,4 +114,6 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     rows = [_row(v.name, totals[v.name]) for v in variants]
     if json_path is not None:
         json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows)}, indent=1))
+    if plot_path is not None:
+        plot_table3(rows, plot_path)
     return format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split)", rows, COLUMNS)

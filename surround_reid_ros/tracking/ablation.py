@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from surround_reid_ros.evaluation.metrics import Metrics, evaluate
-from surround_reid_ros.evaluation.report import format_paper_table
+from surround_reid_ros.evaluation.report import format_paper_table, ic_bars
 from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
@@ -110,16 +110,7 @@ def plot_ablation(table1: list[tuple[str, dict]], table2: list[tuple[str, dict]]
     figure = Figure(figsize=(11, 3.8), layout="constrained")
     FigureCanvasAgg(figure)
     bars, lines = figure.subplots(1, 2)
-    width = 0.27
-    for k, cam in enumerate(CAMERAS):
-        xs = [i + (k - 1) * width for i in range(len(table1))]
-        bars.bar(xs, [row.get(f"IC_{cam}", np.nan) for _, row in table1], width, label=f"IC_{cam}")
-        bars.scatter(xs, [row.get(f"paper IC_{cam}", np.nan) for _, row in table1], marker="_", s=200,
-                     color="black", label="paper" if k == 0 else None)
-    bars.set_xticks(range(len(table1)), [name for name, _ in table1], fontsize=8)
-    bars.set_ylim(0.75, 1.04)
-    bars.set_title("Table 1: template update")
-    bars.legend(fontsize=7, loc="upper left", ncol=4)
+    ic_bars(bars, table1, "Table 1: template update", ylim=(0.75, 1.04))
     ns = [int(name.removeprefix("N=")) for name, _ in table2]
     for cam in CAMERAS:
         line = lines.plot(ns, [row[f"IC_{cam}"] for _, row in table2], marker="o", label=f"IC_{cam}")[0]
