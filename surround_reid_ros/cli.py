@@ -235,17 +235,18 @@ def cmd_train_tracker(args: argparse.Namespace) -> int:
 
 
 def cmd_train_reid(args: argparse.Namespace) -> int:
-    from surround_reid_ros.reid.data import crops_for_split
+    from surround_reid_ros.reid.data import crops_folder, crops_for_split
     from surround_reid_ros.reid.model import ReidConfig
     from surround_reid_ros.reid.train import TrainConfig, train
 
-    crops = crops_for_split(args.benchmark, "train", args.crops)
-    print(f"train-reid: {len(crops)} crops of {len(crops.identity_names)} identities in {args.crops}",
+    folder = crops_folder(args.crops, args.size)
+    crops = crops_for_split(args.benchmark, "train", folder, size=args.size)
+    print(f"train-reid: {len(crops)} crops ({args.size} px) of {len(crops.identity_names)} identities in {folder}",
           file=sys.stderr)
-    model = ReidConfig(backbone=args.backbone, light_width=args.width, drop=args.drop)
+    model = ReidConfig(backbone=args.backbone, light_width=args.width, drop=args.drop, size=args.size)
     config = TrainConfig(model=model, iterations=args.iterations, minutes=args.minutes, seed=args.seed,
                          threads=args.threads)
-    weights = train(args.crops, args.out, config, device=args.device)
+    weights = train(folder, args.out, config, device=args.device)
     size_mb = weights.stat().st_size / 1e6
     print(f"train-reid: weights {weights} ({size_mb:.1f} MB), log {args.out / 'train_log.jsonl'}")
     return 0
@@ -257,7 +258,7 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
     import torch
 
     from surround_reid_ros.evaluation.report import format_table, format_value
-    from surround_reid_ros.reid.data import CROP_SIZE, crops_for_split
+    from surround_reid_ros.reid.data import crops_folder, crops_for_split
     from surround_reid_ros.reid.evaluate import embed_crops, evaluate_features
     from surround_reid_ros.reid.extractor import load_reid_model
 
@@ -268,8 +269,7 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
         model = load_reid_model(path, args.device)
         size = int(model.config.size)
         if size not in by_size:  # each network gets the crops it was trained on (one cache per size)
-            folder = args.crops if size == CROP_SIZE else args.crops.with_name(f"{args.crops.name}_{size}")
-            by_size[size] = crops_for_split(args.benchmark, "test", folder, size=size)
+            by_size[size] = crops_for_split(args.benchmark, "test", crops_folder(args.crops, size), size=size)
             print(f"eval-reid: {len(by_size[size])} test crops ({size} px) of "
                   f"{len(by_size[size].identity_names)} identities", file=sys.stderr)
         crops = by_size[size]
@@ -560,6 +560,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="feature-dropping branch: none, batch (BDB) or attention (default)")
     p.add_argument("--backbone", choices=("light", "resnet50"), default="light", help="backbone (default light)")
     p.add_argument("--width", choices=("0.5", "1.0"), default="1.0", help="light backbone width (default 1.0)")
+    p.add_argument("--size", type=int, default=64, choices=(32, 48, 64, 96, 128, 192, 256),
+                   help="crop side in pixels (default 64; crops of another size get their own cache, CROPS_<size>)")
     p.add_argument("--minutes", type=_positive, default=25.0, help="wall-clock budget (default 25)")
     p.add_argument("--iterations", type=int, default=100_000, help="maximum steps (default 100000)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")

@@ -268,3 +268,13 @@ def test_cli_errors_are_one_line(tmp_path: Path) -> None:
     result = run_cli("train-reid", "--benchmark", tmp_path / "none", "--crops", tmp_path / "no_cache")
     assert result.returncode == 2 and "no train sequences" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_crop_folders_per_size_and_cli_default() -> None:
+    from surround_reid_ros.cli import build_parser
+    from surround_reid_ros.reid.data import CROP_SIZE, crops_folder
+
+    assert crops_folder(Path("runs/reid/crops_train"), CROP_SIZE) == Path("runs/reid/crops_train")
+    assert crops_folder(Path("runs/reid/crops_train"), 128) == Path("runs/reid/crops_train_128")
+    args = build_parser().parse_args(["train-reid"])
+    assert args.size == CROP_SIZE == ReidConfig().size  # the command trains what the extractor expects

@@ -133,6 +133,11 @@ def benchmark_bags(benchmark: Path, split: str) -> list[Path]:
     return sorted(p for p in folder.iterdir() if (p / "metadata.yaml").exists()) if folder.is_dir() else []
 
 
+def crops_folder(base: Path, size: int) -> Path:
+    """The cache folder for crops of ``size`` px: ``base`` itself at the default size, else ``base_<size>``."""
+    return base if size == CROP_SIZE else base.with_name(f"{base.name}_{size}")
+
+
 def crops_for_split(benchmark: Path, split: str, cache: Path, progress: bool = True,
                     size: int = CROP_SIZE) -> ReidCrops:
     """The cached crops of a split, built on first use (and rebuilt when cached at another size)."""
