@@ -114,18 +114,30 @@ def plot_results(result: EvaluationResult, path: str | Path, title: str | None =
     return path
 
 
-def ic_bars(axes, rows: Sequence[Row], title: str, ylim: tuple[float, float] = (0.0, 1.04)) -> None:
-    """IC per camera of each row as grouped bars, the paper's values (``paper IC_<cam>``) as black
-    ticks over them: the picture of the paper's ablation tables."""
-    width = 0.27
-    for k, cam in enumerate(CAMERAS):
-        xs = [i + (k - 1) * width for i in range(len(rows))]
-        axes.bar(xs, [row.get(f"IC_{cam}", math.nan) for _, row in rows], width, label=f"IC_{cam}")
-        axes.scatter(xs, [row.get(f"paper IC_{cam}", math.nan) for _, row in rows], marker="_", s=200,
-                     color="black", label="paper" if k == 0 else None)
+def grouped_bars(axes, rows: Sequence[Row], keys: Sequence[str], title: str,
+                 ylim: tuple[float, float] = (0.0, 1.04), legend: bool = True) -> list[list[float]]:
+    """One group of bars per row, one bar per key (missing values left out); returns the bars' x."""
+    width = 0.8 / len(keys)
+    xs_per_key = []
+    for k, key in enumerate(keys):
+        xs = [i + (k - (len(keys) - 1) / 2) * width for i in range(len(rows))]
+        axes.bar(xs, [row.get(key, math.nan) for _, row in rows], width, label=key)
+        xs_per_key.append(xs)
     axes.set_xticks(range(len(rows)), tick_labels(rows), fontsize=8)
     axes.set_ylim(*ylim)
     axes.set_title(title)
+    if legend:
+        axes.legend(fontsize=7, loc="upper left", ncol=len(keys))
+    return xs_per_key
+
+
+def ic_bars(axes, rows: Sequence[Row], title: str, ylim: tuple[float, float] = (0.0, 1.04)) -> None:
+    """IC per camera of each row as grouped bars, the paper's values (``paper IC_<cam>``) as black
+    ticks over them: the picture of the paper's ablation tables."""
+    xs_per_cam = grouped_bars(axes, rows, [f"IC_{cam}" for cam in CAMERAS], title, ylim, legend=False)
+    for k, (cam, xs) in enumerate(zip(CAMERAS, xs_per_cam, strict=True)):
+        axes.scatter(xs, [row.get(f"paper IC_{cam}", math.nan) for _, row in rows], marker="_", s=200,
+                     color="black", label="paper" if k == 0 else None)
     axes.legend(fontsize=7, loc="upper left", ncol=4)
 
 

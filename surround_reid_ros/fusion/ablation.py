@@ -23,7 +23,7 @@ from functools import reduce
 from pathlib import Path
 
 from surround_reid_ros.evaluation.metrics import Metrics, evaluate
-from surround_reid_ros.evaluation.report import format_paper_table, ic_bars, tick_labels
+from surround_reid_ros.evaluation.report import format_paper_table, grouped_bars, ic_bars
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import fuse, track_bag
 from surround_reid_ros.geometry.rig import Rig
@@ -79,14 +79,7 @@ def plot_table3(rows: list[tuple[str, dict]], path: Path) -> Path:
     FigureCanvasAgg(figure)
     bars, others = figure.subplots(1, 2)
     ic_bars(bars, rows, "Table 3: IC on global ids")
-    width = 0.27
-    for k, key in enumerate(("recall", "IDF1", "hand-over")):
-        xs = [i + (k - 1) * width for i in range(len(rows))]
-        others.bar(xs, [row.get(key, float("nan")) for _, row in rows], width, label=key)
-    others.set_xticks(range(len(rows)), tick_labels(rows), fontsize=8)
-    others.set_ylim(0.0, 1.04)
-    others.set_title("recall, IDF1 and hand-over accuracy")
-    others.legend(fontsize=7, loc="upper left", ncol=3)
+    grouped_bars(others, rows, ("recall", "IDF1", "hand-over"), "recall, IDF1 and hand-over accuracy")
     figure.savefig(path, dpi=100)
     return path
 

@@ -143,11 +143,11 @@ def crops_for_split(benchmark: Path, split: str, cache: Path, progress: bool = T
     """The cached crops of a split, built on first use (and rebuilt when cached at another size)."""
     from surround_reid_ros.errors import UserError
 
-    index = cache / "index.json"
-    if index.exists():
-        cached = json.loads(index.read_text()).get("size")
+    if (cache / "index.json").exists():
+        crops = load_reid_crops(cache)
+        cached = crops.images.shape[1]
         if cached == size:
-            return load_reid_crops(cache)
+            return crops
         if progress:
             print(f"reid crops: {cache} holds {cached} px crops, rebuilding at {size} px", file=sys.stderr)
     bags = benchmark_bags(benchmark, split)
