@@ -44,7 +44,7 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
                                json_path=tmp_path / "t3.json", plot_path=tmp_path / "t3.png")
     rows = json.loads((tmp_path / "t3.json").read_text())["table3"]
     assert set(rows) == {"Baseline", "+Attention module", "+Attention +Spatial constraint",
-                         "Spatial constraint only"}
+                         "+Att +Spatial, no merge", "Spatial constraint only"}
     assert all(0.0 <= row["recall"] <= 1.0 and row["recall"] > 0 for row in rows.values())
     assert rows["+Attention +Spatial constraint"]["paper IC_right"] == 0.97
     assert "Table 3" in text and "hand-over" in text

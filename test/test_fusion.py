@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -27,7 +28,7 @@ from surround_reid_ros.fusion.regions import (
     RULE_SAME_CAMERA,
     regions_from_rig,
 )
-from surround_reid_ros.fusion.spatial import SpatialParams, compare, lift_wheels, to_axle_centres
+from surround_reid_ros.fusion.spatial import SpatialParams, compare, lift_wheels, mahalanobis_all, to_axle_centres
 from surround_reid_ros.simulation.sequence import load_rig
 
 VISIBLE = 3
@@ -114,6 +115,33 @@ def test_compare_same_vehicle_in_two_cameras_and_a_neighbour(rig) -> None:
     assert nothing.admissible and not nothing.available
 
 
+def test_all_pairs_mahalanobis_equals_compare_pair_by_pair(rig) -> None:
+    rng = np.random.default_rng(3)
+    params = SpatialParams()
+    lifted = []
+    area = {"left": ([-2.0, 3.0], [10.0, 8.0]), "front": ([5.0, -4.0], [14.0, 4.0]),
+            "right": ([-2.0, -8.0], [10.0, -3.0])}
+    while len(lifted) < 24:
+        camera = ("left", "front", "right")[len(lifted) % 3]
+        centre = rng.uniform(*area[camera])
+        heading = rng.uniform(-np.pi, np.pi)
+        d = 1.3 * np.array([np.cos(heading), np.sin(heading)])
+        uv, seen = rig[camera].project(np.array([[*(centre + d), 0.0], [*(centre - d), 0.0]]))
+        if not seen.all():
+            continue
+        px = np.column_stack([uv, [VISIBLE, VISIBLE]])
+        k = len(lifted)
+        if k % 5 == 0:
+            px[1, 2] = 0  # one wheel not seen
+        lifted.append(lift_wheels(rig[camera], px, 80.0, params))
+    assert any(w.across is not None for w in lifted) and any(w.ok.sum() == 1 for w in lifted)
+    a, b = lifted[:10], [w.moved(np.array([0.2, -0.1]), 0.4) for w in lifted[10:]]
+    expected = np.array([[compare(x, y, params).mahalanobis2 for y in b] for x in a])
+    got = mahalanobis_all(a, b)
+    assert np.array_equal(np.isnan(got), np.isnan(expected)) and np.isfinite(got).any()
+    np.testing.assert_allclose(got[np.isfinite(got)], expected[np.isfinite(expected)], rtol=1e-9)
+
+
 def test_gallery_keeps_the_latest_features_and_evicts() -> None:
     gallery = Gallery(size=2, ttl_s=1.0)
     e = np.eye(3, dtype=np.float32)
@@ -179,6 +207,58 @@ def test_same_camera_rule_reidentifies_within_its_own_camera_only(rig) -> None:
     engine.process("left", 33_000_000, [tracklet(rig, "left", 1, *behind, state=LOST)])
     back = engine.process("left", 66_000_000, [tracklet(rig, "left", 2, *behind)])[0]
     assert back.rule == RULE_SAME_CAMERA and back.global_id == gid
+
+
+def replay(engine: FusionEngine, rig, frames: int, scene: dict[str, list[tuple[int, tuple]]],
+           start_ns: int = 0) -> dict[str, dict[int, int]]:
+    """``frames`` camera frames (30 Hz) of a static scene: camera -> [(local id, wheels)]; the last ids."""
+    ids: dict[str, dict[int, int]] = {}
+    for k in range(frames):
+        stamp = start_ns + k * 33_333_333
+        for camera in ("left", "front", "right"):
+            if camera in scene:
+                out = engine.process(camera, stamp, [tracklet(rig, camera, lid, *w) for lid, w in scene[camera]])
+                ids[camera] = {a.local_id: a.global_id for a in out}
+    return ids
+
+
+def test_two_ids_of_one_vehicle_are_merged_once_the_wheels_agree_for_long_enough(rig) -> None:
+    a = ((8.0, 3.0), (5.5, 3.0))  # seen by left and front
+    c = ((12.0, 7.5), (9.5, 7.5))  # a second vehicle, also in both
+    scene = {"left": [(1, a), (2, c)], "front": [(5, c), (7, a)]}
+    never = FusionParams(use_appearance=False, threshold=100.0, retry_frames=0)  # first association always fails
+    paper = FusionEngine(rig, None, replace(never, merge_frames=0))
+    ids = replay(paper, rig, 20, scene)
+    assert len({*ids["left"].values(), *ids["front"].values()}) == 4  # the paper's association only: 4 ids
+    engine = FusionEngine(rig, None, replace(never, merge_frames=7))
+    early = replay(engine, rig, 5, scene)
+    assert len({*early["left"].values(), *early["front"].values()}) == 4  # not yet: too little evidence
+    ids = replay(engine, rig, 10, scene, start_ns=5 * 33_333_333)
+    assert ids["front"][7] == ids["left"][1] == min(early["left"][1], early["front"][7])  # the older id stays
+    assert ids["front"][5] == ids["left"][2] and ids["left"][1] != ids["left"][2]
+    assert engine.stats.merged == 2 and engine.stats.relabelled == 0
+
+
+def test_a_track_that_jumped_to_another_vehicle_takes_that_vehicles_id(rig) -> None:
+    a = ((8.0, 3.0), (5.5, 3.0))
+    c = ((12.0, 7.5), (9.5, 7.5))
+    engine = FusionEngine(rig, None, FusionParams(use_appearance=False, threshold=0.3))
+    ids = replay(engine, rig, 3, {"left": [(1, a), (2, c)], "front": [(5, c)]})
+    assert ids["front"][5] == ids["left"][2]  # handed over at its first association
+    # the front tracker's target 5 jumps from c to a (c hidden there), bringing c's id along
+    ids = replay(engine, rig, 12, {"left": [(1, a), (2, c)], "front": [(5, a)]}, start_ns=3 * 33_333_333)
+    assert ids["front"][5] == ids["left"][1] and ids["left"][2] != ids["left"][1]
+    assert engine.stats.relabelled == 1 and engine.stats.merged == 0
+
+
+def test_vehicles_the_wheels_cannot_tell_apart_are_not_merged(rig) -> None:
+    a = ((8.0, 3.0), (5.5, 3.0))
+    b = ((8.0, 3.3), (5.5, 3.3))  # 0.3 m beside it: well inside the uncertainty
+    never = FusionParams(use_appearance=False, threshold=100.0, retry_frames=0)
+    engine = FusionEngine(rig, None, never)
+    ids = replay(engine, rig, 30, {"left": [(1, a), (2, b)], "front": [(5, a), (6, b)]})
+    assert len({*ids["left"].values(), *ids["front"].values()}) == 4
+    assert engine.stats.merged == engine.stats.relabelled == 0
 
 
 def test_fusion_node_declares_every_engine_parameter() -> None:

@@ -7,8 +7,9 @@ global ids: IC per camera, recall, IDF1 and hand-over accuracy, the paper's numb
 
 Rows: Baseline = plain BDB features (fixed Batch DropBlock mask) and appearance only;
 +Attention module = attention-BDBnet features, appearance only; +Attention +Spatial = the
-full method (s1 and s2, with the uncertainty gate). One extra row, spatial constraint only,
-shows what the wheel points alone achieve.
+full method (s1 and s2, with the uncertainty gate, and the track-to-track merge that corrects
+first associations later). Two extra rows: the full method without that merge (the paper's
+association, at a target's first frames only), and the spatial constraint alone.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ def table3_variants(base: FusionParams) -> list[FusionVariant]:
         FusionVariant("Baseline", "bdb", appearance),
         FusionVariant("+Attention module", "attention", appearance),
         FusionVariant("+Attention +Spatial constraint", "attention", base),
+        FusionVariant("+Att +Spatial, no merge", "attention", replace(base, merge_frames=0)),
         FusionVariant("Spatial constraint only", None, replace(base, use_appearance=False,
                                                                threshold=SPATIAL_ONLY_THRESHOLD)),
     ]

@@ -17,7 +17,10 @@ front, right — the paper's order, left<->front first, then front<->right). Per
 4. new targets and admissible candidates are paired greedily by descending s above
    ``threshold`` (one global id per camera at a time); the rest get new global ids;
 5. features of new targets, and every ``gallery_every`` frames of confirmed good tracks
-   (C_R >= ``gallery_min_quality``, box not cut by the image border), go into the gallery.
+   (C_R >= ``gallery_min_quality``, box not cut by the image border), go into the gallery;
+6. beyond the paper, a first association that went wrong is corrected later: tracks of two
+   cameras whose wheels have agreed, and only with each other, over their last ``merge_frames``
+   frames end up under one id (``_reconcile``: merge or relabel).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ from surround_reid_ros.fusion.regions import (
     CameraRegions,
     regions_from_rig,
 )
-from surround_reid_ros.fusion.spatial import GroundWheels, SpatialParams, compare, lift_wheels
+from surround_reid_ros.fusion.spatial import GroundWheels, SpatialParams, compare, lift_wheels, mahalanobis_all
 from surround_reid_ros.geometry.rig import Rig
 
 TENTATIVE, TRACKED, OCCLUDED, LOST = 0, 1, 2, 3  # surround_reid_msgs/Tracklet STATE_*
@@ -75,6 +78,10 @@ class FusionParams:
     own_camera_fallback: bool = False  # also offer a camera's recently ended ids to targets of rules 2 and 3
     retry_frames: int = 30  # a target that got a new id is associated again during its first frames ...
     retry_every: int = 1  # ... every this many frames (0 frames: associate once, as the paper does)
+    merge_frames: int = 7  # evidence (frames) before two cameras' tracks that agree become one id (0: off, the paper)
+    merge_window_s: float = 0.1  # how old the other camera's wheel observation may be for a merge test
+    merge_margin: float = 0.5  # a rival pair's mean d^2 must exceed the merging pair's by this much
+    merge_mean_chi2: float = 4.6  # the merging pair's mean Mahalanobis d^2 over its last frames is at most this
     rear_overlap: bool = True  # outer sides of left and right are matched with each other where the rig overlaps
 
 
@@ -107,6 +114,12 @@ class _Seen:
     wheels: GroundWheels
     velocity: np.ndarray  # m/s of the wheel midpoint (zeros until two observations)
     u: float = float("nan")  # box centre column at the last observation
+    wheels_ns: int = -1  # when ``wheels`` were measured (stamp_ns also moves on frames without wheels)
+
+    def predicted(self, stamp_ns: int, speed_sigma_mps: float) -> GroundWheels:
+        """The wheels moved by the velocity to ``stamp_ns``, their uncertainty grown with the gap."""
+        dt = max(0.0, (stamp_ns - self.wheels_ns) / 1e9)
+        return self.wheels.moved(self.velocity * dt, (speed_sigma_mps * dt) ** 2)
 
 
 @dataclass
@@ -127,6 +140,8 @@ class FusionStats:
     new_targets: int = 0
     inherited: int = 0
     reassigned: int = 0  # new ids replaced by an inherited one on a retry
+    merged: int = 0  # ids of two cameras found to be one vehicle (track-to-track merge)
+    relabelled: int = 0  # tracks that had brought another vehicle's id and took the right one
     new_ids: int = 0
     features: int = 0
     out_of_order: int = 0
@@ -145,6 +160,9 @@ class FusionEngine:
         self.cameras = {name: _CameraState() for name in rig.names}
         self.stats = FusionStats()
         self._next_id = 1
+        # (camera, local id, other camera, local id) -> (decayed sum of capped Mahalanobis d^2, decayed
+        # count, stamps compared, last stamp compared)
+        self._agreement: dict[tuple[str, int, str, int], tuple[float, float, int, int]] = {}
 
     def _new_id(self) -> int:
         gid, self._next_id = self._next_id, self._next_id + 1
@@ -237,8 +255,105 @@ class FusionEngine:
             for k, i in enumerate(refresh):
                 self.gallery.add(out[i].global_id, feats[len(new) + k], stamp_ns)
                 state.gallery_age[out[i].local_id] = 0
+        if self.params.merge_frames > 0 and self.params.use_spatial:
+            measured = {a.local_id: (a.global_id, w) for a, w in zip(out, wheels, strict=True)
+                        if a.state == TRACKED and a.global_id and w.any}
+            self._reconcile(camera, stamp_ns, measured)
+            for a in out:
+                if a.state != LOST and a.global_id:
+                    a.global_id = state.local_to_global.get(a.local_id, a.global_id)
         self._forget(stamp_ns)
         return out
+
+    def _reconcile(self, camera: str, stamp_ns: int, measured: dict[int, tuple[int, GroundWheels]]) -> None:
+        """Track-to-track association after the fact (beyond the paper).
+
+        A track of this camera and a track of another camera whose wheels are each other's only
+        admissible match at ``merge_frames`` stamps, none inadmissible in between, are one vehicle
+        under two ids. Either it got two ids at its first association, and the younger id gives
+        way to the older everywhere (merge); or one of the two trackers jumped to this vehicle from
+        another one and brought that vehicle's id along, which the jumping track's id shows by
+        being live, elsewhere, on the other camera: that track alone takes the other's id (relabel).
+        """
+        p = self.params
+        here = self.cameras[camera]
+        window_ns = int(p.merge_window_s * 1e9)
+        cap = 2 * self.spatial.gate_chi2  # one wild frame weighs, but does not decide alone
+        decay = 1.0 - 1.0 / p.merge_frames  # the evidence is about the last frames: a track may have jumped
+        actions: list[tuple[str, int, int, str, int]] = []  # (kind, old id, new id, camera, local id)
+        for name, st in self.cameras.items():
+            if name == camera or not measured:
+                continue
+            local_of = {g: lid for lid, g in st.local_to_global.items()}
+            others = [(local_of[g], g, s) for g, s in st.seen.items()
+                      if g in local_of and s.wheels.any and 0 <= stamp_ns - s.wheels_ns <= window_ns]
+            if not others:
+                continue
+            predicted = [seen.predicted(stamp_ns, self.spatial.speed_sigma_mps) for _, _, seen in others]
+            d2_all = mahalanobis_all([w for _, w in measured.values()], predicted)
+            for i, lid in enumerate(measured):
+                for j, (other_lid, _other, _seen) in enumerate(others):
+                    d2 = d2_all[i, j]
+                    if not np.isfinite(d2):
+                        continue
+                    key = (camera, lid, name, other_lid)
+                    total, weight, n, last = self._agreement.get(key, (0.0, 0.0, 0, -1))
+                    if stamp_ns > last:
+                        self._agreement[key] = (decay * total + min(d2, cap), decay * weight + 1.0, n + 1, stamp_ns)
+            means = {(lid, olid): (t / w, n) for (c, lid, o, olid), (t, w, n, last) in self._agreement.items()
+                     if c == camera and o == name and lid in measured and olid in st.local_to_global
+                     and stamp_ns - last <= window_ns}
+            for (lid, olid), (mean, n) in means.items():
+                g, h = measured[lid][0], st.local_to_global[olid]
+                if g == h or n < p.merge_frames or mean > p.merge_mean_chi2:
+                    continue
+                rivals = [m for (l2, o2), (m, n2) in means.items()
+                          if (l2 == lid) != (o2 == olid) and n2 >= p.merge_frames // 2]
+                if any(m < mean + p.merge_margin for m in rivals):
+                    continue  # another vehicle fits about as well: no evidence either way
+                g_there, h_here = g in st.live(), h in here.live()
+                if not g_there and not h_here:
+                    actions.append(("merge", max(g, h), min(g, h), "", 0))
+                elif g_there and not h_here:  # this camera's track brought g from another vehicle
+                    actions.append(("relabel", g, h, camera, lid))
+                elif h_here and not g_there:  # the other camera's track brought h
+                    actions.append(("relabel", h, g, name, olid))
+        for kind, old, new, cam, local_id in actions:
+            if kind == "merge":
+                if not any({old, new} <= st.live() for st in self.cameras.values()):  # one camera sees both
+                    self._merge(old, new)
+            else:
+                st = self.cameras[cam]
+                if st.local_to_global.get(local_id) == old and new not in st.live():
+                    self._relabel(st, local_id, old, new)
+        stale = p.merge_window_s * 1e9 + 1e9
+        self._agreement = {k: v for k, v in self._agreement.items() if stamp_ns - v[3] <= stale}
+
+    @staticmethod
+    def _local_of(state: _CameraState, gid: int) -> int:
+        return next(lid for lid, g in state.local_to_global.items() if g == gid)
+
+    def _relabel(self, state: _CameraState, local_id: int, old: int, new: int) -> None:
+        """One track of one camera takes the id ``new``; ``old`` stays with its other tracks."""
+        state.local_to_global[local_id] = new
+        state.provisional.pop(local_id, None)
+        seen = state.seen.pop(old, None)
+        if seen is not None:
+            state.seen[new] = seen
+        self.stats.relabelled += 1
+
+    def _merge(self, drop: int, keep: int) -> None:
+        """Every track, observation and feature of ``drop`` goes to ``keep``."""
+        for st in self.cameras.values():
+            for local_id, gid in list(st.local_to_global.items()):
+                if gid in (drop, keep):
+                    st.local_to_global[local_id] = keep
+                    st.provisional.pop(local_id, None)
+            seen = st.seen.pop(drop, None)
+            if seen is not None and (keep not in st.seen or st.seen[keep].stamp_ns < seen.stamp_ns):
+                st.seen[keep] = seen
+        self.gallery.merge(drop, keep)
+        self.stats.merged += 1
 
     def _confirm(self, gid: int) -> None:
         """An id another target inherited is settled: the tracks holding it stop retrying."""
@@ -278,11 +393,11 @@ class FusionEngine:
             prev.stamp_ns, prev.u = stamp_ns, u  # still there; its ground position is unknown this frame
             return
         velocity = np.zeros(2)
-        if prev is not None and prev.wheels.any and wheels.any and stamp_ns > prev.stamp_ns:
-            dt = (stamp_ns - prev.stamp_ns) / 1e9
+        if prev is not None and prev.wheels.any and wheels.any and stamp_ns > prev.wheels_ns:
+            dt = (stamp_ns - prev.wheels_ns) / 1e9
             measured = (wheels.position() - prev.wheels.position()) / dt
             velocity = 0.7 * prev.velocity + 0.3 * measured if np.isfinite(measured).all() else prev.velocity
-        state.seen[gid] = _Seen(stamp_ns, wheels, velocity, u)
+        state.seen[gid] = _Seen(stamp_ns, wheels, velocity, u, stamp_ns if wheels.any else -1)
 
     def _candidates(self, camera: str, rule: int, other: str, stamp_ns: int) -> list[tuple[int, _Seen, int]]:
         """(global id, its last observation, the rule that offers it) for what the target's rule allows."""
@@ -319,14 +434,12 @@ class FusionEngine:
         s1 = s2 = float("nan")
         if p.use_appearance and feature is not None and gid in self.gallery:
             s1 = score_of_distance(self.gallery.distance(feature, gid))
-        if p.use_spatial and seen.wheels.any and wheels.any:
-            dt = max(0.0, (stamp_ns - seen.stamp_ns) / 1e9)
-            if dt <= p.handover_window_s:
-                predicted = seen.wheels.moved(seen.velocity * dt, (self.spatial.speed_sigma_mps * dt) ** 2)
-                match = compare(wheels, predicted, self.spatial)
-                if not match.admissible:
-                    return None
-                s2 = match.s2
+        if (p.use_spatial and seen.wheels.any and wheels.any
+                and (stamp_ns - seen.wheels_ns) / 1e9 <= p.handover_window_s):
+            match = compare(wheels, seen.predicted(stamp_ns, self.spatial.speed_sigma_mps), self.spatial)
+            if not match.admissible:
+                return None
+            s2 = match.s2
         terms = [(w, v) for w, v in ((p.alpha, s1), (p.beta, s2)) if math.isfinite(v) and w > 0]
         if not terms:
             return None

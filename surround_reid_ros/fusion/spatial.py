@@ -164,3 +164,29 @@ def compare(a: GroundWheels, b: GroundWheels, params: SpatialParams) -> SpatialM
     d_k, d_norm, m2_max = best
     s2 = float(np.log(1.0 / max(d_norm if params.normalised else d_k, MIN_DISTANCE_M) + 1.0))
     return SpatialMatch(d_k, s2, m2_max <= params.gate_chi2, m2_max)
+
+
+
+def mahalanobis_all(a: list[GroundWheels], b: list[GroundWheels]) -> np.ndarray:
+    """``compare(a_i, b_j).mahalanobis2`` for every pair at once, (len(a), len(b)); NaN where no
+    wheel is seen by both. The same side hypotheses and the same choice among them (least
+    normalised D_K) as ``compare``, for the track-to-track merge that tests every pair each frame."""
+    def points(ws: list[GroundWheels]) -> np.ndarray:  # (n, 2 hypotheses, 2 wheels, 2)
+        shift = np.stack([w.half_track_m * w.across if w.across is not None else np.zeros(2) for w in ws])
+        xy = np.stack([w.xy for w in ws])
+        return np.stack([xy + shift[:, None], xy - shift[:, None]], axis=1)
+
+    both = np.stack([w.ok for w in a])[:, None] & np.stack([w.ok for w in b])[None]  # (A, B, 2)
+    s = np.stack([w.cov for w in a])[:, None] + np.stack([w.cov for w in b])[None]  # (A, B, 2, 2, 2)
+    det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
+    inverse = np.stack([np.stack([s[..., 1, 1], -s[..., 0, 1]], -1), np.stack([-s[..., 1, 0], s[..., 0, 0]], -1)],
+                       -2) / det[..., None, None]
+    diff = points(a)[:, None, :, None] - points(b)[None, :, None, :]  # (A, B, ha, hb, 2, 2)
+    m2 = np.einsum("abhkwi,abwij,abhkwj->abhkw", diff, inverse, diff)
+    mask = both[:, :, None, None, :]
+    d_norm = np.where(mask, np.sqrt(np.maximum(m2, 0.0)), 0.0).sum(axis=-1)  # (A, B, ha, hb)
+    m2_max = np.where(mask, m2, -np.inf).max(axis=-1)
+    flat = d_norm.reshape(*d_norm.shape[:2], -1)
+    best = np.take_along_axis(m2_max.reshape(flat.shape), flat.argmin(axis=-1)[..., None], axis=-1)[..., 0]
+    best[~both.any(axis=-1)] = np.nan
+    return best

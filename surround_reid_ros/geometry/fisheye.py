@@ -21,12 +21,23 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 NEWTON_STEPS = 12
+
+
+def _horner(coeffs: tuple[float, ...], x: np.ndarray) -> np.ndarray:
+    """sum_i coeffs[i] x^i, as numpy's polyval computes it (same operations, same result), without
+    its per-call overhead: the fisheye inverse calls this a dozen times per lifted point."""
+    x = np.asarray(x, float)
+    out = np.full_like(x, coeffs[-1])
+    for c in coeffs[-2::-1]:
+        out = out * x + c
+    return out
 
 
 def quaternion_xyzw_to_matrix(q: Any) -> np.ndarray:
@@ -87,10 +98,14 @@ class FisheyeIntrinsics:
 
     # -- the radial function -------------------------------------------------------
     def rho(self, theta: np.ndarray) -> np.ndarray:
-        return np.polynomial.polynomial.polyval(theta, self.rho_coeffs)
+        return _horner(self.rho_coeffs, theta)
 
     def drho(self, theta: np.ndarray) -> np.ndarray:
-        return np.polynomial.polynomial.polyval(theta, np.polynomial.polynomial.polyder(self.rho_coeffs))
+        return _horner(self._drho_coeffs, theta)
+
+    @cached_property
+    def _drho_coeffs(self) -> tuple[float, ...]:
+        return tuple(float(c) for c in np.polynomial.polynomial.polyder(self.rho_coeffs))
 
     def _valid_theta(self) -> float:
         """Up to where rho keeps growing (one-to-one), capped just short of 180 degrees."""
@@ -279,9 +294,6 @@ class FisheyeCamera:
         """
         pts = np.concatenate([np.asarray(ground_xy, float), np.zeros((len(ground_xy), 1))], axis=1)
         uv, _ = self.project(pts)
-        jac = np.empty((len(pts), 2, 2))
-        for axis in range(2):
-            step = np.zeros(2)
-            step[axis] = 0.5
-            jac[:, :, axis] = (self.pixel_to_ground(uv + step)[:, :2] - self.pixel_to_ground(uv - step)[:, :2])
-        return jac
+        steps = np.array([[0.5, 0.0], [0.0, 0.5]])
+        moved = self.pixel_to_ground(np.stack([uv + steps[:, None], uv - steps[:, None]]))[..., :2]  # (2, 2, N, 2)
+        return np.moveaxis(moved[0] - moved[1], 0, -1)  # (N, 2 ground, 2 pixel axes)

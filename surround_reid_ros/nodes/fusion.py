@@ -100,6 +100,13 @@ class FusionNode(SurroundNode):
         _f("retry_frames", "frames after a new id during which the target is associated again (0: once, as "
            "the paper)", min=0, max=10000),
         _f("retry_every", "frames between those retries", min=1, max=1000),
+        _f("merge_frames", "frames of agreeing wheels before two cameras' ids of one vehicle become one, or a track "
+           "that jumped takes the right id (0: off, the paper)", min=0, max=10000),
+        _f("merge_window_s", "how old the other camera's wheel observation may be for that test (s)", min=0.0),
+        _f("merge_margin", "a rival pair's mean Mahalanobis d^2 must exceed the agreeing pair's by this much",
+           min=0.0),
+        _f("merge_mean_chi2", "the agreeing pair's mean Mahalanobis d^2 over its last frames is at most this",
+           min=0.0),
         _f("rear_overlap", "match the outer sides of left and right with each other where the rig's side cameras "
            "overlap (beyond the paper)"),
         _s("pixel_sigma_px", "wheel point pixel noise: base (px)", min=0.0),
@@ -240,7 +247,8 @@ class FusionNode(SurroundNode):
         s = self.engine.stats
         values = {"frames_fused": self.frames_done, "queued": len(self.queue), "late_frames_dropped": self.late,
                   "frames_without_image": self.no_image, "new_targets": s.new_targets, "ids_inherited": s.inherited,
-                  "new_ids": s.new_ids, "features_extracted": s.features, "gallery_ids": len(self.engine.gallery),
+                  "new_ids": s.new_ids, "ids_merged": s.merged, "tracks_relabelled": s.relabelled,
+                  "features_extracted": s.features, "gallery_ids": len(self.engine.gallery),
                   "step_ms": round(self.step_ms, 1)}
         now = time.monotonic()
         stall = float(self.params["stall_timeout"])
