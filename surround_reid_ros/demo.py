@@ -132,7 +132,8 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
               f"{cam_status.get('_message', 'no status')}")
     fusion = statuses.get("/surround_reid/fusion: fusion", {})
     print(f"fusion: {fusion.get('frames_fused', '?')} frames fused, {fusion.get('new_targets', '?')} new targets, "
-          f"{fusion.get('ids_inherited', '?')} inherited an id, {fusion.get('new_ids', '?')} new global ids "
+          f"{fusion.get('ids_inherited', '?')} inherited an id, {fusion.get('new_ids', '?')} new global ids, "
+          f"{fusion.get('ids_merged', '?')} merged, {fusion.get('tracks_relabelled', '?')} relabelled "
           f"(its last status, once the replay had ended: {fusion.get('_message', 'no status')})")
     scores = read_bag_outputs(recorded, input_bag)
     if not scores.global_:
