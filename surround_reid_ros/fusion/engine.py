@@ -268,12 +268,14 @@ class FusionEngine:
     def _reconcile(self, camera: str, stamp_ns: int, measured: dict[int, tuple[int, GroundWheels]]) -> None:
         """Track-to-track association after the fact (beyond the paper).
 
-        A track of this camera and a track of another camera whose wheels are each other's only
-        admissible match at ``merge_frames`` stamps, none inadmissible in between, are one vehicle
-        under two ids. Either it got two ids at its first association, and the younger id gives
-        way to the older everywhere (merge); or one of the two trackers jumped to this vehicle from
-        another one and brought that vehicle's id along, which the jumping track's id shows by
-        being live, elsewhere, on the other camera: that track alone takes the other's id (relabel).
+        Per pair of tracks (one of this camera, one of another) an exponentially weighted mean of
+        their wheels' Mahalanobis d^2 over about the last ``merge_frames`` frames. A pair with two
+        ids, compared at least ``merge_frames`` times, with a mean of at most ``merge_mean_chi2``
+        and ``merge_margin`` below every rival pair of either track, is one vehicle under two ids.
+        Either it got two ids at its first association, and the younger id gives way to the older
+        everywhere (merge); or one of the two trackers jumped to this vehicle from another one and
+        brought that vehicle's id along, which the jumping track's id shows by being live,
+        elsewhere, on the other camera: that track alone takes the other's id (relabel).
         """
         p = self.params
         here = self.cameras[camera]
