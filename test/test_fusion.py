@@ -261,6 +261,28 @@ def test_vehicles_the_wheels_cannot_tell_apart_are_not_merged(rig) -> None:
     assert engine.stats.merged == engine.stats.relabelled == 0
 
 
+def test_a_candidate_without_wheels_needs_the_appearance_only_threshold(rig) -> None:
+    from surround_reid_ros.reid.extractor import FeatureExtractor
+
+    rng = np.random.default_rng(0)
+    image = (90 + rng.integers(0, 10, (720, 1280, 3))).astype(np.uint8)
+    image[300:420, 520:760] = (30, 30, 200)  # the same red car in the left and the front image
+    image[400:420, 550:590] = image[400:420, 690:730] = 20
+    box = np.array([520.0, 300.0, 760.0, 420.0])
+    no_wheels = np.zeros((2, 3))
+    extractor = FeatureExtractor()
+    inherited = {}
+    for appearance_only in (0.1, 10.0):
+        engine = FusionEngine(rig, extractor, FusionParams(threshold=10.0, appearance_only_threshold=appearance_only,
+                                                           retry_frames=0, merge_frames=0),
+                              regions=replace(regions_from_rig(rig), front_split_u=1280.0, left_outer_u=0.0))
+        left = engine.process("left", 0, [TrackletInput(1, box, TRACKED, 0.9, no_wheels)], image)[0]
+        front = engine.process("front", 1000, [TrackletInput(4, box, TRACKED, 0.9, no_wheels)], image)[0]
+        assert math.isnan(front.s2) or front.rule == RULE_NEW_ID
+        inherited[appearance_only] = front.global_id == left.global_id
+    assert inherited == {0.1: True, 10.0: False}  # s1 alone is held to its own threshold, not ``threshold``
+
+
 def test_fusion_node_declares_every_engine_parameter() -> None:
     from surround_reid_ros.nodes.fusion import FusionNode
 

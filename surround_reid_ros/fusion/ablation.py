@@ -51,7 +51,8 @@ SPATIAL_ONLY_THRESHOLD = 0.4
 
 
 def table3_variants(base: FusionParams) -> list[FusionVariant]:
-    appearance = replace(base, use_spatial=False, threshold=APPEARANCE_ONLY_THRESHOLD)
+    appearance = replace(base, use_spatial=False, threshold=APPEARANCE_ONLY_THRESHOLD,
+                         appearance_only_threshold=APPEARANCE_ONLY_THRESHOLD)
     return [
         FusionVariant("Baseline", "bdb", appearance),
         FusionVariant("+Attention module", "attention", appearance),

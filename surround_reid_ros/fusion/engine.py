@@ -66,6 +66,7 @@ class FusionParams:
     alpha: float = 1.0  # weight of s1 (appearance)
     beta: float = 1.0  # weight of s2 (spatial)
     threshold: float = 0.6  # least fused score s that inherits an id (tuned on train sequences, README)
+    appearance_only_threshold: float = 0.7  # the same for a candidate scored on s1 alone (no wheels to compare)
     use_appearance: bool = True
     use_spatial: bool = True
     gallery_size: int = 10  # features kept per global id
@@ -463,7 +464,8 @@ class FusionEngine:
             feature = feats[k]
             for gid, seen, offered_by in self._candidates(camera, rule, other, stamp_ns):
                 scored = self._score(feature, wheels[k], gid, seen, stamp_ns)
-                if scored is not None and scored[2] >= self.params.threshold:
+                if scored is not None and scored[2] >= (self.params.threshold if math.isfinite(scored[1])
+                                                        else self.params.appearance_only_threshold):
                     pairs.append((scored[2], k, gid, scored, offered_by))
         matches: dict[int, tuple[int, int, float, float, float]] = {}
         used_ids: set[int] = set()

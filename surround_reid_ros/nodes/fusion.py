@@ -85,6 +85,8 @@ class FusionNode(SurroundNode):
         _f("alpha", "weight of the appearance score s1", min=0.0),
         _f("beta", "weight of the spatial score s2", min=0.0),
         _f("threshold", "least fused score s that inherits a global id", min=0.0),
+        _f("appearance_only_threshold", "least score of a candidate scored on s1 alone (no wheel points to "
+           "compare)", min=0.0),
         _f("use_appearance", "score candidates by re-ID features (s1)"),
         _f("use_spatial", "score and gate candidates by the wheel points on the ground (s2)"),
         _f("gallery_size", "features kept per global id (the latest good ones)", min=1, max=1000),
