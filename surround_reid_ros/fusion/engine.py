@@ -259,14 +259,14 @@ class FusionEngine:
         if self.params.merge_frames > 0 and self.params.use_spatial:
             measured = {a.local_id: (a.global_id, w) for a, w in zip(out, wheels, strict=True)
                         if a.state == TRACKED and a.global_id and w.any}
-            self._reconcile(camera, stamp_ns, measured)
-            for a in out:
-                if a.state != LOST and a.global_id:
-                    a.global_id = state.local_to_global.get(a.local_id, a.global_id)
+            if self._reconcile(camera, stamp_ns, measured):  # this frame's ids may have changed too
+                for a in out:
+                    if a.state != LOST and a.global_id:
+                        a.global_id = state.local_to_global.get(a.local_id, a.global_id)
         self._forget(stamp_ns)
         return out
 
-    def _reconcile(self, camera: str, stamp_ns: int, measured: dict[int, tuple[int, GroundWheels]]) -> None:
+    def _reconcile(self, camera: str, stamp_ns: int, measured: dict[int, tuple[int, GroundWheels]]) -> bool:
         """Track-to-track association after the fact (beyond the paper).
 
         Per pair of tracks (one of this camera, one of another) an exponentially weighted mean of
@@ -277,9 +277,11 @@ class FusionEngine:
         everywhere (merge); or one of the two trackers jumped to this vehicle from another one and
         brought that vehicle's id along, which the jumping track's id shows by being live,
         elsewhere, on the other camera: that track alone takes the other's id (relabel).
+        Returns whether any id changed.
         """
         p = self.params
         here = self.cameras[camera]
+        here_live = here.live()
         window_ns = int(p.merge_window_s * 1e9)
         cap = 2 * self.spatial.gate_chi2  # one wild frame weighs, but does not decide alone
         decay = 1.0 - 1.0 / p.merge_frames  # the evidence is about the last frames: a track may have jumped
@@ -314,27 +316,27 @@ class FusionEngine:
                           if (l2 == lid) != (o2 == olid) and n2 >= p.merge_frames // 2]
                 if any(m < mean + p.merge_margin for m in rivals):
                     continue  # another vehicle fits about as well: no evidence either way
-                g_there, h_here = g in st.live(), h in here.live()
+                g_there, h_here = g in local_of, h in here_live
                 if not g_there and not h_here:
                     actions.append(("merge", max(g, h), min(g, h), "", 0))
                 elif g_there and not h_here:  # this camera's track brought g from another vehicle
                     actions.append(("relabel", g, h, camera, lid))
                 elif h_here and not g_there:  # the other camera's track brought h
                     actions.append(("relabel", h, g, name, olid))
-        for kind, old, new, cam, local_id in actions:
+        changed = False
+        for kind, old, new, cam, local_id in actions:  # applied in turn: an earlier one may rule a later one out
             if kind == "merge":
                 if not any({old, new} <= st.live() for st in self.cameras.values()):  # one camera sees both
                     self._merge(old, new)
+                    changed = True
             else:
                 st = self.cameras[cam]
                 if st.local_to_global.get(local_id) == old and new not in st.live():
                     self._relabel(st, local_id, old, new)
+                    changed = True
         stale = p.merge_window_s * 1e9 + 1e9
         self._agreement = {k: v for k, v in self._agreement.items() if stamp_ns - v[3] <= stale}
-
-    @staticmethod
-    def _local_of(state: _CameraState, gid: int) -> int:
-        return next(lid for lid, g in state.local_to_global.items() if g == gid)
+        return changed
 
     def _relabel(self, state: _CameraState, local_id: int, old: int, new: int) -> None:
         """One track of one camera takes the id ``new``; ``old`` stays with its other tracks."""

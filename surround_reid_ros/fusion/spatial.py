@@ -166,7 +166,6 @@ def compare(a: GroundWheels, b: GroundWheels, params: SpatialParams) -> SpatialM
     return SpatialMatch(d_k, s2, m2_max <= params.gate_chi2, m2_max)
 
 
-
 def mahalanobis_all(a: list[GroundWheels], b: list[GroundWheels]) -> np.ndarray:
     """``compare(a_i, b_j).mahalanobis2`` for every pair at once, (len(a), len(b)); NaN where no
     wheel is seen by both. The same side hypotheses and the same choice among them (least
