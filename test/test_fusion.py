@@ -251,6 +251,20 @@ def test_a_track_that_jumped_to_another_vehicle_takes_that_vehicles_id(rig) -> N
     assert engine.stats.relabelled == 1 and engine.stats.merged == 0
 
 
+def test_ids_crossed_between_two_cameras_are_swapped_back(rig) -> None:
+    a = ((8.0, 3.0), (5.5, 3.0))
+    c = ((12.0, 7.5), (9.5, 7.5))
+    engine = FusionEngine(rig, None, FusionParams(use_appearance=False, threshold=0.3))
+    ids = replay(engine, rig, 3, {"left": [(1, a), (2, c)], "front": [(5, c), (7, a)]})
+    assert ids["front"][7] == ids["left"][1] and ids["front"][5] == ids["left"][2]  # handed over right
+    # the front trackers 5 and 7 swap their targets: each camera holds both ids, crossed
+    ids = replay(engine, rig, 4, {"left": [(1, a), (2, c)], "front": [(5, a), (7, c)]}, start_ns=3 * 33_333_333)
+    assert ids["front"][5] == ids["left"][2]  # too little evidence yet: still crossed
+    ids = replay(engine, rig, 8, {"left": [(1, a), (2, c)], "front": [(5, a), (7, c)]}, start_ns=7 * 33_333_333)
+    assert ids["front"][5] == ids["left"][1] and ids["front"][7] == ids["left"][2] != ids["left"][1]
+    assert engine.stats.relabelled == 2 and engine.stats.merged == 0
+
+
 def test_vehicles_the_wheels_cannot_tell_apart_are_not_merged(rig) -> None:
     a = ((8.0, 3.0), (5.5, 3.0))
     b = ((8.0, 3.3), (5.5, 3.3))  # 0.3 m beside it: well inside the uncertainty

@@ -276,7 +276,11 @@ class FusionEngine:
         Either it got two ids at its first association, and the younger id gives way to the older
         everywhere (merge); or one of the two trackers jumped to this vehicle from another one and
         brought that vehicle's id along, which the jumping track's id shows by being live,
-        elsewhere, on the other camera: that track alone takes the other's id (relabel).
+        elsewhere, on the other camera: that track alone takes the other's id (relabel). When each
+        camera holds both ids and the two other tracks that carry them agree as well, two vehicles
+        have their ids crossed between the cameras (two trackers swapped targets, or two lane-mates
+        were handed over crosswise): the other camera's two tracks swap ids, the camera whose frame
+        is being processed keeps its own.
         Returns whether any id changed.
         """
         p = self.params
@@ -286,6 +290,8 @@ class FusionEngine:
         cap = 2 * self.spatial.gate_chi2  # one wild frame weighs, but does not decide alone
         decay = 1.0 - 1.0 / p.merge_frames  # the evidence is about the last frames: a track may have jumped
         actions: list[tuple[str, int, int, str, int]] = []  # (kind, old id, new id, camera, local id)
+        here_local_of = {g: lid for lid, g in here.local_to_global.items()}
+        partners: dict[tuple[str, int], int] = {}  # (camera, local id) of a swap -> the track it swaps with
         for name, st in self.cameras.items():
             if name == camera or not measured:
                 continue
@@ -312,9 +318,7 @@ class FusionEngine:
                 g, h = measured[lid][0], st.local_to_global[olid]
                 if g == h or n < p.merge_frames or mean > p.merge_mean_chi2:
                     continue
-                rivals = [m for (l2, o2), (m, n2) in means.items()
-                          if (l2 == lid) != (o2 == olid) and n2 >= p.merge_frames // 2]
-                if any(m < mean + p.merge_margin for m in rivals):
+                if not self._unrivalled(means, lid, olid, mean):
                     continue  # another vehicle fits about as well: no evidence either way
                 g_there, h_here = g in local_of, h in here_live
                 if not g_there and not h_here:
@@ -323,11 +327,30 @@ class FusionEngine:
                     actions.append(("relabel", g, h, camera, lid))
                 elif h_here and not g_there:  # the other camera's track brought h
                     actions.append(("relabel", h, g, name, olid))
+                elif (here_local_of[h], local_of[g]) in means:  # ids crossed: two vehicles, each camera has both
+                    partner, other_partner = here_local_of[h], local_of[g]
+                    mean2, n2 = means[(partner, other_partner)]
+                    if (n2 >= p.merge_frames and mean2 <= p.merge_mean_chi2
+                            and self._unrivalled(means, partner, other_partner, mean2)):
+                        actions.append(("swap", h, g, name, olid))  # the other camera's two tracks swap ids
+                        partners[(name, olid)] = other_partner
         changed = False
         for kind, old, new, cam, local_id in actions:  # applied in turn: an earlier one may rule a later one out
             if kind == "merge":
                 if not any({old, new} <= st.live() for st in self.cameras.values()):  # one camera sees both
                     self._merge(old, new)
+                    changed = True
+            elif kind == "swap":
+                st = self.cameras[cam]
+                partner = partners[(cam, local_id)]
+                if st.local_to_global.get(local_id) == old and st.local_to_global.get(partner) == new:
+                    st.local_to_global[local_id], st.local_to_global[partner] = new, old
+                    a, b = st.seen.pop(old, None), st.seen.pop(new, None)
+                    if a is not None:
+                        st.seen[new] = a
+                    if b is not None:
+                        st.seen[old] = b
+                    self.stats.relabelled += 2
                     changed = True
             else:
                 st = self.cameras[cam]
@@ -337,6 +360,12 @@ class FusionEngine:
         stale = p.merge_window_s * 1e9 + 1e9
         self._agreement = {k: v for k, v in self._agreement.items() if stamp_ns - v[3] <= stale}
         return changed
+
+    def _unrivalled(self, means: dict[tuple[int, int], tuple[float, int]], lid: int, olid: int, mean: float) -> bool:
+        """No pair that shares one of the two tracks (with half the evidence) fits within ``merge_margin``."""
+        p = self.params
+        return not any(m < mean + p.merge_margin for (l2, o2), (m, n2) in means.items()
+                       if (l2 == lid) != (o2 == olid) and n2 >= p.merge_frames // 2)
 
     def _relabel(self, state: _CameraState, local_id: int, old: int, new: int) -> None:
         """One track of one camera takes the id ``new``; ``old`` stays with its other tracks."""
