@@ -344,13 +344,7 @@ class FusionEngine:
                 st = self.cameras[cam]
                 partner = partners[(cam, local_id)]
                 if st.local_to_global.get(local_id) == old and st.local_to_global.get(partner) == new:
-                    st.local_to_global[local_id], st.local_to_global[partner] = new, old
-                    a, b = st.seen.pop(old, None), st.seen.pop(new, None)
-                    if a is not None:
-                        st.seen[new] = a
-                    if b is not None:
-                        st.seen[old] = b
-                    self.stats.relabelled += 2
+                    self._swap(st, local_id, partner)
                     changed = True
             else:
                 st = self.cameras[cam]
@@ -375,6 +369,17 @@ class FusionEngine:
         if seen is not None:
             state.seen[new] = seen
         self.stats.relabelled += 1
+
+    def _swap(self, state: _CameraState, local_id: int, partner: int) -> None:
+        """Two tracks of one camera exchange their ids, and the last observations of those ids."""
+        first, second = state.local_to_global[local_id], state.local_to_global[partner]
+        state.local_to_global[local_id], state.local_to_global[partner] = second, first
+        seen_first, seen_second = state.seen.pop(first, None), state.seen.pop(second, None)
+        if seen_first is not None:
+            state.seen[second] = seen_first
+        if seen_second is not None:
+            state.seen[first] = seen_second
+        self.stats.relabelled += 2
 
     def _merge(self, drop: int, keep: int) -> None:
         """Every track, observation and feature of ``drop`` goes to ``keep``."""
