@@ -371,9 +371,12 @@ class FusionEngine:
         self.stats.relabelled += 1
 
     def _swap(self, state: _CameraState, local_id: int, partner: int) -> None:
-        """Two tracks of one camera exchange their ids, and the last observations of those ids."""
+        """Two tracks of one camera exchange their ids and the last observations of those ids; both
+        ids are settled then (no more retries), as after a relabel."""
         first, second = state.local_to_global[local_id], state.local_to_global[partner]
         state.local_to_global[local_id], state.local_to_global[partner] = second, first
+        state.provisional.pop(local_id, None)
+        state.provisional.pop(partner, None)
         seen_first, seen_second = state.seen.pop(first, None), state.seen.pop(second, None)
         if seen_first is not None:
             state.seen[second] = seen_first
