@@ -48,4 +48,7 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert all(0.0 <= row["recall"] <= 1.0 and row["recall"] > 0 for row in rows.values())
     assert rows["+Attention +Spatial constraint"]["paper IC_right"] == 0.97
     assert "Table 3" in text and "hand-over" in text
+    per_sequence = json.loads((tmp_path / "t3.json").read_text())["per_sequence_ic"]
+    assert set(per_sequence) == {"crossing_tiny"} and set(per_sequence["crossing_tiny"]) == set(rows)
+    assert "IC over the three cameras per sequence" in text and "crossing_tiny" in text
     assert (tmp_path / "t3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -24,7 +24,7 @@ from functools import reduce
 from pathlib import Path
 
 from surround_reid_ros.evaluation.metrics import Metrics, evaluate
-from surround_reid_ros.evaluation.report import format_paper_table, grouped_bars, ic_bars
+from surround_reid_ros.evaluation.report import format_paper_table, format_table, format_value, grouped_bars, ic_bars
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import fuse, track_bag
 from surround_reid_ros.geometry.rig import Rig
@@ -94,12 +94,14 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     variants = table3_variants(base or FusionParams())
     totals: dict[str, dict[str, Metrics]] = {v.name: {} for v in variants}
+    per_sequence: dict[str, dict[str, float]] = {}  # sequence -> row -> IC over the three cameras
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = track_bag(bag, make_tracker)
         for v in variants:
             engine = FusionEngine(rig, features[v.features] if v.features else None, v.params)
             result = evaluate(fuse(frames, engine), mode="global")
+            per_sequence.setdefault(bag.name, {})[v.name] = result.overall.ic
             for cam, m in result.per_camera.items():
                 acc = totals[v.name]
                 acc[cam] = acc[cam] + m if cam in acc else m
@@ -109,7 +111,17 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
                   file=sys.stderr, flush=True)
     rows = [_row(v.name, totals[v.name]) for v in variants]
     if json_path is not None:
-        json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows)}, indent=1))
+        json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows),
+                                         "per_sequence_ic": per_sequence}, indent=1))
     if plot_path is not None:
         plot_table3(rows, plot_path)
-    return format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split)", rows, COLUMNS)
+    table = format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split)", rows, COLUMNS)
+    return table + "\n\n" + format_per_sequence(per_sequence, [v.name for v in variants])
+
+
+def format_per_sequence(per_sequence: dict[str, dict[str, float]], names: list[str]) -> str:
+    """Each sequence's IC over the three cameras per row: which scenarios the numbers come from."""
+    short = [f"({k + 1})" for k in range(len(names))]
+    body = [[seq] + [format_value(ic.get(n)) for n in names] for seq, ic in per_sequence.items()]
+    legend = ", ".join(f"{s} {n}" for s, n in zip(short, names, strict=True))
+    return format_table(["sequence", *short], body, title="IC over the three cameras per sequence") + "\n" + legend
