@@ -222,9 +222,12 @@ def replay(engine: FusionEngine, rig, frames: int, scene: dict[str, list[tuple[i
     return ids
 
 
+AHEAD_LEFT = ((8.0, 3.0), (5.5, 3.0))  # (front, rear) wheels of a vehicle seen by left and front
+FARTHER_OUT = ((12.0, 7.5), (9.5, 7.5))  # a second vehicle, also in both
+
+
 def test_two_ids_of_one_vehicle_are_merged_once_the_wheels_agree_for_long_enough(rig) -> None:
-    a = ((8.0, 3.0), (5.5, 3.0))  # seen by left and front
-    c = ((12.0, 7.5), (9.5, 7.5))  # a second vehicle, also in both
+    a, c = AHEAD_LEFT, FARTHER_OUT
     scene = {"left": [(1, a), (2, c)], "front": [(5, c), (7, a)]}
     never = FusionParams(use_appearance=False, threshold=100.0, retry_frames=0)  # first association always fails
     paper = FusionEngine(rig, None, replace(never, merge_frames=0))
@@ -240,8 +243,7 @@ def test_two_ids_of_one_vehicle_are_merged_once_the_wheels_agree_for_long_enough
 
 
 def test_a_track_that_jumped_to_another_vehicle_takes_that_vehicles_id(rig) -> None:
-    a = ((8.0, 3.0), (5.5, 3.0))
-    c = ((12.0, 7.5), (9.5, 7.5))
+    a, c = AHEAD_LEFT, FARTHER_OUT
     engine = FusionEngine(rig, None, FusionParams(use_appearance=False, threshold=0.3))
     ids = replay(engine, rig, 3, {"left": [(1, a), (2, c)], "front": [(5, c)]})
     assert ids["front"][5] == ids["left"][2]  # handed over at its first association
@@ -252,21 +254,21 @@ def test_a_track_that_jumped_to_another_vehicle_takes_that_vehicles_id(rig) -> N
 
 
 def test_ids_crossed_between_two_cameras_are_swapped_back(rig) -> None:
-    a = ((8.0, 3.0), (5.5, 3.0))
-    c = ((12.0, 7.5), (9.5, 7.5))
+    a, c = AHEAD_LEFT, FARTHER_OUT
     engine = FusionEngine(rig, None, FusionParams(use_appearance=False, threshold=0.3))
     ids = replay(engine, rig, 3, {"left": [(1, a), (2, c)], "front": [(5, c), (7, a)]})
     assert ids["front"][7] == ids["left"][1] and ids["front"][5] == ids["left"][2]  # handed over right
     # the front trackers 5 and 7 swap their targets: each camera holds both ids, crossed
-    ids = replay(engine, rig, 4, {"left": [(1, a), (2, c)], "front": [(5, a), (7, c)]}, start_ns=3 * 33_333_333)
+    crossed = {"left": [(1, a), (2, c)], "front": [(5, a), (7, c)]}
+    ids = replay(engine, rig, 4, crossed, start_ns=3 * 33_333_333)
     assert ids["front"][5] == ids["left"][2]  # too little evidence yet: still crossed
-    ids = replay(engine, rig, 8, {"left": [(1, a), (2, c)], "front": [(5, a), (7, c)]}, start_ns=7 * 33_333_333)
+    ids = replay(engine, rig, 8, crossed, start_ns=7 * 33_333_333)
     assert ids["front"][5] == ids["left"][1] and ids["front"][7] == ids["left"][2] != ids["left"][1]
     assert engine.stats.relabelled == 2 and engine.stats.merged == 0
 
 
 def test_vehicles_the_wheels_cannot_tell_apart_are_not_merged(rig) -> None:
-    a = ((8.0, 3.0), (5.5, 3.0))
+    a = AHEAD_LEFT
     b = ((8.0, 3.3), (5.5, 3.3))  # 0.3 m beside it: well inside the uncertainty
     never = FusionParams(use_appearance=False, threshold=100.0, retry_frames=0)
     engine = FusionEngine(rig, None, never)

@@ -20,7 +20,7 @@ front, right — the paper's order, left<->front first, then front<->right). Per
    (C_R >= ``gallery_min_quality``, box not cut by the image border), go into the gallery;
 6. beyond the paper, a first association that went wrong is corrected later: tracks of two
    cameras whose wheels have agreed, and only with each other, over their last ``merge_frames``
-   frames end up under one id (``_reconcile``: merge or relabel).
+   frames end up under one id (``_reconcile``: merge, relabel, or swap of crossed ids).
 """
 
 from __future__ import annotations
@@ -133,6 +133,10 @@ class _CameraState:
 
     def live(self) -> set[int]:
         return set(self.local_to_global.values())
+
+    def local_of(self) -> dict[int, int]:
+        """Global id -> the local id of the track that holds it."""
+        return {gid: lid for lid, gid in self.local_to_global.items()}
 
 
 @dataclass
@@ -290,12 +294,12 @@ class FusionEngine:
         cap = 2 * self.spatial.gate_chi2  # one wild frame weighs, but does not decide alone
         decay = 1.0 - 1.0 / p.merge_frames  # the evidence is about the last frames: a track may have jumped
         actions: list[tuple[str, int, int, str, int]] = []  # (kind, old id, new id, camera, local id)
-        here_local_of = {g: lid for lid, g in here.local_to_global.items()}
+        here_local_of = here.local_of()
         partners: dict[tuple[str, int], int] = {}  # (camera, local id) of a swap -> the track it swaps with
         for name, st in self.cameras.items():
             if name == camera or not measured:
                 continue
-            local_of = {g: lid for lid, g in st.local_to_global.items()}
+            local_of = st.local_of()
             others = [(local_of[g], g, s) for g, s in st.seen.items()
                       if g in local_of and s.wheels.any and 0 <= stamp_ns - s.wheels_ns <= window_ns]
             if not others:
