@@ -44,18 +44,6 @@ def test_anchor_targets() -> None:
     assert (labels == 1).sum() == 0 and (labels == 0).sum() == 16 and weights.sum() == 0
 
 
-def test_a_target_twice_the_anchor_size_still_has_positives() -> None:
-    """A vehicle grown 2x since the last frame overlaps no anchor by 0.6; its best anchors are positives."""
-    rng = np.random.default_rng(0)
-    grid = anchor_grid()
-    box = np.array([127.0, 127.0, 128.0, 128.0])
-    labels, _, weights, iou = AnchorTarget()(grid, box, False, rng)
-    assert iou.max() < 0.6
-    assert (labels == 1).sum() > 0 and np.isclose(weights.sum(), 1.0)
-    assert iou[labels == 1].min() >= 0.9 * iou.max()
-    assert (iou[labels == 0] < 0.5 * iou.max()).all()
-
-
 @pytest.mark.parametrize("backbone", [LightBackbone(), ResNet50Backbone()], ids=["light", "resnet50"])
 def test_backbones_give_three_stride_8_levels(backbone) -> None:
     with torch.no_grad():

@@ -101,16 +101,8 @@ class AnchorTarget:
             centre[:, lo:hi, lo:hi] = True
             flat[pick(centre.reshape(-1), self.neg_num)] = 0
             return labels, deltas, weights, iou
-        best = float(iou.max())
-        if best > self.thr_high:
-            pos = pick((iou > self.thr_high).reshape(-1), self.pos_num)
-            neg = pick((iou < self.thr_low).reshape(-1), self.total_num - self.pos_num)
-        else:
-            # a target much larger or smaller than every anchor (it grew or shrank faster than the
-            # tracker's size followed): its best-matching anchors are the positives, as in Faster
-            # R-CNN, and anchors far below them the negatives, so such a target is not background
-            pos = pick((iou >= 0.9 * best).reshape(-1) if best > 0 else np.zeros(iou.size, bool), self.pos_num)
-            neg = pick((iou < min(self.thr_low, 0.5 * best)).reshape(-1), self.total_num - self.pos_num)
+        pos = pick((iou > self.thr_high).reshape(-1), self.pos_num)
+        neg = pick((iou < self.thr_low).reshape(-1), self.total_num - self.pos_num)
         flat[pos] = 1
         flat[neg] = 0
         weights.reshape(-1)[pos] = 1.0 / max(len(pos), 1)

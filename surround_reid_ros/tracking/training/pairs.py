@@ -1,11 +1,6 @@
 """Training pairs cut from the crop cache, pysot-style: the same vehicle at two times, or (as
 negatives) two different vehicles; search crops shifted and scaled so the target is not always
-in the middle; light colour and blur augmentation.
-
-A share of the search crops (``wide``) is scaled over a much wider range than pysot's: a vehicle
-that drives into a fisheye image from its border or approaches the car grows 4-6x within ten
-frames, so at tracking time it fills a search crop sized on the previous, smoothed box at up to
-twice the exemplar's scale; pysot's +-18 % never shows the network such a target."""
+in the middle; light colour and blur augmentation."""
 
 from __future__ import annotations
 
@@ -23,9 +18,7 @@ class PairConfig:
     frame_range: int = 60  # frames between template and search
     negative: float = 0.2  # share of pairs with another vehicle in the search crop
     search_shift: float = 64.0  # pixels of the 255 search crop
-    search_scale: float = 0.18  # log-scale jitter of the search crop (pysot's)
-    wide: float = 0.4  # share of search crops jittered by wide_scale instead
-    wide_scale: float = 0.6  # target from 0.55x to 1.8x its usual size in the search crop
+    search_scale: float = 0.18
     template_shift: float = 4.0
     template_scale: float = 0.05
     blur: float = 0.15
@@ -92,6 +85,5 @@ class PairSampler:
             near = np.flatnonzero((np.abs(frames - frames[i]) <= c.frame_range) & (np.arange(len(members)) != i))
             s_entry = members[int(self.rng.choice(near))] if len(near) else members[(i + 1) % len(members)]
         template, _ = self._cut(t_entry, EXEMPLAR_SIZE, c.template_shift, c.template_scale)
-        scale = c.wide_scale if self.rng.random() < c.wide else c.search_scale
-        search, box = self._cut(s_entry, INSTANCE_SIZE, c.search_shift, scale)
+        search, box = self._cut(s_entry, INSTANCE_SIZE, c.search_shift, c.search_scale)
         return self._augment(template), self._augment(search), box, negative
