@@ -353,11 +353,13 @@ def cmd_ablate(args: argparse.Namespace) -> int:
         from surround_reid_ros.simulation.sequence import load_rig
         from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 
-        if not args.baseline_weights.is_file():
-            raise UserError(f"baseline (plain BDB) weights {args.baseline_weights} not found; train them with: "
-                            f"surround-reid train-reid --drop batch --out {args.baseline_weights.parent}")
         make = siamrpn_tracker_factory(args.weights)
-        features = {"attention": FeatureExtractor(args.reid_weights), "bdb": FeatureExtractor(args.baseline_weights)}
+        features = {"attention": FeatureExtractor(args.reid_weights)}
+        if args.baseline_weights.is_file():
+            features["bdb"] = FeatureExtractor(args.baseline_weights)
+        else:
+            print(f"ablate: no plain BDB weights at {args.baseline_weights}, so no Baseline row; train them with: "
+                  f"surround-reid train-reid --drop batch --out {args.baseline_weights.parent}", file=sys.stderr)
         print(ablate_multi_camera(args.benchmark, lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
                                   features, max_sequences=args.max_sequences, split=split, json_path=args.json,
                                   plot_path=args.plot))

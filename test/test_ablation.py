@@ -52,3 +52,7 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert set(per_sequence) == {"crossing_tiny"} and set(per_sequence["crossing_tiny"]) == set(rows)
     assert "IC over the three cameras per sequence" in text and "crossing_tiny" in text
     assert (tmp_path / "t3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # without plain BDB features (their weights not trained here) the Baseline row is left out
+    ablate_multi_camera(tmp_path / "bench", lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
+                        {"attention": features}, progress=False, json_path=tmp_path / "t3_no_bdb.json")
+    assert set(json.loads((tmp_path / "t3_no_bdb.json").read_text())["table3"]) == set(rows) - {"Baseline"}

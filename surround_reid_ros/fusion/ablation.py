@@ -92,7 +92,7 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
                         max_sequences: int | None = None, split: str = "test", progress: bool = True,
                         json_path: Path | None = None, plot_path: Path | None = None) -> str:
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
-    variants = table3_variants(base or FusionParams())
+    variants = [v for v in table3_variants(base or FusionParams()) if v.features is None or v.features in features]
     totals: dict[str, dict[str, Metrics]] = {v.name: {} for v in variants}
     per_sequence: dict[str, dict[str, float]] = {}  # sequence -> row -> IC over the three cameras
     begin = time.monotonic()

@@ -79,7 +79,7 @@ class FusionParams:
     own_camera_fallback: bool = False  # also offer a camera's recently ended ids to targets of rules 2 and 3
     retry_frames: int = 30  # a target that got a new id is associated again during its first frames ...
     retry_every: int = 1  # ... every this many frames (0 frames: associate once, as the paper does)
-    merge_frames: int = 7  # evidence (frames) before two cameras' tracks that agree become one id (0: off, the paper)
+    merge_frames: int = 4  # evidence (frames) before two cameras' tracks that agree become one id (0: off, the paper)
     merge_window_s: float = 0.1  # how old the other camera's wheel observation may be for a merge test
     merge_margin: float = 0.5  # a rival pair's mean d^2 must exceed the merging pair's by this much
     merge_mean_chi2: float = 4.6  # the merging pair's mean Mahalanobis d^2 over its last frames is at most this

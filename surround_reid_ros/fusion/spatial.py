@@ -46,10 +46,9 @@ MIN_DISTANCE_M = 1e-3  # guard of ln(1/D + 1) as D -> 0
 class SpatialParams:
     pixel_sigma_px: float = 1.5  # keypoint noise: base ...
     # ... plus this share of the box height. The camera trackers' wheel points lie 0.06-0.09 box
-    # heights from the true ones at the median, 0.16-0.25 at p90 (train sequences): 0.1 is about
-    # their per-axis spread; on four train sequences, spatial term only, IC 0.679 (0.03) -> 0.743,
-    # unchanged (0.956) with ground-truth tracklets.
-    pixel_sigma_rel: float = 0.1
+    # heights from the true ones at the median, 0.16-0.25 at p90 (train sequences); 0.07 did best
+    # with the 4-frame track-to-track merge on 29 train sequences (README, the fusion section).
+    pixel_sigma_rel: float = 0.07
     ground_sigma_m: float = 0.3  # isotropic ground-plane term (calibration, contact-point definition)
     gate_chi2: float = 9.21  # chi-square 2 dof, 99 %
     max_range_m: float = 100.0  # lifted points farther than this from the camera are not used
