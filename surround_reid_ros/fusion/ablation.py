@@ -9,7 +9,8 @@ Rows: Baseline = plain BDB features (fixed Batch DropBlock mask) and appearance 
 +Attention module = attention-BDBnet features, appearance only; +Attention +Spatial = the
 full method (s1 and s2, with the uncertainty gate, and the track-to-track merge that corrects
 first associations later). Two extra rows: the full method without that merge (the paper's
-association, at a target's first frames only), and the spatial constraint alone.
+association, at a target's first frames only), and the spatial constraint alone. A row whose
+features are not given (the Baseline without plain BDB weights) is left out.
 """
 
 from __future__ import annotations
