@@ -100,6 +100,37 @@ def test_drifted_track_recovers_its_detection_instead_of_a_new_id() -> None:
     assert run(0.0) == [1, 2]  # without the second stage the detection starts a second track
 
 
+class JumpingTargets(ScriptedTargets):
+    """Targets move by ``velocity``; at the ``jump_at``-th tracking call the first one jumps to ``jump_to``
+    (a Siamese tracker that latched onto another vehicle)."""
+
+    def __init__(self, velocity, jump_at: int, jump_to) -> None:
+        super().__init__(velocity)
+        self.calls, self.jump_at, self.jump_to = 0, jump_at, np.array(jump_to, float)
+
+    def track(self, image, states):
+        self.calls += 1
+        if self.calls == self.jump_at:
+            states[0]["box"] = self.jump_to - self.velocity
+        return super().track(image, states)
+
+
+def test_motion_prediction_keeps_a_jumped_track_on_its_vehicle() -> None:
+    def run(motion_weight: float) -> tuple[np.ndarray, list[int]]:
+        tracker = CameraTracker(JumpingTargets((20.0, 0.0), jump_at=8, jump_to=(700, 100, 800, 200)),
+                                CameraTrackerParams(motion_weight=motion_weight, template_update="none"))
+        for k in range(8):  # a vehicle moving right by 20 px a frame
+            tracker.step(IMAGE, [det(100 + 20 * k, 100, 200 + 20 * k, 200)])
+        # the tracker jumped onto another vehicle, which the detector reports too
+        out = tracker.step(IMAGE, [det(260, 100, 360, 200), det(700, 100, 800, 200)])
+        return next(t.box for t in out if t.local_id == 1), sorted(t.local_id for t in out)
+
+    box, ids = run(0.8)
+    assert box[0] < 400 and ids == [1, 2]  # track 1 stays with its vehicle, the other one starts track 2
+    box, ids = run(0.0)
+    assert box[0] > 600 and ids == [1, 2]  # on the tracker's box alone, track 1 takes the other vehicle
+
+
 def test_occluded_track_keeps_its_id_for_n_frames_then_goes() -> None:
     tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(n_occluded=2, t_o=0.5, new_track_iou=0.95))
     tracker.step(IMAGE, [det(100, 100, 200, 200), det(300, 100, 400, 200)])

@@ -59,6 +59,8 @@ class CameraTrackerNode(SurroundNode):
            min=0.0, max=1.0),
         _p("recover_iou", "second association stage: least IoU for a drifted track whose centre lies in a "
            "detection (0: off)", min=0.0, max=1.0),
+        _p("motion_weight", "share of the motion-predicted box's IoU in the first association stage "
+           "(0: the tracker's box only)", min=0.0, max=1.0),
     )
 
     def __init__(self, node_name: str = "camera_tracker", **kwargs: Any) -> None:

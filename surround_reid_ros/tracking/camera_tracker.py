@@ -7,7 +7,10 @@ Per frame:
 2. IoU_R against the target's previous box, C_R = C_T x IoU_R;
 3. detections are matched to tracks in two stages: Hungarian on IoU (at least ``match_iou``),
    then, among what is left, a drifted track whose box centre lies inside a detection
-   (IoU at least ``recover_iou``): a vehicle that grows fast as it approaches keeps its id;
+   (IoU at least ``recover_iou``): a vehicle that grows fast as it approaches keeps its id.
+   The IoU of the first stage blends the tracker's box with a constant-velocity prediction
+   (a Kalman filter fed the detection-corrected boxes; ``motion_weight``): where two vehicles
+   cross, a Siamese tracker may jump to the one in front, the prediction does not;
 4. template update (Eq. 3): a matched track whose M-frame means fall below T1 and T2 gets
    its template re-initialised from the detection, and that frame is tracked again (Fig. 4);
    then every matched track's box moves towards its detection by ``detection_weight`` and the
@@ -28,6 +31,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from surround_reid_ros.evaluation.matching import iou_matrix
+from surround_reid_ros.tracking.kalman import KalmanBox
 from surround_reid_ros.tracking.quality import (
     OcclusionCounter,
     TemplateUpdateGate,
@@ -67,6 +71,7 @@ class CameraTrackerParams:
     max_unsupported: int = 15  # frames without detection support before a track is lost
     detection_weight: float = 0.8  # weight of the matched detection in a track's box (0: tracker's box only)
     recover_iou: float = 0.05  # second association stage: least IoU that lets a drifted track claim a detection
+    motion_weight: float = 0.8  # share of the motion-predicted box's IoU in the first stage (0: tracker's box only)
 
 
 @dataclass(frozen=True)
@@ -95,6 +100,7 @@ class Track:
     is_new: bool = True
     template_updated: bool = False
     keypoints: tuple = ()
+    motion: KalmanBox | None = None  # constant-velocity prediction from the detection-corrected boxes
 
 
 @dataclass
@@ -121,6 +127,8 @@ class CameraTracker:
         for t in self.tracks:
             t.is_new = t.template_updated = False
             t.age += 1
+            if t.motion is not None:
+                t.motion.predict()
         # 1-2: track every target, centre drift and Re-ID confidence
         if self.tracks:
             previous = np.stack([t.box for t in self.tracks])
@@ -162,6 +170,10 @@ class CameraTracker:
             for t, (_, di) in zip(matched, matches, strict=True):
                 t.box = (1 - p.detection_weight) * t.box + p.detection_weight * dets[di].box
             self.single.correct([t.target for t in matched], np.stack([t.box for t in matched]))
+        for ti, _ in matches:
+            t = self.tracks[ti]
+            if t.motion is not None:
+                t.motion.update(t.box)
         # 5: occlusion
         report: list[Track] = []
         if self.tracks:
@@ -200,6 +212,7 @@ class CameraTracker:
                     self.tracks.append(Track(self._next_id, target, d.box.copy(),
                                              TemplateUpdateGate(p.m, p.t1, p.t2, p.template_update),
                                              OcclusionCounter(p.n_occluded), keypoints=d.keypoints,
+                                             motion=KalmanBox(d.box) if p.motion_weight > 0 else None,
                                              state=TRACKED if p.confirm_hits <= 1 else TENTATIVE))
                     self._next_id += 1
                     self.stats.started += 1
@@ -222,7 +235,12 @@ class CameraTracker:
     def _associate(self, dets: list[DetectionInput]) -> tuple[list[tuple[int, int]], list[int]]:
         if not self.tracks or not dets:
             return [], list(range(len(dets)))
-        iou = iou_matrix(np.stack([t.box for t in self.tracks]), np.stack([d.box for d in dets]))
+        det_boxes = np.stack([d.box for d in dets])
+        iou = iou_matrix(np.stack([t.box for t in self.tracks]), det_boxes)
+        w = self.params.motion_weight
+        if w > 0:
+            predicted = np.stack([t.motion.box if t.motion is not None else t.box for t in self.tracks])
+            iou = (1 - w) * iou + w * iou_matrix(predicted, det_boxes)
         rows, cols = linear_sum_assignment(-iou)
         matches = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if iou[r, c] >= self.params.match_iou]
         if self.params.recover_iou > 0:  # a drifted track whose centre lies in a leftover detection keeps its id
