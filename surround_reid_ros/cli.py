@@ -14,6 +14,7 @@ from pathlib import Path
 
 from surround_reid_ros import __version__
 from surround_reid_ros.errors import UserError
+from surround_reid_ros.reid.weights import BASELINE as BASELINE_REID_WEIGHTS
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -601,9 +602,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", type=Path, help="also draw the tables to this PNG")
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
     p.add_argument("--reid-weights", type=Path, help="multi-camera: attention-BDBnet weights (default: shipped)")
-    p.add_argument("--baseline-weights", type=Path, default=Path("runs/reid/batch/bdb_batch_light.pt"),
-                   help="multi-camera: plain BDB weights of the Baseline row (default "
-                        "runs/reid/batch/bdb_batch_light.pt, from surround-reid train-reid --drop batch)")
+    p.add_argument("--baseline-weights", type=Path, default=BASELINE_REID_WEIGHTS,
+                   help="multi-camera: plain BDB weights of the Baseline row (default: the shipped ones, "
+                        "from surround-reid train-reid --drop batch)")
     p.add_argument("--split", choices=["test", "train"], default="test",
                    help="multi-camera: which split (train: for tuning the fusion parameters; default test)")
 

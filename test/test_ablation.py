@@ -34,13 +34,14 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
 def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     from surround_reid_ros.fusion.ablation import ablate_multi_camera
     from surround_reid_ros.reid.extractor import FeatureExtractor
+    from surround_reid_ros.reid.weights import BASELINE
 
     bag = tmp_path / "bench" / "test" / "crossing_tiny"
     simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)
     make = siamrpn_tracker_factory()
     features = FeatureExtractor()
     text = ablate_multi_camera(tmp_path / "bench", lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
-                               {"attention": features, "bdb": features}, progress=False,
+                               {"attention": features, "bdb": FeatureExtractor(BASELINE)}, progress=False,
                                json_path=tmp_path / "t3.json", plot_path=tmp_path / "t3.png")
     rows = json.loads((tmp_path / "t3.json").read_text())["table3"]
     assert set(rows) == {"Baseline", "+Attention module", "+Attention +Spatial constraint",
@@ -52,7 +53,7 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert set(per_sequence) == {"crossing_tiny"} and set(per_sequence["crossing_tiny"]) == set(rows)
     assert "IC over the three cameras per sequence" in text and "crossing_tiny" in text
     assert (tmp_path / "t3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    # without plain BDB features (their weights not trained here) the Baseline row is left out
+    # without plain BDB features (a --baseline-weights file that is not there) the Baseline row is left out
     ablate_multi_camera(tmp_path / "bench", lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
                         {"attention": features}, progress=False, json_path=tmp_path / "t3_no_bdb.json")
     assert set(json.loads((tmp_path / "t3_no_bdb.json").read_text())["table3"]) == set(rows) - {"Baseline"}

@@ -16,7 +16,7 @@ from surround_reid_ros.reid.evaluate import evaluate_distances, evaluate_feature
 from surround_reid_ros.reid.extractor import FeatureExtractor
 from surround_reid_ros.reid.losses import batch_hard_triplet, smoothed_cross_entropy
 from surround_reid_ros.reid.model import BDBNet, ReidConfig, adl_drop_mask
-from surround_reid_ros.reid.weights import SHIPPED
+from surround_reid_ros.reid.weights import BASELINE, SHIPPED
 
 
 @pytest.fixture(autouse=True)
@@ -171,9 +171,11 @@ def _scene() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return image, np.array([20, 100, 120, 140], float), np.array([200, 60, 260, 120], float)
 
 
-@pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped re-ID weights")
-def test_extractor_on_shipped_weights() -> None:
-    extractor = FeatureExtractor()
+@pytest.mark.parametrize(("weights", "drop"), [(SHIPPED, "attention"), (BASELINE, "batch")])
+def test_extractor_on_shipped_weights(weights: Path, drop: str) -> None:
+    """Both shipped networks: the fusion node's attention-BDBnet and Table 3's plain BDB Baseline."""
+    extractor = FeatureExtractor(weights)
+    assert extractor.model.config.drop == drop
     image, car, other = _scene()
     jittered = car + np.array([3, -2, 2, 3])
     feats = extractor.extract(image, np.stack([car, jittered, other]))

@@ -2,8 +2,10 @@
 
 ``bdb_attention_light.pt`` (half precision, ID classifiers removed) was trained by
 ``surround-reid train-reid --drop attention --backbone light`` on the benchmark's train
-split; ``bdb_attention_light.config.json`` and ``bdb_attention_light.train_log.jsonl``
-beside it are that run's configuration (command, commit, machine) and log.
+split: the fusion node's features. ``bdb_batch_light.pt`` is plain BDB (fixed Batch DropBlock
+mask), trained the same way with ``--drop batch``: the features of Table 3's Baseline row. The
+``.config.json`` and ``.train_log.jsonl`` beside each are that run's configuration (command,
+commit, machine) and log.
 """
 
 from __future__ import annotations
@@ -11,3 +13,4 @@ from __future__ import annotations
 from pathlib import Path
 
 SHIPPED = Path(__file__).with_name("bdb_attention_light.pt")
+BASELINE = Path(__file__).with_name("bdb_batch_light.pt")
