@@ -100,7 +100,10 @@ class Track:
     is_new: bool = True
     template_updated: bool = False
     keypoints: tuple = ()
-    motion: KalmanBox | None = None  # constant-velocity prediction from the detection-corrected boxes
+    motion: KalmanBox = field(init=False)  # constant-velocity prediction from the detection-corrected boxes
+
+    def __post_init__(self) -> None:
+        self.motion = KalmanBox(self.box)
 
 
 @dataclass
@@ -127,8 +130,7 @@ class CameraTracker:
         for t in self.tracks:
             t.is_new = t.template_updated = False
             t.age += 1
-            if t.motion is not None:
-                t.motion.predict()
+            t.motion.predict()
         # 1-2: track every target, centre drift and Re-ID confidence
         if self.tracks:
             previous = np.stack([t.box for t in self.tracks])
@@ -171,9 +173,7 @@ class CameraTracker:
                 t.box = (1 - p.detection_weight) * t.box + p.detection_weight * dets[di].box
             self.single.correct([t.target for t in matched], np.stack([t.box for t in matched]))
         for ti, _ in matches:
-            t = self.tracks[ti]
-            if t.motion is not None:
-                t.motion.update(t.box)
+            self.tracks[ti].motion.update(self.tracks[ti].box)
         # 5: occlusion
         report: list[Track] = []
         if self.tracks:
@@ -212,7 +212,6 @@ class CameraTracker:
                     self.tracks.append(Track(self._next_id, target, d.box.copy(),
                                              TemplateUpdateGate(p.m, p.t1, p.t2, p.template_update),
                                              OcclusionCounter(p.n_occluded), keypoints=d.keypoints,
-                                             motion=KalmanBox(d.box) if p.motion_weight > 0 else None,
                                              state=TRACKED if p.confirm_hits <= 1 else TENTATIVE))
                     self._next_id += 1
                     self.stats.started += 1
@@ -239,7 +238,7 @@ class CameraTracker:
         iou = iou_matrix(np.stack([t.box for t in self.tracks]), det_boxes)
         w = self.params.motion_weight
         if w > 0:
-            predicted = np.stack([t.motion.box if t.motion is not None else t.box for t in self.tracks])
+            predicted = np.stack([t.motion.box for t in self.tracks])
             iou = (1 - w) * iou + w * iou_matrix(predicted, det_boxes)
         rows, cols = linear_sum_assignment(-iou)
         matches = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if iou[r, c] >= self.params.match_iou]
