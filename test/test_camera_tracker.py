@@ -22,7 +22,8 @@ IMAGE = np.zeros((720, 1280, 3), np.uint8)
 
 
 class ScriptedTargets:
-    """Each target keeps its box and moves by ``velocity``; reports confidence ``score``."""
+    """Each target keeps its box and moves by ``velocity``; reports confidence ``score`` (or its
+    state's own ``"score"`` where a test sets one)."""
 
     def __init__(self, velocity=(0.0, 0.0), score=0.9) -> None:
         self.velocity = np.array([*velocity, *velocity], float)
@@ -36,7 +37,7 @@ class ScriptedTargets:
     def track(self, image, states):
         for s in states:
             s["box"] = s["box"] + self.velocity
-        return np.stack([s["box"] for s in states]), np.full(len(states), self.score)
+        return np.stack([s["box"] for s in states]), np.array([s.get("score", self.score) for s in states])
 
     def correct(self, states, boxes):
         for s, b in zip(states, boxes, strict=True):
@@ -144,6 +145,21 @@ def test_occluded_track_keeps_its_id_for_n_frames_then_goes() -> None:
     assert states[1][2] == OCCLUDED
     assert states[2][2] == LOST  # third consecutive occluded frame > N = 2: removed for good
     assert 2 not in states[3] and tracker.stats.removed_occluded == 1
+
+
+def test_of_an_overlapping_pair_the_track_without_a_detection_is_the_occluded_one() -> None:
+    def run(by_detection: bool) -> dict[int, int]:
+        # R large: no centre-drift penalty, so C_R is the scripted C_T
+        params = CameraTrackerParams(t_o=0.7, new_track_iou=0.95, r=1000.0, occlusion_by_detection=by_detection)
+        tracker = CameraTracker(ScriptedTargets(), params)
+        tracker.step(IMAGE, [det(100, 100, 200, 200), det(110, 100, 210, 200)])
+        tracker.tracks[0].target["score"] = 0.3  # the visible vehicle's tracker is unsure of itself,
+        tracker.tracks[1].target["score"] = 0.9  # the one that slid onto it from behind is not
+        out = tracker.step(IMAGE, [det(100, 100, 200, 200)])  # the detector sees only the front vehicle
+        return {t.local_id: t.state for t in out}
+
+    assert run(True) == {1: TRACKED, 2: OCCLUDED}
+    assert run(False) == {1: OCCLUDED, 2: TENTATIVE}  # the paper's rule alone: the lower C_R
 
 
 def test_unsupported_track_is_lost_and_reported_once() -> None:

@@ -66,6 +66,16 @@ def test_occlusion_coefficient_and_who_is_occluded() -> None:
     assert not mask.any()
 
 
+def test_a_track_seen_by_the_detector_is_not_the_occluded_one_of_its_pair() -> None:
+    boxes = np.array([[0, 0, 100, 100], [10, 0, 110, 100], [500, 0, 600, 100], [505, 0, 605, 100]], float)
+    c_r = np.array([0.3, 0.9, 0.3, 0.9])
+    mask, _ = occluded(boxes, c_r, t_o=0.7, seen=np.array([True, False, True, True]))
+    # pair 1: only track 0 has a detection, so track 1 is occluded despite its higher C_R;
+    # pair 2: both have one, so C_R decides as without detections
+    assert mask.tolist() == [False, True, True, False]
+    assert occluded(boxes, c_r, t_o=0.7)[0].tolist() == [True, False, True, False]
+
+
 def test_occluded_track_is_kept_n_frames() -> None:
     counter = OcclusionCounter(n=4)
     assert [counter.observe(True) for _ in range(4)] == [False] * 4

@@ -61,6 +61,8 @@ class CameraTrackerNode(SurroundNode):
            "detection (0: off)", min=0.0, max=1.0),
         _p("motion_weight", "share of the motion-predicted box's IoU in the first association stage "
            "(0: the tracker's box only)", min=0.0, max=1.0),
+        _p("occlusion_by_detection", "of two severely overlapping tracks, the one without a detection this frame "
+           "is the occluded one (false: the lower C_R alone, as the paper)"),
     )
 
     def __init__(self, node_name: str = "camera_tracker", **kwargs: Any) -> None:

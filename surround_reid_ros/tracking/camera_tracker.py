@@ -16,7 +16,11 @@ Per frame:
    then every matched track's box moves towards its detection by ``detection_weight`` and the
    tracker's state with it (the next search crop is centred and sized on the corrected box);
 5. occlusion (Eq. 4): of two tracks with OC > T_O the one with lower C_R is occluded; it keeps
-   tracker and id for up to N consecutive occluded frames, then is removed for good;
+   tracker and id for up to N consecutive occluded frames, then is removed for good. With
+   ``occlusion_by_detection`` a track matched to a detection this frame is in view, so of a
+   pair where only one has a detection the other is the occluded one (a Siamese tracker that
+   slid onto the vehicle in front scores high there: its C_R would make the visible vehicle's
+   track the occluded one); C_R decides between two tracks with detections or two without;
 6. detections no track explains (IoU with every track below ``new_track_iou``) start new
    tracks (new targets for the fusion node);
 7. a track that no detection has supported for ``max_unsupported`` frames is lost.
@@ -72,6 +76,7 @@ class CameraTrackerParams:
     detection_weight: float = 0.8  # weight of the matched detection in a track's box (0: tracker's box only)
     recover_iou: float = 0.05  # second association stage: least IoU that lets a drifted track claim a detection
     motion_weight: float = 0.8  # share of the motion-predicted box's IoU in the first stage (0: tracker's box only)
+    occlusion_by_detection: bool = True  # of an overlapping pair the one with no detection is occluded (False: C_R)
 
 
 @dataclass(frozen=True)
@@ -178,8 +183,9 @@ class CameraTracker:
         report: list[Track] = []
         if self.tracks:
             prefer = np.array([float(t.state == OCCLUDED) + 1e-6 * t.local_id for t in self.tracks])
+            seen = np.array([t.unsupported == 0 for t in self.tracks]) if p.occlusion_by_detection else None
             mask, worst = occluded(np.stack([t.box for t in self.tracks]),
-                                   np.array([t.reid_confidence for t in self.tracks]), p.t_o, prefer)
+                                   np.array([t.reid_confidence for t in self.tracks]), p.t_o, prefer, seen=seen)
             keep = []
             for t, is_occ, oc in zip(self.tracks, mask, worst, strict=True):
                 t.occlusion_coefficient = float(oc)

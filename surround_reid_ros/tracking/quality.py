@@ -102,11 +102,15 @@ def occlusion_coefficients(boxes: np.ndarray) -> np.ndarray:
 
 
 def occluded(boxes: np.ndarray, c_r: np.ndarray, t_o: float, prefer: np.ndarray | None = None,
-             tie: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
+             tie: float = 1e-3, seen: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(occluded mask (N,), largest OC per track (N,)): of each severely overlapping pair
     (OC > T_O for either box), the track with the lower C_R is occluded. When the two C_R are
     within ``tie``, the one with the higher ``prefer`` is (e.g. the one already occluded:
-    the paper judges occlusion over consecutive frames), then the more covered one."""
+    the paper judges occlusion over consecutive frames), then the more covered one.
+
+    ``seen`` (N,) bool, optional: tracks with outside evidence of being in view this frame (a
+    matched detection). Of a pair where only one is seen, the other one is occluded whatever
+    their C_R; between two seen or two unseen tracks C_R decides as above."""
     oc = occlusion_coefficients(boxes)
     c_r = np.asarray(c_r, float)
     prefer = np.zeros(len(c_r)) if prefer is None else np.asarray(prefer, float)
@@ -114,7 +118,11 @@ def occluded(boxes: np.ndarray, c_r: np.ndarray, t_o: float, prefer: np.ndarray 
     close = np.abs(c_r[:, None] - c_r[None, :]) <= tie
     lower = (c_r[:, None] < c_r[None, :]) & ~close
     tied = close & ((prefer[:, None] > prefer[None, :]) | ((prefer[:, None] == prefer[None, :]) & (oc > oc.T)))
-    mask = (severe & (lower | tied)).any(axis=1)
+    behind = lower | tied  # behind[i, j]: of the pair (i, j), i is the occluded one
+    if seen is not None:
+        v = np.asarray(seen, bool)
+        behind = np.where(v[:, None] != v[None, :], ~v[:, None] & v[None, :], behind)
+    mask = (severe & behind).any(axis=1)
     return mask, oc.max(axis=1) if len(oc) else np.zeros(0)
 
 
