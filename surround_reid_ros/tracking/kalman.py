@@ -10,9 +10,8 @@ class KalmanBox:
     """State (cx, cy, a, h, vcx, vcy, va, vh), as in SORT / ByteTrack, with noise relative to h."""
 
     def __init__(self, box: np.ndarray) -> None:
-        cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-        w, h = box[2] - box[0], box[3] - box[1]
-        self.x = np.array([cx, cy, w / max(h, 1e-6), h, 0, 0, 0, 0], float)
+        self.x = np.concatenate([_xyah(box), np.zeros(4)])
+        h = self.x[3]
         std = [2 * 0.05 * h, 2 * 0.05 * h, 1e-2, 2 * 0.05 * h, 10 * 0.00625 * h, 10 * 0.00625 * h, 1e-5,
                10 * 0.00625 * h]
         self.p = np.diag(np.square(std))
@@ -27,9 +26,7 @@ class KalmanBox:
         self.p = self.f @ self.p @ self.f.T + q
 
     def update(self, box: np.ndarray) -> None:
-        cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-        w, h = box[2] - box[0], box[3] - box[1]
-        z = np.array([cx, cy, w / max(h, 1e-6), h])
+        z = _xyah(box)
         r = np.diag(np.square([0.05 * self.x[3], 0.05 * self.x[3], 1e-1, 0.05 * self.x[3]]))
         s = self.h @ self.p @ self.h.T + r
         k = self.p @ self.h.T @ np.linalg.inv(s)
@@ -41,3 +38,9 @@ class KalmanBox:
         cx, cy, a, h = self.x[:4]
         w = a * h
         return np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
+
+
+def _xyah(box: np.ndarray) -> np.ndarray:
+    """(cx, cy, aspect w/h, h) of a box x_min, y_min, x_max, y_max: the filter's measurement."""
+    w, h = box[2] - box[0], box[3] - box[1]
+    return np.array([(box[0] + box[2]) / 2, (box[1] + box[3]) / 2, w / max(h, 1e-6), h], float)
