@@ -168,7 +168,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     import json
 
     from surround_reid_ros.evaluation.metrics import evaluate
-    from surround_reid_ros.evaluation.report import format_metrics_table, plot_results
+    from surround_reid_ros.evaluation.report import format_metrics_table, format_switch_table, plot_results
 
     results = {}
     if args.mot_gt or args.mot_pred:
@@ -203,6 +203,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     for name, result in results.items():
         print(format_metrics_table(result, title=titles[name]))
         print()
+        if result.mode == "global" and result.switches:
+            print(format_switch_table(result))
     if args.json:
         Path(args.json).write_text(json.dumps({k: r.to_dict() for k, r in results.items()}, indent=1))
         print(f"eval: wrote {args.json}")
@@ -528,7 +530,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, help="with --benchmark: parallel processes (default: CPU count)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
-    p = add("eval", cmd_eval, "Score recorded tracklets / global ids against the ground truth (IC, MOTA, IDF1, ...).")
+    p = add("eval", cmd_eval, "Score recorded tracklets / global ids against the ground truth (IC, MOTA, IDF1, ...) "
+                              "and say where the global id switches come from.")
     p.add_argument("run_bag", nargs="?", type=Path, help="bag with the system's output (and maybe ground truth)")
     p.add_argument("--gt", type=Path, metavar="GT_BAG", help="bag with the ground truth, if RUN_BAG has none")
     p.add_argument("--mot-gt", type=Path, metavar="GT_TXT", help="MOTChallenge ground-truth file instead of bags")

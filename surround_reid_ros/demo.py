@@ -79,7 +79,7 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
 
     from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
     from surround_reid_ros.evaluation.metrics import evaluate
-    from surround_reid_ros.evaluation.report import format_metrics_table
+    from surround_reid_ros.evaluation.report import format_metrics_table, format_switch_table
     from surround_reid_ros.evaluation.visualize import render_strip
     from surround_reid_ros.simulation.sequence import simulate_sequence
 
@@ -144,6 +144,7 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
         print()
         print(format_metrics_table(result, title="the graph's global ids against the ground truth "
                                                  "(IC = 1 - IDSW/ID, paper Eq. 8)"))
+        print(format_switch_table(result), end="")
     if scores.local:
         result = evaluate(frames_for(scores, "local"), mode="local")
         print()

@@ -52,6 +52,12 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     per_sequence = json.loads((tmp_path / "t3.json").read_text())["per_sequence_ic"]
     assert set(per_sequence) == {"crossing_tiny"} and set(per_sequence["crossing_tiny"]) == set(rows)
     assert "IC over the three cameras per sequence" in text and "crossing_tiny" in text
+    # every row has its switch breakdown by kind, in counts
+    kinds = json.loads((tmp_path / "t3.json").read_text())["switches_by_kind"]
+    assert set(kinds) == set(rows) and all(set(k) == {"conflict", "handover", "same_camera"} for k in kinds.values())
+    assert all(isinstance(n, int) and n >= 0 for k in kinds.values() for by in k.values() for n in by.values())
+    if any(kinds["+Attention +Spatial constraint"].values()):
+        assert "switches by kind" in text
     assert (tmp_path / "t3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # without plain BDB features (a --baseline-weights file that is not there) the Baseline row is left out
     ablate_multi_camera(tmp_path / "bench", lambda: make(CameraTrackerParams()), load_rig((1280, 720)),

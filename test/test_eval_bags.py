@@ -79,6 +79,19 @@ def test_an_injected_switch_is_counted(pattern_bag: Path, tmp_path: Path) -> Non
     assert front.recall == 1.0
 
 
+def test_eval_says_where_the_switches_are(pattern_bag: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    write_run_bag(pattern_bag, run, switch_from=30)
+    out_json = tmp_path / "scores.json"
+    result = run_cli("eval", run, "--gt", pattern_bag, "--json", out_json)
+    assert result.returncode == 0, result.stderr
+    world = json.loads(out_json.read_text())["global"]
+    kinds = world["switches_by_kind"]
+    assert sum(sum(by.values()) for by in kinds.values()) == world["overall"]["idsw"] > 0
+    assert kinds["same_camera"] == {"front": 1}  # the injected one; any others are object 101 in two cameras
+    assert "global id switches by kind" in result.stdout and "within one camera" in result.stdout
+
+
 def test_eval_needs_ground_truth_and_output(pattern_bag: Path, tmp_path: Path) -> None:
     run = tmp_path / "run"
     write_run_bag(pattern_bag, run)

@@ -18,6 +18,7 @@ from surround_reid_ros.evaluation.report import (
     PAPER_COLUMNS,
     format_metrics_table,
     format_paper_table,
+    format_switch_table,
     format_value,
     paper_row,
     plot_results,
@@ -425,3 +426,42 @@ def test_metrics_of_two_sequences_add_up() -> None:
     total = a.per_camera["front"] + b.per_camera["front"]
     assert (total.matches, total.idsw, total.fn, total.num_gt) == (2, 1, 1, 3)
     assert total.ic == 0.5 and total.recall == 2 / 3
+
+
+def test_switches_are_told_apart_by_kind() -> None:
+    # Vehicle 1 is seen by left (id 5) and right (id 6) at the same stamps: two ids at once, a
+    # conflict charged at every frame after the first. Vehicle 2 leaves the left camera (id 7) and
+    # enters the front camera with id 8: a hand-over. Vehicle 3 stays in the front camera and its
+    # id changes from 9 to 10: a switch within one camera.
+    frames = []
+    for t in range(6):
+        left = [(1, box(0)), (2, box(40))] if t < 3 else [(1, box(0))]
+        front = [(2, box(40))] if t >= 3 else []
+        front.append((3, box(80)))
+        frames.append(FrameData.from_objects("left", t, left, [(5, box(0))] + ([(7, box(40))] if t < 3 else [])))
+        frames.append(FrameData.from_objects("front", t, front, ([(8, box(40))] if t >= 3 else [])
+                                             + [(9 if t < 4 else 10, box(80))]))
+        frames.append(FrameData.from_objects("right", t, [(1, box(0))], [(6, box(0))]))
+    result = evaluate(frames, mode="global")
+    counts = {(e.kind, e.previous_camera, e.camera) for e in result.switches}
+    assert counts == {("conflict", "left", "right"), ("conflict", "right", "left"), ("handover", "left", "front"),
+                      ("same_camera", "front", "front")}
+    by_kind = result.to_dict()["switches_by_kind"]
+    assert by_kind == {"conflict": {"left->right": 6, "right->left": 5}, "handover": {"left->front": 1},
+                       "same_camera": {"front": 1}}
+    assert sum(sum(c.values()) for c in by_kind.values()) == result.overall.idsw == 13
+    table = format_switch_table(result)
+    assert "conflict (two ids at once)" in table and "left->right" in table and "46.2" in table  # 6 of 13
+    # Local ids know no cameras but their own.
+    assert {e.kind for e in evaluate(frames, mode="local").switches} == {"same_camera"}
+
+
+def test_a_camera_gone_silent_does_not_make_a_hand_over_a_conflict() -> None:
+    # The left camera stops after stamp 2 with vehicle 1 (id 5) in view; at stamp 3 the vehicle is
+    # in the front camera with id 8. Left's latest frame still shows it, but not of that moment:
+    # a hand-over.
+    frames = track("left", range(3), 1, [5, 5, 5]) + track("front", range(3, 6), 1, [8, 8, 8])
+    frames += [FrameData.from_objects("front", t, [], []) for t in range(3)]
+    (event,) = evaluate(frames, mode="global").switches
+    assert event.kind == "handover"
+    assert format_switch_table(evaluate(track("left", range(3), 1, [5, 5, 5]))) == ""

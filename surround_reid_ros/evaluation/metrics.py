@@ -14,10 +14,11 @@ only IDSW, IC, MOTA and the overall IDF1 do. Rates with an empty denominator are
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import Counter
 from collections.abc import Hashable, Iterable, Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -28,6 +29,8 @@ from surround_reid_ros.evaluation.tables import FrameData, sort_frames
 
 Mode = Literal["global", "local"]
 MODES: tuple[str, ...] = ("global", "local")
+SwitchKind = Literal["same_camera", "handover", "conflict"]
+SWITCH_KINDS: tuple[str, ...] = ("conflict", "handover", "same_camera")
 
 
 def _ratio(numerator: float, denominator: float) -> float:
@@ -112,7 +115,15 @@ class Metrics:
 
 @dataclass(frozen=True)
 class SwitchEvent:
-    """One identity switch, for finding out why a score is low."""
+    """One identity switch, for finding out why a score is low.
+
+    ``kind`` says where it came from. ``same_camera``: the target stayed in one camera and its
+    output changed there (a tracker that jumped or re-started, or a relabelling). ``handover``:
+    the target arrived from another camera and got another id there. ``conflict``: the previous
+    output is still on this target in the other camera's frame of the same moment (see
+    ``_cross_camera_kind``), so one vehicle carries two ids at once, and every frame of the overlap
+    is charged until they agree. Only global mode has the last two.
+    """
 
     camera: str
     stamp_ns: int
@@ -120,6 +131,17 @@ class SwitchEvent:
     previous_pred_id: int
     pred_id: int
     previous_camera: str  # where the previous output was matched (the same camera in local mode)
+    kind: SwitchKind = "same_camera"
+
+
+def switch_counts(switches: Iterable[SwitchEvent]) -> dict[str, dict[str, int]]:
+    """Switches by kind, then by camera ("front") or camera pair ("left->right", previous -> arrival),
+    most frequent first: the breakdown that says which part of the graph to look at."""
+    by_kind: dict[str, Counter[str]] = {kind: Counter() for kind in SWITCH_KINDS}
+    for event in switches:
+        where = event.camera if event.kind == "same_camera" else f"{event.previous_camera}->{event.camera}"
+        by_kind[event.kind][where] += 1
+    return {kind: dict(counts.most_common()) for kind, counts in by_kind.items()}
 
 
 @dataclass(frozen=True)
@@ -132,13 +154,15 @@ class EvaluationResult:
     switches: tuple[SwitchEvent, ...] = field(default=(), repr=False)
 
     def to_dict(self) -> dict[str, Any]:
-        """Settings, overall and per-camera metrics (NaN as None); the switch list is left out."""
+        """Settings, overall and per-camera metrics (NaN as None), switch counts by kind; the
+        switch list itself is left out."""
         return {
             "mode": self.mode,
             "iou_threshold": self.iou_threshold,
             "carry": self.carry,
             "overall": self.overall.to_dict(),
             "per_camera": {camera: metrics.to_dict() for camera, metrics in self.per_camera.items()},
+            "switches_by_kind": switch_counts(self.switches),
         }
 
 
@@ -197,6 +221,8 @@ def evaluate(frames: Iterable[FrameData], mode: Mode = "global", iou_threshold: 
     tallies: dict[str, _CameraTally] = {}
     last_output: dict[Hashable, tuple[int, str]] = {}  # switch state: key -> (pred id, camera)
     last_seen: dict[int, tuple[int, str]] = {}  # hand-over state: gt id -> (pred id, camera), always global
+    history: dict[str, tuple[list[int], list[dict[int, int]]]] = {}  # camera -> stamps, {gt id: pred id} per frame
+    pending: list[tuple[int, int]] = []  # cross-camera switches (index) and the arrival camera's frame interval
     switches: list[SwitchEvent] = []
 
     for frame in sort_frames(frames):
@@ -225,6 +251,9 @@ def evaluate(frames: Iterable[FrameData], mode: Mode = "global", iou_threshold: 
             before = last_output.get(key)
             if before is not None and before[0] != pred_id:
                 tally.idsw += 1
+                if before[1] != frame.camera:  # a hand-over or a conflict: decided once all frames are known
+                    stamps = history.get(frame.camera, ([frame.stamp_ns], []))[0]
+                    pending.append((len(switches), frame.stamp_ns - stamps[-1]))
                 switches.append(SwitchEvent(frame.camera, frame.stamp_ns, gt_id, before[0], pred_id, before[1]))
             last_output[key] = (pred_id, frame.camera)
 
@@ -233,9 +262,30 @@ def evaluate(frames: Iterable[FrameData], mode: Mode = "global", iou_threshold: 
                 tally.handovers += 1
                 tally.handovers_correct += int(seen[0] == pred_id)
             last_seen[gt_id] = (pred_id, frame.camera)
+        stamps, matches = history.setdefault(frame.camera, ([], []))
+        stamps.append(frame.stamp_ns)
+        matches.append(matched)
 
+    for index, interval in pending:
+        switches[index] = replace(switches[index], kind=_cross_camera_kind(switches[index], interval, history))
     per_camera = {camera: tallies[camera].metrics() for camera in sorted(tallies)}
     return EvaluationResult(mode, matcher.iou_threshold, carry, _overall(tallies, mode), per_camera, tuple(switches))
+
+
+def _cross_camera_kind(event: SwitchEvent, interval_ns: int,
+                       history: Mapping[str, tuple[list[int], list[dict[int, int]]]]) -> SwitchKind:
+    """``conflict`` when the previous camera's frame nearest in time to the switch (within half the
+    arrival camera's frame interval: the same stamp for synchronised cameras, the interleaved frame
+    otherwise; a camera gone silent has none) still shows the target under its previous id, else
+    ``handover``. Nearest rather than latest, so that the order in which two cameras' frames of one
+    stamp are scored does not decide."""
+    stamps, matches = history[event.previous_camera]
+    k = bisect.bisect_left(stamps, event.stamp_ns)
+    near = [i for i in (k - 1, k) if 0 <= i < len(stamps)]
+    i = min(near, key=lambda j: (abs(stamps[j] - event.stamp_ns), -j))
+    if 2 * abs(stamps[i] - event.stamp_ns) > interval_ns:
+        return "handover"
+    return "conflict" if matches[i].get(event.gt_id) == event.previous_pred_id else "handover"
 
 
 def _overall(tallies: Mapping[str, _CameraTally], mode: str) -> Metrics:

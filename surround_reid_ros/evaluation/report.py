@@ -10,7 +10,7 @@ import numbers
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from surround_reid_ros.evaluation.metrics import EvaluationResult, Metrics
+from surround_reid_ros.evaluation.metrics import EvaluationResult, Metrics, switch_counts
 from surround_reid_ros.io.topics import CAMERAS
 
 # (header, Metrics attribute) of the per-camera table, rates first, then counts.
@@ -61,6 +61,32 @@ def format_metrics_table(result: EvaluationResult, title: str | None = None, dig
     if title is None:
         title = f"{result.mode} identities, IoU >= {result.iou_threshold:g}"
     return format_table(["camera"] + [h for h, _ in columns], rows, title, rule_before=[len(rows) - 1])
+
+
+SWITCH_KIND_NAMES = {
+    "conflict": "conflict (two ids at once)",
+    "handover": "hand-over to another id",
+    "same_camera": "within one camera",
+}
+
+
+def format_switch_table(result: EvaluationResult, title: str | None = None) -> str:
+    """Where the switches come from (``SwitchEvent.kind``): one row per kind and camera or camera
+    pair (previous -> arrival), with its share of all switches. Empty string when there are none."""
+    if title is None:
+        title = f"{result.mode} id switches by kind ({len(result.switches)} in all)"
+    return format_switch_counts(switch_counts(result.switches), title)
+
+
+def format_switch_counts(counts: Mapping[str, Mapping[str, int]], title: str) -> str:
+    """``switch_counts``' output (or the sum of several) as a table; empty string when all are zero."""
+    total = sum(sum(c.values()) for c in counts.values())
+    if not total:
+        return ""
+    rows = [[SWITCH_KIND_NAMES[kind], where, str(count), format_value(count / total, 3, percent=True)]
+            for kind, by_where in counts.items()
+            for where, count in sorted(by_where.items(), key=lambda item: -item[1])]
+    return format_table(["kind", "camera(s)", "IDSW", "% of IDSW"], rows, title)
 
 
 def paper_row(result: EvaluationResult, extra: Sequence[str] = ("recall", "idf1")) -> dict[str, Value]:

@@ -19,13 +19,21 @@ import json
 import operator
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import reduce
 from pathlib import Path
 
-from surround_reid_ros.evaluation.metrics import Metrics, evaluate
-from surround_reid_ros.evaluation.report import format_paper_table, format_table, format_value, grouped_bars, ic_bars
+from surround_reid_ros.evaluation.metrics import SWITCH_KINDS, Metrics, evaluate, switch_counts
+from surround_reid_ros.evaluation.report import (
+    format_paper_table,
+    format_switch_counts,
+    format_table,
+    format_value,
+    grouped_bars,
+    ic_bars,
+)
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import fuse, track_bag
 from surround_reid_ros.geometry.rig import Rig
@@ -48,6 +56,7 @@ class FusionVariant:
 # Each row with the threshold on s that did best for it on four train sequences (crossing_00,
 # cut_in_00, overtaken_left_00, oncoming_00); the full method's is the default.
 APPEARANCE_ONLY_THRESHOLD = 0.7
+FULL_METHOD = "+Attention +Spatial constraint"
 SPATIAL_ONLY_THRESHOLD = 0.4
 
 
@@ -57,7 +66,7 @@ def table3_variants(base: FusionParams) -> list[FusionVariant]:
     return [
         FusionVariant("Baseline", "bdb", appearance),
         FusionVariant("+Attention module", "attention", appearance),
-        FusionVariant("+Attention +Spatial constraint", "attention", base),
+        FusionVariant(FULL_METHOD, "attention", base),
         FusionVariant("+Att +Spatial, no merge", "attention", replace(base, merge_frames=0)),
         FusionVariant("Spatial constraint only", None, replace(base, use_appearance=False,
                                                                threshold=SPATIAL_ONLY_THRESHOLD)),
@@ -96,6 +105,7 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     variants = [v for v in table3_variants(base or FusionParams()) if v.features is None or v.features in features]
     totals: dict[str, dict[str, Metrics]] = {v.name: {} for v in variants}
     per_sequence: dict[str, dict[str, float]] = {}  # sequence -> row -> IC over the three cameras
+    kinds: dict[str, dict[str, Counter[str]]] = {v.name: {k: Counter() for k in SWITCH_KINDS} for v in variants}
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = track_bag(bag, make_tracker)
@@ -103,6 +113,8 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
             engine = FusionEngine(rig, features[v.features] if v.features else None, v.params)
             result = evaluate(fuse(frames, engine), mode="global")
             per_sequence.setdefault(bag.name, {})[v.name] = result.overall.ic
+            for kind, by_where in switch_counts(result.switches).items():
+                kinds[v.name][kind].update(by_where)
             for cam, m in result.per_camera.items():
                 acc = totals[v.name]
                 acc[cam] = acc[cam] + m if cam in acc else m
@@ -113,11 +125,15 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     rows = [_row(v.name, totals[v.name]) for v in variants]
     if json_path is not None:
         json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows),
-                                         "per_sequence_ic": per_sequence}, indent=1))
+                                         "per_sequence_ic": per_sequence,
+                                         "switches_by_kind": {n: {k: dict(c.most_common()) for k, c in by.items()}
+                                                              for n, by in kinds.items()}}, indent=1))
     if plot_path is not None:
         plot_table3(rows, plot_path)
     table = format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split)", rows, COLUMNS)
-    return table + "\n\n" + format_per_sequence(per_sequence, [v.name for v in variants])
+    full = FULL_METHOD if FULL_METHOD in kinds else variants[-1].name
+    breakdown = format_switch_counts(kinds[full], f"{full}: global id switches by kind")
+    return table + "\n\n" + format_per_sequence(per_sequence, [v.name for v in variants]) + "\n\n" + breakdown
 
 
 def format_per_sequence(per_sequence: dict[str, dict[str, float]], names: list[str]) -> str:
