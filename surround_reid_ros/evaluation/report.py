@@ -79,13 +79,12 @@ def format_switch_table(result: EvaluationResult, title: str | None = None) -> s
 
 
 def format_switch_counts(counts: Mapping[str, Mapping[str, int]], title: str) -> str:
-    """``switch_counts``' output (or the sum of several) as a table; empty string when all are zero."""
+    """``switch_counts``' output as a table (its order kept); empty string when there are none."""
     total = sum(sum(c.values()) for c in counts.values())
     if not total:
         return ""
     rows = [[SWITCH_KIND_NAMES[kind], where, str(count), format_value(count / total, 3, percent=True)]
-            for kind, by_where in counts.items()
-            for where, count in sorted(by_where.items(), key=lambda item: -item[1])]
+            for kind, by_where in counts.items() for where, count in by_where.items()]
     return format_table(["kind", "camera(s)", "IDSW", "% of IDSW"], rows, title)
 
 

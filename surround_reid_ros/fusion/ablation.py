@@ -19,13 +19,12 @@ import json
 import operator
 import sys
 import time
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import reduce
 from pathlib import Path
 
-from surround_reid_ros.evaluation.metrics import SWITCH_KINDS, Metrics, evaluate, switch_counts
+from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, switch_counts
 from surround_reid_ros.evaluation.report import (
     format_paper_table,
     format_switch_counts,
@@ -105,7 +104,7 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     variants = [v for v in table3_variants(base or FusionParams()) if v.features is None or v.features in features]
     totals: dict[str, dict[str, Metrics]] = {v.name: {} for v in variants}
     per_sequence: dict[str, dict[str, float]] = {}  # sequence -> row -> IC over the three cameras
-    kinds: dict[str, dict[str, Counter[str]]] = {v.name: {k: Counter() for k in SWITCH_KINDS} for v in variants}
+    switches: dict[str, list[SwitchEvent]] = {v.name: [] for v in variants}
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = track_bag(bag, make_tracker)
@@ -113,8 +112,7 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
             engine = FusionEngine(rig, features[v.features] if v.features else None, v.params)
             result = evaluate(fuse(frames, engine), mode="global")
             per_sequence.setdefault(bag.name, {})[v.name] = result.overall.ic
-            for kind, by_where in switch_counts(result.switches).items():
-                kinds[v.name][kind].update(by_where)
+            switches[v.name] += result.switches
             for cam, m in result.per_camera.items():
                 acc = totals[v.name]
                 acc[cam] = acc[cam] + m if cam in acc else m
@@ -126,13 +124,13 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     if json_path is not None:
         json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows),
                                          "per_sequence_ic": per_sequence,
-                                         "switches_by_kind": {n: {k: dict(c.most_common()) for k, c in by.items()}
-                                                              for n, by in kinds.items()}}, indent=1))
+                                         "switches_by_kind": {n: switch_counts(e) for n, e in switches.items()}},
+                                        indent=1))
     if plot_path is not None:
         plot_table3(rows, plot_path)
     table = format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split)", rows, COLUMNS)
-    full = FULL_METHOD if FULL_METHOD in kinds else variants[-1].name
-    breakdown = format_switch_counts(kinds[full], f"{full}: global id switches by kind")
+    breakdown = format_switch_counts(switch_counts(switches.get(FULL_METHOD, [])),
+                                     f"{FULL_METHOD}: global id switches by kind")
     return table + "\n\n" + format_per_sequence(per_sequence, [v.name for v in variants]) + "\n\n" + breakdown
 
 
