@@ -63,6 +63,16 @@ class CameraTrackerNode(SurroundNode):
            "(0: the tracker's box only)", min=0.0, max=1.0),
         _p("occlusion_by_detection", "of two severely overlapping tracks, the one without a detection this frame "
            "is the occluded one (false: the lower C_R alone, as the paper)"),
+        _p("wheel_filter", "smooth each track's wheel points over frames with a constant-velocity Kalman filter "
+           "(false: the matched detection's points as they come, kept between detections)"),
+        _p("wheel_sigma_px", "the detector's wheel-point noise, pixels: base", min=0.0),
+        _p("wheel_sigma_rel", "the detector's wheel-point noise: share of the box height added to the base",
+           min=0.0, max=1.0),
+        _p("wheel_occluded_factor", "noise multiplier for a wheel the detector marks occluded", min=1.0),
+        _p("wheel_accel_rel", "wheel filter process noise: acceleration, share of the box height per frame^2",
+           min=0.0, max=1.0),
+        _p("wheel_gate_chi2", "a wheel point this far from the filter's prediction (Mahalanobis d^2) restarts "
+           "the filter", min=0.0),
     )
 
     def __init__(self, node_name: str = "camera_tracker", **kwargs: Any) -> None:
@@ -133,8 +143,10 @@ class CameraTrackerNode(SurroundNode):
                            occlusion_coefficient=t.occlusion_coefficient, frames_occluded=int(t.occlusion.frames),
                            age=int(t.age), is_new=bool(t.is_new), template_updated=bool(t.template_updated))
             msg.box.x_min, msg.box.y_min, msg.box.x_max, msg.box.y_max = (float(v) for v in t.box)
-            if t.keypoints:
-                msg.front_wheel, msg.rear_wheel = t.keypoints
+            if t.keypoints:  # the tracker's filtered points (or the detection's): copied field by field
+                msg.front_wheel, msg.rear_wheel = (
+                    WheelKeypoint(u=float(k.u), v=float(k.v), confidence=float(k.confidence),
+                                  visibility=int(k.visibility)) for k in t.keypoints)
             else:
                 msg.front_wheel = msg.rear_wheel = WheelKeypoint()
             out.tracklets.append(msg)

@@ -23,7 +23,11 @@ Per frame:
    track the occluded one); C_R decides between two tracks with detections or two without;
 6. detections no track explains (IoU with every track below ``new_track_iou``) start new
    tracks (new targets for the fusion node);
-7. a track that no detection has supported for ``max_unsupported`` frames is lost.
+7. a track that no detection has supported for ``max_unsupported`` frames is lost;
+8. (beyond the paper) each track's wheel-ground points, which the fusion lifts to the ground,
+   are smoothed over frames by a Kalman filter per wheel (``wheel_filter``, ``wheel_filter.py``)
+   and move on with their velocity between detections, instead of the detection's noisy points
+   as they come, frozen while no detection supports the track.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ from surround_reid_ros.tracking.quality import (
     iou_r,
     occluded,
 )
+from surround_reid_ros.tracking.wheel_filter import WheelFilter, WheelFilterParams
 
 TENTATIVE, TRACKED, OCCLUDED, LOST = 0, 1, 2, 3  # surround_reid_msgs/Tracklet STATE_*
 
@@ -77,6 +82,16 @@ class CameraTrackerParams:
     recover_iou: float = 0.05  # second association stage: least IoU that lets a drifted track claim a detection
     motion_weight: float = 0.8  # share of the motion-predicted box's IoU in the first stage (0: tracker's box only)
     occlusion_by_detection: bool = True  # of an overlapping pair the one with no detection is occluded (False: C_R)
+    wheel_filter: bool = True  # smooth each track's wheel points over frames (False: the detection's, as they come)
+    wheel_sigma_px: float = 1.5  # the detector's wheel-point noise: base ...
+    wheel_sigma_rel: float = 0.03  # ... plus this share of the box height ...
+    wheel_occluded_factor: float = 3.0  # ... times this for a wheel it marks occluded
+    wheel_accel_rel: float = 0.005  # the filter's process noise: acceleration, share of box height per frame^2
+    wheel_gate_chi2: float = 36.0  # a wheel point this far from the prediction (d^2) restarts its filter
+
+    def wheel_filter_params(self) -> WheelFilterParams:
+        return WheelFilterParams(self.wheel_sigma_px, self.wheel_sigma_rel, self.wheel_occluded_factor,
+                                 self.wheel_accel_rel, self.wheel_gate_chi2)
 
 
 @dataclass(frozen=True)
@@ -104,7 +119,8 @@ class Track:
     unsupported: int = 0
     is_new: bool = True
     template_updated: bool = False
-    keypoints: tuple = ()
+    keypoints: tuple = ()  # the (front, rear) wheel points reported this frame
+    wheels: WheelFilter | None = None  # smooths them over frames (``wheel_filter``)
     motion: KalmanBox = field(init=False)  # constant-velocity prediction from the detection-corrected boxes
 
     def __post_init__(self) -> None:
@@ -149,11 +165,12 @@ class CameraTracker:
         # 3: detections to tracks
         matches, free = self._associate(dets)
         retrack = []
+        measured: dict[int, tuple] = {}  # track index -> its detection's wheel points
         for ti, di in matches:
             t, d = self.tracks[ti], dets[di]
             t.hits += 1
             t.unsupported = 0
-            t.keypoints = d.keypoints
+            measured[ti] = d.keypoints
             if t.state == TENTATIVE and t.hits >= p.confirm_hits:
                 t.state = TRACKED
             overlap, conf = ((t.iou_r, t.reid_confidence) if p.template_update == "iou_r"
@@ -179,6 +196,8 @@ class CameraTracker:
             self.single.correct([t.target for t in matched], np.stack([t.box for t in matched]))
         for ti, _ in matches:
             self.tracks[ti].motion.update(self.tracks[ti].box)
+        for ti, t in enumerate(self.tracks):
+            self._report_wheels(t, measured.get(ti, ()))
         # 5: occlusion
         report: list[Track] = []
         if self.tracks:
@@ -215,13 +234,25 @@ class CameraTracker:
             if fresh:
                 targets = self.single.init(image, np.stack([d.box for d in fresh]))
                 for d, target in zip(fresh, targets, strict=True):
-                    self.tracks.append(Track(self._next_id, target, d.box.copy(),
-                                             TemplateUpdateGate(p.m, p.t1, p.t2, p.template_update),
-                                             OcclusionCounter(p.n_occluded), keypoints=d.keypoints,
-                                             state=TRACKED if p.confirm_hits <= 1 else TENTATIVE))
+                    track = Track(self._next_id, target, d.box.copy(),
+                                  TemplateUpdateGate(p.m, p.t1, p.t2, p.template_update),
+                                  OcclusionCounter(p.n_occluded),
+                                  wheels=WheelFilter(p.wheel_filter_params()) if p.wheel_filter else None,
+                                  state=TRACKED if p.confirm_hits <= 1 else TENTATIVE)
+                    self._report_wheels(track, d.keypoints)
+                    self.tracks.append(track)
                     self._next_id += 1
                     self.stats.started += 1
         return self.tracks + report
+
+    @staticmethod
+    def _report_wheels(track: Track, keypoints: tuple) -> None:
+        """The wheel points a track reports: its filter's, or the detection's as they come (kept
+        between detections)."""
+        if track.wheels is not None:
+            track.keypoints = track.wheels.step(keypoints, float(track.box[3] - track.box[1]))
+        elif keypoints:
+            track.keypoints = keypoints
 
     def _clean(self, detections: list[DetectionInput], width: int, height: int) -> list[DetectionInput]:
         out = []

@@ -1,0 +1,118 @@
+"""A track's wheel-ground points, smoothed over frames: one constant-velocity Kalman filter per
+wheel, in pixels.
+
+Why: the detector measures each wheel point afresh every frame, with noise that does not
+repeat from frame to frame, and says nothing on frames where it misses the vehicle. Passed
+through as they come, the points a track reports jitter by that noise and stand still between
+detections; the fusion's spatial constraint and track-to-track merge compare them between
+cameras every frame. The filter averages the noise away over the frames a vehicle is detected
+and moves the points on by their velocity between detections. A measurement far outside the
+prediction (``gate_chi2``) restarts the filter: the track may be on another vehicle now.
+
+Measurement noise is the detector's: ``sigma_px`` + ``sigma_rel`` x box height per coordinate,
+times ``occluded_factor`` for a wheel it marks occluded; process noise is a random acceleration
+of ``accel_rel`` x box height per frame^2. Values measured on train sequences (README).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+VIS_UNKNOWN, VIS_OUTSIDE, VIS_OCCLUDED, VIS_VISIBLE = 0, 1, 2, 3  # surround_reid_msgs/WheelKeypoint
+_F = np.array([[1.0, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]])
+_G = np.array([[0.5, 0], [0, 0.5], [1, 0], [0, 1]])  # white acceleration over one frame
+
+
+@dataclass(frozen=True)
+class WheelPoint:
+    """One wheel-ground point as a tracklet reports it (the fields of surround_reid_msgs/WheelKeypoint)."""
+
+    u: float
+    v: float
+    confidence: float
+    visibility: int
+
+
+@dataclass(frozen=True)
+class WheelFilterParams:
+    sigma_px: float = 1.5  # the detector's wheel-point noise: base ...
+    sigma_rel: float = 0.03  # ... plus this share of the box height
+    occluded_factor: float = 3.0  # ... times this for a wheel marked occluded
+    accel_rel: float = 0.005  # process noise: acceleration, share of the box height per frame^2
+    gate_chi2: float = 36.0  # innovation d^2 (2 dof) beyond which the filter restarts on the measurement
+
+
+class PointFilter:
+    """State (u, v, du, dv) of one wheel point, pixels and pixels per frame."""
+
+    def __init__(self, uv: np.ndarray, var: float) -> None:
+        self.x = np.array([uv[0], uv[1], 0.0, 0.0])
+        self.p = np.diag([var, var, var, var])
+
+    def predict(self, accel_var: float) -> None:
+        self.x = _F @ self.x
+        self.p = _F @ self.p @ _F.T + accel_var * _G @ _G.T
+
+    def update(self, uv: np.ndarray, var: float, gate_chi2: float) -> bool:
+        """Fold in a measurement; False (and a restart on it) when it lies beyond the gate."""
+        s = self.p[:2, :2] + var * np.eye(2)
+        innovation = uv - self.x[:2]
+        if float(innovation @ np.linalg.solve(s, innovation)) > gate_chi2:
+            self.__init__(uv, var)
+            return False
+        k = self.p[:, :2] @ np.linalg.inv(s)
+        self.x = self.x + k @ innovation
+        self.p = self.p - k @ self.p[:2, :]
+        return True
+
+    @property
+    def uv(self) -> np.ndarray:
+        return self.x[:2].copy()
+
+
+class WheelFilter:
+    """The (front, rear) wheel points of one track."""
+
+    def __init__(self, params: WheelFilterParams | None = None) -> None:
+        self.params = params or WheelFilterParams()
+        self.filters: list[PointFilter | None] = [None, None]
+        self.last: list[WheelPoint | None] = [None, None]
+        self.restarts = 0
+
+    def step(self, keypoints: tuple, box_height: float) -> tuple[WheelPoint, WheelPoint] | tuple[()]:
+        """One frame: ``keypoints`` the matched detection's (front, rear) points (objects with u, v,
+        confidence, visibility), or () when no detection supported the track. Returns the points
+        to report; () when nothing was ever measured."""
+        p = self.params
+        h = max(float(box_height), 1.0)
+        for k in range(2):
+            flt = self.filters[k]
+            if flt is not None:
+                flt.predict((p.accel_rel * h) ** 2)
+            if not keypoints:
+                continue
+            point = keypoints[k]
+            visibility = int(point.visibility)
+            uv = np.array([point.u, point.v], float)
+            if visibility not in (VIS_VISIBLE, VIS_OCCLUDED) or not np.isfinite(uv).all():
+                self.filters[k] = None  # outside the image or unknown: nothing to follow
+                self.last[k] = WheelPoint(float(point.u), float(point.v), float(point.confidence), visibility)
+                continue
+            sigma = (p.sigma_px + p.sigma_rel * h) * (p.occluded_factor if visibility == VIS_OCCLUDED else 1.0)
+            if flt is None:
+                self.filters[k] = PointFilter(uv, sigma**2)
+            elif not flt.update(uv, sigma**2, p.gate_chi2):
+                self.restarts += 1
+            self.last[k] = WheelPoint(0.0, 0.0, float(point.confidence), visibility)
+        if self.last[0] is None or self.last[1] is None:
+            return ()
+        out = []
+        for flt, last in zip(self.filters, self.last, strict=True):
+            if flt is None:
+                out.append(last)
+            else:
+                u, v = flt.uv
+                out.append(WheelPoint(float(u), float(v), last.confidence, last.visibility))
+        return out[0], out[1]
