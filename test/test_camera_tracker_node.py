@@ -81,7 +81,7 @@ def test_tracker_node_publishes_tracklets_per_frame(front_bag: Path, tmp_path: P
         image_stamps.append(raw.timestamp_ns)
     reader.close()
     reader = open_reader(tmp_path / "out")
-    stamps, ids = [], set()
+    stamps, ids, wheels = [], set(), []
     status = {}
     for raw in iter_raw(reader):
         msg = ts.deserialize(raw.data, raw.msgtype)
@@ -93,9 +93,12 @@ def test_tracker_node_publishes_tracklets_per_frame(front_bag: Path, tmp_path: P
         stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
         assert msg.camera == "front" and msg.header.frame_id == "front_camera_optical_frame"
         ids |= {t.local_id for t in msg.tracklets}
+        wheels += [(w.u, w.v, w.visibility) for t in msg.tracklets for w in (t.front_wheel, t.rear_wheel)]
     reader.close()
     assert set(stamps) <= set(image_stamps)  # every tracklet array carries its image's stamp
     assert len(stamps) >= 0.8 * len(image_stamps)  # at 0.25x the node keeps up (frames dropped are counted)
     assert stamps == sorted(stamps) and ids
     assert int(status["skipped_detections"]) >= 1  # the NaN box was counted and skipped
     assert int(status["frames_tracked"]) == len(stamps)
+    seen = [(u, v) for u, v, vis in wheels if vis in (2, 3)]  # the trackers' (filtered) wheel points come through
+    assert seen and all(math.isfinite(u) and math.isfinite(v) and -50 < u < 1330 and -50 < v < 770 for u, v in seen)
