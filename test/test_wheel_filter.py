@@ -6,7 +6,14 @@ import numpy as np
 from test_camera_tracker import IMAGE, ScriptedTargets
 
 from surround_reid_ros.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
-from surround_reid_ros.tracking.wheel_filter import VIS_OUTSIDE, VIS_VISIBLE, WheelFilter, WheelFilterParams, WheelPoint
+from surround_reid_ros.tracking.wheel_filter import (
+    VIS_OUTSIDE,
+    VIS_UNKNOWN,
+    VIS_VISIBLE,
+    WheelFilter,
+    WheelFilterParams,
+    WheelPoint,
+)
 
 BOX_H = 50.0
 SIGMA = 1.5 + 0.03 * BOX_H  # the default measurement noise at this box height
@@ -56,6 +63,10 @@ def test_a_far_measurement_restarts_the_filter_and_outside_wheels_pass_through()
     assert (out[0].u, out[0].visibility) == (1300.0, VIS_OUTSIDE)  # outside the image: reported as the detector has it
     assert wheels.filters[0] is None and wheels.filters[1] is not None
     assert WheelFilter().step((), BOX_H) == ()  # nothing measured yet: nothing reported
+    out = wheels.step((WheelPoint(float("nan"), 420.0, 0.9, VIS_VISIBLE), WheelPoint(652.0, 420.0, 0.9, VIS_VISIBLE)),
+                      BOX_H)
+    assert (out[0].visibility, out[0].u) == (VIS_UNKNOWN, 0.0) and wheels.filters[0] is None  # NaN: not estimated
+    assert np.isfinite([out[1].u, out[1].v]).all()
 
 
 def test_camera_tracker_reports_filtered_points_or_the_detections() -> None:

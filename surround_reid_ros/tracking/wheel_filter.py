@@ -8,6 +8,8 @@ detections; the fusion's spatial constraint and track-to-track merge compare the
 cameras every frame. The filter averages the noise away over the frames a vehicle is detected
 and moves the points on by their velocity between detections. A measurement far outside the
 prediction (``gate_chi2``) restarts the filter: the track may be on another vehicle now.
+A wheel outside the image is passed on as the detector gives it; a non-finite point is
+reported as not estimated.
 
 Measurement noise is the detector's: ``sigma_px`` + ``sigma_rel`` x box height per coordinate,
 times ``occluded_factor`` for a wheel it marks occluded; process noise is a random acceleration
@@ -96,7 +98,11 @@ class WheelFilter:
             point = keypoints[k]
             visibility = int(point.visibility)
             uv = np.array([point.u, point.v], float)
-            if visibility not in (VIS_VISIBLE, VIS_OCCLUDED) or not np.isfinite(uv).all():
+            if not np.isfinite(uv).all():  # a broken point: reported as not estimated
+                self.filters[k] = None
+                self.last[k] = WheelPoint(0.0, 0.0, 0.0, VIS_UNKNOWN)
+                continue
+            if visibility not in (VIS_VISIBLE, VIS_OCCLUDED):
                 self.filters[k] = None  # outside the image or unknown: nothing to follow
                 self.last[k] = WheelPoint(float(point.u), float(point.v), float(point.confidence), visibility)
                 continue
