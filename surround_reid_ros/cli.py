@@ -171,6 +171,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from surround_reid_ros.evaluation.report import format_metrics_table, format_switch_table, plot_results
 
     results = {}
+    wheels = None
     if args.mot_gt or args.mot_pred:
         from surround_reid_ros.evaluation.mot_files import read_mot_sequence
 
@@ -199,14 +200,27 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if not results:
             raise UserError(f"bag {args.run_bag} has no /surround_reid/<camera>/tracklets or "
                             "/surround_reid/global_ids to score")
+        if args.wheels:
+            from surround_reid_ros.evaluation.wheels import wheel_errors
+
+            if not outputs.local:
+                raise UserError(f"--wheels: bag {args.run_bag} has no /surround_reid/<camera>/tracklets")
+            wheels = wheel_errors(outputs, iou_threshold=args.iou)
     titles = {"local": "local ids (camera trackers)", "global": "global ids (fusion)", "mot": "MOTChallenge files"}
     for name, result in results.items():
         print(format_metrics_table(result, title=titles[name]))
         print()
         if result.mode == "global" and result.switches:
             print(format_switch_table(result))
+    numbers = {k: r.to_dict() for k, r in results.items()}
+    if wheels is not None:
+        from surround_reid_ros.evaluation.wheels import format_wheel_table
+
+        print(format_wheel_table(wheels))
+        print()
+        numbers["wheels"] = {f"{cam}/{vis}": e.summary() for (cam, vis), e in wheels.items()}
     if args.json:
-        Path(args.json).write_text(json.dumps({k: r.to_dict() for k, r in results.items()}, indent=1))
+        Path(args.json).write_text(json.dumps(numbers, indent=1))
         print(f"eval: wrote {args.json}")
     if args.plot:
         name = "global" if "global" in results else next(iter(results))
@@ -542,6 +556,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(py-motmetrics' choice; they differ only after a gap in a track)")
     p.add_argument("--min-visibility", type=float, default=0.0,
                    help="ignore ground-truth objects less visible than this (default 0: score all)")
+    p.add_argument("--wheels", action="store_true",
+                   help="also score the tracklets' wheel-ground points against the true ones (pixels, box "
+                        "heights, share beyond the fusion's gate)")
     p.add_argument("--json", type=Path, metavar="OUT", help="also write the numbers as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="also plot IC and recall per camera")
 

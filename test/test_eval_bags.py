@@ -15,9 +15,11 @@ from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
 from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, tracklets_topic
 
 
-def write_run_bag(gt_bag: Path, out: Path, switch_from: int | None = None) -> int:
+def write_run_bag(gt_bag: Path, out: Path, switch_from: int | None = None,
+                  wheel_shift: tuple[float, float] = (0.0, 0.0)) -> int:
     """A run bag that repeats the ground truth as tracklets and global ids; optionally, from frame
-    ``switch_from`` on, object 101 of the front camera gets another id. Returns frames of front."""
+    ``switch_from`` on, object 101 of the front camera gets another id, and the tracklets' wheel
+    points are the true ones moved by ``wheel_shift`` pixels. Returns frames of front."""
     types = ts.typestore().types
     reader = open_reader(gt_bag)
     frames = 0
@@ -32,14 +34,17 @@ def write_run_bag(gt_bag: Path, out: Path, switch_from: int | None = None) -> in
             if gt.camera == "front":
                 frames += 1
             tracklets, tracks = [], []
+            wheel = types["surround_reid_msgs/msg/WheelKeypoint"]
             for o in gt.objects:
+                front, rear = (wheel(u=w.u + wheel_shift[0], v=w.v + wheel_shift[1], confidence=w.confidence,
+                                     visibility=w.visibility) for w in (o.front_wheel, o.rear_wheel))
                 oid = o.object_id
                 if switch_from is not None and gt.camera == "front" and oid == 101 and frames > switch_from:
                     oid = 999
                 tracklets.append(types["surround_reid_msgs/msg/Tracklet"](
                     local_id=oid, box=o.box, tracking_confidence=0.9, iou_r=1.0, reid_confidence=0.9,
                     occlusion_coefficient=0.0, state=1, frames_occluded=0, age=1, is_new=False,
-                    template_updated=False, front_wheel=o.front_wheel, rear_wheel=o.rear_wheel))
+                    template_updated=False, front_wheel=front, rear_wheel=rear))
                 tracks.append(types["surround_reid_msgs/msg/GlobalTrack"](
                     global_id=oid, camera=gt.camera, local_id=oid, box=o.box, ground_position=o.ground_position,
                     s1=0.0, s2=0.0, s=0.0, rule=1, tracklet_state=1, reid_confidence=0.9))
@@ -101,3 +106,24 @@ def test_eval_needs_ground_truth_and_output(pattern_bag: Path, tmp_path: Path) -
     assert r.returncode == 2 and "no /surround_reid/<camera>/tracklets" in r.stderr
     r = run_cli("eval", "--mot-gt", tmp_path / "none.txt", "--mot-pred", tmp_path / "none.txt")
     assert r.returncode == 2
+
+
+def test_eval_scores_the_wheel_points(pattern_bag: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    write_run_bag(pattern_bag, run, wheel_shift=(3.0, 4.0))  # every wheel 5 px off
+    out_json = tmp_path / "scores.json"
+    result = run_cli("eval", run, "--gt", pattern_bag, "--wheels", "--json", out_json)
+    assert result.returncode == 0, result.stderr
+    assert "wheel points against the ground truth" in result.stdout
+    wheels = json.loads(out_json.read_text())["wheels"]
+    assert wheels and {key.split("/")[0] for key in wheels} <= {"front", "left", "right"}
+    for summary in wheels.values():
+        assert summary["points"] > 0
+        assert summary["median_px"] == pytest.approx(5.0, abs=1e-3)
+        assert summary["p90_px"] == pytest.approx(5.0, abs=1e-3)
+    plain = tmp_path / "plain"
+    write_run_bag(pattern_bag, plain)
+    result = run_cli("eval", plain, "--gt", pattern_bag, "--wheels", "--json", out_json)
+    assert result.returncode == 0, result.stderr
+    assert all(s["median_px"] == pytest.approx(0.0, abs=1e-3) and s["beyond_gate"] == 0.0
+               for s in json.loads(out_json.read_text())["wheels"].values())

@@ -8,7 +8,7 @@ the ground truth of the image it came from whatever its log time.
 from __future__ import annotations
 
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +26,7 @@ GLOBAL_TYPE = "surround_reid_msgs/msg/GlobalTrackArray"
 STATE_TENTATIVE, STATE_TRACKED, STATE_OCCLUDED, STATE_LOST = 0, 1, 2, 3
 
 Objects = dict[tuple[str, int], tuple[list[int], list[tuple[float, float, float, float]]]]
+Wheels = dict[tuple[str, int], list[np.ndarray]]  # per frame, beside the boxes: (2, 3) rows (u, v, visibility)
 
 
 @dataclass
@@ -33,6 +34,8 @@ class BagOutputs:
     ground_truth: Objects
     local: Objects  # tracklets: local ids
     global_: Objects  # global ids
+    ground_truth_wheels: Wheels = field(default_factory=dict)  # (front, rear) wheel points beside each box
+    local_wheels: Wheels = field(default_factory=dict)
 
     @property
     def cameras(self) -> list[str]:
@@ -43,12 +46,18 @@ def _box(b) -> tuple[float, float, float, float]:
     return (float(b.x_min), float(b.y_min), float(b.x_max), float(b.y_max))
 
 
+def _wheels(m) -> np.ndarray:
+    return np.array([[w.u, w.v, w.visibility] for w in (m.front_wheel, m.rear_wheel)], float)
+
+
 def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_visibility: float = 0.0,
                      states: tuple[int, ...] = (STATE_TRACKED, STATE_OCCLUDED)) -> BagOutputs:
     """Ground truth (from ``gt_bag`` or else ``run_bag``) and the system's output of ``run_bag``."""
     gt: Objects = defaultdict(lambda: ([], []))
     local: Objects = defaultdict(lambda: ([], []))
     glob: Objects = defaultdict(lambda: ([], []))
+    gt_wheels: Wheels = defaultdict(list)
+    local_wheels: Wheels = defaultdict(list)
     sources = [(Path(run_bag), True)]
     if gt_bag is not None:
         sources.append((Path(gt_bag), False))
@@ -61,18 +70,22 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
                     continue
                 if raw.msgtype == GT_TYPE and (gt_bag is None or not is_run):
                     msg = ts.deserialize(raw.data, raw.msgtype)
-                    ids, boxes = gt[(msg.camera or camera_of(raw.topic), stamp_ns(msg.header))]
+                    key = (msg.camera or camera_of(raw.topic), stamp_ns(msg.header))
+                    ids, boxes = gt[key]
                     for o in msg.objects:
                         if o.visible_fraction >= min_visibility:
                             ids.append(int(o.object_id))
                             boxes.append(_box(o.box))
+                            gt_wheels[key].append(_wheels(o))
                 elif raw.msgtype == TRACKLET_TYPE and is_run:
                     msg = ts.deserialize(raw.data, raw.msgtype)
-                    ids, boxes = local[(msg.camera or camera_of(raw.topic), stamp_ns(msg.header))]
+                    key = (msg.camera or camera_of(raw.topic), stamp_ns(msg.header))
+                    ids, boxes = local[key]
                     for t in msg.tracklets:
                         if t.state in states:
                             ids.append(int(t.local_id))
                             boxes.append(_box(t.box))
+                            local_wheels[key].append(_wheels(t))
                 elif raw.msgtype == GLOBAL_TYPE and is_run and raw.topic == GLOBAL_IDS_TOPIC:
                     msg = ts.deserialize(raw.data, raw.msgtype)
                     ids, boxes = glob[(msg.camera, stamp_ns(msg.header))]
@@ -85,7 +98,7 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
     if not gt:
         where = gt_bag or run_bag
         raise BagError(f"bag {where} has no ground truth (/ground_truth/<camera>/objects); pass --gt GT_BAG")
-    return BagOutputs(dict(gt), dict(local), dict(glob))
+    return BagOutputs(dict(gt), dict(local), dict(glob), dict(gt_wheels), dict(local_wheels))
 
 
 def frames_for(outputs: BagOutputs, which: str) -> list[FrameData]:
