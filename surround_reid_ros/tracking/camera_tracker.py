@@ -83,11 +83,12 @@ class CameraTrackerParams:
     motion_weight: float = 0.8  # share of the motion-predicted box's IoU in the first stage (0: tracker's box only)
     occlusion_by_detection: bool = True  # of an overlapping pair the one with no detection is occluded (False: C_R)
     wheel_filter: bool = True  # smooth each track's wheel points over frames (False: the detection's, as they come)
-    wheel_sigma_px: float = 1.5  # the detector's wheel-point noise: base ...
-    wheel_sigma_rel: float = 0.03  # ... plus this share of the box height ...
-    wheel_occluded_factor: float = 3.0  # ... times this for a wheel it marks occluded
-    wheel_accel_rel: float = 0.005  # the filter's process noise: acceleration, share of box height per frame^2
-    wheel_gate_chi2: float = 36.0  # a wheel point this far from the prediction (d^2) restarts its filter
+    # the wheel filter's values (WheelFilterParams has what each means)
+    wheel_sigma_px: float = WheelFilterParams.sigma_px
+    wheel_sigma_rel: float = WheelFilterParams.sigma_rel
+    wheel_occluded_factor: float = WheelFilterParams.occluded_factor
+    wheel_accel_rel: float = WheelFilterParams.accel_rel
+    wheel_gate_chi2: float = WheelFilterParams.gate_chi2
 
     def wheel_filter_params(self) -> WheelFilterParams:
         return WheelFilterParams(self.wheel_sigma_px, self.wheel_sigma_rel, self.wheel_occluded_factor,
