@@ -169,6 +169,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     from surround_reid_ros.evaluation.metrics import evaluate
     from surround_reid_ros.evaluation.report import format_metrics_table, format_switch_table, plot_results
+    from surround_reid_ros.evaluation.wheels import format_wheel_table, wheel_errors
 
     results = {}
     wheels = None
@@ -201,8 +202,6 @@ def cmd_eval(args: argparse.Namespace) -> int:
             raise UserError(f"bag {args.run_bag} has no /surround_reid/<camera>/tracklets or "
                             "/surround_reid/global_ids to score")
         if args.wheels:
-            from surround_reid_ros.evaluation.wheels import wheel_errors
-
             if not outputs.local:
                 raise UserError(f"--wheels: bag {args.run_bag} has no /surround_reid/<camera>/tracklets")
             wheels = wheel_errors(outputs, iou_threshold=args.iou)
@@ -214,8 +213,6 @@ def cmd_eval(args: argparse.Namespace) -> int:
             print(format_switch_table(result))
     numbers = {k: r.to_dict() for k, r in results.items()}
     if wheels is not None:
-        from surround_reid_ros.evaluation.wheels import format_wheel_table
-
         print(format_wheel_table(wheels))
         print()
         numbers["wheels"] = {f"{cam}/{vis}": e.summary() for (cam, vis), e in wheels.items()}

@@ -4,7 +4,8 @@
 The fusion's spatial constraint and track-to-track merge stand on these points (the fusion
 section of README measures how much: exact points would lift the train sequences from 0.90 to
 0.94), so their accuracy is worth a number of its own. Each tracklet is paired with the
-ground-truth vehicle it overlaps (Hungarian on IoU, at least ``iou_threshold``); each wheel that
+ground-truth vehicle it overlaps, frame by frame as the scorer pairs them (``match_frame``, IoU at
+least ``iou_threshold``); each wheel that
 both report in the image (visible or occluded) gives one error, in pixels, in box heights of the
 vehicle's true box, and as the d^2 the fusion's pixel noise model gives it (sigma =
 ``pixel_sigma_px`` + ``pixel_sigma_rel`` x the tracklet's box height per coordinate; 2 dof, so
@@ -16,10 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from surround_reid_ros.evaluation.from_bags import BagOutputs
-from surround_reid_ros.evaluation.matching import iou_matrix
+from surround_reid_ros.evaluation.matching import match_frame
 from surround_reid_ros.evaluation.report import format_table
 from surround_reid_ros.fusion.spatial import SpatialParams
 
@@ -48,16 +48,14 @@ def wheel_errors(outputs: BagOutputs, iou_threshold: float = 0.5,
     """(camera, "visible" | "occluded") -> the errors of the tracklets' wheel points there."""
     sp = spatial or SpatialParams()
     found: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
-    for key, (_ids, gt_boxes) in outputs.ground_truth.items():
-        _pred_ids, pred_boxes = outputs.local.get(key, ([], []))
+    for key, (gt_ids, gt_boxes) in outputs.ground_truth.items():
+        pred_ids, pred_boxes = outputs.local.get(key, ([], []))
         gt_wheels, pred_wheels = outputs.ground_truth_wheels.get(key, []), outputs.local_wheels.get(key, [])
         if not gt_boxes or not pred_boxes or len(gt_wheels) != len(gt_boxes) or len(pred_wheels) != len(pred_boxes):
             continue
         g, p = np.array(gt_boxes, float), np.array(pred_boxes, float)
-        iou = iou_matrix(g, p)
-        for i, j in zip(*linear_sum_assignment(-iou), strict=True):
-            if iou[i, j] < iou_threshold:
-                continue
+        match = match_frame(np.array(gt_ids), g, np.array(pred_ids), p, {}, iou_threshold)  # the scorer's pairing
+        for i, j in zip(match.gt_index, match.pred_index, strict=True):
             true_h, pred_h = max(g[i, 3] - g[i, 1], 1.0), max(p[j, 3] - p[j, 1], 0.0)
             sigma = sp.pixel_sigma_px + sp.pixel_sigma_rel * pred_h
             for truth, seen in zip(gt_wheels[i], pred_wheels[j], strict=True):

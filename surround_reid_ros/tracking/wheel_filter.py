@@ -50,6 +50,10 @@ class PointFilter:
     """State (u, v, du, dv) of one wheel point, pixels and pixels per frame."""
 
     def __init__(self, uv: np.ndarray, var: float) -> None:
+        self.restart(uv, var)
+
+    def restart(self, uv: np.ndarray, var: float) -> None:
+        """At ``uv`` with variance ``var`` (its velocity unknown at the same scale)."""
         self.x = np.array([uv[0], uv[1], 0.0, 0.0])
         self.p = np.diag([var, var, var, var])
 
@@ -59,19 +63,15 @@ class PointFilter:
 
     def update(self, uv: np.ndarray, var: float, gate_chi2: float) -> bool:
         """Fold in a measurement; False (and a restart on it) when it lies beyond the gate."""
-        s = self.p[:2, :2] + var * np.eye(2)
+        s_inv = np.linalg.inv(self.p[:2, :2] + var * np.eye(2))
         innovation = uv - self.x[:2]
-        if float(innovation @ np.linalg.solve(s, innovation)) > gate_chi2:
-            self.__init__(uv, var)
+        if float(innovation @ s_inv @ innovation) > gate_chi2:
+            self.restart(uv, var)
             return False
-        k = self.p[:, :2] @ np.linalg.inv(s)
+        k = self.p[:, :2] @ s_inv
         self.x = self.x + k @ innovation
         self.p = self.p - k @ self.p[:2, :]
         return True
-
-    @property
-    def uv(self) -> np.ndarray:
-        return self.x[:2].copy()
 
 
 class WheelFilter:
@@ -80,7 +80,7 @@ class WheelFilter:
     def __init__(self, params: WheelFilterParams | None = None) -> None:
         self.params = params or WheelFilterParams()
         self.filters: list[PointFilter | None] = [None, None]
-        self.last: list[WheelPoint | None] = [None, None]
+        self.reported: list[WheelPoint | None] = [None, None]  # what each wheel reports now
         self.restarts = 0
 
     def step(self, keypoints: tuple, box_height: float) -> tuple[WheelPoint, WheelPoint] | tuple[()]:
@@ -93,32 +93,33 @@ class WheelFilter:
             flt = self.filters[k]
             if flt is not None:
                 flt.predict((p.accel_rel * h) ** 2)
-            if not keypoints:
-                continue
-            point = keypoints[k]
-            visibility = int(point.visibility)
-            uv = np.array([point.u, point.v], float)
-            if not np.isfinite(uv).all():  # a broken point: reported as not estimated
-                self.filters[k] = None
-                self.last[k] = WheelPoint(0.0, 0.0, 0.0, VIS_UNKNOWN)
-                continue
-            if visibility not in (VIS_VISIBLE, VIS_OCCLUDED):
-                self.filters[k] = None  # outside the image or unknown: nothing to follow
-                self.last[k] = WheelPoint(float(point.u), float(point.v), float(point.confidence), visibility)
-                continue
-            sigma = (p.sigma_px + p.sigma_rel * h) * (p.occluded_factor if visibility == VIS_OCCLUDED else 1.0)
-            if flt is None:
-                self.filters[k] = PointFilter(uv, sigma**2)
-            elif not flt.update(uv, sigma**2, p.gate_chi2):
-                self.restarts += 1
-            self.last[k] = WheelPoint(0.0, 0.0, float(point.confidence), visibility)
-        if self.last[0] is None or self.last[1] is None:
+            if keypoints:
+                flt = self._measure(k, keypoints[k], h)
+            if flt is not None:
+                last = self.reported[k]
+                self.reported[k] = WheelPoint(float(flt.x[0]), float(flt.x[1]), last.confidence, last.visibility)
+        if self.reported[0] is None or self.reported[1] is None:
             return ()
-        out = []
-        for flt, last in zip(self.filters, self.last, strict=True):
-            if flt is None:
-                out.append(last)
-            else:
-                u, v = flt.uv
-                out.append(WheelPoint(float(u), float(v), last.confidence, last.visibility))
-        return out[0], out[1]
+        return self.reported[0], self.reported[1]
+
+    def _measure(self, k: int, point, h: float) -> PointFilter | None:
+        """Fold wheel ``k``'s detected point into its filter; returns the filter (None: not followed)."""
+        p = self.params
+        visibility = int(point.visibility)
+        uv = np.array([point.u, point.v], float)
+        if not np.isfinite(uv).all():  # a broken point: reported as not estimated
+            self.filters[k] = None
+            self.reported[k] = WheelPoint(0.0, 0.0, 0.0, VIS_UNKNOWN)
+            return None
+        if visibility not in (VIS_VISIBLE, VIS_OCCLUDED):  # outside the image or unknown: nothing to follow
+            self.filters[k] = None
+            self.reported[k] = WheelPoint(float(point.u), float(point.v), float(point.confidence), visibility)
+            return None
+        sigma = (p.sigma_px + p.sigma_rel * h) * (p.occluded_factor if visibility == VIS_OCCLUDED else 1.0)
+        flt = self.filters[k]
+        if flt is None:
+            flt = self.filters[k] = PointFilter(uv, sigma**2)
+        elif not flt.update(uv, sigma**2, p.gate_chi2):
+            self.restarts += 1
+        self.reported[k] = WheelPoint(float(point.u), float(point.v), float(point.confidence), visibility)
+        return flt
