@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from surround_reid_ros.tracking.camera_tracker import (
+    COASTING,
     LOST,
     OCCLUDED,
     TENTATIVE,
@@ -168,6 +169,21 @@ def test_unsupported_track_is_lost_and_reported_once() -> None:
     seen = [[(t.local_id, t.state) for t in tracker.step(IMAGE, [])] for _ in range(4)]
     assert seen[0] == [(1, TENTATIVE)] and seen[1] == [(1, TENTATIVE)]
     assert seen[2] == [(1, LOST)] and seen[3] == []
+
+
+def test_a_track_without_detections_coasts_then_is_tracked_again() -> None:
+    """Past ``report_unsupported`` frames without a detection the track is COASTING (kept with its
+    id, not reported as tracked); the next detection makes it TRACKED again, with the same id."""
+    tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(confirm_hits=1, report_unsupported=2,
+                                                                   max_unsupported=10))
+    tracker.step(IMAGE, [det(100, 100, 200, 200)])
+    states = [next((t.local_id, t.state, t.report_state) for t in tracker.step(IMAGE, [])) for _ in range(4)]
+    assert states == [(1, TRACKED, TRACKED), (1, TRACKED, TRACKED), (1, TRACKED, COASTING), (1, TRACKED, COASTING)]
+    out = tracker.step(IMAGE, [det(102, 100, 202, 200)])
+    assert [(t.local_id, t.report_state) for t in out] == [(1, TRACKED)] and tracker.stats.started == 1
+    # a coasting track is still lost after max_unsupported frames
+    reported = [[t.report_state for t in tracker.step(IMAGE, [])] for _ in range(11)]
+    assert reported[9] == [COASTING] and reported[10] == [LOST]
 
 
 def test_bad_detections_are_skipped_and_counted() -> None:

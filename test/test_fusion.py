@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from surround_reid_ros.fusion.engine import (
+    COASTING,
     LOST,
     TENTATIVE,
     TRACKED,
@@ -198,6 +199,17 @@ def test_engine_waits_for_confirmation_releases_lost_ids_and_refuses_old_frames(
     with pytest.raises(OutOfOrder):
         engine.process("left", 15, [])
     assert engine.stats.out_of_order == 1
+
+
+def test_a_coasting_track_keeps_its_id_and_a_new_coasting_one_gets_none(rig) -> None:
+    engine = FusionEngine(rig, None, FusionParams(use_appearance=False))
+    a, b = ((8.0, 3.0), (5.5, 3.0)), ((12.0, 6.5), (9.5, 6.5))
+    gid = engine.process("left", 0, [tracklet(rig, "left", 1, *a)])[0].global_id
+    out = engine.process("left", 10, [tracklet(rig, "left", 1, *a, state=COASTING),
+                                      tracklet(rig, "left", 2, *b, state=COASTING)])
+    assert [(x.global_id, x.state) for x in out] == [(gid, COASTING), (0, COASTING)]
+    assert engine.cameras["left"].seen[gid].stamp_ns == 0  # nothing learnt from the tracker's guess
+    assert engine.process("left", 20, [tracklet(rig, "left", 1, *a)])[0].global_id == gid
 
 
 def test_same_camera_rule_reidentifies_within_its_own_camera_only(rig) -> None:

@@ -4,6 +4,7 @@ uint8 STATE_TENTATIVE=0  # started, not yet confirmed
 uint8 STATE_TRACKED=1    # followed by its tracker this frame
 uint8 STATE_OCCLUDED=2   # severely occluded (OC > T_O); id kept up to N frames
 uint8 STATE_LOST=3       # removed this frame; the id will not come back
+uint8 STATE_COASTING=4   # no detection for over report_unsupported frames: id kept, box the tracker's guess
 
 # Local id, unique within the camera for the lifetime of the tracker node.
 uint32 local_id

@@ -47,7 +47,7 @@ from surround_reid_ros.fusion.regions import (
 from surround_reid_ros.fusion.spatial import GroundWheels, SpatialParams, compare, lift_wheels, mahalanobis_all
 from surround_reid_ros.geometry.rig import Rig
 
-TENTATIVE, TRACKED, OCCLUDED, LOST = 0, 1, 2, 3  # surround_reid_msgs/Tracklet STATE_*
+TENTATIVE, TRACKED, OCCLUDED, LOST, COASTING = 0, 1, 2, 3, 4  # surround_reid_msgs/Tracklet STATE_*
 CAMERA_ORDER = {"left": 0, "front": 1, "right": 2}  # within one stamp (paper: left<->front, then front<->right)
 
 
@@ -209,6 +209,9 @@ class FusionEngine:
                 state.provisional.pop(tr.local_id, None)
                 continue
             gid = state.local_to_global.get(tr.local_id)
+            if tr.state == COASTING:  # its tracker holds it without detections: the id stays, nothing is learnt
+                a.global_id, a.rule = (gid, RULE_KNOWN) if gid is not None else (0, RULE_NONE)
+                continue
             if gid is not None:
                 a.global_id, a.rule = gid, RULE_KNOWN
                 self._observe(state, gid, stamp_ns, g, 0.5 * (box[0] + box[2]))

@@ -55,6 +55,8 @@ class CameraTrackerNode(SurroundNode):
         _p("min_score", "least detection score that starts a track", min=0.0, max=1.0),
         _p("confirm_hits", "supported frames before a track is reported as tracked", min=1, max=100),
         _p("max_unsupported", "frames without detections before a track is lost", min=1, max=10000),
+        _p("report_unsupported", "frames without detections after which a kept track is published as coasting "
+           "(state 4: id kept, box the tracker's guess)", min=0, max=10000),
         _p("detection_weight", "weight of the matched detection in a track's box (0: the tracker's box)",
            min=0.0, max=1.0),
         _p("recover_iou", "second association stage: least IoU for a drifted track whose centre lies in a "
@@ -138,8 +140,8 @@ class CameraTrackerNode(SurroundNode):
         out.header.stamp = image_msg.header.stamp  # the source image's stamp
         out.header.frame_id = image_msg.header.frame_id or optical_frame(self.camera)
         for t in tracks:
-            msg = Tracklet(local_id=int(t.local_id), state=int(t.state), tracking_confidence=t.tracking_confidence,
-                           iou_r=t.iou_r, reid_confidence=t.reid_confidence,
+            msg = Tracklet(local_id=int(t.local_id), state=int(t.report_state),
+                           tracking_confidence=t.tracking_confidence, iou_r=t.iou_r, reid_confidence=t.reid_confidence,
                            occlusion_coefficient=t.occlusion_coefficient, frames_occluded=int(t.occlusion.frames),
                            age=int(t.age), is_new=bool(t.is_new), template_updated=bool(t.template_updated))
             msg.box.x_min, msg.box.y_min, msg.box.x_max, msg.box.y_max = (float(v) for v in t.box)

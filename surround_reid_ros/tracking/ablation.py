@@ -81,7 +81,7 @@ def run_variant(make: Callable[[], object], bags: list[Path]) -> dict[str, Metri
             tracker = make()
             for stamp, jpeg, dets, gt_ids, gt_boxes in camera_frames(bag, cam):
                 image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
-                out = [t for t in tracker.step(image, dets) if t.state in REPORTED]
+                out = [t for t in tracker.step(image, dets) if t.report_state in REPORTED]
                 frames.append(FrameData(cam, stamp, np.array(gt_ids, np.int64),
                                         np.array(gt_boxes, float).reshape(-1, 4),
                                         np.array([t.local_id for t in out], np.int64),

@@ -23,7 +23,10 @@ Per frame:
    track the occluded one); C_R decides between two tracks with detections or two without;
 6. detections no track explains (IoU with every track below ``new_track_iou``) start new
    tracks (new targets for the fusion node);
-7. a track that no detection has supported for ``max_unsupported`` frames is lost;
+7. a track that no detection has supported for ``max_unsupported`` frames is lost; one
+   unsupported for more than ``report_unsupported`` frames is reported as coasting
+   (``report_state``; kept with tracker and id, its box the tracker's guess alone) until a
+   detection supports it again (only what is published changes: the rules above read ``state``);
 8. (beyond the paper) each track's wheel-ground points, which the fusion lifts to the ground,
    are smoothed over frames by a Kalman filter per wheel (``wheel_filter``, ``wheel_filter.py``)
    and move on with their velocity between detections, instead of the detection's noisy points
@@ -51,7 +54,7 @@ from surround_reid_ros.tracking.quality import (
 )
 from surround_reid_ros.tracking.wheel_filter import WheelFilter, WheelFilterParams
 
-TENTATIVE, TRACKED, OCCLUDED, LOST = 0, 1, 2, 3  # surround_reid_msgs/Tracklet STATE_*
+TENTATIVE, TRACKED, OCCLUDED, LOST, COASTING = 0, 1, 2, 3, 4  # surround_reid_msgs/Tracklet STATE_*
 
 
 class SingleTargetTracker(Protocol):
@@ -78,6 +81,7 @@ class CameraTrackerParams:
     min_score: float = 0.5  # least detection score to start a track
     confirm_hits: int = 2  # supported frames before a tentative track is reported as tracked
     max_unsupported: int = 15  # frames without detection support before a track is lost
+    report_unsupported: int = 5  # frames without detection support after which a kept track is COASTING
     detection_weight: float = 0.8  # weight of the matched detection in a track's box (0: tracker's box only)
     recover_iou: float = 0.05  # second association stage: least IoU that lets a drifted track claim a detection
     motion_weight: float = 0.8  # share of the motion-predicted box's IoU in the first stage (0: tracker's box only)
@@ -120,6 +124,7 @@ class Track:
     unsupported: int = 0
     is_new: bool = True
     template_updated: bool = False
+    report_state: int = TENTATIVE  # the state published: ``state``, or COASTING (see step 7)
     keypoints: tuple = ()  # the (front, rear) wheel points reported this frame
     wheels: WheelFilter | None = None  # smooths them over frames (``wheel_filter``)
     motion: KalmanBox = field(init=False)  # constant-velocity prediction from the detection-corrected boxes
@@ -244,6 +249,9 @@ class CameraTracker:
                     self.tracks.append(track)
                     self._next_id += 1
                     self.stats.started += 1
+        for t in self.tracks + report:  # 7: what is published
+            coasting = t.state in (TRACKED, OCCLUDED) and t.unsupported > p.report_unsupported
+            t.report_state = COASTING if coasting else t.state
         return self.tracks + report
 
     @staticmethod
