@@ -40,6 +40,12 @@ class ByteTrackTrack:
     keypoints: tuple = ()
     tracking_confidence: float = 1.0
 
+    @property
+    def report_state(self) -> int:
+        """The state published, as CameraTracker's tracks have it: the peer reports only boxes a
+        detection confirmed this frame, so it never coasts."""
+        return self.state
+
 
 @dataclass
 class ByteTracker:
