@@ -26,6 +26,9 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert numbers["test_sequences"] == ["crossing_tiny"]
     assert set(numbers["table1"]) == {"Default", "+IoU_T+C_T", "+IoU_R+C_R", "ByteTrack (peer)"}
     assert numbers["table2"]["N=4"]["paper IC_front"] == 0.94
+    ours_only = {name: {k: v for k, v in row.items() if not k.startswith("paper")}
+                 for name, row in [*numbers["table1"].items(), *numbers["table2"].items()]}
+    assert ours_only["N=4"] == ours_only["+IoU_R+C_R"]  # the shipped setting in both tables, measured once
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     assert "Table 1" in text and "Table 2" in text and "ByteTrack (peer)" in text and "N=4" in text
     assert "0.940" in text  # the paper's +IoU_R+C_R IC_front, printed beside ours

@@ -130,18 +130,25 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
     columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
                "paper IC_right")
 
-    def variant(name: str, make: Callable[[], object], paper) -> tuple[str, dict]:
+    measured: dict[object, dict[str, Metrics]] = {}  # settings -> scores: a row that repeats one is not rerun
+
+    def variant(name: str, make: Callable[[], object], paper, settings: object) -> tuple[str, dict]:
         begin = time.monotonic()
-        row = _row(name, run_variant(make, bags), paper)
+        if settings not in measured:
+            measured[settings] = run_variant(make, bags)
+        row = _row(name, measured[settings], paper)
         if progress:
             print(f"ablate: {name}: IC {[round(row[1].get(f'IC_{c}', float('nan')), 3) for c in CAMERAS]} "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
         return row
 
-    table1 = [variant(name, lambda gate=gate: tracker_factory(replace(base, **gate)), PAPER_TABLE1[name])
+    def ours(params: CameraTrackerParams) -> Callable[[], object]:
+        return lambda: tracker_factory(params)
+
+    table1 = [variant(name, ours(replace(base, **gate)), PAPER_TABLE1[name], replace(base, **gate))
               for name, gate in TABLE1_GATES.items()]
-    table1.append(variant("ByteTrack (peer)", ByteTracker, None))
-    table2 = [variant(f"N={n}", lambda n=n: tracker_factory(replace(base, n_occluded=n)), PAPER_TABLE2[n])
+    table1.append(variant("ByteTrack (peer)", ByteTracker, None, "peer"))
+    table2 = [variant(f"N={n}", ours(replace(base, n_occluded=n)), PAPER_TABLE2[n], replace(base, n_occluded=n))
               for n in (0, 2, 3, 4, 5)]
     if json_path is not None:
         json_path.write_text(json.dumps({"test_sequences": [b.name for b in bags], "table1": dict(table1),
