@@ -130,26 +130,22 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
     columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
                "paper IC_right")
 
-    measured: dict[object, dict[str, Metrics]] = {}  # settings -> scores: a row that repeats one is not rerun
+    measured: dict[CameraTrackerParams | None, dict[str, Metrics]] = {}  # a row that repeats a setting is not rerun
 
-    def variant(name: str, make: Callable[[], object], paper, settings: object) -> tuple[str, dict]:
+    def variant(name: str, params: CameraTrackerParams | None, paper) -> tuple[str, dict]:
+        """One row: our tracker with ``params``, or the peer for None."""
         begin = time.monotonic()
-        if settings not in measured:
-            measured[settings] = run_variant(make, bags)
-        row = _row(name, measured[settings], paper)
+        if params not in measured:
+            measured[params] = run_variant(ByteTracker if params is None else lambda: tracker_factory(params), bags)
+        row = _row(name, measured[params], paper)
         if progress:
             print(f"ablate: {name}: IC {[round(row[1].get(f'IC_{c}', float('nan')), 3) for c in CAMERAS]} "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
         return row
 
-    def ours(params: CameraTrackerParams) -> Callable[[], object]:
-        return lambda: tracker_factory(params)
-
-    table1 = [variant(name, ours(replace(base, **gate)), PAPER_TABLE1[name], replace(base, **gate))
-              for name, gate in TABLE1_GATES.items()]
-    table1.append(variant("ByteTrack (peer)", ByteTracker, None, "peer"))
-    table2 = [variant(f"N={n}", ours(replace(base, n_occluded=n)), PAPER_TABLE2[n], replace(base, n_occluded=n))
-              for n in (0, 2, 3, 4, 5)]
+    table1 = [variant(name, replace(base, **gate), PAPER_TABLE1[name]) for name, gate in TABLE1_GATES.items()]
+    table1.append(variant("ByteTrack (peer)", None, None))
+    table2 = [variant(f"N={n}", replace(base, n_occluded=n), PAPER_TABLE2[n]) for n in (0, 2, 3, 4, 5)]
     if json_path is not None:
         json_path.write_text(json.dumps({"test_sequences": [b.name for b in bags], "table1": dict(table1),
                                          "table2": dict(table2)}, indent=1))
