@@ -133,6 +133,30 @@ def test_motion_prediction_keeps_a_jumped_track_on_its_vehicle() -> None:
     assert box[0] > 600 and ids == [1, 2]  # on the tracker's box alone, track 1 takes the other vehicle
 
 
+def test_a_track_without_a_detection_follows_its_motion_prediction() -> None:
+    """The detector misses a moving vehicle for three frames while its Siamese tracker jumps to
+    a parked neighbour: with ``unsupported_motion_weight`` 1 the box goes on with the vehicle's
+    motion and the returning detection is its own again; with 0 it sits on the neighbour (a
+    second box on one vehicle) until the detection returns."""
+    def run(weight: float) -> tuple[float, list[int]]:
+        tracker = CameraTracker(JumpingTargets((20.0, 0.0), jump_at=8, jump_to=(500, 300, 600, 400)),
+                                CameraTrackerParams(unsupported_motion_weight=weight, template_update="none",
+                                                    confirm_hits=1))
+        parked = det(500, 300, 600, 400)
+        for k in range(8):  # a vehicle moving right by 20 px a frame (track 1) beside a parked one (track 2)
+            tracker.step(IMAGE, [det(100 + 20 * k, 100, 200 + 20 * k, 200), parked])
+        for _ in range(3):  # the detector misses the moving vehicle; its tracker jumps to the parked one
+            out = tracker.step(IMAGE, [parked])
+        x = next(float(t.box[0]) for t in out if t.local_id == 1)
+        out = tracker.step(IMAGE, [det(100 + 20 * 11, 100, 200 + 20 * 11, 200), parked])
+        return x, sorted(t.local_id for t in out if t.unsupported == 0)
+
+    x, ids = run(1.0)
+    assert abs(x - (100 + 20 * 10)) < 10 and ids == [1, 2]  # predicted on; the detection supports track 1 again
+    x, _ = run(0.0)
+    assert x > 450  # the tracker's box alone: on the neighbour
+
+
 def test_occluded_track_keeps_its_id_for_n_frames_then_goes() -> None:
     tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(n_occluded=2, t_o=0.5, new_track_iou=0.95))
     tracker.step(IMAGE, [det(100, 100, 200, 200), det(300, 100, 400, 200)])

@@ -63,6 +63,8 @@ class CameraTrackerNode(SurroundNode):
            "detection (0: off)", min=0.0, max=1.0),
         _p("motion_weight", "share of the motion-predicted box's IoU in the first association stage "
            "(0: the tracker's box only)", min=0.0, max=1.0),
+        _p("unsupported_motion_weight", "weight of the motion prediction in the box of a track without a detection "
+           "this frame (0: the tracker's box alone)", min=0.0, max=1.0),
         _p("occlusion_by_detection", "of two severely overlapping tracks, the one without a detection this frame "
            "is the occluded one (false: the lower C_R alone, as the paper)"),
         _p("wheel_filter", "smooth each track's wheel points over frames with a constant-velocity Kalman filter "

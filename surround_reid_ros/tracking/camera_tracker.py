@@ -15,6 +15,9 @@ Per frame:
    its template re-initialised from the detection, and that frame is tracked again (Fig. 4);
    then every matched track's box moves towards its detection by ``detection_weight`` and the
    tracker's state with it (the next search crop is centred and sized on the corrected box);
+   a track no detection supports this frame moves its box towards its motion prediction by
+   ``unsupported_motion_weight``, and its tracker's state with it (a Siamese tracker behind a
+   vehicle it cannot see slides onto the one in front; the prediction goes on with its own);
 5. occlusion (Eq. 4): of two tracks with OC > T_O the one with lower C_R is occluded; it keeps
    tracker and id for up to N consecutive occluded frames, then is removed for good. With
    ``occlusion_by_detection`` a track matched to a detection this frame is in view, so of a
@@ -57,6 +60,12 @@ from surround_reid_ros.tracking.wheel_filter import WheelFilter, WheelFilterPara
 TENTATIVE, TRACKED, OCCLUDED, LOST, COASTING = 0, 1, 2, 3, 4  # surround_reid_msgs/Tracklet STATE_*
 
 
+def _usable(box: np.ndarray) -> bool:
+    """A predicted box with a finite extent of at least 2 px each way (a long prediction of a
+    shrinking box can turn over)."""
+    return bool(np.isfinite(box).all() and box[2] - box[0] >= 2 and box[3] - box[1] >= 2)
+
+
 class SingleTargetTracker(Protocol):
     """What CameraTracker needs of the per-target tracker (SiamRPNTracker provides it)."""
 
@@ -85,6 +94,7 @@ class CameraTrackerParams:
     detection_weight: float = 0.8  # weight of the matched detection in a track's box (0: tracker's box only)
     recover_iou: float = 0.05  # second association stage: least IoU that lets a drifted track claim a detection
     motion_weight: float = 0.8  # share of the motion-predicted box's IoU in the first stage (0: tracker's box only)
+    unsupported_motion_weight: float = 0.3  # weight of the motion prediction in the box of a track without a detection
     occlusion_by_detection: bool = True  # of an overlapping pair the one with no detection is occluded (False: C_R)
     wheel_filter: bool = True  # smooth each track's wheel points over frames (False: the detection's, as they come)
     # the wheel filter's values (WheelFilterParams has what each means)
@@ -187,7 +197,8 @@ class CameraTracker:
                 t.template_updated = True
                 retrack.append(ti)
                 self.stats.template_updates += 1
-        for ti in [i for i in range(len(self.tracks)) if i not in {m[0] for m in matches}]:
+        unmatched = [i for i in range(len(self.tracks)) if i not in {m[0] for m in matches}]
+        for ti in unmatched:
             self.tracks[ti].unsupported += 1
         if retrack:  # Fig. 4: the frame is tracked again with the new templates
             boxes, scores = self.single.track(image, [self.tracks[i].target for i in retrack])
@@ -200,6 +211,13 @@ class CameraTracker:
             for t, (_, di) in zip(matched, matches, strict=True):
                 t.box = (1 - p.detection_weight) * t.box + p.detection_weight * dets[di].box
             self.single.correct([t.target for t in matched], np.stack([t.box for t in matched]))
+        if unmatched and p.unsupported_motion_weight > 0:  # no detection: the motion prediction steers the box
+            lone = [t for t in (self.tracks[ti] for ti in unmatched) if _usable(t.motion.box)]
+            u = p.unsupported_motion_weight
+            for t in lone:
+                t.box = (1 - u) * t.box + u * t.motion.box
+            if lone:
+                self.single.correct([t.target for t in lone], np.stack([t.box for t in lone]))
         for ti, _ in matches:
             self.tracks[ti].motion.update(self.tracks[ti].box)
         for ti, t in enumerate(self.tracks):
