@@ -157,6 +157,18 @@ def test_a_track_without_a_detection_follows_its_motion_prediction() -> None:
     assert x > 450  # the tracker's box alone: on the neighbour
 
 
+def test_a_prediction_that_turned_over_is_not_used() -> None:
+    """A long prediction of a shrinking box can reach a negative height; the track keeps the
+    tracker's box then instead of reporting an inverted one."""
+    tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(unsupported_motion_weight=1.0, confirm_hits=1))
+    tracker.step(IMAGE, [det(100, 100, 200, 180)])
+    tracker.tracks[0].motion.x[7] = -200.0  # height shrinking by 200 px a frame
+    out = tracker.step(IMAGE, [])
+    box = out[0].box
+    assert box[2] > box[0] and box[3] > box[1]
+    assert np.allclose(box, [100, 100, 200, 180])
+
+
 def test_occluded_track_keeps_its_id_for_n_frames_then_goes() -> None:
     tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(n_occluded=2, t_o=0.5, new_track_iou=0.95))
     tracker.step(IMAGE, [det(100, 100, 200, 200), det(300, 100, 400, 200)])
