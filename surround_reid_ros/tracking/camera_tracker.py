@@ -197,7 +197,8 @@ class CameraTracker:
                 t.template_updated = True
                 retrack.append(ti)
                 self.stats.template_updates += 1
-        unmatched = [i for i in range(len(self.tracks)) if i not in {m[0] for m in matches}]
+        matched_ids = {ti for ti, _ in matches}
+        unmatched = [i for i in range(len(self.tracks)) if i not in matched_ids]
         for ti in unmatched:
             self.tracks[ti].unsupported += 1
         if retrack:  # Fig. 4: the frame is tracked again with the new templates
@@ -206,18 +207,12 @@ class CameraTracker:
                 t = self.tracks[i]
                 t.box, t.tracking_confidence = box, float(c_t)
                 t.reid_confidence = float(c_t * t.iou_r)
-        if matches and p.detection_weight > 0:  # the matched detection corrects the box (and next search)
-            matched = [self.tracks[ti] for ti, _ in matches]
-            for t, (_, di) in zip(matched, matches, strict=True):
-                t.box = (1 - p.detection_weight) * t.box + p.detection_weight * dets[di].box
-            self.single.correct([t.target for t in matched], np.stack([t.box for t in matched]))
-        if unmatched and p.unsupported_motion_weight > 0:  # no detection: the motion prediction steers the box
-            lone = [t for t in (self.tracks[ti] for ti in unmatched) if _usable(t.motion.box)]
-            u = p.unsupported_motion_weight
-            for t in lone:
-                t.box = (1 - u) * t.box + u * t.motion.box
-            if lone:
-                self.single.correct([t.target for t in lone], np.stack([t.box for t in lone]))
+        if p.detection_weight > 0:  # the matched detection corrects the box (and next search)
+            self._pull([self.tracks[ti] for ti, _ in matches], [dets[di].box for _, di in matches],
+                       p.detection_weight)
+        if p.unsupported_motion_weight > 0:  # no detection: the motion prediction steers the box
+            lone = [self.tracks[ti] for ti in unmatched if _usable(self.tracks[ti].motion.box)]
+            self._pull(lone, [t.motion.box for t in lone], p.unsupported_motion_weight)
         for ti, _ in matches:
             self.tracks[ti].motion.update(self.tracks[ti].box)
         for ti, t in enumerate(self.tracks):
@@ -271,6 +266,15 @@ class CameraTracker:
             coasting = t.state in (TRACKED, OCCLUDED) and t.unsupported > p.report_unsupported
             t.report_state = COASTING if coasting else t.state
         return self.tracks + report
+
+    def _pull(self, tracks: list[Track], boxes: list[np.ndarray], weight: float) -> None:
+        """Move each track's box towards its box in ``boxes`` by ``weight``, and its tracker's state
+        with it (the next search crop is centred and sized on the result)."""
+        if not tracks:
+            return
+        for t, box in zip(tracks, boxes, strict=True):
+            t.box = (1 - weight) * t.box + weight * box
+        self.single.correct([t.target for t in tracks], np.stack([t.box for t in tracks]))
 
     @staticmethod
     def _report_wheels(track: Track, keypoints: tuple) -> None:
