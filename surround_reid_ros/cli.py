@@ -227,7 +227,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_train_tracker(args: argparse.Namespace) -> int:
+    from surround_reid_ros.tracking.anchors import AnchorTarget
     from surround_reid_ros.tracking.training.crops import build_crop_cache, load_crop_cache
+    from surround_reid_ros.tracking.training.pairs import PairConfig
     from surround_reid_ros.tracking.training.train import TrainConfig, train
 
     train_dir = args.benchmark / "train"
@@ -241,8 +243,17 @@ def cmd_train_tracker(args: argparse.Namespace) -> int:
         print(f"train-tracker: using the crop cache in {cache} ({len(index.boxes)} crops)", file=sys.stderr)
     else:
         index = build_crop_cache(bags, cache)
-    config = TrainConfig(iterations=args.iterations, minutes=args.minutes, batch=args.batch, seed=args.seed)
-    weights = train(cache, args.out, config, device=args.device)
+    if args.init is not None and not args.init.is_file():
+        raise UserError(f"no weights at {args.init}")
+    config = TrainConfig(iterations=args.iterations, minutes=args.minutes, batch=args.batch, seed=args.seed,
+                         lr=args.lr, warmup=args.warmup,
+                         pairs=PairConfig(wide_scale_share=args.wide_scale_share),
+                         target=AnchorTarget(best_anchor_positive=args.best_anchor_positive),
+                         init=None if args.init is None else str(args.init))
+    try:
+        weights = train(cache, args.out, config, device=args.device)
+    except ValueError as exc:
+        raise UserError(str(exc)) from exc
     size_mb = weights.stat().st_size / 1e6
     print(f"train-tracker: weights {weights} ({size_mb:.1f} MB), log {args.out / 'train_log.jsonl'}")
     return 0
@@ -568,6 +579,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", type=int, default=32, help="pairs per step (default 32)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
+    p.add_argument("--lr", type=_positive, default=0.01, help="peak learning rate (default 0.01)")
+    p.add_argument("--warmup", type=float, default=0.05, help="share of the run spent warming up (default 0.05)")
+    p.add_argument("--init", type=Path, metavar="WEIGHTS.pt",
+                   help="start from these weights (fine-tuning) instead of random ones")
+    p.add_argument("--wide-scale-share", type=float, default=0.0,
+                   help="share of search crops scaled over +-0.6 in log scale instead of +-0.18 (default 0)")
+    p.add_argument("--best-anchor-positive", action="store_true",
+                   help="a target no anchor overlaps by 0.6 takes its best anchors as positives")
 
     p = add("train-reid", cmd_train_reid,
             "Train the attention-BDBnet re-ID network on vehicle crops of the benchmark's train split "

@@ -15,9 +15,6 @@ in 100 steps (3.90 -> 3.80), while without them it did (3.70 -> 2.37).
 from __future__ import annotations
 
 import json
-import os
-import platform
-import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -29,6 +26,7 @@ import torch
 from surround_reid_ros.reid.data import AugmentConfig, PKSampler, ReidCrops, augment, load_reid_crops, to_tensor_batch
 from surround_reid_ros.reid.losses import reid_loss
 from surround_reid_ros.reid.model import BDBNet, ReidConfig
+from surround_reid_ros.runtime.provenance import provenance
 from surround_reid_ros.tracking.training.train import learning_rate, pick_device
 
 
@@ -60,22 +58,6 @@ def _batch(crops: ReidCrops, images: np.ndarray, idx: np.ndarray, label_of: dict
     x = to_tensor_batch(np.stack([augment(np.asarray(images[i]), rng, cfg) for i in idx]))
     y = torch.tensor([label_of[int(crops.identities[i])] for i in idx], dtype=torch.long)
     return x, y
-
-
-def provenance(device: torch.device) -> dict:
-    """The command, the commit and the machine of a run, for its config.json."""
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
-                                cwd=Path(__file__).parent).stdout.strip() or None
-        dirty = subprocess.run(["git", "status", "--porcelain"], capture_output=True, text=True, timeout=10,
-                               cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit, dirty = None, ""
-    argv = ["surround-reid", *sys.argv[1:]] if sys.argv and sys.argv[0].endswith(("cli.py", "__main__.py",
-                                                                               "surround-reid")) else sys.argv
-    return {"command": " ".join(argv), "commit": commit, "working_tree_dirty": bool(dirty),
-            "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} CPUs, {platform.system()}, "
-                       f"torch {torch.__version__}, device {device}"}
 
 
 def train(crops_dir: Path, out: Path, config: TrainConfig, device: str = "auto", progress: bool = True) -> Path:

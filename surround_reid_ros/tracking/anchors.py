@@ -78,6 +78,10 @@ class AnchorTarget:
     pos_num: int = 16
     neg_num: int = 16
     total_num: int = 64
+    # a target that no anchor overlaps by thr_high (a vehicle much larger or smaller than the
+    # anchors, or of an odd ratio) takes its best-overlapping anchors as positives, Faster R-CNN's
+    # rule; off, such a crop trains the classifier on negatives only
+    best_anchor_positive: bool = False
 
     def __call__(self, anchors: np.ndarray, box_cxcywh: np.ndarray, negative_pair: bool,
                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -101,8 +105,11 @@ class AnchorTarget:
             centre[:, lo:hi, lo:hi] = True
             flat[pick(centre.reshape(-1), self.neg_num)] = 0
             return labels, deltas, weights, iou
-        pos = pick((iou > self.thr_high).reshape(-1), self.pos_num)
-        neg = pick((iou < self.thr_low).reshape(-1), self.total_num - self.pos_num)
+        positive = iou > self.thr_high
+        if self.best_anchor_positive and not positive.any() and iou.max() > 0:
+            positive = iou >= 0.9 * iou.max()
+        pos = pick(positive.reshape(-1), self.pos_num)
+        neg = pick(((iou < self.thr_low) & ~positive).reshape(-1), self.total_num - self.pos_num)
         flat[pos] = 1
         flat[neg] = 0
         weights.reshape(-1)[pos] = 1.0 / max(len(pos), 1)

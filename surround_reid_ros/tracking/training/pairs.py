@@ -19,6 +19,11 @@ class PairConfig:
     negative: float = 0.2  # share of pairs with another vehicle in the search crop
     search_shift: float = 64.0  # pixels of the 255 search crop
     search_scale: float = 0.18
+    # a share of the search crops scaled over a wider range (log scale): tracking cuts the search
+    # region on the previous smoothed box, so a vehicle that approaches fills it at up to twice
+    # the exemplar's scale; 0 keeps pysot's single range
+    wide_scale_share: float = 0.0
+    wide_scale: float = 0.6
     template_shift: float = 4.0
     template_scale: float = 0.05
     blur: float = 0.15
@@ -85,5 +90,6 @@ class PairSampler:
             near = np.flatnonzero((np.abs(frames - frames[i]) <= c.frame_range) & (np.arange(len(members)) != i))
             s_entry = members[int(self.rng.choice(near))] if len(near) else members[(i + 1) % len(members)]
         template, _ = self._cut(t_entry, EXEMPLAR_SIZE, c.template_shift, c.template_scale)
-        search, box = self._cut(s_entry, INSTANCE_SIZE, c.search_shift, c.search_scale)
+        scale = c.wide_scale if self.rng.random() < c.wide_scale_share else c.search_scale
+        search, box = self._cut(s_entry, INSTANCE_SIZE, c.search_shift, scale)
         return self._augment(template), self._augment(search), box, negative

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from surround_reid_ros.runtime.provenance import provenance
 from surround_reid_ros.tracking.anchors import AnchorTarget, anchor_grid
 from surround_reid_ros.tracking.model import ModelConfig, SiamRPNPP
 from surround_reid_ros.tracking.training.crops import load_crop_cache
@@ -29,6 +30,8 @@ from surround_reid_ros.tracking.training.pairs import PairConfig, PairSampler
 class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     pairs: PairConfig = field(default_factory=PairConfig)
+    target: AnchorTarget = field(default_factory=AnchorTarget)
+    init: str | None = None  # weights to start from (fine-tuning) instead of random ones
     batch: int = 32
     lr: float = 0.01
     lr_end: float = 0.0005
@@ -70,7 +73,9 @@ def _batch(sampler: PairSampler, target: AnchorTarget, anchors: np.ndarray, size
         weights.append(wgt)
 
     def images(batch: list[np.ndarray]) -> torch.Tensor:
-        return torch.from_numpy(np.stack(batch).astype(np.float32)).permute(0, 3, 1, 2).contiguous()
+        # channels-last, as the model: the convolutions' backward pass is 15 % faster on the CPU
+        return torch.from_numpy(np.stack(batch).astype(np.float32)).permute(0, 3, 1, 2).contiguous(
+            memory_format=torch.channels_last)
 
     return (images(zs), images(xs), torch.from_numpy(np.stack(labels)), torch.from_numpy(np.stack(deltas)),
             torch.from_numpy(np.stack(weights)))
@@ -90,9 +95,15 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
     dev = pick_device(device)
     index = load_crop_cache(cache)
     sampler = PairSampler(index, rng, config.pairs)
-    target = AnchorTarget()
+    target = config.target
     anchors = anchor_grid()
     model = SiamRPNPP(config.model).to(dev).train()
+    if config.init is not None:
+        start = load_weights(Path(config.init), str(dev))
+        if start.config != config.model:
+            raise ValueError(f"{config.init} holds a {start.config} model, not the configured {config.model}")
+        model.load_state_dict(start.state_dict())
+    model = model.to(memory_format=torch.channels_last).train()
     optimiser = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
                                 weight_decay=config.weight_decay)
     ckpt_path, log_path = out / "checkpoint.pt", out / "train_log.jsonl"
@@ -105,8 +116,9 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
         step, elapsed_before = state["step"], state["elapsed"]
         rng = np.random.default_rng([config.seed, step])
         sampler.rng = rng
-    (out / "config.json").write_text(json.dumps({**config.to_dict(), "crops": len(index.boxes),
-                                                 "tracks": len(index.track_names), "device": str(dev)}, indent=1))
+    meta = {**config.to_dict(), "crops": len(index.boxes), "tracks": len(index.track_names), "device": str(dev),
+            **provenance(dev)}
+    (out / "config.json").write_text(json.dumps(meta, indent=1))
     begin = time.monotonic()
     last_ckpt = begin
     running: list[float] = []
@@ -142,6 +154,8 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
                 _checkpoint(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
                 last_ckpt = time.monotonic()
     _checkpoint(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
+    meta["steps"] = step
+    (out / "config.json").write_text(json.dumps(meta, indent=1))
     weights_path = out / "siamrpn_light.pt"
     save_weights(model, weights_path, {"step": step, "train_config": config.to_dict()})
     return weights_path
