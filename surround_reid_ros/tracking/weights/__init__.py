@@ -1,8 +1,9 @@
 """Trained tracker weights shipped with the package, and loading them.
 
 ``siamrpn_light.pt`` (half precision) was trained by ``surround-reid train-tracker`` on the
-benchmark's train split; ``siamrpn_light.config.json`` and ``siamrpn_light.train_log.jsonl``
-beside it are that run's configuration and log (see README, "Training the tracker").
+benchmark's train split, from scratch and then fine-tuned (``--init``); ``siamrpn_light.config.json``
+and ``siamrpn_light.train_log.jsonl`` beside it are those runs' configurations and logs (see README,
+"Single-camera tracking").
 """
 
 from __future__ import annotations
