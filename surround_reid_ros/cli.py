@@ -237,14 +237,14 @@ def cmd_train_tracker(args: argparse.Namespace) -> int:
     if not bags:
         raise UserError(f"no train sequences under {train_dir}; "
                         f"run: surround-reid simulate --benchmark {args.benchmark}")
+    if args.init is not None and not args.init.is_file():
+        raise UserError(f"no weights at {args.init}")
     cache = args.out / "crop_cache"
     if (cache / "index.json").exists():
         index = load_crop_cache(cache)
         print(f"train-tracker: using the crop cache in {cache} ({len(index.boxes)} crops)", file=sys.stderr)
     else:
         index = build_crop_cache(bags, cache)
-    if args.init is not None and not args.init.is_file():
-        raise UserError(f"no weights at {args.init}")
     config = TrainConfig(iterations=args.iterations, minutes=args.minutes, batch=args.batch, seed=args.seed,
                          lr=args.lr, warmup=args.warmup,
                          pairs=PairConfig(wide_scale_share=args.wide_scale_share),

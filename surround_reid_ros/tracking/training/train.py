@@ -97,7 +97,7 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
     sampler = PairSampler(index, rng, config.pairs)
     target = config.target
     anchors = anchor_grid()
-    model = SiamRPNPP(config.model).to(dev).train()
+    model = SiamRPNPP(config.model).to(dev)
     if config.init is not None:
         start = load_weights(Path(config.init), str(dev))
         if start.config != config.model:
