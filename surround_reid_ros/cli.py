@@ -319,6 +319,7 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     from surround_reid_ros.evaluation.report import format_table
     from surround_reid_ros.tracking.single_target import (
         opencv_factory,
+        paired_auc_difference,
         score_tracker,
         siamrpn_factory,
         target_sequences,
@@ -326,17 +327,17 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     from surround_reid_ros.tracking.weights import load_tracker_model
 
     torch.set_num_threads(args.threads)
-    test_dir = args.benchmark / "test"
-    bags = sorted(p for p in test_dir.iterdir() if (p / "metadata.yaml").exists()) if test_dir.is_dir() else []
+    split_dir = args.benchmark / args.split
+    bags = sorted(p for p in split_dir.iterdir() if (p / "metadata.yaml").exists()) if split_dir.is_dir() else []
     if not bags:
-        raise UserError(f"no test sequences under {test_dir}; "
+        raise UserError(f"no {args.split} sequences under {split_dir}; "
                         f"run: surround-reid simulate --benchmark {args.benchmark}")
     sequences = []
     for bag in bags:
         found = target_sequences(bag)
         step = max(1, len(found) // args.per_sequence) if args.per_sequence else 1
         sequences += found[::step][: args.per_sequence or None]
-    print(f"eval-tracker: {len(sequences)} vehicle sequences from {len(bags)} test bags", file=sys.stderr)
+    print(f"eval-tracker: {len(sequences)} vehicle sequences from {len(bags)} {args.split} bags", file=sys.stderr)
     trackers = {"SiamRPN++ light (ours)": siamrpn_factory(load_tracker_model(args.weights))}
     if "mil" in args.opencv:
         trackers["OpenCV MIL"] = opencv_factory(cv2.TrackerMIL_create)
@@ -349,13 +350,18 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
             print(f"eval-tracker: OpenCV {name.upper()} needs opencv-contrib; skipped", file=sys.stderr)
             continue
         trackers[f"OpenCV {name.upper()}"] = opencv_factory(factory)
-    rows = []
+    rows, scores = [], []
     for name, factory in trackers.items():
         score = score_tracker(name, factory, sequences)
-        rows.append(score.row())
+        scores.append(score)
+        diff = "" if len(scores) == 1 else "{:+.3f} ({:+.3f} to {:+.3f})".format(
+            *paired_auc_difference(scores[0], score))
+        rows.append([*score.row(), diff])
         print(f"eval-tracker: {name}: AUC {score.auc:.3f}", file=sys.stderr, flush=True)
-    print(format_table(["tracker", "success AUC", "precision@20px", "frames", "fps"], rows,
-                       title="single-target accuracy on the test split (OTB protocol)"))
+    print(format_table(["tracker", "success AUC", "AUC 90 % interval", "precision@20px", "sequences", "frames", "fps",
+                        "ours minus this (90 %)"],
+                       rows, title=f"single-target accuracy on the {args.split} split (OTB protocol; intervals: "
+                                   f"bootstrap over sequences, the difference paired)"))
     return 0
 
 
@@ -623,9 +629,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("eval-tracker", cmd_eval_tracker,
             "Single-target accuracy (success AUC, precision at 20 px) on the test split, beside OpenCV trackers.")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--split", choices=("test", "train"), default="test",
+                   help="which split's vehicles (default test; tune on train)")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--opencv", nargs="*", default=["mil", "kcf", "csrt"], help="OpenCV trackers to run beside")
-    p.add_argument("--per-sequence", type=int, default=0, help="at most this many vehicles per test bag (0: all)")
+    p.add_argument("--per-sequence", type=int, default=0, help="at most this many vehicles per bag (0: all)")
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
 
     p = add("ablate", cmd_ablate, "Reproduce the paper's ablation tables on the test split (single-camera: "

@@ -5,6 +5,8 @@ its first ground-truth box and follows it frame by frame until its last labelled
 Success AUC is the mean, over IoU thresholds 0, 0.05, ..., 1, of the share of frames whose
 IoU exceeds the threshold; precision at 20 px is the share of frames whose centre error
 is at most 20 pixels. Frames where the vehicle is not labelled (fully hidden) are not scored.
+The AUC's 90 % interval comes from a bootstrap over sequences (frames within one sequence are
+not independent draws), so two trackers whose intervals overlap widely are not told apart.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -24,6 +26,7 @@ from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic, image_topic
 from surround_reid_ros.tracking.quality import box_iou
 
 THRESHOLDS = np.linspace(0, 1, 21)
+BOOTSTRAP_DRAWS = 2000
 
 
 @dataclass
@@ -68,9 +71,57 @@ class SingleTargetScore:
     precision20: float
     frames: int
     fps: float
+    auc_interval: tuple[float, float] = (float("nan"), float("nan"))  # 90 %, bootstrap over sequences
+    per_sequence: list[np.ndarray] = field(default_factory=list, repr=False)  # IoU of each scored frame
+
+    @property
+    def sequences(self) -> int:
+        return sum(1 for s in self.per_sequence if len(s))
 
     def row(self) -> list[str]:
-        return [self.name, f"{self.auc:.3f}", f"{self.precision20:.3f}", str(self.frames), f"{self.fps:.1f}"]
+        low, high = self.auc_interval
+        return [self.name, f"{self.auc:.3f}", f"{low:.3f}-{high:.3f}", f"{self.precision20:.3f}",
+                str(self.sequences), str(self.frames), f"{self.fps:.1f}"]
+
+
+def success_auc(ious: np.ndarray) -> float:
+    """Mean over the IoU thresholds of the share of frames above each (OTB's success AUC)."""
+    return float(np.mean([(ious > t).mean() for t in THRESHOLDS])) if len(ious) else 0.0
+
+
+def _bootstrap_aucs(per_sequence: list[np.ndarray], picks: np.ndarray) -> np.ndarray:
+    """The success AUC of each draw, a draw being a row of sequence indices."""
+    above = np.array([[(s > t).sum() for t in THRESHOLDS] for s in per_sequence], float)  # (S, T)
+    frames = np.array([len(s) for s in per_sequence], float)
+    return (above[picks].sum(axis=1) / np.maximum(frames[picks].sum(axis=1), 1)[:, None]).mean(axis=1)
+
+
+def _percentiles(values: np.ndarray, level: float) -> tuple[float, float]:
+    tail = (1 - level) / 2 * 100
+    low, high = np.percentile(values, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+def bootstrap_auc_interval(per_sequence: list[np.ndarray], draws: int = BOOTSTRAP_DRAWS, level: float = 0.9,
+                           seed: int = 0) -> tuple[float, float]:
+    """Percentile interval of the success AUC when the sequences are drawn again with replacement."""
+    if not any(len(s) for s in per_sequence):
+        return float("nan"), float("nan")
+    picks = np.random.default_rng(seed).integers(0, len(per_sequence), size=(draws, len(per_sequence)))
+    return _percentiles(_bootstrap_aucs(per_sequence, picks), level)
+
+
+def paired_auc_difference(a: SingleTargetScore, b: SingleTargetScore, draws: int = BOOTSTRAP_DRAWS,
+                          level: float = 0.9, seed: int = 0) -> tuple[float, float, float]:
+    """AUC of ``a`` minus that of ``b`` on the same sequences, with its paired bootstrap interval
+    (both trackers scored on the same draw): tighter than comparing two separate intervals, since
+    the sequences that are hard for one tend to be hard for the other."""
+    if len(a.per_sequence) != len(b.per_sequence):
+        raise ValueError("the two scores are of different sequences")
+    n = len(a.per_sequence)
+    picks = np.random.default_rng(seed).integers(0, n, size=(draws, n))
+    diff = _bootstrap_aucs(a.per_sequence, picks) - _bootstrap_aucs(b.per_sequence, picks)
+    return (a.auc - b.auc, *_percentiles(diff, level))
 
 
 Tracker = Callable[[np.ndarray, np.ndarray], None]  # init(image, box)
@@ -79,10 +130,12 @@ Tracker = Callable[[np.ndarray, np.ndarray], None]  # init(image, box)
 def score_tracker(name: str, make: Callable[[], tuple[Callable, Callable]], sequences: list[TargetSequence]
                   ) -> SingleTargetScore:
     """``make()`` returns (init(image, box_xyxy), update(image) -> box_xyxy or None) for a fresh tracker."""
-    ious, errors = [], []
+    per_sequence: list[np.ndarray] = []
+    errors: list[float] = []
     seconds = 0.0
     frames = 0
     for seq in sequences:
+        ious: list[float] = []
         init, update = make()
         first = cv2.imdecode(np.frombuffer(seq.images[0], np.uint8), cv2.IMREAD_COLOR)
         init(first, seq.boxes[0])
@@ -100,10 +153,11 @@ def score_tracker(name: str, make: Callable[[], tuple[Callable, Callable]], sequ
                 continue
             ious.append(float(box_iou(box, gt)[0]))
             errors.append(float(np.linalg.norm((box[:2] + box[2:]) / 2 - (gt[:2] + gt[2:]) / 2)))
-    ious_a, errors_a = np.array(ious), np.array(errors)
-    success = [(ious_a > t).mean() for t in THRESHOLDS] if len(ious_a) else [0.0]
-    return SingleTargetScore(name, float(np.mean(success)), float((errors_a <= 20).mean()) if len(errors_a) else 0.0,
-                             len(ious_a), frames / seconds if seconds > 0 else float("nan"))
+        per_sequence.append(np.array(ious))
+    ious_a, errors_a = np.concatenate(per_sequence) if per_sequence else np.zeros(0), np.array(errors)
+    return SingleTargetScore(name, success_auc(ious_a), float((errors_a <= 20).mean()) if len(errors_a) else 0.0,
+                             len(ious_a), frames / seconds if seconds > 0 else float("nan"),
+                             bootstrap_auc_interval(per_sequence), per_sequence)
 
 
 def siamrpn_factory(model) -> Callable[[], tuple[Callable, Callable]]:
