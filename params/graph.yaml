@@ -26,16 +26,29 @@ surround_reid_launch:
     stall_timeout: 2.0              # double, s: an input silent this long is reported
 
 # Camera trackers: SiamRPN++ (the shipped light weights) with the quality evaluation mechanism.
-# Every parameter of camera_tracker is listed in README ("Parameters"); these set the camera.
+# Every parameter of camera_tracker is listed in README ("Parameters"); these set the camera and the
+# tracking step's hyper-parameters (eval-tracker takes the same as --context-amount ... --scale-lr).
 /surround_reid/tracker_front:
   ros__parameters:
     camera: front
+    context_amount: 0.5     # double: SiamRPN++ tracking step, pysot's siamrpn_r50_l234_dwxcorr
+    penalty_k: 0.05         # double: scale and ratio change penalty
+    window_influence: 0.42  # double: cosine window weight
+    scale_lr: 0.38          # double: size smoothing learning rate
 /surround_reid/tracker_left:
   ros__parameters:
     camera: left
+    context_amount: 0.5     # double: SiamRPN++ tracking step, pysot's siamrpn_r50_l234_dwxcorr
+    penalty_k: 0.05         # double: scale and ratio change penalty
+    window_influence: 0.42  # double: cosine window weight
+    scale_lr: 0.38          # double: size smoothing learning rate
 /surround_reid/tracker_right:
   ros__parameters:
     camera: right
+    context_amount: 0.5     # double: SiamRPN++ tracking step, pysot's siamrpn_r50_l234_dwxcorr
+    penalty_k: 0.05         # double: scale and ratio change penalty
+    window_influence: 0.42  # double: cosine window weight
+    scale_lr: 0.38          # double: size smoothing learning rate
 
 # Fusion: attention-BDBnet gallery (s1), ground-plane spatial constraint (s2) and the paper's
 # ordered camera-pair rules -> /surround_reid/global_ids. Every parameter is listed in README

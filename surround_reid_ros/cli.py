@@ -15,6 +15,7 @@ from pathlib import Path
 from surround_reid_ros import __version__
 from surround_reid_ros.errors import UserError
 from surround_reid_ros.reid.weights import BASELINE as BASELINE_REID_WEIGHTS
+from surround_reid_ros.tracking.siamrpn_params import TrackerParams
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -326,6 +327,10 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     )
     from surround_reid_ros.tracking.weights import load_tracker_model
 
+    for flag, value, high in (("--context-amount", args.context_amount, 2.0), ("--penalty-k", args.penalty_k, None),
+                              ("--window-influence", args.window_influence, 1.0), ("--scale-lr", args.scale_lr, 1.0)):
+        if not (value >= 0 and (high is None or value <= high)):
+            raise UserError(f"{flag} {value}: must be in [0, {high if high is not None else 'inf'}]")
     torch.set_num_threads(args.threads)
     split_dir = args.benchmark / args.split
     bags = sorted(p for p in split_dir.iterdir() if (p / "metadata.yaml").exists()) if split_dir.is_dir() else []
@@ -338,7 +343,9 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
         step = max(1, len(found) // args.per_sequence) if args.per_sequence else 1
         sequences += found[::step][: args.per_sequence or None]
     print(f"eval-tracker: {len(sequences)} vehicle sequences from {len(bags)} {args.split} bags", file=sys.stderr)
-    trackers = {"SiamRPN++ light (ours)": siamrpn_factory(load_tracker_model(args.weights))}
+    step = TrackerParams(context_amount=args.context_amount, penalty_k=args.penalty_k,
+                         window_influence=args.window_influence, lr=args.scale_lr)
+    trackers = {"SiamRPN++ light (ours)": siamrpn_factory(load_tracker_model(args.weights), step)}
     if "mil" in args.opencv:
         trackers["OpenCV MIL"] = opencv_factory(cv2.TrackerMIL_create)
     for name in args.opencv:
@@ -634,6 +641,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--opencv", nargs="*", default=["mil", "kcf", "csrt"], help="OpenCV trackers to run beside")
     p.add_argument("--per-sequence", type=int, default=0, help="at most this many vehicles per bag (0: all)")
+    step = TrackerParams()
+    p.add_argument("--context-amount", type=float, default=step.context_amount,
+                   help=f"SiamRPN++ exemplar context (default {step.context_amount}; node parameter context_amount)")
+    p.add_argument("--penalty-k", type=float, default=step.penalty_k,
+                   help=f"scale and ratio change penalty (default {step.penalty_k}; node parameter penalty_k)")
+    p.add_argument("--window-influence", type=float, default=step.window_influence,
+                   help=f"cosine window weight (default {step.window_influence}; node parameter window_influence)")
+    p.add_argument("--scale-lr", type=float, default=step.lr,
+                   help=f"size smoothing learning rate (default {step.lr}; node parameter scale_lr)")
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
 
     p = add("ablate", cmd_ablate, "Reproduce the paper's ablation tables on the test split (single-camera: "

@@ -102,3 +102,38 @@ def test_tracker_node_publishes_tracklets_per_frame(front_bag: Path, tmp_path: P
     assert int(status["frames_tracked"]) == len(stamps)
     seen = [(u, v) for u, v, vis in wheels if vis in (2, 3)]  # the trackers' (filtered) wheel points come through
     assert seen and all(math.isfinite(u) and math.isfinite(v) and -50 < u < 1330 and -50 < v < 770 for u, v in seen)
+
+
+def test_tracking_step_parameters_reach_the_siamrpn_tracker() -> None:
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from surround_reid_ros.errors import ParameterError
+    from surround_reid_ros.nodes.camera_tracker import CameraTrackerNode
+
+    rclpy.init()
+    try:
+        node = CameraTrackerNode(parameter_overrides=[Parameter("penalty_k", value=0.15),
+                                                      Parameter("scale_lr", value=0.5),
+                                                      Parameter("threads", value=1)])
+        step = node.tracker.single.params
+        assert (step.penalty_k, step.lr, step.window_influence, step.context_amount) == (0.15, 0.5, 0.42, 0.5)
+        node.destroy_node()
+        with pytest.raises(ParameterError, match="window_influence"):
+            CameraTrackerNode(parameter_overrides=[Parameter("window_influence", value=1.5)])
+    finally:
+        rclpy.shutdown()
+
+
+def test_params_file_sets_the_tracking_step_the_offline_tables_use() -> None:
+    """The shipped graph.yaml and TrackerParams (which ablate and eval-tracker default to) agree."""
+    from surround_reid_ros.paths import default_params_file
+    from surround_reid_ros.runtime.graph import load_params_yaml
+    from surround_reid_ros.tracking.siamrpn_params import TrackerParams
+
+    data = load_params_yaml(default_params_file())
+    default = TrackerParams()
+    for cam in ("front", "left", "right"):
+        section = data[f"/surround_reid/tracker_{cam}"]["ros__parameters"]
+        assert (section["context_amount"], section["penalty_k"], section["window_influence"], section["scale_lr"]) == (
+            default.context_amount, default.penalty_k, default.window_influence, default.lr)

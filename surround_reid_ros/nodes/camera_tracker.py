@@ -26,8 +26,10 @@ from surround_reid_ros.io.topics import detections_topic, image_topic, optical_f
 from surround_reid_ros.nodes.base import OK, WARN, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 from surround_reid_ros.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
+from surround_reid_ros.tracking.siamrpn_params import TrackerParams
 
 _DEFAULTS = CameraTrackerParams()
+_SIAMRPN = TrackerParams()  # pysot's values for siamrpn_r50_l234_dwxcorr
 
 
 def _p(name: str, description: str, **limits: Any) -> ParamSpec:
@@ -43,6 +45,13 @@ class CameraTrackerNode(SurroundNode):
         ParamSpec("device", "auto", "where the network runs", choices=("auto", "cpu", "cuda")),
         ParamSpec("threads", 2, "CPU threads for the network", min=1, max=64),
         ParamSpec("sync_queue_size", 10, "frames kept per topic while waiting for a stamp partner", min=1, max=100),
+        ParamSpec("context_amount", _SIAMRPN.context_amount, "SiamRPN++ exemplar context: the square's side is "
+                  "sqrt((w + p)(h + p)), p = this x (w + h)", min=0.0, max=2.0),
+        ParamSpec("penalty_k", _SIAMRPN.penalty_k, "SiamRPN++ scale and ratio change penalty k", min=0.0),
+        ParamSpec("window_influence", _SIAMRPN.window_influence, "SiamRPN++ cosine window's weight in the score map",
+                  min=0.0, max=1.0),
+        ParamSpec("scale_lr", _SIAMRPN.lr, "SiamRPN++ size smoothing: the learning rate towards the new box's size",
+                  min=0.0, max=1.0),
         _p("r", "side of the IoU_R squares, pixels", min=1.0),
         _p("m", "frames averaged by the template update rule (M)", min=1, max=100),
         _p("t1", "IoU_R threshold of the template update (T1)", min=0.0, max=1.0),
@@ -93,7 +102,11 @@ class CameraTrackerNode(SurroundNode):
             device = "cuda" if torch.cuda.is_available() else "cpu"
         model = load_tracker_model(str(self.params["weights"]) or None, device)
         params = CameraTrackerParams(**{f: self.params[f] for f in CameraTrackerParams.__dataclass_fields__})
-        self.tracker = CameraTracker(SiamRPNTracker(model, device=device), params)
+        siamrpn = TrackerParams(context_amount=float(self.params["context_amount"]),
+                                penalty_k=float(self.params["penalty_k"]),
+                                window_influence=float(self.params["window_influence"]),
+                                lr=float(self.params["scale_lr"]))
+        self.tracker = CameraTracker(SiamRPNTracker(model, siamrpn, device=device), params)
         self.sync = ExactStampSync(("image", "detections"), int(self.params["sync_queue_size"]))
         self.pending: tuple[int, CompressedImage, DetectionArray] | None = None
         self.frames_dropped = 0

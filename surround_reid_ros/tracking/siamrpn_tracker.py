@@ -17,20 +17,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812
 
-from surround_reid_ros.tracking.anchors import EXEMPLAR_SIZE, INSTANCE_SIZE, SCORE_SIZE, anchor_grid
+from surround_reid_ros.tracking.anchors import SCORE_SIZE, anchor_grid
 from surround_reid_ros.tracking.model import SiamRPNPP, fold_batchnorm
+from surround_reid_ros.tracking.siamrpn_params import TrackerParams
 
-
-@dataclass(frozen=True)
-class TrackerParams:
-    """pysot's values for siamrpn_r50_l234_dwxcorr."""
-
-    context_amount: float = 0.5
-    penalty_k: float = 0.05
-    window_influence: float = 0.42
-    lr: float = 0.38
-    exemplar_size: int = EXEMPLAR_SIZE
-    instance_size: int = INSTANCE_SIZE
+__all__ = ["SiamRPNTracker", "TrackState", "TrackerParams", "context_size", "crop_square"]
 
 
 def context_size(w: np.ndarray, h: np.ndarray, amount: float) -> np.ndarray:

@@ -160,10 +160,11 @@ def score_tracker(name: str, make: Callable[[], tuple[Callable, Callable]], sequ
                              bootstrap_auc_interval(per_sequence), per_sequence)
 
 
-def siamrpn_factory(model) -> Callable[[], tuple[Callable, Callable]]:
+def siamrpn_factory(model, params=None) -> Callable[[], tuple[Callable, Callable]]:
+    """Our tracker with the tracking step's hyper-parameters ``params`` (TrackerParams; default pysot's)."""
     from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker
 
-    tracker = SiamRPNTracker(model)
+    tracker = SiamRPNTracker(model, params)
 
     def make():
         state = {}
