@@ -345,7 +345,12 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     print(f"eval-tracker: {len(sequences)} vehicle sequences from {len(bags)} {args.split} bags", file=sys.stderr)
     step = TrackerParams(context_amount=args.context_amount, penalty_k=args.penalty_k,
                          window_influence=args.window_influence, lr=args.scale_lr)
-    trackers = {"SiamRPN++ light (ours)": siamrpn_factory(load_tracker_model(args.weights), step)}
+    trackers = {}
+    for path in args.weights or [None]:
+        name = "SiamRPN++ light (ours)" if path is None else f"SiamRPN++ {path.parent.name}/{path.name}"
+        if name in trackers:
+            name += f" #{len(trackers) + 1}"
+        trackers[name] = siamrpn_factory(load_tracker_model(path), step)
     if "mil" in args.opencv:
         trackers["OpenCV MIL"] = opencv_factory(cv2.TrackerMIL_create)
     for name in args.opencv:
@@ -366,7 +371,7 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
         rows.append([*score.row(), diff])
         print(f"eval-tracker: {name}: AUC {score.auc:.3f}", file=sys.stderr, flush=True)
     print(format_table(["tracker", "success AUC", "AUC 90 % interval", "precision@20px", "sequences", "frames", "fps",
-                        "ours minus this (90 %)"],
+                        "first minus this (90 %)"],
                        rows, title=f"single-target accuracy on the {args.split} split (OTB protocol; intervals: "
                                    f"bootstrap over sequences, the difference paired)"))
     return 0
@@ -638,7 +643,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
     p.add_argument("--split", choices=("test", "train"), default="test",
                    help="which split's vehicles (default test; tune on train)")
-    p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
+    p.add_argument("--weights", type=Path, nargs="*",
+                   help="tracker weights, one row each, the differences paired against the first "
+                        "(default: the shipped light model)")
     p.add_argument("--opencv", nargs="*", default=["mil", "kcf", "csrt"], help="OpenCV trackers to run beside")
     p.add_argument("--per-sequence", type=int, default=0, help="at most this many vehicles per bag (0: all)")
     step = TrackerParams()

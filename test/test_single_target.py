@@ -21,7 +21,7 @@ from surround_reid_ros.tracking.single_target import (
     success_auc,
     target_sequences,
 )
-from surround_reid_ros.tracking.weights import load_tracker_model
+from surround_reid_ros.tracking.weights import SHIPPED, load_tracker_model
 
 
 def moving_box_sequence(name: str, frames: int = 30, step: float = 3.0, hidden: tuple[int, ...] = ()) -> TargetSequence:
@@ -139,12 +139,14 @@ def test_shipped_siamrpn_follows_simulated_vehicles(small_benchmark: Path):
 
 
 def test_eval_tracker_command(small_benchmark: Path):
-    result = run_cli("eval-tracker", "--benchmark", small_benchmark, "--opencv", "mil", "--threads", "1")
+    result = run_cli("eval-tracker", "--benchmark", small_benchmark, "--opencv", "mil", "--threads", "1",
+                     "--weights", SHIPPED, SHIPPED)
     assert result.returncode == 0, result.stderr
-    rows = {line.split("  ")[0]: line for line in result.stdout.splitlines()}
-    assert "SiamRPN++ light (ours)" in rows and "OpenCV MIL" in rows
-    assert "ours minus this (90 %)" in result.stdout
-    assert " to " in rows["OpenCV MIL"]  # the paired difference and its interval
+    rows = [line for line in result.stdout.splitlines() if line.startswith(("SiamRPN++", "OpenCV"))]
+    assert len(rows) == 3 and rows[2].startswith("OpenCV MIL"), result.stdout
+    assert "first minus this (90 %)" in result.stdout
+    assert "+0.000 (+0.000 to +0.000)" in rows[1]  # one model against itself, on the same draws
+    assert " to " in rows[2]  # MIL's paired difference and its interval
     missing = run_cli("eval-tracker", "--benchmark", small_benchmark, "--split", "train")
     assert missing.returncode != 0
     assert "no train sequences under" in missing.stderr and "Traceback" not in missing.stderr
