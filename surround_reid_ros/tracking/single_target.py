@@ -24,6 +24,7 @@ from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic, image_topic
 from surround_reid_ros.tracking.quality import box_iou
+from surround_reid_ros.tracking.siamrpn_params import TrackerParams
 
 THRESHOLDS = np.linspace(0, 1, 21)
 BOOTSTRAP_DRAWS = 2000
@@ -160,8 +161,8 @@ def score_tracker(name: str, make: Callable[[], tuple[Callable, Callable]], sequ
                              bootstrap_auc_interval(per_sequence), per_sequence)
 
 
-def siamrpn_factory(model, params=None) -> Callable[[], tuple[Callable, Callable]]:
-    """Our tracker with the tracking step's hyper-parameters ``params`` (TrackerParams; default pysot's)."""
+def siamrpn_factory(model, params: TrackerParams | None = None) -> Callable[[], tuple[Callable, Callable]]:
+    """Our tracker with the tracking step's hyper-parameters ``params`` (default pysot's)."""
     from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker
 
     tracker = SiamRPNTracker(model, params)
