@@ -646,7 +646,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", type=Path, nargs="*",
                    help="tracker weights, one row each, the differences paired against the first "
                         "(default: the shipped light model)")
-    p.add_argument("--opencv", nargs="*", default=["mil", "kcf", "csrt"], help="OpenCV trackers to run beside")
+    p.add_argument("--opencv", nargs="*", choices=("mil", "kcf", "csrt"), default=["mil", "kcf", "csrt"],
+                   help="OpenCV trackers to run beside (default all three; a bare --opencv runs none)")
     p.add_argument("--per-sequence", type=int, default=0, help="at most this many vehicles per bag (0: all)")
     step = TrackerParams()
     p.add_argument("--context-amount", type=float, default=step.context_amount,

@@ -150,3 +150,5 @@ def test_eval_tracker_command(small_benchmark: Path):
     missing = run_cli("eval-tracker", "--benchmark", small_benchmark, "--split", "train")
     assert missing.returncode != 0
     assert "no train sequences under" in missing.stderr and "Traceback" not in missing.stderr
+    unknown = run_cli("eval-tracker", "--benchmark", small_benchmark, "--opencv", "tld")
+    assert unknown.returncode == 2 and "invalid choice: 'tld'" in unknown.stderr
