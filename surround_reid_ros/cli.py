@@ -15,7 +15,7 @@ from pathlib import Path
 from surround_reid_ros import __version__
 from surround_reid_ros.errors import UserError
 from surround_reid_ros.reid.weights import BASELINE as BASELINE_REID_WEIGHTS
-from surround_reid_ros.tracking.siamrpn_params import TrackerParams
+from surround_reid_ros.tracking.siamrpn_params import RANGES, TrackerParams
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -327,10 +327,13 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     )
     from surround_reid_ros.tracking.weights import load_tracker_model
 
-    for flag, value, high in (("--context-amount", args.context_amount, 2.0), ("--penalty-k", args.penalty_k, None),
-                              ("--window-influence", args.window_influence, 1.0), ("--scale-lr", args.scale_lr, 1.0)):
-        if not (value >= 0 and (high is None or value <= high)):
-            raise UserError(f"{flag} {value}: must be in [0, {high if high is not None else 'inf'}]")
+    for flag, value, field in (("--context-amount", args.context_amount, "context_amount"),
+                               ("--penalty-k", args.penalty_k, "penalty_k"),
+                               ("--window-influence", args.window_influence, "window_influence"),
+                               ("--scale-lr", args.scale_lr, "lr")):
+        low, high = RANGES[field]
+        if not (value >= low and (high is None or value <= high)):
+            raise UserError(f"{flag} {value}: must be in [{low:g}, {high if high is not None else 'inf'}]")
     torch.set_num_threads(args.threads)
     split_dir = args.benchmark / args.split
     bags = sorted(p for p in split_dir.iterdir() if (p / "metadata.yaml").exists()) if split_dir.is_dir() else []

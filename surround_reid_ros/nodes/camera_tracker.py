@@ -26,7 +26,7 @@ from surround_reid_ros.io.topics import detections_topic, image_topic, optical_f
 from surround_reid_ros.nodes.base import OK, WARN, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 from surround_reid_ros.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
-from surround_reid_ros.tracking.siamrpn_params import TrackerParams
+from surround_reid_ros.tracking.siamrpn_params import RANGES, TrackerParams
 
 _DEFAULTS = CameraTrackerParams()
 _SIAMRPN = TrackerParams()  # pysot's values for siamrpn_r50_l234_dwxcorr
@@ -46,12 +46,12 @@ class CameraTrackerNode(SurroundNode):
         ParamSpec("threads", 2, "CPU threads for the network", min=1, max=64),
         ParamSpec("sync_queue_size", 10, "frames kept per topic while waiting for a stamp partner", min=1, max=100),
         ParamSpec("context_amount", _SIAMRPN.context_amount, "SiamRPN++ exemplar context: the square's side is "
-                  "sqrt((w + p)(h + p)), p = this x (w + h)", min=0.0, max=2.0),
-        ParamSpec("penalty_k", _SIAMRPN.penalty_k, "SiamRPN++ scale and ratio change penalty k", min=0.0),
+                  "sqrt((w + p)(h + p)), p = this x (w + h)", *RANGES["context_amount"]),
+        ParamSpec("penalty_k", _SIAMRPN.penalty_k, "SiamRPN++ scale and ratio change penalty k", *RANGES["penalty_k"]),
         ParamSpec("window_influence", _SIAMRPN.window_influence, "SiamRPN++ cosine window's weight in the score map",
-                  min=0.0, max=1.0),
+                  *RANGES["window_influence"]),
         ParamSpec("scale_lr", _SIAMRPN.lr, "SiamRPN++ size smoothing: the learning rate towards the new box's size",
-                  min=0.0, max=1.0),
+                  *RANGES["lr"]),
         _p("r", "side of the IoU_R squares, pixels", min=1.0),
         _p("m", "frames averaged by the template update rule (M)", min=1, max=100),
         _p("t1", "IoU_R threshold of the template update (T1)", min=0.0, max=1.0),

@@ -18,3 +18,13 @@ class TrackerParams:
     lr: float = 0.38  # size smoothing (the node's and eval-tracker's scale_lr)
     exemplar_size: int = EXEMPLAR_SIZE
     instance_size: int = INSTANCE_SIZE
+
+
+# Allowed range (low, high; None: unbounded) of each tunable field, for the node's parameters and
+# eval-tracker's flags alike.
+RANGES: dict[str, tuple[float, float | None]] = {
+    "context_amount": (0.0, 2.0),
+    "penalty_k": (0.0, None),
+    "window_influence": (0.0, 1.0),
+    "lr": (0.0, 1.0),
+}
