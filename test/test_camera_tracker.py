@@ -59,6 +59,23 @@ def test_detections_start_tracks_that_get_confirmed() -> None:
     assert tracker.stats.started == 2
 
 
+def test_a_detection_beside_a_track_needs_a_higher_score_to_start_another() -> None:
+    params = CameraTrackerParams(min_score=0.6, contested_min_score=0.7, new_track_iou=0.1, confirm_hits=1)
+    vehicle = det(100, 100, 200, 180)
+    beside = (190, 100, 290, 180)  # IoU 0.05 with the track: above 0, below new_track_iou
+    for score, started in ((0.65, False), (0.75, True)):
+        tracker = CameraTracker(ScriptedTargets(), params)
+        tracker.step(IMAGE, [vehicle])
+        out = tracker.step(IMAGE, [vehicle, det(*beside, score)])
+        assert (len(out) == 2) is started, score
+    tracker = CameraTracker(ScriptedTargets(), params)
+    tracker.step(IMAGE, [vehicle])
+    out = tracker.step(IMAGE, [vehicle, det(600, 300, 700, 380, 0.65)])  # apart from every track: min_score
+    assert [t.local_id for t in out] == [1, 2]
+    out = tracker.step(IMAGE, [vehicle, det(600, 300, 700, 380, 0.65), det(900, 300, 1000, 380, 0.55)])
+    assert len(out) == 2  # below min_score starts nothing anywhere
+
+
 def test_template_update_when_quality_stays_low() -> None:
     single = ScriptedTargets(velocity=(10.0, 0.0), score=0.4)  # drifting (IoU_R 0.73), unsure (C_R 0.29)
     params = CameraTrackerParams(m=3, t1=0.8, t2=0.5, r=64.0)

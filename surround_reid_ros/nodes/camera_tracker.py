@@ -62,6 +62,8 @@ class CameraTrackerNode(SurroundNode):
         _p("match_iou", "least IoU of a detection supporting a track", min=0.0, max=1.0),
         _p("new_track_iou", "IoU with a track above which a detection starts nothing", min=0.0, max=1.0),
         _p("min_score", "least detection score that starts a track", min=0.0, max=1.0),
+        _p("contested_min_score", "least score of a detection that overlaps a track (IoU above 0, below "
+           "new_track_iou) to start another beside it", min=0.0, max=1.0),
         _p("confirm_hits", "supported frames before a track is reported as tracked", min=1, max=100),
         _p("max_unsupported", "frames without detections before a track is lost", min=1, max=10000),
         _p("report_unsupported", "frames without detections after which a kept track is published as coasting "

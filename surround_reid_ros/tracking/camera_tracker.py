@@ -25,7 +25,10 @@ Per frame:
    slid onto the vehicle in front scores high there: its C_R would make the visible vehicle's
    track the occluded one); C_R decides between two tracks with detections or two without;
 6. detections no track explains (IoU with every track below ``new_track_iou``) start new
-   tracks (new targets for the fusion node);
+   tracks (new targets for the fusion node) if they score at least ``min_score``, or at least
+   ``contested_min_score`` where they overlap a track at all: a partly hidden vehicle beside
+   or behind a tracked one is where duplicates, re-births and swaps begin, and the detector
+   scores it low;
 7. a track that no detection has supported for ``max_unsupported`` frames is lost; one
    unsupported for more than ``report_unsupported`` frames is reported as coasting
    (``report_state``; kept with tracker and id, its box the tracker's guess alone) until a
@@ -87,7 +90,8 @@ class CameraTrackerParams:
     n_occluded: int = 4  # frames an occluded track keeps its tracker and id
     match_iou: float = 0.3  # least IoU between a track and the detection that supports it
     new_track_iou: float = 0.1  # a detection overlapping a track this much does not start another
-    min_score: float = 0.5  # least detection score to start a track
+    min_score: float = 0.6  # least detection score to start a track
+    contested_min_score: float = 0.7  # least score of a detection that overlaps a track at all to start another
     confirm_hits: int = 2  # supported frames before a tentative track is reported as tracked
     max_unsupported: int = 15  # frames without detection support before a track is lost
     report_unsupported: int = 5  # frames without detection support after which a kept track is COASTING
@@ -249,7 +253,8 @@ class CameraTracker:
             current = np.stack([t.box for t in self.tracks]) if self.tracks else np.zeros((0, 4))
             overlap = iou_matrix(np.stack([d.box for d in starters]), current)
             fresh = [d for d, row in zip(starters, overlap, strict=True)
-                     if len(current) == 0 or row.max() < p.new_track_iou]
+                     if len(current) == 0 or (row.max() < p.new_track_iou
+                                              and (row.max() <= 0 or d.score >= p.contested_min_score))]
             if fresh:
                 targets = self.single.init(image, np.stack([d.box for d in fresh]))
                 for d, target in zip(fresh, targets, strict=True):
