@@ -250,11 +250,11 @@ class CameraTracker:
         # 6: new targets
         starters = [dets[i] for i in free if dets[i].score >= p.min_score]
         if starters:
-            current = np.stack([t.box for t in self.tracks]) if self.tracks else np.zeros((0, 4))
-            overlap = iou_matrix(np.stack([d.box for d in starters]), current)
-            fresh = [d for d, row in zip(starters, overlap, strict=True)
-                     if len(current) == 0 or (row.max() < p.new_track_iou
-                                              and (row.max() <= 0 or d.score >= p.contested_min_score))]
+            fresh = starters
+            if self.tracks:  # each detection's largest overlap with a track decides whether, and at what score
+                nearest = iou_matrix(np.stack([d.box for d in starters]), np.stack([t.box for t in self.tracks]))
+                fresh = [d for d, iou in zip(starters, nearest.max(axis=1), strict=True)
+                         if iou < p.new_track_iou and (iou <= 0 or d.score >= p.contested_min_score)]
             if fresh:
                 targets = self.single.init(image, np.stack([d.box for d in fresh]))
                 for d, target in zip(fresh, targets, strict=True):
