@@ -52,8 +52,9 @@ class FusionVariant:
     params: FusionParams
 
 
-# Each row with the threshold on s that did best for it on four train sequences (crossing_00,
-# cut_in_00, overtaken_left_00, oncoming_00); the full method's is the default.
+# Each row with the threshold on s that did best for it on train sequences: the appearance rows on
+# four (crossing_00, cut_in_00, overtaken_left_00, oncoming_00), spatial only and the full method
+# (the engine's defaults) on the ten _00 and ten _01 ones with the shipped trackers (README).
 APPEARANCE_ONLY_THRESHOLD = 0.7
 FULL_METHOD = "+Attention +Spatial constraint"
 SPATIAL_ONLY_THRESHOLD = 0.4

@@ -65,8 +65,8 @@ class OutOfOrder(ValueError):
 class FusionParams:
     alpha: float = 1.0  # weight of s1 (appearance)
     beta: float = 1.0  # weight of s2 (spatial)
-    threshold: float = 0.6  # least fused score s that inherits an id (tuned on train sequences, README)
-    appearance_only_threshold: float = 0.7  # the same for a candidate scored on s1 alone (no wheels to compare)
+    threshold: float = 0.55  # least fused score s that inherits an id (tuned on train sequences, README)
+    appearance_only_threshold: float = 0.8  # the same for a candidate scored on s1 alone (no wheels to compare)
     use_appearance: bool = True
     use_spatial: bool = True
     gallery_size: int = 10  # features kept per global id
