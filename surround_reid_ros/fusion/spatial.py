@@ -49,7 +49,7 @@ class SpatialParams:
     # heights from the true ones at the median, 0.16-0.25 at p90 (train sequences); 0.07 did best
     # with the 4-frame track-to-track merge on 29 train sequences (README, the fusion section).
     pixel_sigma_rel: float = 0.07
-    ground_sigma_m: float = 0.3  # isotropic ground-plane term (calibration, contact-point definition)
+    ground_sigma_m: float = 0.5  # isotropic ground-plane term (calibration, contact-point definition; README)
     gate_chi2: float = 9.21  # chi-square 2 dof, 99 %
     max_range_m: float = 100.0  # lifted points farther than this from the camera are not used
     speed_sigma_mps: float = 3.0  # growth of a candidate's uncertainty per second since it was seen
