@@ -406,12 +406,54 @@ def cmd_ablate(args: argparse.Namespace) -> int:
         else:
             print(f"ablate: no plain BDB weights at {args.baseline_weights}, so no Baseline row; train them with: "
                   f"surround-reid train-reid --drop batch --out {args.baseline_weights.parent}", file=sys.stderr)
-        print(ablate_multi_camera(args.benchmark, lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
+        params = CameraTrackerParams()
+        cache = (_track_cache(args.cache, args.weights, params, args.threads, args.reid_weights)
+                 if args.cache is not None else None)
+        print(ablate_multi_camera(args.benchmark, lambda: make(params), load_rig((1280, 720)),
                                   features, max_sequences=args.max_sequences, split=split, json_path=args.json,
-                                  plot_path=args.plot))
+                                  plot_path=args.plot, cache=cache))
     for path in (args.json, args.plot):
         if path is not None:
             print(f"ablate: wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _track_cache(root: Path, tracker_weights: Path | None, params: object, threads: int,
+                 reid_weights: Path | None):
+    from surround_reid_ros.fusion.tuning import track_cache
+    from surround_reid_ros.reid.weights import SHIPPED as REID_WEIGHTS
+    from surround_reid_ros.tracking.weights import SHIPPED as TRACKER_WEIGHTS
+
+    return track_cache(root, Path(tracker_weights or TRACKER_WEIGHTS), params, threads,
+                       Path(reid_weights or REID_WEIGHTS))
+
+
+def cmd_tune_fusion(args: argparse.Namespace) -> int:
+    import torch
+
+    from surround_reid_ros.fusion.tuning import make_variants, parse_setting, select_sequences, tune_fusion
+    from surround_reid_ros.reid.extractor import FeatureExtractor
+    from surround_reid_ros.simulation.sequence import load_rig
+    from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
+    from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
+
+    settings = [parse_setting(t) for t in args.set or []]
+    base_settings = [parse_setting(t) for t in args.base or []]
+    if any(len(values) > 1 for _, values in base_settings):
+        raise UserError("--base takes one value per parameter (NAME=VALUE)")
+    base = [(name, values[0]) for name, values in base_settings]
+    variants = make_variants(settings, grid=args.grid, base=base)
+    bags = select_sequences(args.benchmark, args.split, args.sequences)
+    torch.set_num_threads(args.threads)
+    params = CameraTrackerParams()
+    cache = _track_cache(args.cache, args.weights, params, args.threads, args.reid_weights)
+    make = siamrpn_tracker_factory(args.weights)
+    print(f"tune-fusion: {len(variants)} variants x {len(bags)} {args.split} sequences; tracks cached in "
+          f"{args.cache}", file=sys.stderr)
+    print(tune_fusion(bags, lambda: make(params), load_rig((1280, 720)), FeatureExtractor(args.reid_weights),
+                      variants, cache, json_path=args.json))
+    if args.json is not None:
+        print(f"tune-fusion: wrote {args.json}", file=sys.stderr)
     return 0
 
 
@@ -678,6 +720,32 @@ def build_parser() -> argparse.ArgumentParser:
                         "from surround-reid train-reid --drop batch)")
     p.add_argument("--split", choices=["test", "train"], default="test",
                    help="multi-camera: which split (train: for tuning the fusion parameters; default test)")
+    p.add_argument("--cache", type=Path, metavar="DIR",
+                   help="multi-camera: read the tracks from (or keep them in) this cache, the one tune-fusion "
+                        "uses (e.g. runs/tune_fusion); default: track afresh")
+
+    p = add("tune-fusion", cmd_tune_fusion,
+            "Sweep the fusion's parameters on benchmark sequences: each sequence is tracked once (tracks cached "
+            "on disk), every variant replays the tracks through the fusion engine and is scored on global ids.")
+    p.add_argument("--set", action="append", metavar="NAME=V1,V2",
+                   help="values of one parameter, repeatable: a FusionParams field (threshold, merge_frames, ...) "
+                        "or spatial.<field> (spatial.ground_sigma_m, ...); each value is one variant")
+    p.add_argument("--grid", action="store_true", help="every combination of the --set values instead of one "
+                                                       "parameter at a time")
+    p.add_argument("--base", action="append", metavar="NAME=VALUE",
+                   help="move the defaults of every variant, repeatable (e.g. use_appearance=false)")
+    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--split", choices=["train", "test"], default="train",
+                   help="which split (default train: choose there, confirm on test once)")
+    p.add_argument("--sequences", nargs="+", metavar="PATTERN",
+                   help="only sequences whose names match these shell patterns (e.g. '*_00')")
+    p.add_argument("--cache", type=Path, default=Path("runs/tune_fusion"),
+                   help="folder of the cached tracks and features (default runs/tune_fusion)")
+    p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
+    p.add_argument("--reid-weights", type=Path, help="attention-BDBnet weights (default: shipped)")
+    p.add_argument("--json", type=Path, help="also write every variant's numbers and per-sequence IC here")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads (default 1, as the README's numbers; part of the cache key)")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
     p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")

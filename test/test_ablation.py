@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from surround_reid_ros.simulation.sequence import load_rig, simulate_sequence
 from surround_reid_ros.tracking.ablation import ablate_single_camera, run_variant, siamrpn_tracker_factory
 from surround_reid_ros.tracking.bytetrack import ByteTracker
@@ -36,6 +38,7 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
 
 def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     from surround_reid_ros.fusion.ablation import ablate_multi_camera
+    from surround_reid_ros.fusion.tuning import TrackCache
     from surround_reid_ros.reid.extractor import FeatureExtractor
     from surround_reid_ros.reid.weights import BASELINE
 
@@ -62,7 +65,18 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     if any(kinds["+Attention +Spatial constraint"].values()):
         assert "switches by kind" in text
     assert (tmp_path / "t3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    # without plain BDB features (a --baseline-weights file that is not there) the Baseline row is left out
+    # without plain BDB features (a --baseline-weights file that is not there) the Baseline row is left out;
+    # with a track cache the second run reads the tracks the first left there, and gets the same rows
+    cache = TrackCache(tmp_path / "cache", tracker_key="shipped", features_key="attention")
     ablate_multi_camera(tmp_path / "bench", lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
-                        {"attention": features}, progress=False, json_path=tmp_path / "t3_no_bdb.json")
-    assert set(json.loads((tmp_path / "t3_no_bdb.json").read_text())["table3"]) == set(rows) - {"Baseline"}
+                        {"attention": features}, progress=False, json_path=tmp_path / "t3_no_bdb.json", cache=cache)
+
+    def no_tracking():
+        raise AssertionError("tracked again although the tracks are cached")
+
+    ablate_multi_camera(tmp_path / "bench", no_tracking, load_rig((1280, 720)), {"attention": features},
+                        progress=False, json_path=tmp_path / "t3_cached.json", cache=cache)
+    no_bdb = json.loads((tmp_path / "t3_no_bdb.json").read_text())["table3"]
+    assert set(no_bdb) == set(rows) - {"Baseline"} and cache.tracked == 1
+    assert json.loads((tmp_path / "t3_cached.json").read_text())["table3"] == no_bdb
+    assert no_bdb["+Attention +Spatial constraint"] == pytest.approx(rows["+Attention +Spatial constraint"])

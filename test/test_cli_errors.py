@@ -22,11 +22,18 @@ def test_every_command_has_help() -> None:
     top = run_cli("--help")
     assert top.returncode == 0
     commands = ["play", "record", "launch", "node", "info", "pattern-bag", "simulate", "eval", "rig", "bench",
-                "train-tracker", "eval-tracker", "ablate", "view", "demo"]
+                "train-tracker", "eval-tracker", "ablate", "tune-fusion", "view", "demo"]
     for command in commands:
         assert command in top.stdout
         result = run_cli(command, "--help")
         assert result.returncode == 0 and "usage: surround-reid" in result.stdout, command
+
+
+def test_tune_fusion_bad_setting_or_benchmark(tmp_path: Path) -> None:
+    assert_one_line_error(run_cli("tune-fusion", "--set", "thresold=0.5"), "unknown fusion parameter 'thresold'")
+    assert_one_line_error(run_cli("tune-fusion", "--set", "merge_frames=four"), "merge_frames is an int")
+    assert_one_line_error(run_cli("tune-fusion", "--base", "threshold=0.5,0.6"), "one value per parameter")
+    assert_one_line_error(run_cli("tune-fusion", "--benchmark", tmp_path), "no train split")
 
 
 def test_play_missing_bag() -> None:

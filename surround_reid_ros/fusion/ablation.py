@@ -35,6 +35,7 @@ from surround_reid_ros.evaluation.report import (
 )
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import fuse, track_bag
+from surround_reid_ros.fusion.tuning import MemoisedFeatures, TrackCache
 from surround_reid_ros.geometry.rig import Rig
 from surround_reid_ros.io.topics import CAMERAS
 from surround_reid_ros.tracking.camera_tracker import CameraTracker
@@ -100,7 +101,10 @@ def plot_table3(rows: list[tuple[str, dict]], path: Path) -> Path:
 def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracker], rig: Rig,
                         features: dict[str, FeatureSource], base: FusionParams | None = None,
                         max_sequences: int | None = None, split: str = "test", progress: bool = True,
-                        json_path: Path | None = None, plot_path: Path | None = None) -> str:
+                        json_path: Path | None = None, plot_path: Path | None = None,
+                        cache: TrackCache | None = None) -> str:
+    """Table 3; with ``cache`` the tracks of a bag are read from (or kept in) it instead of tracked
+    again. Each crop's features are computed once per bag and shared by the rows that use them."""
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     variants = [v for v in table3_variants(base or FusionParams()) if v.features is None or v.features in features]
     totals: dict[str, dict[str, Metrics]] = {v.name: {} for v in variants}
@@ -108,9 +112,10 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     switches: dict[str, list[SwitchEvent]] = {v.name: [] for v in variants}
     begin = time.monotonic()
     for i, bag in enumerate(bags):
-        frames = track_bag(bag, make_tracker)
+        frames = cache.tracks(bag, make_tracker) if cache is not None else track_bag(bag, make_tracker)
+        memos = {name: MemoisedFeatures(source) for name, source in features.items()}
         for v in variants:
-            engine = FusionEngine(rig, features[v.features] if v.features else None, v.params)
+            engine = FusionEngine(rig, memos[v.features] if v.features else None, v.params)
             result = evaluate(fuse(frames, engine), mode="global")
             per_sequence.setdefault(bag.name, {})[v.name] = result.overall.ic
             switches[v.name] += result.switches

@@ -52,9 +52,14 @@ CAMERA_ORDER = {"left": 0, "front": 1, "right": 2}  # within one stamp (paper: l
 
 
 class FeatureSource(Protocol):
-    """What the engine needs of the re-ID network (reid.FeatureExtractor provides it)."""
+    """What the engine needs of the re-ID network (reid.FeatureExtractor provides it).
 
-    def extract(self, image: np.ndarray, boxes: np.ndarray) -> np.ndarray: ...
+    The engine decodes the frame and hands it over; a source whose ``decodes_itself`` is true
+    gets the frame as given to ``process`` (an array or the function that decodes it) and
+    decodes only when it needs pixels (``fusion.tuning.MemoisedFeatures`` often does not).
+    """
+
+    def extract(self, image: np.ndarray, boxes: np.ndarray) -> np.ndarray | None: ...
 
 
 class OutOfOrder(ValueError):
@@ -421,11 +426,13 @@ class FusionEngine:
     def _extract(self, image, boxes: list[np.ndarray]) -> np.ndarray | None:
         if not boxes or self.features is None or image is None:
             return None
-        frame = image() if callable(image) else image
+        frame = image if getattr(self.features, "decodes_itself", False) or not callable(image) else image()
         if frame is None:
             return None
-        self.stats.features += len(boxes)
-        return self.features.extract(frame, np.stack(boxes))
+        feats = self.features.extract(frame, np.stack(boxes))
+        if feats is not None:
+            self.stats.features += len(boxes)
+        return feats
 
     @staticmethod
     def wheels_of(keypoints: tuple) -> np.ndarray:

@@ -3,7 +3,8 @@ in the order the fusion node processes frames. The same library calls the nodes 
 DDS, for the multi-camera ablation and for tuning.
 
 Tracking is the expensive part and does not depend on the fusion variant, so it runs once per
-bag (``track_bag``) and every fusion variant replays its output (``fuse``).
+bag (``track_bag``) and every fusion variant replays its output (``fuse``); ``fusion.tuning``
+keeps the tracks on disk between runs.
 """
 
 from __future__ import annotations
@@ -34,6 +35,23 @@ class TrackedFrame:
     gt_boxes: np.ndarray
 
 
+@dataclass(frozen=True)
+class FrameImage:
+    """One camera frame's JPEG, decoded when called: what ``fuse`` hands the engine for crops.
+    ``key`` names the frame, for feature memos that need no pixels for boxes seen before."""
+
+    camera: str
+    stamp_ns: int
+    jpeg: bytes
+
+    @property
+    def key(self) -> tuple[str, int]:
+        return self.camera, self.stamp_ns
+
+    def __call__(self) -> np.ndarray | None:
+        return cv2.imdecode(np.frombuffer(self.jpeg, np.uint8), cv2.IMREAD_COLOR)
+
+
 def track_bag(bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[TrackedFrame]:
     """Every camera frame of the bag with its tracklets, in the fusion order (stamp, then left, front, right)."""
     frames = []
@@ -54,8 +72,7 @@ def fuse(frames: list[TrackedFrame], engine: FusionEngine) -> list[FrameData]:
     """Global ids of every frame, as the scorer's FrameData (reported states only)."""
     out = []
     for f in frames:
-        assigned = engine.process(f.camera, f.stamp_ns, f.tracklets,
-                                  lambda f=f: cv2.imdecode(np.frombuffer(f.jpeg, np.uint8), cv2.IMREAD_COLOR))
+        assigned = engine.process(f.camera, f.stamp_ns, f.tracklets, FrameImage(f.camera, f.stamp_ns, f.jpeg))
         shown = [a for a in assigned if a.state in REPORTED and a.global_id > 0]
         out.append(FrameData(f.camera, f.stamp_ns, f.gt_ids, f.gt_boxes,
                              np.array([a.global_id for a in shown], np.int64),

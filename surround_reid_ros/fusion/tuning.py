@@ -1,0 +1,307 @@
+"""`surround-reid tune-fusion`: sweeps of the fusion's parameters on benchmark sequences.
+
+The camera trackers do not depend on the fusion's parameters, and they are most of the cost, so
+each sequence is tracked once (``offline.track_bag``) and its tracks are kept on disk
+(``TrackCache``), keyed by what made them: the bag, the tracker weights and parameters, the
+torch thread count and the package version. Every variant then replays those tracks through its
+own ``FusionEngine`` (``offline.fuse``, the code the ablation and the node run) and is scored on
+global ids. Appearance features are memoised per crop (``MemoisedFeatures``) and kept on disk
+too, so a sweep costs about the fusion's own work: seconds per sequence and variant.
+
+A setting is ``NAME=V1,V2,...`` with NAME a ``FusionParams`` field or ``spatial.`` and a
+``SpatialParams`` field. Without ``grid`` each value is one variant, the others at their
+defaults (one factor at a time); with ``grid`` every combination is. The defaults are always
+the first row, and every row says how far its IC is from them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import operator
+import os
+import pickle
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, fields, replace
+from fnmatch import fnmatch
+from functools import reduce
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from surround_reid_ros import __version__
+from surround_reid_ros.errors import UserError
+from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, switch_counts
+from surround_reid_ros.evaluation.report import format_table, format_value
+from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
+from surround_reid_ros.fusion.offline import TrackedFrame, fuse, track_bag
+from surround_reid_ros.fusion.spatial import SpatialParams
+from surround_reid_ros.geometry.rig import Rig
+from surround_reid_ros.io.topics import CAMERAS
+from surround_reid_ros.tracking.camera_tracker import CameraTracker
+
+SPATIAL_PREFIX = "spatial."
+_TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
+
+
+# -- settings and variants -----------------------------------------------------
+def _parse_value(name: str, kind: type, text: str) -> bool | int | float:
+    text = text.strip()
+    if kind is bool:
+        if text.lower() in _TRUE + _FALSE:
+            return text.lower() in _TRUE
+        raise UserError(f"{name} is a bool (true/false), got {text!r}")
+    try:
+        return kind(text)
+    except ValueError:
+        raise UserError(f"{name} is {'an int' if kind is int else 'a float'}, got {text!r}") from None
+
+
+def _field_kind(name: str) -> type:
+    cls, attr = (SpatialParams, name[len(SPATIAL_PREFIX):]) if name.startswith(SPATIAL_PREFIX) else (FusionParams,
+                                                                                                     name)
+    kinds = {f.name: type(getattr(cls(), f.name)) for f in fields(cls)}
+    if attr not in kinds:
+        known = [f.name for f in fields(FusionParams)] + [SPATIAL_PREFIX + f.name for f in fields(SpatialParams)]
+        raise UserError(f"unknown fusion parameter {name!r}; one of: {', '.join(known)}")
+    return kinds[attr]
+
+
+def parse_setting(text: str) -> tuple[str, list[bool | int | float]]:
+    """``"threshold=0.5,0.6"`` -> ("threshold", [0.5, 0.6]), each value of the field's type."""
+    name, sep, values = text.partition("=")
+    name = name.strip()
+    if not sep or not name or not values.strip():
+        raise UserError(f"a setting is NAME=VALUE[,VALUE...], got {text!r}")
+    kind = _field_kind(name)
+    return name, [_parse_value(name, kind, v) for v in values.split(",")]
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    fusion: FusionParams
+    spatial: SpatialParams
+
+
+def _apply(fusion: FusionParams, spatial: SpatialParams, assignment: Sequence[tuple[str, Any]]):
+    for name, value in assignment:
+        if name.startswith(SPATIAL_PREFIX):
+            spatial = replace(spatial, **{name[len(SPATIAL_PREFIX):]: value})
+        else:
+            fusion = replace(fusion, **{name: value})
+    return fusion, spatial
+
+
+def make_variants(settings: Sequence[tuple[str, list]], grid: bool = False,
+                  base: Sequence[tuple[str, Any]] = ()) -> list[Variant]:
+    """The defaults (moved by ``base``) first, then one variant per value (or per combination)."""
+    fusion, spatial = _apply(FusionParams(), SpatialParams(), base)
+    variants = [Variant("defaults", fusion, spatial)]
+    if grid:
+        names = [n for n, _ in settings]
+        assignments = [list(zip(names, combo, strict=True))
+                       for combo in itertools.product(*(values for _, values in settings))]
+    else:
+        assignments = [[(n, v)] for n, values in settings for v in values]
+    for assignment in assignments:
+        name = " ".join(f"{n}={v}" for n, v in assignment)
+        f, s = _apply(fusion, spatial, assignment)
+        if (f, s) != (fusion, spatial) and all(v.name != name for v in variants):
+            variants.append(Variant(name, f, s))
+    return variants
+
+
+# -- caches --------------------------------------------------------------------
+def file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def bag_digest(bag: Path) -> str:
+    """Names, sizes and modification times of the bag's files: a re-simulated bag is another bag."""
+    parts = [f"{p.name}:{p.stat().st_size}:{p.stat().st_mtime_ns}" for p in sorted(bag.iterdir()) if p.is_file()]
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
+
+
+def _fingerprint(*parts: object) -> str:
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:12]
+
+
+def _load(path: Path) -> Any | None:
+    try:
+        with path.open("rb") as f:
+            return pickle.load(f)
+    except FileNotFoundError:
+        return None
+    except Exception as exc:  # a half-written or foreign file: made again
+        print(f"tune-fusion: ignoring unreadable cache {path} ({exc.__class__.__name__}); rebuilding it",
+              file=sys.stderr)
+        return None
+
+
+def _store(path: Path, value: Any) -> None:
+    """Written beside and renamed into place: an interrupted run leaves no half file under the name."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("wb") as f:
+        pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
+    tmp.replace(path)
+    for old in path.parent.glob(f"{path.name.split('-')[0]}-*.pkl"):  # other fingerprints of the same kind
+        if old != path:
+            old.unlink(missing_ok=True)
+
+
+@dataclass
+class TrackCache:
+    """Tracks (and crop features) per sequence under ``root``: ``<sequence>/tracks-<fp>.pkl`` and
+    ``<sequence>/features-<fp>.pkl``; a file of another fingerprint is replaced when rebuilt."""
+
+    root: Path
+    tracker_key: str  # what made the tracks besides the bag (weights digest, parameters, threads)
+    features_key: str  # what makes the features (re-ID weights digest)
+    tracked: int = 0  # sequences tracked in this run (not read from the cache)
+
+    def _path(self, bag: Path, kind: str, key: str) -> Path:
+        return self.root / bag.name / f"{kind}-{_fingerprint(__version__, bag_digest(bag), key)}.pkl"
+
+    def tracks(self, bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[TrackedFrame]:
+        path = self._path(bag, "tracks", self.tracker_key)
+        frames = _load(path)
+        if frames is None:
+            frames = track_bag(bag, make_tracker)
+            _store(path, frames)
+            self.tracked += 1
+        return frames
+
+    def features_path(self, bag: Path) -> Path:
+        return self._path(bag, "features", self.tracker_key + "|" + self.features_key)
+
+
+def track_cache(root: Path, tracker_weights: Path, tracker_params: object, threads: int,
+                reid_weights: Path) -> TrackCache:
+    """The cache of tracks made by these weights, parameters and torch threads (thread count changes
+    tracks in the sixth decimal), with features of these re-ID weights."""
+    for path in (tracker_weights, reid_weights):
+        if not path.is_file():
+            raise UserError(f"weights {path} not found")
+    return TrackCache(root, tracker_key=f"{file_digest(tracker_weights)}|{tracker_params!r}|{threads}",
+                      features_key=file_digest(reid_weights))
+
+
+class MemoisedFeatures:
+    """A FeatureSource that computes each (frame, box) crop's feature once.
+
+    Frames are named by ``image.key`` (``offline.FrameImage``); the frame is decoded only when a
+    box is new. An image without a key is passed through. ``memo`` can be saved and loaded."""
+
+    decodes_itself = True
+
+    def __init__(self, inner: FeatureSource, memo: dict | None = None) -> None:
+        self.inner = inner
+        self.memo: dict[tuple[str, int, bytes], np.ndarray] = memo if memo is not None else {}
+        self.computed = 0
+
+    def extract(self, image, boxes: np.ndarray) -> np.ndarray | None:
+        key = getattr(image, "key", None)
+        if key is None:
+            frame = image() if callable(image) else image
+            return None if frame is None else self.inner.extract(frame, boxes)
+        keys = [(*key, np.asarray(b, np.float64).tobytes()) for b in boxes]
+        missing = [i for i, k in enumerate(keys) if k not in self.memo]
+        if missing:
+            frame = image()
+            if frame is None:
+                return None
+            new = self.inner.extract(frame, np.asarray(boxes)[missing])
+            if new is None:
+                return None
+            for i, feature in zip(missing, new, strict=True):
+                self.memo[keys[i]] = feature
+            self.computed += len(missing)
+        return np.stack([self.memo[k] for k in keys])
+
+
+# -- the sweep -----------------------------------------------------------------
+@dataclass
+class _Tally:
+    per_camera: dict[str, Metrics] = field(default_factory=dict)
+    switches: list[SwitchEvent] = field(default_factory=list)
+    per_sequence: dict[str, float] = field(default_factory=dict)
+
+    def add(self, sequence: str, frames: list, engine: FusionEngine) -> None:
+        result = evaluate(fuse(frames, engine), mode="global")
+        self.per_sequence[sequence] = result.overall.ic
+        self.switches += result.switches
+        for cam, m in result.per_camera.items():
+            self.per_camera[cam] = self.per_camera[cam] + m if cam in self.per_camera else m
+
+    def row(self) -> dict[str, Any]:
+        overall = reduce(operator.add, self.per_camera.values())
+        kinds = switch_counts(self.switches)
+        row: dict[str, Any] = {f"IC_{c}": self.per_camera[c].ic for c in CAMERAS if c in self.per_camera}
+        row.update({"IC": overall.ic, "recall": overall.recall, "IDF1": overall.idf1,
+                    "hand-over": overall.handover_accuracy, "switches": overall.idsw})
+        row.update({kind: sum(by.values()) for kind, by in kinds.items()})
+        return row
+
+
+def select_sequences(benchmark: Path, split: str, patterns: Sequence[str] | None) -> list[Path]:
+    folder = benchmark / split
+    if not folder.is_dir():
+        raise UserError(f"no {split} split under {benchmark}; run: surround-reid simulate --benchmark {benchmark}")
+    bags = sorted(p for p in folder.iterdir() if (p / "metadata.yaml").exists())
+    if patterns:
+        bags = [b for b in bags if any(fnmatch(b.name, pat) for pat in patterns)]
+        if not bags:
+            raise UserError(f"no {split} sequence matches {' '.join(patterns)}")
+    return bags
+
+
+def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker], rig: Rig,
+                features: FeatureSource | None, variants: Sequence[Variant], cache: TrackCache,
+                progress: bool = True, json_path: Path | None = None) -> str:
+    """Replays every variant over every bag; the table of IC per camera, overall IC (and its
+    difference from the defaults), recall, IDF1, hand-over accuracy and switches by kind."""
+    tallies = {v.name: _Tally() for v in variants}
+    begin = time.monotonic()
+    for i, bag in enumerate(bags):
+        frames = cache.tracks(bag, make_tracker)
+        memo_path = cache.features_path(bag)
+        memo = MemoisedFeatures(features, _load(memo_path) or {}) if features is not None else None
+        for v in variants:
+            tallies[v.name].add(bag.name, frames, FusionEngine(rig, memo, v.fusion, spatial=v.spatial))
+        if memo is not None and memo.computed:
+            _store(memo_path, memo.memo)
+        if progress:
+            best = max(variants, key=lambda v: tallies[v.name].row()["IC"])
+            print(f"tune-fusion: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s, "
+                  f"{cache.tracked} tracked so far); best IC so far: {best.name} "
+                  f"{tallies[best.name].row()['IC']:.4f}", file=sys.stderr, flush=True)
+    rows = {v.name: tallies[v.name].row() for v in variants}
+    if json_path is not None:
+        json_path.write_text(json.dumps({
+            "sequences": [b.name for b in bags],
+            "variants": {v.name: {"fusion": v.fusion.__dict__, "spatial": v.spatial.__dict__} for v in variants},
+            "rows": rows, "per_sequence_ic": {v.name: tallies[v.name].per_sequence for v in variants},
+            "switches_by_kind": {v.name: switch_counts(tallies[v.name].switches) for v in variants}}, indent=1))
+    return format_sweep(rows, [b.name for b in bags])
+
+
+def format_sweep(rows: dict[str, dict[str, Any]], sequences: Sequence[str]) -> str:
+    ic_columns = [k for k in next(iter(rows.values())) if k.startswith("IC_")]
+    header = ["variant", *ic_columns, "IC", "dIC", "recall", "IDF1", "hand-over", "switches", "conflict",
+              "handover", "same_camera"]
+    default_ic = next(iter(rows.values()))["IC"]
+    body = []
+    for name, row in rows.items():
+        diff = row["IC"] - default_ic
+        body.append([name, *(format_value(row[c], 4) for c in ic_columns), format_value(row["IC"], 4),
+                     f"{diff:+.4f}", format_value(row["recall"], 3), format_value(row["IDF1"], 3),
+                     format_value(row["hand-over"], 3), str(row["switches"]), str(row["conflict"]),
+                     str(row["handover"]), str(row["same_camera"])])
+    title = f"Fusion sweep over {len(sequences)} sequences (IC on global ids; dIC: against the defaults)"
+    return format_table(header, body, title=title, rule_before=[1])
