@@ -102,6 +102,10 @@ def test_a_sweep_replays_cached_tracks_with_the_direct_runs_numbers(tmp_path: Pa
     assert numbers["variants"]["threshold=0.9"]["fusion"]["threshold"] == 0.9
     kinds = numbers["switches_by_kind"]["defaults"]
     assert sum(sum(by.values()) for by in kinds.values()) == direct.overall.idsw
+    by_range = numbers["switches_by_range"]["defaults"]
+    assert sum(sum(by.values()) for by in by_range.values()) == direct.overall.idsw
+    assert sum(numbers["rows"]["defaults"][f"conflict {r}"] for r in ("<10 m", "10-20 m", ">=20 m", "no ground")) \
+        == numbers["rows"]["defaults"]["conflict"]
     assert "Fusion sweep over 1 sequences" in text and "threshold=0.9" in text and "+0.0000" in text
     (tracks,) = (tmp_path / "cache" / "crossing_tiny").glob("tracks-*.pkl")
     (features,) = (tmp_path / "cache" / "crossing_tiny").glob("features-*.pkl")
@@ -129,3 +133,30 @@ def test_frame_image_names_its_frame_and_decodes(tmp_path: Path) -> None:
     _ok, jpeg = cv2.imencode(".jpg", np.full((8, 8, 3), 128, np.uint8))
     image = FrameImage("left", 5, jpeg.tobytes())
     assert image.key == ("left", 5) and image().shape == (8, 8, 3)
+
+
+def test_switches_are_binned_by_the_vehicles_distance_from_the_car() -> None:
+    from surround_reid_ros.evaluation.metrics import SwitchEvent
+    from surround_reid_ros.evaluation.tables import FrameData
+    from surround_reid_ros.fusion.tuning import switch_ranges
+
+    rig = load_rig((1280, 720))
+
+    def box_on(xy: tuple[float, float]) -> list[float]:  # a box whose bottom centre is that ground point
+        uv, ok = rig["left"].project(np.array([[xy[0], xy[1], 0.0]]))
+        assert ok[0]
+        u, v = uv[0]
+        return [u - 10, v - 15, u + 10, v]
+
+    frame = FrameData("left", 1, np.array([7, 8, 9]), np.array([box_on((-4.0, 3.0)), box_on((-12.0, 4.0)),
+                                                                  box_on((-30.0, 3.0))]), np.array([1]),
+                      np.array([box_on((-4.0, 3.0))]))
+    events = [SwitchEvent("left", 1, gt, 1, 2, "right", "conflict") for gt in (7, 8, 9)]
+    events.append(SwitchEvent("left", 1, 9, 1, 2, "left", "same_camera"))
+    events.append(SwitchEvent("left", 2, 9, 1, 2, "left", "same_camera"))  # no such frame
+    above = FrameData("left", 3, np.array([9]), np.array([[90.0, 85.0, 110.0, 100.0]]), np.array([1]),
+                      np.array([[90.0, 85.0, 110.0, 100.0]]))  # the box's bottom above the horizon
+    events.append(SwitchEvent("left", 3, 9, 1, 2, "right", "conflict"))
+    assert switch_ranges([frame, above], events, rig) == {
+        "conflict": {"<10 m": 1, "10-20 m": 1, ">=20 m": 1, "no ground": 1},
+        "same_camera": {">=20 m": 1, "no ground": 1}}

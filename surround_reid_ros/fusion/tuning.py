@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import operator
 import os
 import pickle
@@ -37,6 +38,7 @@ from surround_reid_ros import __version__
 from surround_reid_ros.errors import UserError
 from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, switch_counts
 from surround_reid_ros.evaluation.report import format_table, format_value
+from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import TrackedFrame, fuse, track_bag
 from surround_reid_ros.fusion.spatial import SpatialParams
@@ -226,16 +228,46 @@ class MemoisedFeatures:
 
 
 # -- the sweep -----------------------------------------------------------------
+RANGE_BINS = ((10.0, "<10 m"), (20.0, "10-20 m"), (math.inf, ">=20 m"), (math.nan, "no ground"))
+
+
+def switch_ranges(frames: Sequence[FrameData], switches: Sequence[SwitchEvent], rig: Rig) -> dict[str, dict[str, int]]:
+    """Switches by kind and by how far from the car (the vehicle frame's origin) their vehicle was:
+    the ground point under its ground-truth box's bottom centre, through the camera model; "no
+    ground" where that pixel's ray does not meet the ground (at or above the horizon: far)."""
+    index = {(f.camera, f.stamp_ns): f for f in frames}
+    out: dict[str, dict[str, int]] = {}
+    for event in switches:
+        frame = index.get((event.camera, event.stamp_ns))
+        hit = np.flatnonzero(frame.gt_ids == event.gt_id) if frame is not None else []
+        where = "no ground"
+        if len(hit):
+            box = frame.gt_boxes[hit[0]]
+            ground = rig[event.camera].pixel_to_ground(np.array([[0.5 * (box[0] + box[2]), box[3]]]))[0]
+            distance = float(np.hypot(ground[0], ground[1]))
+            if math.isfinite(distance):
+                where = next(name for limit, name in RANGE_BINS[:-1] if distance < limit)
+        by_range = out.setdefault(event.kind, {})
+        by_range[where] = by_range.get(where, 0) + 1
+    return out
+
+
 @dataclass
 class _Tally:
     per_camera: dict[str, Metrics] = field(default_factory=dict)
     switches: list[SwitchEvent] = field(default_factory=list)
     per_sequence: dict[str, float] = field(default_factory=dict)
+    by_range: dict[str, dict[str, int]] = field(default_factory=dict)
 
     def add(self, sequence: str, frames: list, engine: FusionEngine) -> None:
-        result = evaluate(fuse(frames, engine), mode="global")
+        fused = fuse(frames, engine)
+        result = evaluate(fused, mode="global")
         self.per_sequence[sequence] = result.overall.ic
         self.switches += result.switches
+        for kind, counts in switch_ranges(fused, result.switches, engine.rig).items():
+            mine = self.by_range.setdefault(kind, {})
+            for where, n in counts.items():
+                mine[where] = mine.get(where, 0) + n
         for cam, m in result.per_camera.items():
             self.per_camera[cam] = self.per_camera[cam] + m if cam in self.per_camera else m
 
@@ -246,6 +278,8 @@ class _Tally:
         row.update({"IC": overall.ic, "recall": overall.recall, "IDF1": overall.idf1,
                     "hand-over": overall.handover_accuracy, "switches": overall.idsw})
         row.update({kind: sum(by.values()) for kind, by in kinds.items()})
+        conflicts = self.by_range.get("conflict", {})
+        row.update({f"conflict {name}": conflicts.get(name, 0) for _, name in RANGE_BINS})
         return row
 
 
@@ -287,14 +321,16 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
             "sequences": [b.name for b in bags],
             "variants": {v.name: {"fusion": v.fusion.__dict__, "spatial": v.spatial.__dict__} for v in variants},
             "rows": rows, "per_sequence_ic": {v.name: tallies[v.name].per_sequence for v in variants},
-            "switches_by_kind": {v.name: switch_counts(tallies[v.name].switches) for v in variants}}, indent=1))
+            "switches_by_kind": {v.name: switch_counts(tallies[v.name].switches) for v in variants},
+            "switches_by_range": {v.name: tallies[v.name].by_range for v in variants}}, indent=1))
     return format_sweep(rows, [b.name for b in bags])
 
 
 def format_sweep(rows: dict[str, dict[str, Any]], sequences: Sequence[str]) -> str:
     ic_columns = [k for k in next(iter(rows.values())) if k.startswith("IC_")]
+    ranges = [f"conflict {name}" for _, name in RANGE_BINS]
     header = ["variant", *ic_columns, "IC", "dIC", "recall", "IDF1", "hand-over", "switches", "conflict",
-              "handover", "same_camera"]
+              *(r.removeprefix("conflict ") for r in ranges), "handover", "same_camera"]
     default_ic = next(iter(rows.values()))["IC"]
     body = []
     for name, row in rows.items():
@@ -302,6 +338,7 @@ def format_sweep(rows: dict[str, dict[str, Any]], sequences: Sequence[str]) -> s
         body.append([name, *(format_value(row[c], 4) for c in ic_columns), format_value(row["IC"], 4),
                      f"{diff:+.4f}", format_value(row["recall"], 3), format_value(row["IDF1"], 3),
                      format_value(row["hand-over"], 3), str(row["switches"]), str(row["conflict"]),
-                     str(row["handover"]), str(row["same_camera"])])
-    title = f"Fusion sweep over {len(sequences)} sequences (IC on global ids; dIC: against the defaults)"
+                     *(str(row[r]) for r in ranges), str(row["handover"]), str(row["same_camera"])])
+    title = (f"Fusion sweep over {len(sequences)} sequences (IC on global ids; dIC: against the defaults; "
+             "conflicts by the vehicle's distance from the car)")
     return format_table(header, body, title=title, rule_before=[1])
