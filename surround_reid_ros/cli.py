@@ -451,9 +451,10 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
     print(f"tune-fusion: {len(variants)} variants x {len(bags)} {args.split} sequences; tracks cached in "
           f"{args.cache}", file=sys.stderr)
     print(tune_fusion(bags, lambda: make(params), load_rig((1280, 720)), FeatureExtractor(args.reid_weights),
-                      variants, cache, json_path=args.json))
-    if args.json is not None:
-        print(f"tune-fusion: wrote {args.json}", file=sys.stderr)
+                      variants, cache, json_path=args.json, plot_path=args.plot))
+    for path in (args.json, args.plot):
+        if path is not None:
+            print(f"tune-fusion: wrote {path}", file=sys.stderr)
     return 0
 
 
@@ -744,6 +745,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--reid-weights", type=Path, help="attention-BDBnet weights (default: shipped)")
     p.add_argument("--json", type=Path, help="also write every variant's numbers and per-sequence IC here")
+    p.add_argument("--plot", type=Path, metavar="OUT.png",
+                   help="also draw each variant's IC and its conflicts by distance to this PNG")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1, as the README's numbers; part of the cache key)")
 

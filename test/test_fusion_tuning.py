@@ -92,7 +92,7 @@ def test_a_sweep_replays_cached_tracks_with_the_direct_runs_numbers(tmp_path: Pa
     variants = make_variants([parse_setting("threshold=0.9"), parse_setting("use_spatial=false")])
     cache = TrackCache(tmp_path / "cache", tracker_key="shipped|1", features_key="attention")
     text = tune_fusion([bag], lambda: make(CameraTrackerParams()), rig, extractor, variants, cache, progress=False,
-                       json_path=tmp_path / "sweep.json")
+                       json_path=tmp_path / "sweep.json", plot_path=tmp_path / "sweep.png")
     assert cache.tracked == 1
     numbers = json.loads((tmp_path / "sweep.json").read_text())
     assert list(numbers["rows"]) == ["defaults", "threshold=0.9", "use_spatial=False"]
@@ -106,6 +106,7 @@ def test_a_sweep_replays_cached_tracks_with_the_direct_runs_numbers(tmp_path: Pa
     assert sum(sum(by.values()) for by in by_range.values()) == direct.overall.idsw
     assert sum(numbers["rows"]["defaults"][f"conflict {r}"] for r in ("<10 m", "10-20 m", ">=20 m", "no ground")) \
         == numbers["rows"]["defaults"]["conflict"]
+    assert (tmp_path / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "Fusion sweep over 1 sequences" in text and "threshold=0.9" in text and "+0.0000" in text
     (tracks,) = (tmp_path / "cache" / "crossing_tiny").glob("tracks-*.pkl")
     (features,) = (tmp_path / "cache" / "crossing_tiny").glob("features-*.pkl")

@@ -37,7 +37,7 @@ import numpy as np
 from surround_reid_ros import __version__
 from surround_reid_ros.errors import UserError
 from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, switch_counts
-from surround_reid_ros.evaluation.report import format_table, format_value
+from surround_reid_ros.evaluation.report import format_table, format_value, grouped_bars
 from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import TrackedFrame, fuse, track_bag
@@ -297,7 +297,7 @@ def select_sequences(benchmark: Path, split: str, patterns: Sequence[str] | None
 
 def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker], rig: Rig,
                 features: FeatureSource | None, variants: Sequence[Variant], cache: TrackCache,
-                progress: bool = True, json_path: Path | None = None) -> str:
+                progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None) -> str:
     """Replays every variant over every bag; the table of IC per camera, overall IC (and its
     difference from the defaults), recall, IDF1, hand-over accuracy and switches by kind."""
     tallies = {v.name: _Tally() for v in variants}
@@ -323,7 +323,38 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
             "rows": rows, "per_sequence_ic": {v.name: tallies[v.name].per_sequence for v in variants},
             "switches_by_kind": {v.name: switch_counts(tallies[v.name].switches) for v in variants},
             "switches_by_range": {v.name: tallies[v.name].by_range for v in variants}}, indent=1))
+    if plot_path is not None:
+        plot_sweep(rows, plot_path)
     return format_sweep(rows, [b.name for b in bags])
+
+
+def plot_sweep(rows: dict[str, dict[str, Any]], path: Path) -> Path:
+    """IC per camera and over the three of each variant (the axis zoomed to where they differ), and its
+    conflicts stacked by the vehicle's distance from the car."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    items = list(rows.items())
+    figure = Figure(figsize=(max(8.0, 1.6 * len(items) + 4), 4.2), layout="constrained")
+    FigureCanvasAgg(figure)
+    ic_axes, conflict_axes = figure.subplots(1, 2)
+    keys = [k for k in items[0][1] if k.startswith("IC_")] + ["IC"]
+    values = [row[k] for _, row in items for k in keys if math.isfinite(row[k])]
+    low, high = (min(values), max(values)) if values else (0.0, 1.0)
+    pad = max(0.002, 0.15 * (high - low))
+    grouped_bars(ic_axes, items, keys, "IC on global ids", ylim=(low - pad, min(1.0, high + pad) + pad))
+    labels = [name.replace(" ", "\n").replace(SPATIAL_PREFIX, SPATIAL_PREFIX + "\n") for name, _ in items]
+    ic_axes.set_xticks(range(len(items)), labels, fontsize=7)
+    bottom = np.zeros(len(items))
+    for _, name in RANGE_BINS:
+        counts = np.array([row[f"conflict {name}"] for _, row in items], float)
+        conflict_axes.bar(range(len(items)), counts, 0.6, bottom=bottom, label=name)
+        bottom += counts
+    conflict_axes.set_xticks(range(len(items)), labels, fontsize=7)
+    conflict_axes.set_title("conflicts by the vehicle's distance from the car")
+    conflict_axes.legend(fontsize=7)
+    figure.savefig(path, dpi=100)
+    return path
 
 
 def format_sweep(rows: dict[str, dict[str, Any]], sequences: Sequence[str]) -> str:
