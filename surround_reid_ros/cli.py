@@ -723,7 +723,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="multi-camera: which split (train: for tuning the fusion parameters; default test)")
     p.add_argument("--cache", type=Path, metavar="DIR",
                    help="multi-camera: read the tracks from (or keep them in) this cache, the one tune-fusion "
-                        "uses (e.g. runs/tune_fusion); default: track afresh")
+                        "uses (e.g. runs/tune_fusion; tracks made with other --threads are made again); "
+                        "default: track afresh")
 
     p = add("tune-fusion", cmd_tune_fusion,
             "Sweep the fusion's parameters on benchmark sequences: each sequence is tracked once (tracks cached "
