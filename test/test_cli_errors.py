@@ -34,6 +34,10 @@ def test_tune_fusion_bad_setting_or_benchmark(tmp_path: Path) -> None:
     assert_one_line_error(run_cli("tune-fusion", "--set", "merge_frames=four"), "merge_frames is an int")
     assert_one_line_error(run_cli("tune-fusion", "--base", "threshold=0.5,0.6"), "one value per parameter")
     assert_one_line_error(run_cli("tune-fusion", "--benchmark", tmp_path), "no train split")
+    (tmp_path / "train" / "crossing_00").mkdir(parents=True)
+    (tmp_path / "train" / "crossing_00" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    assert_one_line_error(run_cli("tune-fusion", "--benchmark", tmp_path, "--sequences", "*_07"),
+                          "no train sequence matches *_07")
 
 
 def test_play_missing_bag() -> None:
