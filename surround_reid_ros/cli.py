@@ -395,6 +395,7 @@ def cmd_ablate(args: argparse.Namespace) -> int:
                                    json_path=args.json, plot_path=args.plot))
     else:
         from surround_reid_ros.fusion.ablation import ablate_multi_camera
+        from surround_reid_ros.fusion.tuning import track_cache
         from surround_reid_ros.reid.extractor import FeatureExtractor
         from surround_reid_ros.simulation.sequence import load_rig
         from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
@@ -407,7 +408,7 @@ def cmd_ablate(args: argparse.Namespace) -> int:
             print(f"ablate: no plain BDB weights at {args.baseline_weights}, so no Baseline row; train them with: "
                   f"surround-reid train-reid --drop batch --out {args.baseline_weights.parent}", file=sys.stderr)
         params = CameraTrackerParams()
-        cache = (_track_cache(args.cache, args.weights, params, args.threads, args.reid_weights)
+        cache = (track_cache(args.cache, args.weights, params, args.threads, args.reid_weights)
                  if args.cache is not None else None)
         print(ablate_multi_camera(args.benchmark, lambda: make(params), load_rig((1280, 720)),
                                   features, max_sequences=args.max_sequences, split=split, json_path=args.json,
@@ -418,20 +419,16 @@ def cmd_ablate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _track_cache(root: Path, tracker_weights: Path | None, params: object, threads: int,
-                 reid_weights: Path | None):
-    from surround_reid_ros.fusion.tuning import track_cache
-    from surround_reid_ros.reid.weights import SHIPPED as REID_WEIGHTS
-    from surround_reid_ros.tracking.weights import SHIPPED as TRACKER_WEIGHTS
-
-    return track_cache(root, Path(tracker_weights or TRACKER_WEIGHTS), params, threads,
-                       Path(reid_weights or REID_WEIGHTS))
-
-
 def cmd_tune_fusion(args: argparse.Namespace) -> int:
     import torch
 
-    from surround_reid_ros.fusion.tuning import make_variants, parse_setting, select_sequences, tune_fusion
+    from surround_reid_ros.fusion.tuning import (
+        make_variants,
+        parse_setting,
+        select_sequences,
+        track_cache,
+        tune_fusion,
+    )
     from surround_reid_ros.reid.extractor import FeatureExtractor
     from surround_reid_ros.simulation.sequence import load_rig
     from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
@@ -446,7 +443,7 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
     bags = select_sequences(args.benchmark, args.split, args.sequences)
     torch.set_num_threads(args.threads)
     params = CameraTrackerParams()
-    cache = _track_cache(args.cache, args.weights, params, args.threads, args.reid_weights)
+    cache = track_cache(args.cache, args.weights, params, args.threads, args.reid_weights)
     make = siamrpn_tracker_factory(args.weights)
     print(f"tune-fusion: {len(variants)} variants x {len(bags)} {args.split} sequences; tracks cached in "
           f"{args.cache}", file=sys.stderr)

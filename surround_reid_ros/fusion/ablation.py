@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 from functools import reduce
 from pathlib import Path
 
-from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, switch_counts
+from surround_reid_ros.evaluation.metrics import Metrics, switch_counts
 from surround_reid_ros.evaluation.report import (
     format_paper_table,
     format_switch_counts,
@@ -34,8 +34,8 @@ from surround_reid_ros.evaluation.report import (
     ic_bars,
 )
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
-from surround_reid_ros.fusion.offline import fuse, track_bag
-from surround_reid_ros.fusion.tuning import MemoisedFeatures, TrackCache
+from surround_reid_ros.fusion.offline import track_bag
+from surround_reid_ros.fusion.tuning import MemoisedFeatures, Tally, TrackCache
 from surround_reid_ros.geometry.rig import Rig
 from surround_reid_ros.io.topics import CAMERAS
 from surround_reid_ros.tracking.camera_tracker import CameraTracker
@@ -107,25 +107,22 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     again. Each crop's features are computed once per bag and shared by the rows that use them."""
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     variants = [v for v in table3_variants(base or FusionParams()) if v.features is None or v.features in features]
-    totals: dict[str, dict[str, Metrics]] = {v.name: {} for v in variants}
-    per_sequence: dict[str, dict[str, float]] = {}  # sequence -> row -> IC over the three cameras
-    switches: dict[str, list[SwitchEvent]] = {v.name: [] for v in variants}
+    tallies = {v.name: Tally() for v in variants}
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = cache.tracks(bag, make_tracker) if cache is not None else track_bag(bag, make_tracker)
         memos = {name: MemoisedFeatures(source) for name, source in features.items()}
         for v in variants:
-            engine = FusionEngine(rig, memos[v.features] if v.features else None, v.params)
-            result = evaluate(fuse(frames, engine), mode="global")
-            per_sequence.setdefault(bag.name, {})[v.name] = result.overall.ic
-            switches[v.name] += result.switches
-            for cam, m in result.per_camera.items():
-                acc = totals[v.name]
-                acc[cam] = acc[cam] + m if cam in acc else m
+            tallies[v.name].add(bag.name, frames, FusionEngine(rig, memos[v.features] if v.features else None,
+                                                               v.params))
         if progress:
-            ic = {v.name: [round(totals[v.name][c].ic, 3) for c in CAMERAS if c in totals[v.name]] for v in variants}
+            ic = {n: [round(t.per_camera[c].ic, 3) for c in CAMERAS if c in t.per_camera] for n, t in tallies.items()}
             print(f"ablate: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s); IC so far: {ic}",
                   file=sys.stderr, flush=True)
+    totals = {name: t.per_camera for name, t in tallies.items()}
+    switches = {name: t.switches for name, t in tallies.items()}
+    # sequence -> row -> IC over the three cameras
+    per_sequence = {b.name: {name: t.per_sequence[b.name] for name, t in tallies.items()} for b in bags}
     rows = [_row(v.name, totals[v.name]) for v in variants]
     if json_path is not None:
         json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows),

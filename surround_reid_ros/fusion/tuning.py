@@ -183,10 +183,14 @@ class TrackCache:
         return self._path(bag, "features", self.tracker_key + "|" + self.features_key)
 
 
-def track_cache(root: Path, tracker_weights: Path, tracker_params: object, threads: int,
-                reid_weights: Path) -> TrackCache:
-    """The cache of tracks made by these weights, parameters and torch threads (thread count changes
-    tracks in the sixth decimal), with features of these re-ID weights."""
+def track_cache(root: Path, tracker_weights: Path | None, tracker_params: object, threads: int,
+                reid_weights: Path | None) -> TrackCache:
+    """The cache of tracks made by these weights (None: the shipped ones), parameters and torch
+    threads (thread count changes tracks in the sixth decimal), with features of these re-ID weights."""
+    from surround_reid_ros.reid.weights import SHIPPED as REID_WEIGHTS
+    from surround_reid_ros.tracking.weights import SHIPPED as TRACKER_WEIGHTS
+
+    tracker_weights, reid_weights = Path(tracker_weights or TRACKER_WEIGHTS), Path(reid_weights or REID_WEIGHTS)
     for path in (tracker_weights, reid_weights):
         if not path.is_file():
             raise UserError(f"weights {path} not found")
@@ -228,7 +232,9 @@ class MemoisedFeatures:
 
 
 # -- the sweep -----------------------------------------------------------------
-RANGE_BINS = ((10.0, "<10 m"), (20.0, "10-20 m"), (math.inf, ">=20 m"), (math.nan, "no ground"))
+RANGE_BINS = ((10.0, "<10 m"), (20.0, "10-20 m"), (math.inf, ">=20 m"))
+NO_GROUND = "no ground"
+RANGE_NAMES = (*(name for _, name in RANGE_BINS), NO_GROUND)
 
 
 def switch_ranges(frames: Sequence[FrameData], switches: Sequence[SwitchEvent], rig: Rig) -> dict[str, dict[str, int]]:
@@ -240,20 +246,22 @@ def switch_ranges(frames: Sequence[FrameData], switches: Sequence[SwitchEvent], 
     for event in switches:
         frame = index.get((event.camera, event.stamp_ns))
         hit = np.flatnonzero(frame.gt_ids == event.gt_id) if frame is not None else []
-        where = "no ground"
+        where = NO_GROUND
         if len(hit):
             box = frame.gt_boxes[hit[0]]
             ground = rig[event.camera].pixel_to_ground(np.array([[0.5 * (box[0] + box[2]), box[3]]]))[0]
             distance = float(np.hypot(ground[0], ground[1]))
             if math.isfinite(distance):
-                where = next(name for limit, name in RANGE_BINS[:-1] if distance < limit)
+                where = next(name for limit, name in RANGE_BINS if distance < limit)
         by_range = out.setdefault(event.kind, {})
         by_range[where] = by_range.get(where, 0) + 1
     return out
 
 
 @dataclass
-class _Tally:
+class Tally:
+    """One variant's scores summed over sequences (the sweep's and Table 3's rows)."""
+
     per_camera: dict[str, Metrics] = field(default_factory=dict)
     switches: list[SwitchEvent] = field(default_factory=list)
     per_sequence: dict[str, float] = field(default_factory=dict)
@@ -279,7 +287,7 @@ class _Tally:
                     "hand-over": overall.handover_accuracy, "switches": overall.idsw})
         row.update({kind: sum(by.values()) for kind, by in kinds.items()})
         conflicts = self.by_range.get("conflict", {})
-        row.update({f"conflict {name}": conflicts.get(name, 0) for _, name in RANGE_BINS})
+        row.update({f"conflict {name}": conflicts.get(name, 0) for name in RANGE_NAMES})
         return row
 
 
@@ -300,7 +308,7 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
                 progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None) -> str:
     """Replays every variant over every bag; the table of IC per camera, overall IC (and its
     difference from the defaults), recall, IDF1, hand-over accuracy and switches by kind."""
-    tallies = {v.name: _Tally() for v in variants}
+    tallies = {v.name: Tally() for v in variants}
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = cache.tracks(bag, make_tracker)
@@ -346,7 +354,7 @@ def plot_sweep(rows: dict[str, dict[str, Any]], path: Path) -> Path:
     labels = [name.replace(" ", "\n").replace(SPATIAL_PREFIX, SPATIAL_PREFIX + "\n") for name, _ in items]
     ic_axes.set_xticks(range(len(items)), labels, fontsize=7)
     bottom = np.zeros(len(items))
-    for _, name in RANGE_BINS:
+    for name in RANGE_NAMES:
         counts = np.array([row[f"conflict {name}"] for _, row in items], float)
         conflict_axes.bar(range(len(items)), counts, 0.6, bottom=bottom, label=name)
         bottom += counts
@@ -359,9 +367,9 @@ def plot_sweep(rows: dict[str, dict[str, Any]], path: Path) -> Path:
 
 def format_sweep(rows: dict[str, dict[str, Any]], sequences: Sequence[str]) -> str:
     ic_columns = [k for k in next(iter(rows.values())) if k.startswith("IC_")]
-    ranges = [f"conflict {name}" for _, name in RANGE_BINS]
+    ranges = [f"conflict {name}" for name in RANGE_NAMES]
     header = ["variant", *ic_columns, "IC", "dIC", "recall", "IDF1", "hand-over", "switches", "conflict",
-              *(r.removeprefix("conflict ") for r in ranges), "handover", "same_camera"]
+              *RANGE_NAMES, "handover", "same_camera"]
     default_ic = next(iter(rows.values()))["IC"]
     body = []
     for name, row in rows.items():
