@@ -36,13 +36,13 @@ def messages(bag: Path) -> list[tuple[str, int, bytes]]:
 @pytest.fixture(scope="module")
 def overtaken_bag(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("sim") / "overtaken"
-    simulate_sequence(path, "overtaken_left", seed=3, duration=0.4, progress=False)
+    simulate_sequence(path, "overtaken_left", seed=1, duration=0.4, progress=False)
     return path
 
 
 def test_same_seed_same_bag(tmp_path: Path, overtaken_bag: Path) -> None:
     again = tmp_path / "again"
-    simulate_sequence(again, "overtaken_left", seed=3, duration=0.4, progress=False, threads=1)
+    simulate_sequence(again, "overtaken_left", seed=1, duration=0.4, progress=False, threads=1)
     assert messages(again) == messages(overtaken_bag)  # byte for byte, whatever the threading
     other = tmp_path / "other"
     simulate_sequence(other, "overtaken_left", seed=4, duration=0.1, progress=False)
@@ -237,3 +237,22 @@ def test_cli_simulate_errors(tmp_path: Path) -> None:
     assert r.returncode == 2 and "unknown scenario" in r.stderr
     r = run_cli("simulate", "--benchmark", tmp_path / "b", "--only", "nope_00")
     assert r.returncode == 2 and "not benchmark sequences" in r.stderr
+
+
+def test_no_camera_sees_through_the_ego_body() -> None:
+    """A pixel left visible must not look through the car's own body: faces are culled from
+    behind, so an open shell once let the mirror cameras see the road (and vehicles) on the far
+    side of the car through the missing greenhouse, 15 % of their image."""
+    from surround_reid_ros.simulation.sequence import CameraPipeline
+
+    world = make_world("crossing", seed=1, duration=0.2)
+    for index, name in enumerate(("front", "left", "right")):
+        pipe = CameraPipeline(RIG[name], world, 1, index, DetectorParams(), 90)
+        v, u = np.nonzero(~pipe.hidden[::3, ::3])
+        rays = RIG[name].pixel_to_ray(np.stack([u, v], 1) * 3.0 + 0.5, frame="vehicle")
+        inside = np.zeros(len(rays), bool)
+        for t in np.linspace(0.05, 5.0, 100):  # the cabin's core, well inside the body's outline
+            q = RIG[name].translation + t * rays
+            inside |= (q[:, 0] > -0.9) & (q[:, 0] < 3.6) & (np.abs(q[:, 1]) < 0.6) & (q[:, 2] > 0.3) & (q[:, 2] < 1.3)
+        assert not inside.any(), f"{name}: {inside.sum()} visible pixels look through the ego body"
+        assert pipe.ego_mask.mean() > 0.15  # the body is in every view

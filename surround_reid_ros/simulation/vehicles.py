@@ -256,12 +256,17 @@ class VehicleAppearance:
         return np.array([[[xf, half, 0.0], [xb, half, 0.0]], [[xf, -half, 0.0], [xb, -half, 0.0]]])
 
 
+SEAM_M = 0.03  # the greenhouse reaches this far below the shoulder: no crack where edges are subdivided apart
+
+
 def ego_body_mesh() -> Mesh:
     """The ego car's own body as its cameras see it (vehicle frame: origin under the rear axle).
 
     Shaped to the WoodScape rig: the front camera sits in the grille above the bumper,
     the mirror cameras under the wing mirrors just outside doors that tuck in towards
-    the sill and narrow towards both ends, the rear camera above the rear bumper.
+    the sill and narrow towards both ends, the rear camera above the rear bumper. The shell is
+    closed above the sill (decks, greenhouse, roof): faces are culled from behind, so through an
+    open one a mirror camera would see the road on the car's far side.
     """
     b = MeshBuilder()
     paint = (0.52, 0.53, 0.55)
@@ -269,6 +274,14 @@ def ego_body_mesh() -> Mesh:
     half = [0.74, 0.86, 0.895, 0.895, 0.84, 0.70]
     zs = [0.25, 0.55, 0.92]
     inset = [0.07, 0.0, 0.035]  # tuck-in of the door towards the sill and the shoulder
+    shoulder_z = zs[-1]
+
+    def shoulder(x: float) -> float:
+        return float(np.interp(x, xs, half)) - inset[-1]
+
+    cabin_base_x = (-0.6, -0.2, 0.9, 2.45)  # the windows' lower edge, rear screen to windscreen
+    cabin_roof_x = (0.05, 1.65)
+    roof_half, roof_z = 0.68, 1.45
     for sign in (1.0, -1.0):
         for i in range(len(xs) - 1):
             for j in range(len(zs) - 1):
@@ -277,6 +290,24 @@ def ego_body_mesh() -> Mesh:
                 b.face(corners, paint, Material.PAINT, outward=(0.0, sign, 0.0))
         for x in (2.80, 0.0):
             _wheel(b, x, sign * 0.80, sign, 0.32, parent=-1)
+        # the greenhouse: a mirror camera looking across the car sees its own windows
+        base = [(x, shoulder(x)) for x in cabin_base_x]
+        roof_edge = [(x, roof_half) for x in cabin_roof_x[::-1]]
+        b.face([[x, sign * h, shoulder_z - SEAM_M] for x, h in base] + [[x, sign * h, roof_z] for x, h in roof_edge],
+               GLASS, Material.GLASS, outward=(0.0, sign, 0.0))
+    # the decks at shoulder height in front of and behind the greenhouse, its front and rear screens, the roof
+    for xa, xb, pitch in ((cabin_base_x[-1], xs[-1], 1.0), (xs[0], cabin_base_x[0], -1.0)):
+        outline = sorted({xa, xb, *(x for x in xs if xa < x < xb)})
+        deck = [[x, shoulder(x), shoulder_z] for x in outline] + [[x, -shoulder(x), shoulder_z] for x in outline[::-1]]
+        b.face(deck, paint, Material.PAINT, outward=(0, 0, 1))
+        xe, xr = (cabin_base_x[-1], cabin_roof_x[-1]) if pitch > 0 else (cabin_base_x[0], cabin_roof_x[0])
+        b.face([[xe, -shoulder(xe), shoulder_z], [xe, shoulder(xe), shoulder_z],
+                [xr, roof_half, roof_z], [xr, -roof_half, roof_z]],
+               GLASS, Material.GLASS, outward=(pitch, 0, 0.5))
+    xr0, xr1 = cabin_roof_x[0], cabin_roof_x[-1]
+    b.face([[xr0, -roof_half, roof_z], [xr1, -roof_half, roof_z],
+            [xr1, roof_half, roof_z], [xr0, roof_half, roof_z]],
+           paint, Material.ROOF, outward=(0, 0, 1))
     # bumpers: the front camera looks over the front one, the rear camera over the rear one
     for x_face, x_in, sign in ((3.80, 3.55, 1.0), (-1.10, -0.85, -1.0)):
         top = 0.60 if sign > 0 else 0.82
