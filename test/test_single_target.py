@@ -119,7 +119,7 @@ def frozen_factory():
 def small_benchmark(tmp_path_factory) -> Path:
     """A benchmark folder with one 2-second test sequence (no train split)."""
     root = tmp_path_factory.mktemp("bench")
-    simulate_sequence(root / "test" / "overtaken", "overtaken_left", seed=3, duration=2.0, progress=False, threads=1)
+    simulate_sequence(root / "test" / "overtaken", "overtaken_left", seed=2, duration=2.0, progress=False, threads=1)
     return root
 
 
