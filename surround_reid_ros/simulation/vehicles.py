@@ -296,11 +296,12 @@ def ego_body_mesh() -> Mesh:
         b.face([[x, sign * h, shoulder_z - SEAM_M] for x, h in base] + [[x, sign * h, roof_z] for x, h in roof_edge],
                GLASS, Material.GLASS, outward=(0.0, sign, 0.0))
     # the decks at shoulder height in front of and behind the greenhouse, its front and rear screens, the roof
-    for xa, xb, pitch in ((cabin_base_x[-1], xs[-1], 1.0), (xs[0], cabin_base_x[0], -1.0)):
-        outline = sorted({xa, xb, *(x for x in xs if xa < x < xb)})
+    for end, pitch in ((-1, 1.0), (0, -1.0)):  # the front end, then the rear end
+        xe, xr = cabin_base_x[end], cabin_roof_x[end]
+        low, high = sorted((xe, xs[end]))
+        outline = sorted({low, high, *(x for x in xs if low < x < high)})
         deck = [[x, shoulder(x), shoulder_z] for x in outline] + [[x, -shoulder(x), shoulder_z] for x in outline[::-1]]
         b.face(deck, paint, Material.PAINT, outward=(0, 0, 1))
-        xe, xr = (cabin_base_x[-1], cabin_roof_x[-1]) if pitch > 0 else (cabin_base_x[0], cabin_roof_x[0])
         b.face([[xe, -shoulder(xe), shoulder_z], [xe, shoulder(xe), shoulder_z],
                 [xr, roof_half, roof_z], [xr, -roof_half, roof_z]],
                GLASS, Material.GLASS, outward=(pitch, 0, 0.5))
