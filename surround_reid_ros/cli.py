@@ -448,7 +448,7 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
     print(f"tune-fusion: {len(variants)} variants x {len(bags)} {args.split} sequences; tracks cached in "
           f"{args.cache}", file=sys.stderr)
     print(tune_fusion(bags, lambda: make(params), load_rig((1280, 720)), FeatureExtractor(args.reid_weights),
-                      variants, cache, json_path=args.json, plot_path=args.plot))
+                      variants, cache, json_path=args.json, plot_path=args.plot, explain=args.explain_conflicts))
     for path in (args.json, args.plot):
         if path is not None:
             print(f"tune-fusion: wrote {path}", file=sys.stderr)
@@ -747,6 +747,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also draw each variant's IC and its conflicts by distance to this PNG")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (default 1, as the README's numbers; part of the cache key)")
+    p.add_argument("--explain-conflicts", action="store_true",
+                   help="also count each variant's conflict frames by what held the track-to-track merge back "
+                        "(two more replays per variant)")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
     p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")

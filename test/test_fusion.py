@@ -317,3 +317,34 @@ def test_fusion_node_declares_every_engine_parameter() -> None:
     declared = {spec.name for spec in FusionNode.PARAMETERS}
     assert set(FusionParams.__dataclass_fields__) <= declared
     assert set(SpatialParams.__dataclass_fields__) <= declared
+
+
+def test_merge_blocker_and_conflict_blockers_say_what_keeps_two_ids_of_one_vehicle(rig) -> None:
+    from surround_reid_ros.fusion.conflicts import conflict_blockers
+    from surround_reid_ros.fusion.engine import MERGE_BLOCKERS
+    from surround_reid_ros.fusion.offline import TrackedFrame
+
+    a, b = AHEAD_LEFT, ((8.0, 3.3), (5.5, 3.3))  # two vehicles the wheels cannot tell apart
+    scene = {"left": [(1, a), (2, b)], "front": [(5, a), (6, b)]}
+    never = FusionParams(use_appearance=False, threshold=100.0, retry_frames=0)  # every target a new id
+    engine = FusionEngine(rig, None, never)
+    ids = replay(engine, rig, 2, scene)
+    assert engine.merge_blocker("front", ids["front"][5], "left", ids["left"][1], 33_333_333) == \
+        "fewer comparisons than merge_frames"
+    ids = replay(engine, rig, 10, scene, start_ns=2 * 33_333_333)
+    last = 11 * 33_333_333
+    assert engine.merge_blocker("front", ids["front"][5], "left", ids["left"][1], last) == "a rival within merge_margin"
+    assert engine.merge_blocker("front", 10_000, "left", ids["left"][1], last) == "an id no longer held"
+
+    frames = []  # the same scene as scored frames: each vehicle is its own ground truth
+    for k in range(12):
+        for camera in ("left", "front"):
+            tracklets = [tracklet(rig, camera, lid, *w) for lid, w in scene[camera]]
+            frames.append(TrackedFrame(camera, k * 33_333_333, b"", tracklets, np.array([1, 2]),
+                                       np.stack([t.box for t in tracklets])))
+    counts = conflict_blockers(frames, lambda: FusionEngine(rig, None, never))
+    assert set(counts) <= set(MERGE_BLOCKERS)
+    assert counts["fewer comparisons than merge_frames"] > 0 and counts["a rival within merge_margin"] > 0
+    assert sum(counts.values()) >= 2 * 10  # both vehicles, every frame once the ids first differ
+    apart = conflict_blockers(frames, lambda: FusionEngine(rig, None, replace(never, threshold=0.3)))
+    assert sum(apart.values()) == 0  # handed over at the first association: no conflict at all

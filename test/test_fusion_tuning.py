@@ -115,9 +115,14 @@ def test_a_sweep_replays_cached_tracks_with_the_direct_runs_numbers(tmp_path: Pa
         raise AssertionError("tracked again although the tracks are cached")
 
     cache = TrackCache(tmp_path / "cache", tracker_key="shipped|1", features_key="attention")
-    tune_fusion([bag], no_tracking, rig, extractor, variants, cache, progress=False, json_path=tmp_path / "again.json")
+    text = tune_fusion([bag], no_tracking, rig, extractor, variants, cache, progress=False,
+                       json_path=tmp_path / "again.json", explain=True)
     assert cache.tracked == 0
-    assert json.loads((tmp_path / "again.json").read_text())["rows"] == numbers["rows"]
+    again = json.loads((tmp_path / "again.json").read_text())
+    assert again["rows"] == numbers["rows"]
+    for name, row in again["rows"].items():  # every conflict frame has one reason
+        assert sum(again["conflict_blockers"][name].values()) == row["conflict"]
+    assert "Conflict frames by what held the track-to-track step back" in text
     # other tracker settings are other tracks: tracked again, the old file replaced; a corrupt file is rebuilt
     cache = TrackCache(tmp_path / "cache", tracker_key="other|1", features_key="attention")
     tune_fusion([bag], lambda: make(CameraTrackerParams()), rig, extractor, variants[:1], cache, progress=False)

@@ -26,7 +26,7 @@ front, right — the paper's order, left<->front first, then front<->right). Per
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Container
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -47,6 +47,11 @@ from surround_reid_ros.fusion.regions import (
 from surround_reid_ros.fusion.spatial import GroundWheels, SpatialParams, compare, lift_wheels, mahalanobis_all
 from surround_reid_ros.geometry.rig import Rig
 
+MERGE_BLOCKERS = (  # FusionEngine.merge_blocker's answers, in the order it checks them
+    "an id no longer held", "never compared recently", "fewer comparisons than merge_frames",
+    "mean d^2 above merge_mean_chi2", "a rival within merge_margin", "crossed; the other pair never compared recently",
+    "crossed; the other pair short of evidence or above merge_mean_chi2",
+    "crossed; the other pair has a rival within merge_margin", "agrees; not acted on this frame")
 TENTATIVE, TRACKED, OCCLUDED, LOST, COASTING = 0, 1, 2, 3, 4  # surround_reid_msgs/Tracklet STATE_*
 CAMERA_ORDER = {"left": 0, "front": 1, "right": 2}  # within one stamp (paper: left<->front, then front<->right)
 
@@ -323,9 +328,7 @@ class FusionEngine:
                     total, weight, n, last = self._agreement.get(key, (0.0, 0.0, 0, -1))
                     if stamp_ns > last:
                         self._agreement[key] = (decay * total + min(d2, cap), decay * weight + 1.0, n + 1, stamp_ns)
-            means = {(lid, olid): (t / w, n) for (c, lid, o, olid), (t, w, n, last) in self._agreement.items()
-                     if c == camera and o == name and lid in measured and olid in st.local_to_global
-                     and stamp_ns - last <= window_ns}
+            means = self._pair_means(camera, name, stamp_ns, measured)
             for (lid, olid), (mean, n) in means.items():
                 g, h = measured[lid][0], st.local_to_global[olid]
                 if g == h or n < p.merge_frames or mean > p.merge_mean_chi2:
@@ -366,6 +369,47 @@ class FusionEngine:
         stale = p.merge_window_s * 1e9 + 1e9
         self._agreement = {k: v for k, v in self._agreement.items() if stamp_ns - v[3] <= stale}
         return changed
+
+    def _pair_means(self, camera: str, other: str, stamp_ns: int,
+                    tracks: Container[int]) -> dict[tuple[int, int], tuple[float, int]]:
+        """(local id here, local id there) -> (mean capped d^2, comparisons) of the pairs of ``tracks``
+        of ``camera`` with live tracks of ``other`` compared within ``merge_window_s``."""
+        window_ns = int(self.params.merge_window_s * 1e9)
+        live = self.cameras[other].local_to_global
+        return {(lid, olid): (t / w, n) for (c, lid, o, olid), (t, w, n, last) in self._agreement.items()
+                if c == camera and o == other and lid in tracks and olid in live and stamp_ns - last <= window_ns}
+
+    def merge_blocker(self, camera: str, global_id: int, other: str, other_global_id: int, stamp_ns: int) -> str:
+        """Why the track-to-track step has not (yet) joined ``global_id`` of ``camera`` and
+        ``other_global_id`` of ``other``, one vehicle's two ids (a conflict), right after ``camera``'s
+        frame at ``stamp_ns``: one of ``MERGE_BLOCKERS``. For diagnostics (``fusion.conflicts``); the
+        pairs are those of every track of ``camera``, where the step itself takes this frame's
+        tracked ones with wheel points."""
+        p = self.params
+        here, there = self.cameras[camera], self.cameras[other]
+        lid, olid = here.local_of().get(global_id), there.local_of().get(other_global_id)
+        if lid is None or olid is None:
+            return "an id no longer held"
+        means = self._pair_means(camera, other, stamp_ns, here.local_to_global)
+        pair = means.get((lid, olid))
+        if pair is None:
+            return "never compared recently"
+        if pair[1] < p.merge_frames:
+            return "fewer comparisons than merge_frames"
+        if pair[0] > p.merge_mean_chi2:
+            return "mean d^2 above merge_mean_chi2"
+        if not self._unrivalled(means, lid, olid, pair[0]):
+            return "a rival within merge_margin"
+        if other_global_id in here.live() and global_id in there.live():  # crossed: only a swap joins them
+            partner, other_partner = here.local_of()[other_global_id], there.local_of()[global_id]
+            crossing = means.get((partner, other_partner))
+            if crossing is None:
+                return "crossed; the other pair never compared recently"
+            if crossing[1] < p.merge_frames or crossing[0] > p.merge_mean_chi2:
+                return "crossed; the other pair short of evidence or above merge_mean_chi2"
+            if not self._unrivalled(means, partner, other_partner, crossing[0]):
+                return "crossed; the other pair has a rival within merge_margin"
+        return "agrees; not acted on this frame"
 
     def _unrivalled(self, means: dict[tuple[int, int], tuple[float, int]], lid: int, olid: int, mean: float) -> bool:
         """No pair that shares one of the two tracks (with half the evidence) fits within ``merge_margin``."""

@@ -39,7 +39,8 @@ from surround_reid_ros.errors import UserError
 from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, switch_counts
 from surround_reid_ros.evaluation.report import format_table, format_value, grouped_bars
 from surround_reid_ros.evaluation.tables import FrameData
-from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
+from surround_reid_ros.fusion.conflicts import conflict_blockers
+from surround_reid_ros.fusion.engine import MERGE_BLOCKERS, FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import TrackedFrame, fuse, track_bag
 from surround_reid_ros.fusion.spatial import SpatialParams
 from surround_reid_ros.geometry.rig import Rig
@@ -266,6 +267,7 @@ class Tally:
     switches: list[SwitchEvent] = field(default_factory=list)
     per_sequence: dict[str, float] = field(default_factory=dict)
     by_range: dict[str, dict[str, int]] = field(default_factory=dict)
+    blockers: dict[str, int] = field(default_factory=dict)  # conflict frames by what held the merge back
 
     def add(self, sequence: str, frames: list, engine: FusionEngine) -> None:
         fused = fuse(frames, engine)
@@ -305,9 +307,12 @@ def select_sequences(benchmark: Path, split: str, patterns: Sequence[str] | None
 
 def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker], rig: Rig,
                 features: FeatureSource | None, variants: Sequence[Variant], cache: TrackCache,
-                progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None) -> str:
+                progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
+                explain: bool = False) -> str:
     """Replays every variant over every bag; the table of IC per camera, overall IC (and its
-    difference from the defaults), recall, IDF1, hand-over accuracy and switches by kind."""
+    difference from the defaults), recall, IDF1, hand-over accuracy and switches by kind; with
+    ``explain``, also the conflict frames by what held the track-to-track step back
+    (``fusion.conflicts``, two more replays per variant)."""
     tallies = {v.name: Tally() for v in variants}
     begin = time.monotonic()
     for i, bag in enumerate(bags):
@@ -316,6 +321,12 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
         memo = MemoisedFeatures(features, _load(memo_path) or {}) if features is not None else None
         for v in variants:
             tallies[v.name].add(bag.name, frames, FusionEngine(rig, memo, v.fusion, spatial=v.spatial))
+            if explain:
+                found = conflict_blockers(frames, lambda v=v, memo=memo: FusionEngine(rig, memo, v.fusion,
+                                                                                        spatial=v.spatial))
+                mine = tallies[v.name].blockers
+                for reason, n in found.items():
+                    mine[reason] = mine.get(reason, 0) + n
         if memo is not None and memo.computed:
             _store(memo_path, memo.memo)
         if progress:
@@ -330,10 +341,24 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
             "variants": {v.name: {"fusion": v.fusion.__dict__, "spatial": v.spatial.__dict__} for v in variants},
             "rows": rows, "per_sequence_ic": {v.name: tallies[v.name].per_sequence for v in variants},
             "switches_by_kind": {v.name: switch_counts(tallies[v.name].switches) for v in variants},
-            "switches_by_range": {v.name: tallies[v.name].by_range for v in variants}}, indent=1))
+            "switches_by_range": {v.name: tallies[v.name].by_range for v in variants},
+            **({"conflict_blockers": {v.name: tallies[v.name].blockers for v in variants}} if explain else {})},
+            indent=1))
     if plot_path is not None:
         plot_sweep(rows, plot_path)
-    return format_sweep(rows, [b.name for b in bags])
+    table = format_sweep(rows, [b.name for b in bags])
+    if explain:
+        table += "\n\n" + format_blockers({v.name: tallies[v.name].blockers for v in variants})
+    return table
+
+
+def format_blockers(blockers: dict[str, dict[str, int]]) -> str:
+    """Rows: what held the track-to-track step back at a conflict frame; columns: the variants."""
+    names = list(blockers)
+    body = [[reason, *(str(blockers[n].get(reason, 0)) for n in names)] for reason in MERGE_BLOCKERS]
+    body.append(["all conflict frames", *(str(sum(blockers[n].values())) for n in names)])
+    title = "Conflict frames by what held the track-to-track step back (FusionEngine.merge_blocker)"
+    return format_table(["reason", *names], body, title=title, rule_before=[len(body) - 1])
 
 
 def plot_sweep(rows: dict[str, dict[str, Any]], path: Path) -> Path:

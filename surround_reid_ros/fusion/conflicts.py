@@ -1,0 +1,39 @@
+"""Why conflicts were not joined: the track-to-track step's state at each conflict frame.
+
+A conflict (``evaluation.metrics.SwitchEvent``) is one vehicle under two global ids in two cameras
+at once, charged every frame until the ids agree; the fusion's track-to-track step
+(``FusionEngine._reconcile``) is what joins them. To say what held it back, the tracks are fused
+once and scored to find the conflict frames, then fused again, identically, and right after each
+such frame the engine is asked (``FusionEngine.merge_blocker``) which of its tests the vehicle's
+two tracks fail. The counts say which of the step's parameters, or which evidence, to look at.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, defaultdict
+from collections.abc import Callable, Sequence
+
+from surround_reid_ros.evaluation.metrics import evaluate
+from surround_reid_ros.fusion.engine import FusionEngine
+from surround_reid_ros.fusion.offline import FrameImage, TrackedFrame, fuse
+
+
+def conflict_blockers(frames: Sequence[TrackedFrame], make_engine: Callable[[], FusionEngine]) -> Counter[str]:
+    """Conflict frames of one sequence by what held the track-to-track step back (``MERGE_BLOCKERS``).
+
+    ``make_engine`` must give equal fresh engines (the second replay has to repeat the first)."""
+    result = evaluate(fuse(list(frames), make_engine()), mode="global")
+    at: dict[tuple[str, int], list] = defaultdict(list)
+    for event in result.switches:
+        if event.kind == "conflict":
+            at[(event.camera, event.stamp_ns)].append(event)
+    counts: Counter[str] = Counter()
+    if not at:
+        return counts
+    engine = make_engine()
+    for f in frames:
+        engine.process(f.camera, f.stamp_ns, f.tracklets, FrameImage(f.camera, f.stamp_ns, f.jpeg))
+        for event in at.get((f.camera, f.stamp_ns), ()):
+            counts[engine.merge_blocker(event.camera, event.pred_id, event.previous_camera, event.previous_pred_id,
+                                        f.stamp_ns)] += 1
+    return counts
