@@ -64,6 +64,10 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert all(isinstance(n, int) and n >= 0 for k in kinds.values() for by in k.values() for n in by.values())
     if any(kinds["+Attention +Spatial constraint"].values()):
         assert "switches by kind" in text
+    # and the full method's conflict frames, each with what held the merge back
+    blockers = json.loads((tmp_path / "t3.json").read_text())["conflict_blockers"]["+Attention +Spatial constraint"]
+    assert sum(blockers.values()) == sum(kinds["+Attention +Spatial constraint"]["conflict"].values())
+    assert "Conflict frames by what held the track-to-track step back" in text
     assert (tmp_path / "t3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # without plain BDB features (a --baseline-weights file that is not there) the Baseline row is left out;
     # with a track cache the second run reads the tracks the first left there, and gets the same rows

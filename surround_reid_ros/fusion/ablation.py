@@ -10,7 +10,9 @@ Rows: Baseline = plain BDB features (fixed Batch DropBlock mask) and appearance 
 full method (s1 and s2, with the uncertainty gate, and the track-to-track merge that corrects
 first associations later). Two extra rows: the full method without that merge (the paper's
 association, at a target's first frames only), and the spatial constraint alone. A row whose
-features are not given (the Baseline without plain BDB weights) is left out.
+features are not given (the Baseline without plain BDB weights) is left out. Below the table:
+each sequence's IC per row, the full method's switches by kind, and its conflict frames by what
+held the track-to-track step back (``fusion.conflicts``).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from surround_reid_ros.evaluation.report import (
 )
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import track_bag
-from surround_reid_ros.fusion.tuning import MemoisedFeatures, Tally, TrackCache
+from surround_reid_ros.fusion.tuning import MemoisedFeatures, Tally, TrackCache, format_blockers
 from surround_reid_ros.geometry.rig import Rig
 from surround_reid_ros.io.topics import CAMERAS
 from surround_reid_ros.tracking.camera_tracker import CameraTracker
@@ -115,6 +117,8 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
         for v in variants:
             tallies[v.name].add(bag.name, frames, FusionEngine(rig, memos[v.features] if v.features else None,
                                                                v.params))
+            if v.name == FULL_METHOD:  # and what held its merge back at each conflict frame
+                tallies[v.name].explain(frames, lambda v=v, memo=memos[v.features]: FusionEngine(rig, memo, v.params))
         if progress:
             ic = {n: [round(t.per_camera[c].ic, 3) for c in CAMERAS if c in t.per_camera] for n, t in tallies.items()}
             print(f"ablate: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s); IC so far: {ic}",
@@ -127,14 +131,18 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     if json_path is not None:
         json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows),
                                          "per_sequence_ic": per_sequence,
-                                         "switches_by_kind": {n: switch_counts(e) for n, e in switches.items()}},
-                                        indent=1))
+                                         "switches_by_kind": {n: switch_counts(e) for n, e in switches.items()},
+                                         "conflict_blockers": {n: t.blockers for n, t in tallies.items()
+                                                               if n == FULL_METHOD}}, indent=1))
     if plot_path is not None:
         plot_table3(rows, plot_path)
     table = format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split)", rows, COLUMNS)
     breakdown = format_switch_counts(switch_counts(switches.get(FULL_METHOD, [])),
                                      f"{FULL_METHOD}: global id switches by kind")
-    return table + "\n\n" + format_per_sequence(per_sequence, [v.name for v in variants]) + "\n\n" + breakdown
+    text = table + "\n\n" + format_per_sequence(per_sequence, [v.name for v in variants]) + "\n\n" + breakdown
+    if FULL_METHOD in tallies:
+        text += "\n\n" + format_blockers({FULL_METHOD: tallies[FULL_METHOD].blockers})
+    return text
 
 
 def format_per_sequence(per_sequence: dict[str, dict[str, float]], names: list[str]) -> str:

@@ -281,6 +281,11 @@ class Tally:
         for cam, m in result.per_camera.items():
             self.per_camera[cam] = self.per_camera[cam] + m if cam in self.per_camera else m
 
+    def explain(self, frames: list, make_engine: Callable[[], FusionEngine]) -> None:
+        """Adds one sequence's conflict frames by what held the track-to-track step back."""
+        for reason, n in conflict_blockers(frames, make_engine).items():
+            self.blockers[reason] = self.blockers.get(reason, 0) + n
+
     def row(self) -> dict[str, Any]:
         overall = reduce(operator.add, self.per_camera.values())
         kinds = switch_counts(self.switches)
@@ -322,11 +327,8 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
         for v in variants:
             tallies[v.name].add(bag.name, frames, FusionEngine(rig, memo, v.fusion, spatial=v.spatial))
             if explain:
-                found = conflict_blockers(frames, lambda v=v, memo=memo: FusionEngine(rig, memo, v.fusion,
-                                                                                        spatial=v.spatial))
-                mine = tallies[v.name].blockers
-                for reason, n in found.items():
-                    mine[reason] = mine.get(reason, 0) + n
+                tallies[v.name].explain(frames, lambda v=v, memo=memo: FusionEngine(rig, memo, v.fusion,
+                                                                                      spatial=v.spatial))
         if memo is not None and memo.computed:
             _store(memo_path, memo.memo)
         if progress:
