@@ -245,13 +245,20 @@ def test_two_ids_of_one_vehicle_are_merged_once_the_wheels_agree_for_long_enough
     paper = FusionEngine(rig, None, replace(never, merge_frames=0))
     ids = replay(paper, rig, 20, scene)
     assert len({*ids["left"].values(), *ids["front"].values()}) == 4  # the paper's association only: 4 ids
-    engine = FusionEngine(rig, None, replace(never, merge_frames=7))
+    engine = FusionEngine(rig, None, replace(never, merge_frames=7, merge_fast_margin=0.0))
     early = replay(engine, rig, 5, scene)
     assert len({*early["left"].values(), *early["front"].values()}) == 4  # not yet: too little evidence
     ids = replay(engine, rig, 10, scene, start_ns=5 * 33_333_333)
     assert ids["front"][7] == ids["left"][1] == min(early["left"][1], early["front"][7])  # the older id stays
     assert ids["front"][5] == ids["left"][2] and ids["left"][1] != ids["left"][2]
     assert engine.stats.merged == 2 and engine.stats.relabelled == 0
+    # with no other vehicle near either track, two frames are evidence enough (merge_fast_margin)
+    fast = FusionEngine(rig, None, replace(never, merge_frames=7))
+    ids = replay(fast, rig, 1, scene)
+    assert len({*ids["left"].values(), *ids["front"].values()}) == 4  # one comparison: not yet
+    ids = replay(fast, rig, 1, scene, start_ns=33_333_333)
+    assert ids["front"][7] == ids["left"][1] != ids["front"][5] == ids["left"][2]
+    assert fast.stats.merged == 2
 
 
 def test_a_track_that_jumped_to_another_vehicle_takes_that_vehicles_id(rig) -> None:

@@ -20,7 +20,8 @@ front, right — the paper's order, left<->front first, then front<->right). Per
    (C_R >= ``gallery_min_quality``, box not cut by the image border), go into the gallery;
 6. beyond the paper, a first association that went wrong is corrected later: tracks of two
    cameras whose wheels have agreed, and only with each other, over their last ``merge_frames``
-   frames end up under one id (``_reconcile``: merge, relabel, or swap of crossed ids).
+   frames (two, where no other track comes near) end up under one id (``_reconcile``: merge,
+   relabel, or swap of crossed ids).
 """
 
 from __future__ import annotations
@@ -93,6 +94,7 @@ class FusionParams:
     merge_window_s: float = 0.1  # how old the other camera's wheel observation may be for a merge test
     merge_margin: float = 0.5  # a rival pair's mean d^2 must exceed the merging pair's by this much
     merge_mean_chi2: float = 4.6  # the merging pair's mean Mahalanobis d^2 over its last frames is at most this
+    merge_fast_margin: float = 2.0  # ... or after 2 frames, where every rival's mean is this much above (0: off)
     rear_overlap: bool = True  # outer sides of left and right are matched with each other where the rig overlaps
 
 
@@ -289,7 +291,9 @@ class FusionEngine:
         Per pair of tracks (one of this camera, one of another) an exponentially weighted mean of
         their wheels' Mahalanobis d^2 over about the last ``merge_frames`` frames. A pair with two
         ids, compared at least ``merge_frames`` times, with a mean of at most ``merge_mean_chi2``
-        and ``merge_margin`` below every rival pair of either track, is one vehicle under two ids.
+        and ``merge_margin`` below every rival pair of either track, is one vehicle under two ids;
+        so is one compared twice already whose every rival (compared at least once) is
+        ``merge_fast_margin`` above it, where no other vehicle is anywhere near.
         Either it got two ids at its first association, and the younger id gives way to the older
         everywhere (merge); or one of the two trackers jumped to this vehicle from another one and
         brought that vehicle's id along, which the jumping track's id shows by being live,
@@ -331,9 +335,13 @@ class FusionEngine:
             means = self._pair_means(camera, name, stamp_ns, measured)
             for (lid, olid), (mean, n) in means.items():
                 g, h = measured[lid][0], st.local_to_global[olid]
-                if g == h or n < p.merge_frames or mean > p.merge_mean_chi2:
+                if g == h or mean > p.merge_mean_chi2:
                     continue
-                if not self._unrivalled(means, lid, olid, mean):
+                if n < p.merge_frames:  # early only where no other track comes near (merge_fast_margin)
+                    if not (p.merge_fast_margin > 0 and n >= 2
+                            and self._unrivalled(means, lid, olid, mean, p.merge_fast_margin, 1)):
+                        continue
+                elif not self._unrivalled(means, lid, olid, mean):
                     continue  # another vehicle fits about as well: no evidence either way
                 g_there, h_here = g in local_of, h in here_live
                 if not g_there and not h_here:
@@ -411,11 +419,14 @@ class FusionEngine:
                 return "crossed; the other pair has a rival within merge_margin"
         return "agrees; not acted on this frame"
 
-    def _unrivalled(self, means: dict[tuple[int, int], tuple[float, int]], lid: int, olid: int, mean: float) -> bool:
+    def _unrivalled(self, means: dict[tuple[int, int], tuple[float, int]], lid: int, olid: int, mean: float,
+                    margin: float | None = None, min_evidence: int | None = None) -> bool:
         """No pair that shares one of the two tracks (with half the evidence) fits within ``merge_margin``."""
         p = self.params
-        return not any(m < mean + p.merge_margin for (l2, o2), (m, n2) in means.items()
-                       if (l2 == lid) != (o2 == olid) and n2 >= p.merge_frames // 2)
+        margin = p.merge_margin if margin is None else margin
+        least = p.merge_frames // 2 if min_evidence is None else min_evidence
+        return not any(m < mean + margin for (l2, o2), (m, n2) in means.items()
+                       if (l2 == lid) != (o2 == olid) and n2 >= least)
 
     def _relabel(self, state: _CameraState, local_id: int, old: int, new: int) -> None:
         """One track of one camera takes the id ``new``; ``old`` stays with its other tracks."""

@@ -109,6 +109,8 @@ class FusionNode(SurroundNode):
            min=0.0),
         _f("merge_mean_chi2", "the agreeing pair's mean Mahalanobis d^2 over its last frames is at most this",
            min=0.0),
+        _f("merge_fast_margin", "two tracks merge after 2 frames already where every rival pair's mean d^2 is this "
+           "much above theirs (0: only after merge_frames)", min=0.0),
         _f("rear_overlap", "match the outer sides of left and right with each other where the rig's side cameras "
            "overlap (beyond the paper)"),
         _s("pixel_sigma_px", "wheel point pixel noise: base (px)", min=0.0),
