@@ -749,7 +749,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="torch threads (default 1, as the README's numbers; part of the cache key)")
     p.add_argument("--explain-conflicts", action="store_true",
                    help="also count each variant's conflict frames by what held the track-to-track merge back "
-                        "(two more replays per variant)")
+                        "(one more replay per variant)")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
     p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")

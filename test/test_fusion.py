@@ -327,9 +327,10 @@ def test_fusion_node_declares_every_engine_parameter() -> None:
 
 
 def test_merge_blocker_and_conflict_blockers_say_what_keeps_two_ids_of_one_vehicle(rig) -> None:
+    from surround_reid_ros.evaluation.metrics import evaluate
     from surround_reid_ros.fusion.conflicts import conflict_blockers
     from surround_reid_ros.fusion.engine import MERGE_BLOCKERS
-    from surround_reid_ros.fusion.offline import TrackedFrame
+    from surround_reid_ros.fusion.offline import TrackedFrame, fuse
 
     a, b = AHEAD_LEFT, ((8.0, 3.3), (5.5, 3.3))  # two vehicles the wheels cannot tell apart
     scene = {"left": [(1, a), (2, b)], "front": [(5, a), (6, b)]}
@@ -349,9 +350,13 @@ def test_merge_blocker_and_conflict_blockers_say_what_keeps_two_ids_of_one_vehic
             tracklets = [tracklet(rig, camera, lid, *w) for lid, w in scene[camera]]
             frames.append(TrackedFrame(camera, k * 33_333_333, b"", tracklets, np.array([1, 2]),
                                        np.stack([t.box for t in tracklets])))
-    counts = conflict_blockers(frames, lambda: FusionEngine(rig, None, never))
+    def blockers(params: FusionParams):
+        switches = evaluate(fuse(frames, FusionEngine(rig, None, params)), mode="global").switches
+        return conflict_blockers(frames, switches, lambda: FusionEngine(rig, None, params))
+
+    counts = blockers(never)
     assert set(counts) <= set(MERGE_BLOCKERS)
     assert counts["fewer comparisons than merge_frames"] > 0 and counts["a rival within merge_margin"] > 0
     assert sum(counts.values()) >= 2 * 10  # both vehicles, every frame once the ids first differ
-    apart = conflict_blockers(frames, lambda: FusionEngine(rig, None, replace(never, threshold=0.3)))
+    apart = blockers(replace(never, threshold=0.3))
     assert sum(apart.values()) == 0  # handed over at the first association: no conflict at all

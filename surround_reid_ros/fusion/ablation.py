@@ -23,7 +23,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from functools import reduce
+from functools import partial, reduce
 from pathlib import Path
 
 from surround_reid_ros.evaluation.metrics import Metrics, switch_counts
@@ -115,10 +115,9 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
         frames = cache.tracks(bag, make_tracker) if cache is not None else track_bag(bag, make_tracker)
         memos = {name: MemoisedFeatures(source) for name, source in features.items()}
         for v in variants:
-            tallies[v.name].add(bag.name, frames, FusionEngine(rig, memos[v.features] if v.features else None,
-                                                               v.params))
-            if v.name == FULL_METHOD:  # and what held its merge back at each conflict frame
-                tallies[v.name].explain(frames, lambda v=v, memo=memos[v.features]: FusionEngine(rig, memo, v.params))
+            make = partial(FusionEngine, rig, memos[v.features] if v.features else None, v.params)
+            # the full method also with what held its merge back at each conflict frame
+            tallies[v.name].add(bag.name, frames, make(), explain=make if v.name == FULL_METHOD else None)
         if progress:
             ic = {n: [round(t.per_camera[c].ic, 3) for c in CAMERAS if c in t.per_camera] for n, t in tallies.items()}
             print(f"ablate: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s); IC so far: {ic}",

@@ -2,29 +2,30 @@
 
 A conflict (``evaluation.metrics.SwitchEvent``) is one vehicle under two global ids in two cameras
 at once, charged every frame until the ids agree; the fusion's track-to-track step
-(``FusionEngine._reconcile``) is what joins them. To say what held it back, the tracks are fused
-once and scored to find the conflict frames, then fused again, identically, and right after each
-such frame the engine is asked (``FusionEngine.merge_blocker``) which of its tests the vehicle's
+(``FusionEngine._reconcile``) is what joins them. To say what held it back, the tracks, fused
+once and scored (which finds the conflict frames), are fused again, identically, and right after
+each such frame the engine is asked (``FusionEngine.merge_blocker``) which of its tests the vehicle's
 two tracks fail. The counts say which of the step's parameters, or which evidence, to look at.
 """
 
 from __future__ import annotations
 
 from collections import Counter, defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
-from surround_reid_ros.evaluation.metrics import evaluate
+from surround_reid_ros.evaluation.metrics import SwitchEvent
 from surround_reid_ros.fusion.engine import FusionEngine
-from surround_reid_ros.fusion.offline import FrameImage, TrackedFrame, fuse
+from surround_reid_ros.fusion.offline import FrameImage, TrackedFrame
 
 
-def conflict_blockers(frames: Sequence[TrackedFrame], make_engine: Callable[[], FusionEngine]) -> Counter[str]:
+def conflict_blockers(frames: Sequence[TrackedFrame], switches: Iterable[SwitchEvent],
+                      make_engine: Callable[[], FusionEngine]) -> Counter[str]:
     """Conflict frames of one sequence by what held the track-to-track step back (``MERGE_BLOCKERS``).
 
-    ``make_engine`` must give equal fresh engines (the second replay has to repeat the first)."""
-    result = evaluate(fuse(list(frames), make_engine()), mode="global")
+    ``switches`` are the global-mode switches of the frames fused by an engine equal to the fresh
+    one ``make_engine`` gives (the replay has to repeat that fusion)."""
     at: dict[tuple[str, int], list] = defaultdict(list)
-    for event in result.switches:
+    for event in switches:
         if event.kind == "conflict":
             at[(event.camera, event.stamp_ns)].append(event)
     counts: Counter[str] = Counter()

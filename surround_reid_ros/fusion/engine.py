@@ -333,16 +333,10 @@ class FusionEngine:
                     if stamp_ns > last:
                         self._agreement[key] = (decay * total + min(d2, cap), decay * weight + 1.0, n + 1, stamp_ns)
             means = self._pair_means(camera, name, stamp_ns, measured)
-            for (lid, olid), (mean, n) in means.items():
+            for lid, olid in means:
                 g, h = measured[lid][0], st.local_to_global[olid]
-                if g == h or mean > p.merge_mean_chi2:
+                if g == h or self._pair_blocker(means, lid, olid) is not None:
                     continue
-                if n < p.merge_frames:  # early only where no other track comes near (merge_fast_margin)
-                    if not (p.merge_fast_margin > 0 and n >= 2
-                            and self._unrivalled(means, lid, olid, mean, p.merge_fast_margin, 1)):
-                        continue
-                elif not self._unrivalled(means, lid, olid, mean):
-                    continue  # another vehicle fits about as well: no evidence either way
                 g_there, h_here = g in local_of, h in here_live
                 if not g_there and not h_here:
                     actions.append(("merge", max(g, h), min(g, h), "", 0))
@@ -352,9 +346,7 @@ class FusionEngine:
                     actions.append(("relabel", h, g, name, olid))
                 elif (here_local_of[h], local_of[g]) in means:  # ids crossed: two vehicles, each camera has both
                     partner, other_partner = here_local_of[h], local_of[g]
-                    mean2, n2 = means[(partner, other_partner)]
-                    if (n2 >= p.merge_frames and mean2 <= p.merge_mean_chi2
-                            and self._unrivalled(means, partner, other_partner, mean2)):
+                    if self._pair_blocker(means, partner, other_partner, fast=False) is None:
                         actions.append(("swap", h, g, name, olid))  # the other camera's two tracks swap ids
                         partners[(name, olid)] = other_partner
         changed = False
@@ -393,31 +385,44 @@ class FusionEngine:
         frame at ``stamp_ns``: one of ``MERGE_BLOCKERS``. For diagnostics (``fusion.conflicts``); the
         pairs are those of every track of ``camera``, where the step itself takes this frame's
         tracked ones with wheel points."""
-        p = self.params
         here, there = self.cameras[camera], self.cameras[other]
         lid, olid = here.local_of().get(global_id), there.local_of().get(other_global_id)
         if lid is None or olid is None:
             return "an id no longer held"
         means = self._pair_means(camera, other, stamp_ns, here.local_to_global)
-        pair = means.get((lid, olid))
-        if pair is None:
+        if (lid, olid) not in means:
             return "never compared recently"
-        if pair[1] < p.merge_frames:
-            return "fewer comparisons than merge_frames"
-        if pair[0] > p.merge_mean_chi2:
-            return "mean d^2 above merge_mean_chi2"
-        if not self._unrivalled(means, lid, olid, pair[0]):
-            return "a rival within merge_margin"
+        blocker = self._pair_blocker(means, lid, olid)
+        if blocker is not None:
+            return blocker
         if other_global_id in here.live() and global_id in there.live():  # crossed: only a swap joins them
-            partner, other_partner = here.local_of()[other_global_id], there.local_of()[global_id]
-            crossing = means.get((partner, other_partner))
-            if crossing is None:
+            crossing = (here.local_of()[other_global_id], there.local_of()[global_id])
+            if crossing not in means:
                 return "crossed; the other pair never compared recently"
-            if crossing[1] < p.merge_frames or crossing[0] > p.merge_mean_chi2:
-                return "crossed; the other pair short of evidence or above merge_mean_chi2"
-            if not self._unrivalled(means, partner, other_partner, crossing[0]):
+            blocker = self._pair_blocker(means, *crossing, fast=False)
+            if blocker == "a rival within merge_margin":
                 return "crossed; the other pair has a rival within merge_margin"
+            if blocker is not None:
+                return "crossed; the other pair short of evidence or above merge_mean_chi2"
         return "agrees; not acted on this frame"
+
+    def _pair_blocker(self, means: dict[tuple[int, int], tuple[float, int]], lid: int, olid: int,
+                      fast: bool = True) -> str | None:
+        """The track-to-track step's test of one compared pair: None where its two tracks are one
+        vehicle, else which part failed (a ``MERGE_BLOCKERS`` entry). Short of ``merge_frames``
+        comparisons the pair passes only by the fast path (``fast``: at least two, every rival
+        ``merge_fast_margin`` above it)."""
+        p = self.params
+        mean, n = means[(lid, olid)]
+        if n < p.merge_frames:
+            early = (fast and p.merge_fast_margin > 0 and n >= 2 and mean <= p.merge_mean_chi2
+                     and self._unrivalled(means, lid, olid, mean, p.merge_fast_margin, 1))
+            return None if early else "fewer comparisons than merge_frames"
+        if mean > p.merge_mean_chi2:
+            return "mean d^2 above merge_mean_chi2"
+        if not self._unrivalled(means, lid, olid, mean):
+            return "a rival within merge_margin"  # another vehicle fits about as well: no evidence either way
+        return None
 
     def _unrivalled(self, means: dict[tuple[int, int], tuple[float, int]], lid: int, olid: int, mean: float,
                     margin: float | None = None, min_evidence: int | None = None) -> bool:

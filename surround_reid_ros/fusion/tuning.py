@@ -28,7 +28,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, replace
 from fnmatch import fnmatch
-from functools import reduce
+from functools import partial, reduce
 from pathlib import Path
 from typing import Any
 
@@ -269,9 +269,15 @@ class Tally:
     by_range: dict[str, dict[str, int]] = field(default_factory=dict)
     blockers: dict[str, int] = field(default_factory=dict)  # conflict frames by what held the merge back
 
-    def add(self, sequence: str, frames: list, engine: FusionEngine) -> None:
+    def add(self, sequence: str, frames: list, engine: FusionEngine,
+            explain: Callable[[], FusionEngine] | None = None) -> None:
+        """One sequence fused by ``engine`` and scored; with ``explain`` (a maker of engines equal to
+        a fresh ``engine``), also its conflict frames by what held the track-to-track step back."""
         fused = fuse(frames, engine)
         result = evaluate(fused, mode="global")
+        if explain is not None:
+            for reason, n in conflict_blockers(frames, result.switches, explain).items():
+                self.blockers[reason] = self.blockers.get(reason, 0) + n
         self.per_sequence[sequence] = result.overall.ic
         self.switches += result.switches
         for kind, counts in switch_ranges(fused, result.switches, engine.rig).items():
@@ -280,11 +286,6 @@ class Tally:
                 mine[where] = mine.get(where, 0) + n
         for cam, m in result.per_camera.items():
             self.per_camera[cam] = self.per_camera[cam] + m if cam in self.per_camera else m
-
-    def explain(self, frames: list, make_engine: Callable[[], FusionEngine]) -> None:
-        """Adds one sequence's conflict frames by what held the track-to-track step back."""
-        for reason, n in conflict_blockers(frames, make_engine).items():
-            self.blockers[reason] = self.blockers.get(reason, 0) + n
 
     def row(self) -> dict[str, Any]:
         overall = reduce(operator.add, self.per_camera.values())
@@ -317,7 +318,7 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
     """Replays every variant over every bag; the table of IC per camera, overall IC (and its
     difference from the defaults), recall, IDF1, hand-over accuracy and switches by kind; with
     ``explain``, also the conflict frames by what held the track-to-track step back
-    (``fusion.conflicts``, two more replays per variant)."""
+    (``fusion.conflicts``, one more replay per variant)."""
     tallies = {v.name: Tally() for v in variants}
     begin = time.monotonic()
     for i, bag in enumerate(bags):
@@ -325,10 +326,8 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
         memo_path = cache.features_path(bag)
         memo = MemoisedFeatures(features, _load(memo_path) or {}) if features is not None else None
         for v in variants:
-            tallies[v.name].add(bag.name, frames, FusionEngine(rig, memo, v.fusion, spatial=v.spatial))
-            if explain:
-                tallies[v.name].explain(frames, lambda v=v, memo=memo: FusionEngine(rig, memo, v.fusion,
-                                                                                      spatial=v.spatial))
+            make = partial(FusionEngine, rig, memo, v.fusion, spatial=v.spatial)
+            tallies[v.name].add(bag.name, frames, make(), explain=make if explain else None)
         if memo is not None and memo.computed:
             _store(memo_path, memo.memo)
         if progress:
