@@ -134,13 +134,70 @@ def test_all_pairs_mahalanobis_equals_compare_pair_by_pair(rig) -> None:
         k = len(lifted)
         if k % 5 == 0:
             px[1, 2] = 0  # one wheel not seen
-        lifted.append(lift_wheels(rig[camera], px, 80.0, params))
+        box = np.concatenate([uv.min(axis=0) - 30, uv.max(axis=0) + np.array([30, 5])]) if k % 4 else None
+        lifted.append(lift_wheels(rig[camera], px, 80.0, params, box))
     assert any(w.across is not None for w in lifted) and any(w.ok.sum() == 1 for w in lifted)
+    assert any(w.centre is not None for w in lifted) and any(w.centre is None for w in lifted)
     a, b = lifted[:10], [w.moved(np.array([0.2, -0.1]), 0.4) for w in lifted[10:]]
     expected = np.array([[compare(x, y, params).mahalanobis2 for y in b] for x in a])
     got = mahalanobis_all(a, b)
     assert np.array_equal(np.isnan(got), np.isnan(expected)) and np.isfinite(got).any()
     np.testing.assert_allclose(got[np.isfinite(got)], expected[np.isfinite(expected)], rtol=1e-9)
+
+
+def seen_vehicle(rig, camera: str, centre_xy, length: float = 4.5, width: float = 1.8, height: float = 1.5):
+    """(wheel pixels (2, 3) of the side facing the camera, bounding box) of a vehicle heading along +x."""
+    cx, cy = centre_xy
+    corners = np.array([[cx + dx, cy + dy, z] for dx in (-length / 2, length / 2) for dy in (-width / 2, width / 2)
+                        for z in (0.0, height)])
+    uv, ok = rig[camera].project(corners)
+    assert ok.all()
+    side = 0.8 if rig[camera].translation[1] > cy else -0.8
+    wheels = wheels_px(rig, camera, (cx + 1.35, cy + side), (cx - 1.35, cy + side))
+    return wheels, np.array([*uv.min(axis=0), *uv.max(axis=0)])
+
+
+def test_bearing_centre_is_tight_across_and_loose_along_the_line_of_sight(rig) -> None:
+    params = SpatialParams()
+    wheels, box = seen_vehicle(rig, "front", (22.0, -3.0))
+    lifted = lift_wheels(rig["front"], wheels, float(box[3] - box[1]), params, box)
+    assert lifted.centre is not None
+    np.testing.assert_allclose(lifted.centre, [22.0, -3.0], atol=0.5)  # the bearing of the box centre
+    sight = lifted.centre - rig["front"].translation[:2]
+    bearing = sight / np.linalg.norm(sight)
+    across = np.array([-bearing[1], bearing[0]])
+    assert bearing @ lifted.centre_cov @ bearing > 10 * (across @ lifted.centre_cov @ across)
+    off = lift_wheels(rig["front"], wheels, float(box[3] - box[1]), replace(params, bearing_sigma_px=0.0), box)
+    assert off.centre is None and lift_wheels(rig["front"], wheels, 40.0, params).centre is None  # no box
+    cut = box.copy()
+    cut[2] = rig["front"].width - 1.0  # cut by the right border: its centre is not the vehicle's
+    assert lift_wheels(rig["front"], wheels, float(box[3] - box[1]), params, cut).centre is None
+
+
+def test_bearings_rule_out_the_next_lane_where_noisy_wheel_points_do_not(rig) -> None:
+    """A vehicle 22 m ahead and 3 m right, seen by the front and the right camera, and a neighbour in
+    the next lane out at the same range. Wheel points as noisy as the camera trackers' (0.08 box
+    heights per coordinate, their median error), box corners within a pixel: wheels alone admit the
+    neighbour in most draws, the box centres' bearings in few; the true pair passes every time."""
+    rng = np.random.default_rng(0)
+    params = SpatialParams()
+    off = replace(params, bearing_sigma_px=0.0)
+
+    def lifted(camera, centre, noise, p):
+        wheels, box = seen_vehicle(rig, camera, centre)
+        height = float(box[3] - box[1])
+        wheels[:, :2] += noise[:4].reshape(2, 2) * 0.08 * height
+        return lift_wheels(rig[camera], wheels, height, p, box + noise[4:])
+
+    admitted = {"on": [0, 0], "off": [0, 0]}
+    for _ in range(200):
+        draws = rng.normal(size=(3, 8))
+        for name, p in (("on", params), ("off", off)):
+            front = lifted("front", (22.0, -3.0), draws[0], p)
+            admitted[name][0] += compare(front, lifted("right", (22.0, -3.0), draws[1], p), p).admissible
+            admitted[name][1] += compare(front, lifted("right", (22.0, -6.0), draws[2], p), p).admissible
+    assert admitted["on"][0] == admitted["off"][0] == 200
+    assert admitted["off"][1] > 100 and admitted["on"][1] < 0.3 * admitted["off"][1]
 
 
 def test_gallery_keeps_the_latest_features_and_evicts() -> None:

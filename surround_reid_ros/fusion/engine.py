@@ -210,7 +210,7 @@ class FusionEngine:
         refresh: list[int] = []
         for tr in tracklets:
             box = np.asarray(tr.box, float)
-            g = lift_wheels(cam, tr.wheels, float(box[3] - box[1]), self.spatial)
+            g = lift_wheels(cam, tr.wheels, float(box[3] - box[1]), self.spatial, box)
             wheels.append(g)
             a = GlobalAssignment(0, tr.local_id, box, tr.state, tr.reid_confidence, g.position())
             out.append(a)

@@ -55,6 +55,11 @@ class SpatialParams:
     speed_sigma_mps: float = 3.0  # growth of a candidate's uncertainty per second since it was seen
     half_track_m: float = 0.8  # half the track width: contact points -> axle centres (0: off)
     normalised: bool = True  # D_K in units of the uncertainty (Mahalanobis) rather than metres
+    # The box centre's bearing (beyond the paper; 0: off): its noise in pixels, base ... (1 and 0.2
+    # chosen on train A / B, checked on C and the test split: README, the fusion section)
+    bearing_sigma_px: float = 1.0
+    bearing_sigma_rel: float = 0.2  # ... plus this share of the box width (a near vehicle's silhouette centre)
+    bearing_ground_sigma_m: float = 0.25  # across the bearing: the silhouette centre is not the footprint's
 
 
 @dataclass(frozen=True)
@@ -68,6 +73,8 @@ class GroundWheels:
     ok: np.ndarray
     across: np.ndarray | None = None
     half_track_m: float = 0.0
+    centre: np.ndarray | None = None  # (2,) on the box centre's bearing at the wheels' range ...
+    centre_cov: np.ndarray | None = None  # ... (2, 2): tight across the bearing, the wheels' along it
 
     def hypotheses(self) -> list[np.ndarray]:
         """The (2, 2) axle-centre (or contact) points this observation may stand for."""
@@ -86,11 +93,17 @@ class GroundWheels:
 
     def moved(self, shift: np.ndarray, extra_var: float) -> GroundWheels:
         """Shifted by ``shift`` with ``extra_var`` (m^2) added to each covariance (prediction)."""
-        return GroundWheels(self.xy + shift, self.cov + extra_var * np.eye(2), self.ok, self.across, self.half_track_m)
+        extra = extra_var * np.eye(2)
+        centre = None if self.centre is None else self.centre + shift
+        centre_cov = None if self.centre_cov is None else self.centre_cov + extra
+        return GroundWheels(self.xy + shift, self.cov + extra, self.ok, self.across, self.half_track_m, centre,
+                            centre_cov)
 
 
-def lift_wheels(camera: FisheyeCamera, wheels: np.ndarray, box_height: float, params: SpatialParams) -> GroundWheels:
-    """Wheel points (2, 3) rows (u, v, visibility) of one target -> GroundWheels."""
+def lift_wheels(camera: FisheyeCamera, wheels: np.ndarray, box_height: float, params: SpatialParams,
+                box: np.ndarray | None = None) -> GroundWheels:
+    """Wheel points (2, 3) rows (u, v, visibility) of one target -> GroundWheels; with its ``box``
+    and ``bearing_sigma_px`` on, also the centre point on the box centre's bearing."""
     wheels = np.asarray(wheels, float).reshape(2, 3)
     uv = wheels[:, :2]
     usable = np.isin(wheels[:, 2], (VIS_VISIBLE, VIS_OCCLUDED)) & np.isfinite(uv).all(axis=1)
@@ -109,7 +122,45 @@ def lift_wheels(camera: FisheyeCamera, wheels: np.ndarray, box_height: float, pa
         xy, across = to_axle_centres(xy, camera.translation[:2], params.half_track_m)
     elif params.half_track_m > 0:
         cov[usable] += params.half_track_m**2 * np.eye(2)  # one wheel: no heading, the side is unknown
-    return GroundWheels(xy, cov, usable, across, params.half_track_m)
+    centre = centre_cov = None
+    if params.bearing_sigma_px > 0 and box is not None and usable.any():
+        centre, centre_cov = _bearing_centre(camera, np.asarray(box, float), xy[usable], cov[usable],
+                                             across is not None, params)
+    return GroundWheels(xy, cov, usable, across, params.half_track_m, centre, centre_cov)
+
+
+def _bearing_centre(camera: FisheyeCamera, box: np.ndarray, points: np.ndarray, covs: np.ndarray, two_sides: bool,
+                    params: SpatialParams) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The point on the box centre's bearing (horizontal direction of its ray from the camera) at the
+    range of the wheels' mean, and its covariance: along the bearing the wheels' own (range is what
+    wheel points measure worst), across it the bearing's pixel noise through the camera model (a
+    box centre is a steadier column than a wheel point) plus ``bearing_ground_sigma_m``. Two cameras'
+    centre points then meet only where their bearings cross near the wheels: a wide-baseline
+    triangulation. None for a box cut by the left or right image border (its centre is not the
+    vehicle's)."""
+    margin = 4.0
+    if box[0] <= margin or box[2] >= camera.width - margin:
+        return None, None
+    uc, vc = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+    steps = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.0], [0.0, 0.5], [0.0, -0.5]])
+    rays = camera.pixel_to_ray(np.array([uc, vc]) + steps, frame="vehicle")[:, :2]
+    norms = np.linalg.norm(rays, axis=1)
+    if not np.isfinite(rays).all() or (norms < 1e-6).any():
+        return None, None
+    dirs = rays / norms[:, None]
+    bearing = dirs[0]
+    # radians of bearing per pixel of noise in u and v (at the image's edges bearing turns with v too)
+    per_px = float(np.hypot(*(np.arccos(np.clip(dirs[i] @ dirs[i + 1], -1.0, 1.0)) for i in (1, 3))))
+    origin = camera.translation[:2]
+    reach = float((points.mean(axis=0) - origin) @ bearing)
+    if reach <= 0:
+        return None, None
+    across = np.array([-bearing[1], bearing[0]])
+    along_var = float(bearing @ covs.mean(axis=0) @ bearing) + (params.half_track_m**2 if two_sides else 0.0)
+    sigma_px = params.bearing_sigma_px + params.bearing_sigma_rel * float(box[2] - box[0])
+    across_var = (reach * per_px * sigma_px) ** 2 + params.bearing_ground_sigma_m**2
+    cov = along_var * np.outer(bearing, bearing) + across_var * np.outer(across, across)
+    return origin + reach * bearing, cov
 
 
 def to_axle_centres(wheels_xy: np.ndarray, camera_xy: np.ndarray,
@@ -161,6 +212,9 @@ def compare(a: GroundWheels, b: GroundWheels, params: SpatialParams) -> SpatialM
             if best is None or d_norm < best[1]:
                 best = (d_k, d_norm, float(m2.max()))
     d_k, d_norm, m2_max = best
+    if a.centre is not None and b.centre is not None:  # the bearings must cross near the wheels too
+        diff = a.centre - b.centre
+        m2_max = max(m2_max, float(diff @ np.linalg.solve(a.centre_cov + b.centre_cov, diff)))
     s2 = float(np.log(1.0 / max(d_norm if params.normalised else d_k, MIN_DISTANCE_M) + 1.0))
     return SpatialMatch(d_k, s2, m2_max <= params.gate_chi2, m2_max)
 
@@ -186,5 +240,16 @@ def mahalanobis_all(a: list[GroundWheels], b: list[GroundWheels]) -> np.ndarray:
     m2_max = np.where(mask, m2, -np.inf).max(axis=-1)
     flat = d_norm.reshape(*d_norm.shape[:2], -1)
     best = np.take_along_axis(m2_max.reshape(flat.shape), flat.argmin(axis=-1)[..., None], axis=-1)[..., 0]
+    has_a = np.array([w.centre is not None for w in a])
+    has_b = np.array([w.centre is not None for w in b])
+    if has_a.any() and has_b.any():
+        ca = np.stack([w.centre if w.centre is not None else np.zeros(2) for w in a])
+        cb = np.stack([w.centre if w.centre is not None else np.zeros(2) for w in b])
+        sa = np.stack([w.centre_cov if w.centre_cov is not None else np.eye(2) for w in a])
+        sb = np.stack([w.centre_cov if w.centre_cov is not None else np.eye(2) for w in b])
+        sc = sa[:, None] + sb[None]  # (A, B, 2, 2)
+        dc = ca[:, None] - cb[None]
+        m2c = np.einsum("abi,abij,abj->ab", dc, np.linalg.inv(sc), dc)
+        best = np.where(has_a[:, None] & has_b[None], np.maximum(best, m2c), best)
     best[~both.any(axis=-1)] = np.nan
     return best

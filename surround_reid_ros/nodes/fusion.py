@@ -123,6 +123,11 @@ class FusionNode(SurroundNode):
         _s("half_track_m", "half the track width: wheel contact points are moved to the axle centres (m; 0: off)",
            min=0.0),
         _s("normalised", "D_K in units of the projection uncertainty instead of metres"),
+        _s("bearing_sigma_px", "box centre's bearing noise, base (px; 0: no bearing term): two cameras' tracks of "
+           "one vehicle must also have bearings that cross near their wheels", min=0.0),
+        _s("bearing_sigma_rel", "box centre's bearing noise: share of the box width", min=0.0),
+        _s("bearing_ground_sigma_m", "uncertainty across the bearing beyond the pixels' (silhouette centre vs "
+           "footprint; m)", min=0.0),
     )
 
     def __init__(self, node_name: str = "fusion", **kwargs: Any) -> None:
