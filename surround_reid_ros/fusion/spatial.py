@@ -28,6 +28,13 @@ distance from the camera, so that far targets need a looser standard than near o
 ``normalised`` (the default, chosen by measurement) each distance is taken in units of its
 uncertainty (sqrt of the Mahalanobis d^2), which is that standard made explicit: the same pair
 of observations scores alike at 5 m and at 50 m. With ``normalised`` off, metres, as the paper.
+
+Beyond the paper, the box centre's bearing: wheel points measure range poorly far away and, as the
+trackers report them, are not steady across the line of sight either; a box centre's column is.
+Each lifted target also gets a centre point on its box centre's bearing at the wheels' range, tight
+across the bearing (its pixel noise through the camera model) and as loose as the wheels along it.
+Two cameras' centre points agree only where their bearings cross near the wheels (the rig's
+baseline makes that a triangulation); the larger of the wheels' and the centres' d^2 decides.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from surround_reid_ros.geometry.fisheye import FisheyeCamera
 
 VIS_OCCLUDED, VIS_VISIBLE = 2, 3  # surround_reid_msgs/WheelKeypoint VISIBILITY_*
 MIN_DISTANCE_M = 1e-3  # guard of ln(1/D + 1) as D -> 0
+CUT_BORDER_PX = 4.0  # a box this close to the left or right image border is cut: its centre is no bearing
 
 
 @dataclass(frozen=True)
@@ -49,7 +57,9 @@ class SpatialParams:
     # heights from the true ones at the median, 0.16-0.25 at p90 (train sequences); 0.07 did best
     # with the 4-frame track-to-track merge on 29 train sequences (README, the fusion section).
     pixel_sigma_rel: float = 0.07
-    ground_sigma_m: float = 0.5  # isotropic ground-plane term (calibration, contact-point definition; README)
+    # isotropic ground-plane term (calibration, contact-point definition): 0.5 until the bearing term took over
+    # the precision across the line of sight, 0.7 since (README, the fusion section)
+    ground_sigma_m: float = 0.7
     gate_chi2: float = 9.21  # chi-square 2 dof, 99 %
     max_range_m: float = 100.0  # lifted points farther than this from the camera are not used
     speed_sigma_mps: float = 3.0  # growth of a candidate's uncertainty per second since it was seen
@@ -138,8 +148,7 @@ def _bearing_centre(camera: FisheyeCamera, box: np.ndarray, points: np.ndarray, 
     centre points then meet only where their bearings cross near the wheels: a wide-baseline
     triangulation. None for a box cut by the left or right image border (its centre is not the
     vehicle's)."""
-    margin = 4.0
-    if box[0] <= margin or box[2] >= camera.width - margin:
+    if box[0] <= CUT_BORDER_PX or box[2] >= camera.width - CUT_BORDER_PX:
         return None, None
     uc, vc = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
     steps = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.0], [0.0, 0.5], [0.0, -0.5]])
