@@ -790,8 +790,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, default=4.0, help="seconds of input (default 4)")
     p.add_argument("--scenario", default="crossing", help="scenario to simulate (default crossing)")
     p.add_argument("--seed", type=int, default=1, help="seed of the scenario (default 1)")
-    p.add_argument("--rate", type=_positive, default=0.1,
-                   help="replay speed (default 0.1: the CPU graph's pace on a slow 2-core machine)")
+    p.add_argument("--rate", type=_positive, default=0.05,
+                   help="replay speed (default 0.05: the CPU graph's pace on a slow 2-core machine)")
     return parser
 
 

@@ -68,7 +68,7 @@ def last_camera_statuses(bag: Path) -> dict[str, dict[str, str]]:
     return latest
 
 
-def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", seed: int = 1, rate: float = 0.1) -> int:
+def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", seed: int = 1, rate: float = 0.05) -> int:
     # The demo's processes talk only to each other: keep discovery on this machine.
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     out.mkdir(parents=True, exist_ok=True)

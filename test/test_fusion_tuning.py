@@ -36,10 +36,10 @@ def test_settings_take_the_fields_types_and_unknown_or_bad_ones_are_user_errors(
 
 
 def test_variants_one_factor_at_a_time_or_a_grid_after_the_defaults() -> None:
-    settings = [parse_setting("threshold=0.5,0.6"), parse_setting("spatial.ground_sigma_m=0.3,0.5")]
+    settings = [parse_setting("threshold=0.5,0.6"), parse_setting("spatial.ground_sigma_m=0.3,0.7")]
     single = make_variants(settings)
     assert single[0].name == "defaults" and single[0].fusion == FusionParams() and single[0].spatial == SpatialParams()
-    # the shipped values (spatial.ground_sigma_m=0.5) are the defaults' row already: not repeated
+    # the shipped values (spatial.ground_sigma_m=0.7) are the defaults' row already: not repeated
     assert [v.name for v in single[1:]] == ["threshold=0.5", "threshold=0.6", "spatial.ground_sigma_m=0.3"]
     assert single[3].spatial.ground_sigma_m == 0.3 and single[3].fusion == FusionParams()
     grid = make_variants(settings, grid=True)
