@@ -133,4 +133,4 @@ def test_fusion_node_publishes_consistent_global_ids(tracklet_bag: Path, tmp_pat
     agree = sum(len(v) == 1 for v in shared) / len(shared)
     assert agree >= 0.9, agree  # a vehicle in two cameras at one stamp carries one global id
     assert int(fusion_status["late_frames_dropped"]) == 1
-    assert level == 1 and "right" in fusion_status["_message"]  # WARN: the silent camera
+    assert level == 1 and "right (silent for" in fusion_status["_message"]  # WARN: the silent camera, how long

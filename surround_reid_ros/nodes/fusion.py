@@ -263,8 +263,11 @@ class FusionNode(SurroundNode):
         stall = float(self.params["stall_timeout"])
         silent = [c for c in self.cameras if now - self.last_arrival.get(c, -math.inf) > stall]
         level = WARN if silent or self.late else OK
-        message = f"no tracklets from {', '.join(silent)}" if silent else (f"{self.late} late frames dropped"
-                                                                          if self.late else "ok")
+        # as the input statuses say it: how long each camera has been quiet (a replay that ended reads so too)
+        quiet = [f"{c} (silent for {now - self.last_arrival[c]:.1f} s)" if c in self.last_arrival
+                 else f"{c} (none received yet)" for c in silent]
+        message = f"no tracklets from {', '.join(quiet)}" if silent else (f"{self.late} late frames dropped"
+                                                                         if self.late else "ok")
         return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: fusion", message=message,
                                  hardware_id="fusion",
                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
