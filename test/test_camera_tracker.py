@@ -119,6 +119,23 @@ def test_drifted_track_recovers_its_detection_instead_of_a_new_id() -> None:
     assert run(0.0) == [1, 2]  # without the second stage the detection starts a second track
 
 
+def test_second_stage_leaves_a_neighbours_box_that_covers_the_tracks_centre() -> None:
+    def run(recover_containment: float) -> tuple[np.ndarray, int]:
+        tracker = CameraTracker(ScriptedTargets(), CameraTrackerParams(recover_containment=recover_containment,
+                                                                      template_update="none"))
+        tracker.step(IMAGE, [det(100, 100, 200, 200)])
+        # its vehicle missed; a nearer neighbour's box covers the track's centre (IoU 0.15) but only 55 % of it
+        out = tracker.step(IMAGE, [det(145, 60, 300, 260)])
+        return out[0].box, tracker.tracks[0].unsupported
+
+    box, unsupported = run(0.7)
+    np.testing.assert_allclose(box, [100, 100, 200, 200])  # stays where its vehicle is, unsupported this frame
+    assert unsupported == 1
+    box, unsupported = run(0.0)  # without the containment test it slides onto the neighbour
+    np.testing.assert_allclose(box, [136, 68, 280, 248])  # 0.2 x its box + 0.8 x the neighbour's
+    assert unsupported == 0
+
+
 class JumpingTargets(ScriptedTargets):
     """Targets move by ``velocity``; at the ``jump_at``-th tracking call the first one jumps to ``jump_to``
     (a Siamese tracker that latched onto another vehicle)."""

@@ -72,6 +72,8 @@ class CameraTrackerNode(SurroundNode):
            min=0.0, max=1.0),
         _p("recover_iou", "second association stage: least IoU for a drifted track whose centre lies in a "
            "detection (0: off)", min=0.0, max=1.0),
+        _p("recover_containment", "second association stage: least share of the track's box inside that "
+           "detection (0: off)", min=0.0, max=1.0),
         _p("motion_weight", "share of the motion-predicted box's IoU in the first association stage "
            "(0: the tracker's box only)", min=0.0, max=1.0),
         _p("unsupported_motion_weight", "weight of the motion prediction in the box of a track without a detection "

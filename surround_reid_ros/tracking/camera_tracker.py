@@ -7,7 +7,9 @@ Per frame:
 2. IoU_R against the target's previous box, C_R = C_T x IoU_R;
 3. detections are matched to tracks in two stages: Hungarian on IoU (at least ``match_iou``),
    then, among what is left, a drifted track whose box centre lies inside a detection
-   (IoU at least ``recover_iou``): a vehicle that grows fast as it approaches keeps its id.
+   (IoU at least ``recover_iou``) that holds most of its box (``recover_containment``): a
+   vehicle that grows fast as it approaches keeps its id, and a track whose vehicle the
+   detector missed does not claim the neighbour's box that covers its centre.
    The IoU of the first stage blends the tracker's box with a constant-velocity prediction
    (a Kalman filter fed the detection-corrected boxes; ``motion_weight``): where two vehicles
    cross, a Siamese tracker may jump to the one in front, the prediction does not;
@@ -63,6 +65,15 @@ from surround_reid_ros.tracking.wheel_filter import WheelFilter, WheelFilterPara
 TENTATIVE, TRACKED, OCCLUDED, LOST, COASTING = 0, 1, 2, 3, 4  # surround_reid_msgs/Tracklet STATE_*
 
 
+def containment(inner: np.ndarray, outer: np.ndarray) -> np.ndarray:
+    """(n, m): the share of each box of ``inner`` (n, 4) that lies inside each box of ``outer`` (m, 4)."""
+    a, b = inner[:, None, :], outer[None, :, :]
+    w = np.clip(np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0]), 0.0, None)
+    h = np.clip(np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1]), 0.0, None)
+    area = (a[..., 2] - a[..., 0]) * (a[..., 3] - a[..., 1])
+    return w * h / np.maximum(area, 1e-9)
+
+
 def _usable(box: np.ndarray) -> bool:
     """A predicted box with a finite extent of at least 2 px each way (a long prediction of a
     shrinking box can turn over)."""
@@ -97,6 +108,9 @@ class CameraTrackerParams:
     report_unsupported: int = 5  # frames without detection support after which a kept track is COASTING
     detection_weight: float = 0.8  # weight of the matched detection in a track's box (0: tracker's box only)
     recover_iou: float = 0.05  # second association stage: least IoU that lets a drifted track claim a detection
+    # ... and the least share of the track's box inside that detection: a track grown over by its approaching
+    # vehicle's box passes, one beside a neighbour whose box covers its centre does not (0: off; README)
+    recover_containment: float = 0.7
     motion_weight: float = 0.8  # share of the motion-predicted box's IoU in the first stage (0: tracker's box only)
     unsupported_motion_weight: float = 0.3  # weight of the motion prediction in the box of a track without a detection
     occlusion_by_detection: bool = True  # of an overlapping pair the one with no detection is occluded (False: C_R)
@@ -325,6 +339,9 @@ class CameraTracker:
                 boxes = np.stack([dets[j].box for j in dets_left])[None]
                 inside = ((centres >= boxes[..., :2]) & (centres <= boxes[..., 2:])).all(axis=-1)
                 sub = np.where(inside & (sub >= self.params.recover_iou), sub, 0.0)
+                if self.params.recover_containment > 0:
+                    own = np.stack([self.tracks[i].box for i in tracks_left])
+                    sub = np.where(containment(own, boxes[0]) >= self.params.recover_containment, sub, 0.0)
                 for r, c in zip(*linear_sum_assignment(-sub), strict=True):
                     if sub[r, c] > 0:
                         matches.append((tracks_left[r], dets_left[c]))
