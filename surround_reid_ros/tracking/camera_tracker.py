@@ -49,7 +49,7 @@ from typing import Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from surround_reid_ros.evaluation.matching import iou_matrix
+from surround_reid_ros.evaluation.matching import containment_matrix, iou_matrix
 from surround_reid_ros.tracking.kalman import KalmanBox
 from surround_reid_ros.tracking.quality import (
     OcclusionCounter,
@@ -63,15 +63,6 @@ from surround_reid_ros.tracking.quality import (
 from surround_reid_ros.tracking.wheel_filter import WheelFilter, WheelFilterParams
 
 TENTATIVE, TRACKED, OCCLUDED, LOST, COASTING = 0, 1, 2, 3, 4  # surround_reid_msgs/Tracklet STATE_*
-
-
-def containment(inner: np.ndarray, outer: np.ndarray) -> np.ndarray:
-    """(n, m): the share of each box of ``inner`` (n, 4) that lies inside each box of ``outer`` (m, 4)."""
-    a, b = inner[:, None, :], outer[None, :, :]
-    w = np.clip(np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0]), 0.0, None)
-    h = np.clip(np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1]), 0.0, None)
-    area = (a[..., 2] - a[..., 0]) * (a[..., 3] - a[..., 1])
-    return w * h / np.maximum(area, 1e-9)
 
 
 def _usable(box: np.ndarray) -> bool:
@@ -322,7 +313,8 @@ class CameraTracker:
         if not self.tracks or not dets:
             return [], list(range(len(dets)))
         det_boxes = np.stack([d.box for d in dets])
-        iou = iou_matrix(np.stack([t.box for t in self.tracks]), det_boxes)
+        track_boxes = np.stack([t.box for t in self.tracks])
+        iou = iou_matrix(track_boxes, det_boxes)
         w = self.params.motion_weight
         if w > 0:
             predicted = np.stack([t.motion.box for t in self.tracks])
@@ -335,13 +327,13 @@ class CameraTracker:
             dets_left = [j for j in range(len(dets)) if j not in dets_used]
             if tracks_left and dets_left:
                 sub = iou[np.ix_(tracks_left, dets_left)]
-                centres = box_centres(np.stack([self.tracks[i].box for i in tracks_left]))[:, None, :]
-                boxes = np.stack([dets[j].box for j in dets_left])[None]
+                own = track_boxes[tracks_left]
+                centres = box_centres(own)[:, None, :]
+                boxes = det_boxes[dets_left][None]
                 inside = ((centres >= boxes[..., :2]) & (centres <= boxes[..., 2:])).all(axis=-1)
                 sub = np.where(inside & (sub >= self.params.recover_iou), sub, 0.0)
                 if self.params.recover_containment > 0:
-                    own = np.stack([self.tracks[i].box for i in tracks_left])
-                    sub = np.where(containment(own, boxes[0]) >= self.params.recover_containment, sub, 0.0)
+                    sub = np.where(containment_matrix(own, boxes[0]) >= self.params.recover_containment, sub, 0.0)
                 for r, c in zip(*linear_sum_assignment(-sub), strict=True):
                     if sub[r, c] > 0:
                         matches.append((tracks_left[r], dets_left[c]))
