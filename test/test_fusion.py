@@ -200,6 +200,26 @@ def test_bearings_rule_out_the_next_lane_where_noisy_wheel_points_do_not(rig) ->
     assert admitted["off"][1] > 100 and admitted["on"][1] < 0.3 * admitted["off"][1]
 
 
+def test_a_target_without_wheel_points_is_placed_by_its_box_bottom_centre(rig) -> None:
+    params = SpatialParams()
+    cam = rig["front"]
+    uv = cam.project(np.array([[6.0, -4.0, 0.0]]))[0][0]
+    box = np.array([uv[0] - 15.0, uv[1] - 50.0, uv[0] + 15.0, uv[1]])  # a sliver; its wheels are not in view
+    hidden = np.zeros((2, 3))
+    placed = lift_wheels(cam, hidden, 50.0, params, box)
+    assert placed.from_box and placed.ok.all() and placed.across is None and placed.centre is None
+    np.testing.assert_allclose(placed.xy, [[6.0, -4.0], [6.0, -4.0]], atol=1e-3)  # stands for both axle centres
+    assert np.linalg.eigvalsh(placed.cov[0])[0] >= params.box_ground_sigma_m**2
+    assert not lift_wheels(cam, hidden, 50.0, replace(params, box_ground_sigma_m=0.0), box).any  # off
+    cut = box.copy()
+    cut[3] = cam.height  # cut by the bottom border: its bottom is the image's, not the vehicle's
+    assert not lift_wheels(cam, hidden, 50.0, params, cut).any
+    sky = np.array([600.0, 100.0, 640.0, 150.0])  # the bottom centre's ray misses the ground
+    assert not lift_wheels(cam, hidden, 50.0, params, sky).any
+    seen = lift_wheels(cam, wheels_px(rig, "front", (7.0, -4.0), (5.0, -4.0)), 50.0, params, box)
+    assert seen.any and not seen.from_box  # wheel points, when there are any, are what is lifted
+
+
 def test_gallery_keeps_the_latest_features_and_evicts() -> None:
     gallery = Gallery(size=2, ttl_s=1.0)
     e = np.eye(3, dtype=np.float32)
@@ -242,6 +262,22 @@ def test_engine_hands_ids_over_by_the_spatial_constraint(rig) -> None:
     # next frame: mapped ids are carried over
     again = engine.process("front", t + 33_000_000, [tracklet(rig, "front", 7, *a)])
     assert again[0].rule == RULE_KNOWN and again[0].global_id == left[0].global_id
+
+
+def test_a_sliver_without_wheel_points_inherits_by_its_box_bottom_centre(rig) -> None:
+    b = ((9.0, -3.0), (6.5, -3.0))  # ahead on the right: its wheels in the right camera
+    uv = rig["front"].project(np.array([[7.75, -3.0, 0.0]]))[0][0]  # its middle in front
+    sliver = TrackletInput(8, np.array([uv[0] - 12.0, uv[1] - 60.0, uv[0] + 12.0, uv[1]]), TRACKED, 0.9,
+                           np.zeros((2, 3)))
+    inherited = {}
+    for sigma in (2.5, 0.0):
+        engine = FusionEngine(rig, None, FusionParams(use_appearance=False, threshold=0.3),
+                              spatial=replace(SpatialParams(), box_ground_sigma_m=sigma))
+        right = engine.process("right", 0, [tracklet(rig, "right", 3, *b)])[0]
+        front = engine.process("front", 1000, [sliver])[0]
+        inherited[sigma] = (front.global_id == right.global_id, front.rule)
+        assert np.isnan(front.ground_position).all()  # published positions are the wheels' only
+    assert inherited == {2.5: (True, RULE_FRONT_RIGHT), 0.0: (False, RULE_NEW_ID)}
 
 
 def test_engine_waits_for_confirmation_releases_lost_ids_and_refuses_old_frames(rig) -> None:
@@ -367,7 +403,8 @@ def test_a_candidate_without_wheels_needs_the_appearance_only_threshold(rig) -> 
     for appearance_only in (0.1, 10.0):
         engine = FusionEngine(rig, extractor, FusionParams(threshold=10.0, appearance_only_threshold=appearance_only,
                                                            retry_frames=0, merge_frames=0),
-                              regions=replace(regions_from_rig(rig), front_split_u=1280.0, left_outer_u=0.0))
+                              regions=replace(regions_from_rig(rig), front_split_u=1280.0, left_outer_u=0.0),
+                              spatial=SpatialParams(box_ground_sigma_m=0.0))  # no ground point from the box either
         left = engine.process("left", 0, [TrackletInput(1, box, TRACKED, 0.9, no_wheels)], image)[0]
         front = engine.process("front", 1000, [TrackletInput(4, box, TRACKED, 0.9, no_wheels)], image)[0]
         assert math.isnan(front.s2) or front.rule == RULE_NEW_ID

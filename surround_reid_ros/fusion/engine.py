@@ -212,7 +212,8 @@ class FusionEngine:
             box = np.asarray(tr.box, float)
             g = lift_wheels(cam, tr.wheels, float(box[3] - box[1]), self.spatial, box)
             wheels.append(g)
-            a = GlobalAssignment(0, tr.local_id, box, tr.state, tr.reid_confidence, g.position())
+            position = np.full(2, np.nan) if g.from_box else g.position()  # published: wheel points only
+            a = GlobalAssignment(0, tr.local_id, box, tr.state, tr.reid_confidence, position)
             out.append(a)
             if tr.state == LOST:
                 a.global_id = state.local_to_global.pop(tr.local_id, 0)
@@ -509,7 +510,9 @@ class FusionEngine:
             prev.stamp_ns, prev.u = stamp_ns, u  # still there; its ground position is unknown this frame
             return
         velocity = np.zeros(2)
-        if prev is not None and prev.wheels.any and wheels.any and stamp_ns > prev.wheels_ns:
+        if prev is not None and (wheels.from_box or prev.wheels.from_box):
+            velocity = prev.velocity  # a box's bottom centre is no point of the vehicle that moves with it
+        elif prev is not None and prev.wheels.any and wheels.any and stamp_ns > prev.wheels_ns:
             dt = (stamp_ns - prev.wheels_ns) / 1e9
             measured = (wheels.position() - prev.wheels.position()) / dt
             velocity = 0.7 * prev.velocity + 0.3 * measured if np.isfinite(measured).all() else prev.velocity

@@ -35,6 +35,12 @@ Each lifted target also gets a centre point on its box centre's bearing at the w
 across the bearing (its pixel noise through the camera model) and as loose as the wheels along it.
 Two cameras' centre points agree only where their bearings cross near the wheels (the rig's
 baseline makes that a triangulation); the larger of the wheels' and the centres' d^2 decides.
+
+Beyond the paper, a target without a usable wheel point (a sliver of a vehicle at the image's
+left or right edge, whose wheels are outside the image) is placed on the ground by its box's
+bottom centre, standing for both axle centres with ``box_ground_sigma_m`` of isotropic
+uncertainty (about half a vehicle's length: how far the bottom centre of the visible part lies
+from either axle). A box cut by the bottom border has no such point (its bottom is the image's).
 """
 
 from __future__ import annotations
@@ -70,6 +76,9 @@ class SpatialParams:
     bearing_sigma_px: float = 1.0
     bearing_sigma_rel: float = 0.2  # ... plus this share of the box width (a near vehicle's silhouette centre)
     bearing_ground_sigma_m: float = 0.25  # across the bearing: the silhouette centre is not the footprint's
+    # a target without wheel points: its box's bottom centre on the ground, with this uncertainty (0: off;
+    # chosen on train A / B: README, the fusion section)
+    box_ground_sigma_m: float = 2.5
 
 
 @dataclass(frozen=True)
@@ -85,6 +94,7 @@ class GroundWheels:
     half_track_m: float = 0.0
     centre: np.ndarray | None = None  # (2,) on the box centre's bearing at the wheels' range ...
     centre_cov: np.ndarray | None = None  # ... (2, 2): tight across the bearing, the wheels' along it
+    from_box: bool = False  # xy is the box's bottom centre, not wheel points (no wheel was usable)
 
     def hypotheses(self) -> list[np.ndarray]:
         """The (2, 2) axle-centre (or contact) points this observation may stand for."""
@@ -107,13 +117,14 @@ class GroundWheels:
         centre = None if self.centre is None else self.centre + shift
         centre_cov = None if self.centre_cov is None else self.centre_cov + extra
         return GroundWheels(self.xy + shift, self.cov + extra, self.ok, self.across, self.half_track_m, centre,
-                            centre_cov)
+                            centre_cov, self.from_box)
 
 
 def lift_wheels(camera: FisheyeCamera, wheels: np.ndarray, box_height: float, params: SpatialParams,
                 box: np.ndarray | None = None) -> GroundWheels:
     """Wheel points (2, 3) rows (u, v, visibility) of one target -> GroundWheels; with its ``box``
-    and ``bearing_sigma_px`` on, also the centre point on the box centre's bearing."""
+    and ``bearing_sigma_px`` on, also the centre point on the box centre's bearing; with no usable
+    wheel point, its ``box`` and ``box_ground_sigma_m`` on, the box's bottom centre."""
     wheels = np.asarray(wheels, float).reshape(2, 3)
     uv = wheels[:, :2]
     usable = np.isin(wheels[:, 2], (VIS_VISIBLE, VIS_OCCLUDED)) & np.isfinite(uv).all(axis=1)
@@ -121,6 +132,10 @@ def lift_wheels(camera: FisheyeCamera, wheels: np.ndarray, box_height: float, pa
     usable &= np.isfinite(ground).all(axis=1)
     reach = np.linalg.norm(ground - camera.translation[:2], axis=1) if usable.any() else np.full(2, np.inf)
     usable &= np.nan_to_num(reach, nan=np.inf) <= params.max_range_m
+    if not usable.any() and box is not None and params.box_ground_sigma_m > 0:
+        placed = _box_ground(camera, np.asarray(box, float), box_height, params)
+        if placed is not None:
+            return placed
     xy = np.where(usable[:, None], ground, 0.0)
     cov = np.tile(np.eye(2) * 1e6, (2, 1, 1))
     if usable.any():
@@ -137,6 +152,23 @@ def lift_wheels(camera: FisheyeCamera, wheels: np.ndarray, box_height: float, pa
         centre, centre_cov = _bearing_centre(camera, np.asarray(box, float), xy[usable], cov[usable],
                                              across is not None, params)
     return GroundWheels(xy, cov, usable, across, params.half_track_m, centre, centre_cov)
+
+
+def _box_ground(camera: FisheyeCamera, box: np.ndarray, box_height: float,
+                params: SpatialParams) -> GroundWheels | None:
+    """The box's bottom centre lifted to the ground as both axle centres of a target whose wheel
+    points are not usable; None where the box is cut by the bottom border, or its bottom centre
+    does not reach the ground within ``max_range_m``."""
+    if not np.isfinite(box).all() or box[3] >= camera.height - CUT_BORDER_PX:
+        return None
+    point = camera.pixel_to_ground(np.array([[0.5 * (box[0] + box[2]), box[3]]]))[:, :2]
+    if not np.isfinite(point).all() or np.linalg.norm(point[0] - camera.translation[:2]) > params.max_range_m:
+        return None
+    jac = camera.ground_jacobian(point)[0]
+    sigma = params.pixel_sigma_px + params.pixel_sigma_rel * max(box_height, 0.0)
+    cov = sigma**2 * jac @ jac.T + (params.ground_sigma_m**2 + params.box_ground_sigma_m**2) * np.eye(2)
+    return GroundWheels(np.repeat(point, 2, axis=0), np.stack([cov, cov]), np.ones(2, bool), None,
+                        params.half_track_m, from_box=True)
 
 
 def _bearing_centre(camera: FisheyeCamera, box: np.ndarray, points: np.ndarray, covs: np.ndarray, two_sides: bool,

@@ -128,6 +128,8 @@ class FusionNode(SurroundNode):
         _s("bearing_sigma_rel", "box centre's bearing noise: share of the box width", min=0.0),
         _s("bearing_ground_sigma_m", "uncertainty across the bearing beyond the pixels' (silhouette centre vs "
            "footprint; m)", min=0.0),
+        _s("box_ground_sigma_m", "a target without usable wheel points is placed at its box's bottom centre on the "
+           "ground with this uncertainty (m; 0: off)", min=0.0),
     )
 
     def __init__(self, node_name: str = "fusion", **kwargs: Any) -> None:
