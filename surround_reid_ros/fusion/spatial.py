@@ -36,11 +36,12 @@ across the bearing (its pixel noise through the camera model) and as loose as th
 Two cameras' centre points agree only where their bearings cross near the wheels (the rig's
 baseline makes that a triangulation); the larger of the wheels' and the centres' d^2 decides.
 
-Beyond the paper, a target without a usable wheel point (a sliver of a vehicle at the image's
-left or right edge, whose wheels are outside the image) is placed on the ground by its box's
-bottom centre, standing for both axle centres with ``box_ground_sigma_m`` of isotropic
+Beyond the paper, a target without a usable wheel point (mostly a sliver of a vehicle at the
+image's left or right edge, whose wheels are outside the image) is placed on the ground by its
+box's bottom centre, standing for both axle centres with ``box_ground_sigma_m`` of isotropic
 uncertainty (about half a vehicle's length: how far the bottom centre of the visible part lies
 from either axle). A box cut by the bottom border has no such point (its bottom is the image's).
+The engine estimates no speed from such a point, and publishes no ground position for it.
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ class SpatialParams:
     bearing_sigma_rel: float = 0.2  # ... plus this share of the box width (a near vehicle's silhouette centre)
     bearing_ground_sigma_m: float = 0.25  # across the bearing: the silhouette centre is not the footprint's
     # a target without wheel points: its box's bottom centre on the ground, with this uncertainty (0: off;
-    # chosen on train A / B: README, the fusion section)
+    # chosen on train A / B, checked on C: README, the fusion section)
     box_ground_sigma_m: float = 2.5
 
 
