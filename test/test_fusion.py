@@ -216,6 +216,7 @@ def test_a_target_without_wheel_points_is_placed_by_its_box_bottom_centre(rig) -
     assert not lift_wheels(cam, hidden, 50.0, params, cut).any
     sky = np.array([600.0, 100.0, 640.0, 150.0])  # the bottom centre's ray misses the ground
     assert not lift_wheels(cam, hidden, 50.0, params, sky).any
+    assert not lift_wheels(cam, hidden, 50.0, params, np.full(4, np.nan)).any  # a NaN box: nothing, no error
     seen = lift_wheels(cam, wheels_px(rig, "front", (7.0, -4.0), (5.0, -4.0)), 50.0, params, box)
     assert seen.any and not seen.from_box  # wheel points, when there are any, are what is lifted
 
