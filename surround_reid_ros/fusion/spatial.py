@@ -130,9 +130,7 @@ def lift_wheels(camera: FisheyeCamera, wheels: np.ndarray, box_height: float, pa
     uv = wheels[:, :2]
     usable = np.isin(wheels[:, 2], (VIS_VISIBLE, VIS_OCCLUDED)) & np.isfinite(uv).all(axis=1)
     ground = camera.pixel_to_ground(np.where(usable[:, None], uv, camera.intrinsics.cx))[:, :2]
-    usable &= np.isfinite(ground).all(axis=1)
-    reach = np.linalg.norm(ground - camera.translation[:2], axis=1) if usable.any() else np.full(2, np.inf)
-    usable &= np.nan_to_num(reach, nan=np.inf) <= params.max_range_m
+    usable &= _on_ground(camera, ground, params)
     if not usable.any() and box is not None and params.box_ground_sigma_m > 0:
         placed = _box_ground(camera, np.asarray(box, float), box_height, params)
         if placed is not None:
@@ -140,9 +138,7 @@ def lift_wheels(camera: FisheyeCamera, wheels: np.ndarray, box_height: float, pa
     xy = np.where(usable[:, None], ground, 0.0)
     cov = np.tile(np.eye(2) * 1e6, (2, 1, 1))
     if usable.any():
-        jac = camera.ground_jacobian(xy[usable])
-        sigma = params.pixel_sigma_px + params.pixel_sigma_rel * max(box_height, 0.0)
-        cov[usable] = sigma**2 * jac @ jac.transpose(0, 2, 1) + params.ground_sigma_m**2 * np.eye(2)
+        cov[usable] = _ground_cov(camera, xy[usable], box_height, params)
     across = None
     if params.half_track_m > 0 and usable.all():
         xy, across = to_axle_centres(xy, camera.translation[:2], params.half_track_m)
@@ -163,13 +159,28 @@ def _box_ground(camera: FisheyeCamera, box: np.ndarray, box_height: float,
     if not np.isfinite(box).all() or box[3] >= camera.height - CUT_BORDER_PX:
         return None
     point = camera.pixel_to_ground(np.array([[0.5 * (box[0] + box[2]), box[3]]]))[:, :2]
-    if not np.isfinite(point).all() or np.linalg.norm(point[0] - camera.translation[:2]) > params.max_range_m:
+    if not _on_ground(camera, point, params)[0]:
         return None
-    jac = camera.ground_jacobian(point)[0]
-    sigma = params.pixel_sigma_px + params.pixel_sigma_rel * max(box_height, 0.0)
-    cov = sigma**2 * jac @ jac.T + (params.ground_sigma_m**2 + params.box_ground_sigma_m**2) * np.eye(2)
-    return GroundWheels(np.repeat(point, 2, axis=0), np.stack([cov, cov]), np.ones(2, bool), None,
+    cov = _ground_cov(camera, point, box_height, params, params.box_ground_sigma_m)
+    return GroundWheels(np.repeat(point, 2, axis=0), np.repeat(cov, 2, axis=0), np.ones(2, bool), None,
                         params.half_track_m, from_box=True)
+
+
+def _on_ground(camera: FisheyeCamera, ground: np.ndarray, params: SpatialParams) -> np.ndarray:
+    """Which lifted points (N, 2) met the ground within ``max_range_m`` of the camera."""
+    hit = np.isfinite(ground).all(axis=1)
+    reach = np.linalg.norm(np.where(hit[:, None], ground, np.inf) - camera.translation[:2], axis=1)
+    return hit & (reach <= params.max_range_m)
+
+
+def _ground_cov(camera: FisheyeCamera, xy: np.ndarray, box_height: float, params: SpatialParams,
+                extra_sigma_m: float = 0.0) -> np.ndarray:
+    """(N, 2, 2) covariances of ground points (N, 2) lifted from pixels: the pixel noise (grown with
+    the box height) through the camera model's Jacobian, plus the isotropic ground term and
+    ``extra_sigma_m``."""
+    jac = camera.ground_jacobian(xy)
+    sigma = params.pixel_sigma_px + params.pixel_sigma_rel * max(box_height, 0.0)
+    return sigma**2 * jac @ jac.transpose(0, 2, 1) + (params.ground_sigma_m**2 + extra_sigma_m**2) * np.eye(2)
 
 
 def _bearing_centre(camera: FisheyeCamera, box: np.ndarray, points: np.ndarray, covs: np.ndarray, two_sides: bool,
