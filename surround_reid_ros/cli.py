@@ -35,6 +35,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
 # -- subcommands ---------------------------------------------------------------
 def cmd_play(args: argparse.Namespace) -> int:
     from surround_reid_ros.io.player import BagPlayer, PlayOptions
@@ -265,13 +272,15 @@ def cmd_train_reid(args: argparse.Namespace) -> int:
     from surround_reid_ros.reid.model import ReidConfig
     from surround_reid_ros.reid.train import TrainConfig, train
 
+    if args.mask_weight > 0 and args.drop != "attention":
+        raise UserError(f"--mask-weight supervises the attention mask: it needs --drop attention, not {args.drop}")
     folder = crops_folder(args.crops, args.size)
-    crops = crops_for_split(args.benchmark, "train", folder, size=args.size)
+    crops = crops_for_split(args.benchmark, "train", folder, size=args.size, masks=args.mask_weight > 0)
     print(f"train-reid: {len(crops)} crops ({args.size} px) of {len(crops.identity_names)} identities in {folder}",
           file=sys.stderr)
     model = ReidConfig(backbone=args.backbone, light_width=args.width, drop=args.drop, size=args.size)
     config = TrainConfig(model=model, iterations=args.iterations, minutes=args.minutes, seed=args.seed,
-                         threads=args.threads)
+                         threads=args.threads, mask_weight=args.mask_weight)
     weights = train(folder, args.out, config, device=args.device)
     size_mb = weights.stat().st_size / 1e6
     print(f"train-reid: weights {weights} ({size_mb:.1f} MB), log {args.out / 'train_log.jsonl'}")
@@ -658,6 +667,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="crop cache of the train split (built on first use)")
     p.add_argument("--drop", choices=("none", "batch", "attention"), default="attention",
                    help="feature-dropping branch: none, batch (BDB) or attention (default)")
+    p.add_argument("--mask-weight", type=_non_negative, default=0.0,
+                   help="attention only: weight of the attention map's cross-entropy against each crop's vehicle "
+                        "mask, drawn again by the simulator into CROPS/masks.npy (default 0: unsupervised)")
     p.add_argument("--backbone", choices=("light", "resnet50"), default="light", help="backbone (default light)")
     p.add_argument("--width", choices=("0.5", "1.0"), default="1.0", help="light backbone width (default 1.0)")
     p.add_argument("--size", type=int, default=64, choices=(32, 48, 64, 96, 128, 192, 256),

@@ -238,6 +238,37 @@ def test_train_saves_half_weights_and_resumes(tmp_path: Path) -> None:
     assert model.config.feature_dim == 1536 and not model.training
 
 
+def test_train_with_vehicle_masks_teaches_the_attention_where_the_vehicle_is(tmp_path: Path) -> None:
+    from surround_reid_ros.reid.train import TrainConfig, train
+
+    cache = _tiny_cache(tmp_path)
+    cfg = TrainConfig(model=ReidConfig(light_width="0.5", drop="attention", size=64), p=3, k=4, iterations=60,
+                      log_every=20, minutes=5, threads=1, mask_weight=1.0, lr=3e-3)
+    with pytest.raises(UserError, match="no vehicle masks"):
+        train(cache, tmp_path / "run", cfg, device="cpu", progress=False)
+    images = np.load(cache / "crops.npy", mmap_mode="r+")
+    images[:, :, 32:] = 114  # each crop: its vehicle (a coloured block) on the left, letterbox grey on the right
+    images.flush()
+    masks = np.zeros((24, 64, 64), np.uint8)
+    masks[:, :, :32] = 255
+    np.save(cache / "masks.npy", masks)
+    cfg.model.drop = "batch"
+    with pytest.raises(UserError, match="needs drop 'attention'"):
+        train(cache, tmp_path / "run", cfg, device="cpu", progress=False)
+    cfg.model.drop = "attention"
+    weights = train(cache, tmp_path / "run", cfg, device="cpu", progress=False)
+    log = [json.loads(line) for line in (tmp_path / "run" / "train_log.jsonl").read_text().splitlines()]
+    assert log[-1]["mask"] < 0.8 * log[0]["mask"]
+    from surround_reid_ros.reid.data import to_tensor_batch
+    from surround_reid_ros.reid.train import load_weights
+
+    model = load_weights(weights)
+    mirrored = np.ascontiguousarray(np.asarray(images[:1])[:, :, ::-1])  # the vehicle now on the right
+    with torch.no_grad():
+        att = model(to_tensor_batch(mirrored))["attention"][0, 0]
+    assert float(att[:, 4:].mean()) > float(att[:, :4].mean()) + 0.1  # it attends to the vehicle, wherever it is
+
+
 def test_crops_from_a_simulated_bag(tmp_path: Path) -> None:
     from surround_reid_ros.reid.data import build_reid_crops, crops_for_split
     from surround_reid_ros.simulation.sequence import simulate_sequence
@@ -258,6 +289,74 @@ def test_crops_from_a_simulated_bag(tmp_path: Path) -> None:
     assert len(bigger) > 0 and bigger.images.shape[1:] == (48, 48, 3)
     with pytest.raises(UserError, match="no test sequences"):
         crops_for_split(tmp_path, "test", tmp_path / "other")
+
+
+def test_vehicle_masks_drawn_again_match_the_recorded_boxes(tmp_path: Path) -> None:
+    """The simulator's second drawing of a bag's frames gives each crop its own vehicle: the mask
+    fills the crop's picture to its four edges (the ground-truth box is the tight box of the
+    vehicle's visible pixels) and is empty on the padding."""
+    from surround_reid_ros.reid.data import PAD_VALUE, build_reid_crops, crops_for_split
+    from surround_reid_ros.simulation.sequence import simulate_sequence
+
+    bag = tmp_path / "train" / "seq"
+    simulate_sequence(bag, "parking_lot", seed=3, duration=0.1, size=(640, 360), progress=False, threads=1)
+    cache = tmp_path / "cache"
+    crops = build_reid_crops([bag], cache, every=2, min_visible=0.5, min_side=4, size=32, progress=False)
+    assert crops.masks is None
+    with pytest.raises(FileNotFoundError):  # the masks need the benchmark's index (scenario, seed)
+        crops_for_split(tmp_path, "train", cache, size=32, masks=True)
+    (tmp_path / "benchmark.json").write_text(json.dumps({
+        "duration_s": 0.1, "fps": 30.0, "size": [640, 360],
+        "sequences": [{"name": "seq", "scenario": "parking_lot", "seed": 3, "path": "train/seq"}]}))
+    masks = crops_for_split(tmp_path, "train", cache, size=32, masks=True, progress=False).masks
+    assert masks is not None and masks.shape == (len(crops), 32, 32)
+    for image, mask in zip(crops.images, masks, strict=True):
+        picture = (image != PAD_VALUE).any(axis=2)
+        assert not (mask[~picture] > 127).any()  # nothing of the vehicle on the padding
+        rows, cols = np.flatnonzero((mask > 0).any(1)), np.flatnonzero((mask > 0).any(0))
+        p_rows, p_cols = np.flatnonzero(picture.any(1)), np.flatnonzero(picture.any(0))
+        assert abs(rows[0] - p_rows[0]) <= 1 and abs(rows[-1] - p_rows[-1]) <= 1
+        assert abs(cols[0] - p_cols[0]) <= 1 and abs(cols[-1] - p_cols[-1]) <= 1
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    (other / "benchmark.json").write_text(json.dumps({"duration_s": 0.1, "fps": 30.0, "size": [640, 360],
+                                                      "sequences": []}))
+    (cache / "masks.npy").unlink()
+    with pytest.raises(UserError, match="not in"):
+        crops_for_split(other, "train", cache, size=32, masks=True, progress=False)
+
+
+def test_augment_moves_the_mask_with_the_crop_and_draws_the_same_numbers() -> None:
+    from surround_reid_ros.reid.data import AugmentConfig, augment
+
+    crop = np.full((32, 32, 3), 114, np.uint8)
+    crop[8:24, 2:14] = (0, 0, 255)  # the vehicle: a red block on the left
+    mask = np.zeros((32, 32), np.uint8)
+    mask[8:24, 2:14] = 255
+    cfg = AugmentConfig(flip=1.0, brightness=0, contrast=0, saturation=0, erase=0)
+    plain, none = augment(crop, np.random.default_rng(5), cfg)
+    moved, moved_mask = augment(crop, np.random.default_rng(5), cfg, mask)
+    assert none is None and np.array_equal(plain, moved)  # the mask changes no random draw
+    red = (moved[..., 2] > 200) & (moved[..., 0] < 50)
+    assert red[:, 16:].sum() > red[:, :16].sum()  # flipped to the right ...
+    assert ((moved_mask > 127) == red).mean() > 0.97  # ... and the mask with it
+    still = AugmentConfig(flip=0, scale=(1, 1), shift=0, brightness=0, contrast=0, saturation=0, erase=1.0,
+                          erase_area=(0.2, 0.2))
+    erased, erased_mask = augment(crop, np.random.default_rng(1), still, mask)
+    painted = (erased != crop).any(axis=2)
+    assert erased_mask.sum() < mask.sum()  # random erasing painted over the vehicle ...
+    assert not (erased_mask[painted] > 0).any()  # ... and what it painted is no longer vehicle
+
+
+def test_attention_mask_loss_prefers_the_vehicle() -> None:
+    from surround_reid_ros.reid.losses import attention_mask_loss
+
+    masks = torch.zeros(2, 64, 64)
+    masks[:, 16:48, 8:40] = 1
+    on = torch.full((2, 1, 8, 8), 0.05)
+    on[:, :, 2:6, 1:5] = 0.95  # the vehicle's cells
+    assert float(attention_mask_loss(on, masks)) < float(attention_mask_loss(1 - on, masks))
+    assert float(attention_mask_loss(on, masks)) < float(attention_mask_loss(torch.full_like(on, 0.5), masks))
 
 
 def test_cli_errors_are_one_line(tmp_path: Path) -> None:

@@ -29,20 +29,23 @@ CROP_SIZE = 64  # side of the square network input: at 64 px a step costs a quar
 PAD_VALUE = 114  # grey of the letterbox padding (BGR, all channels)
 MEAN = np.array([0.406, 0.456, 0.485], np.float32) * 255  # BGR ImageNet statistics
 STD = np.array([0.225, 0.224, 0.229], np.float32) * 255
+MASKS_FILE = "masks.npy"
 
 
-def preprocess_crop(image_bgr: np.ndarray, box_xyxy: Sequence[float], size: int = CROP_SIZE) -> np.ndarray:
+def preprocess_crop(image_bgr: np.ndarray, box_xyxy: Sequence[float], size: int = CROP_SIZE,
+                    pad: int = PAD_VALUE) -> np.ndarray:
     """The size x size uint8 BGR crop of a box: the box (clipped to the image) scaled so its
     longer side fills the square, aspect kept, centred on grey padding.
 
     Aspect-preserving because a side view (wide) and a rear view (square) of one vehicle are
-    then both undistorted; INTER_AREA because most boxes shrink and must not alias.
+    then both undistorted; INTER_AREA because most boxes shrink and must not alias. A
+    single-channel image (a vehicle mask, ``pad`` 0) gets exactly the same geometry.
     """
     h_img, w_img = image_bgr.shape[:2]
     x0, y0, x1, y1 = (float(v) for v in box_xyxy[:4])
     x0, x1 = max(0, int(np.floor(x0))), min(w_img, int(np.ceil(x1)))
     y0, y1 = max(0, int(np.floor(y0))), min(h_img, int(np.ceil(y1)))
-    out = np.full((size, size, 3), PAD_VALUE, np.uint8)
+    out = np.full((size, size, *image_bgr.shape[2:]), pad, np.uint8)
     if x1 - x0 < 1 or y1 - y0 < 1:
         return out
     patch = image_bgr[y0:y1, x0:x1]
@@ -78,6 +81,12 @@ class ReidCrops:
     @property
     def images(self) -> np.ndarray:
         return np.load(self.path / "crops.npy", mmap_mode="r")
+
+    @property
+    def masks(self) -> np.ndarray | None:
+        """(N, size, size) uint8, 255 where the crop shows its own vehicle (``build_reid_masks``), or None."""
+        path = self.path / MASKS_FILE
+        return np.load(path, mmap_mode="r") if path.exists() else None
 
     def __len__(self) -> int:
         return len(self.identities)
@@ -122,6 +131,59 @@ def build_reid_crops(bags: Sequence[Path], out: Path, every: int = 5, min_visibl
     return load_reid_crops(out)
 
 
+def build_reid_masks(benchmark: Path, crops: ReidCrops, progress: bool = True) -> np.ndarray:
+    """Each crop's vehicle mask, drawn again by the simulator (``ObjectIdRenderer``) and cut
+    with the crop's own geometry: 255 on the pixels of the crop's vehicle, 0 on the road,
+    other vehicles, scenery, the ego body and the padding (soft at the edges, from INTER_AREA).
+
+    Training-time supervision for the attention mask (``TrainConfig.mask_weight``); the
+    network never sees a mask at inference. Written as ``masks.npy`` beside the crops.
+    """
+    from surround_reid_ros.simulation.sequence import ObjectIdRenderer
+
+    index = json.loads((crops.path / "index.json").read_text())
+    meta = json.loads((benchmark / "benchmark.json").read_text())
+    info = {s["name"]: s for s in meta["sequences"]}
+    size = crops.images.shape[1]
+    slot = {(int(i), int(c), int(f), int(q)): n for n, (i, c, f, q) in
+            enumerate(zip(crops.identities, crops.cameras, crops.frames, crops.sequences, strict=True))}
+    key = {name: i for i, name in enumerate(crops.identity_names)}
+    masks = np.lib.format.open_memmap(crops.path / (MASKS_FILE + ".tmp.npy"), mode="w+", dtype=np.uint8,
+                                      shape=(len(crops), size, size))
+    filled = np.zeros(len(crops), bool)
+    begin = time.monotonic()
+    for q, name in enumerate(crops.sequence_names):
+        if name not in info:
+            from surround_reid_ros.errors import UserError
+
+            raise UserError(f"{name} is not in {benchmark / 'benchmark.json'}: the crops come from another benchmark")
+        seq = info[name]
+        renderer = ObjectIdRenderer(seq["scenario"], int(seq["seed"]), meta["duration_s"], meta["fps"],
+                                    tuple(meta["size"]))
+        boxes, frame_of = labelled_boxes(benchmark / seq["path"], index["every"], index["min_visible"],
+                                         index["min_side"])
+        for (cam, stamp), objects in boxes.items():
+            frame = frame_of[stamp]
+            ids = renderer.ids(frame, cam)
+            for oid, box in objects:
+                n = slot.get((key.get(f"{name}/{oid}", -1), CAMERAS.index(cam), frame, q))
+                if n is not None:
+                    masks[n] = preprocess_crop(((ids == oid) * 255).astype(np.uint8), box, size, pad=0)
+                    filled[n] = True
+        if progress:
+            print(f"reid masks: {q + 1}/{len(crops.sequence_names)} sequences, {int(filled.sum())}/{len(crops)} "
+                  f"crops ({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
+    if not filled.all():
+        from surround_reid_ros.errors import UserError
+
+        raise UserError(f"{int((~filled).sum())} of {len(crops)} crops in {crops.path} have no ground truth in "
+                        f"{benchmark}: rebuild the crops (delete the folder)")
+    masks.flush()
+    del masks
+    (crops.path / (MASKS_FILE + ".tmp.npy")).replace(crops.path / MASKS_FILE)
+    return np.load(crops.path / MASKS_FILE, mmap_mode="r")
+
+
 def load_reid_crops(path: Path) -> ReidCrops:
     index = json.loads((path / "index.json").read_text())
     e = np.array(index["entries"], np.int64).reshape(-1, 4)
@@ -139,14 +201,17 @@ def crops_folder(base: Path, size: int) -> Path:
 
 
 def crops_for_split(benchmark: Path, split: str, cache: Path, progress: bool = True,
-                    size: int = CROP_SIZE) -> ReidCrops:
-    """The cached crops of a split, built on first use (and rebuilt when cached at another size)."""
+                    size: int = CROP_SIZE, masks: bool = False) -> ReidCrops:
+    """The cached crops of a split, built on first use (and rebuilt when cached at another size);
+    with ``masks``, their vehicle masks too (drawn on first use)."""
     from surround_reid_ros.errors import UserError
 
     if (cache / "index.json").exists():
         crops = load_reid_crops(cache)
         cached = crops.images.shape[1]
         if cached == size:
+            if masks and crops.masks is None:
+                build_reid_masks(benchmark, crops, progress)
             return crops
         if progress:
             print(f"reid crops: {cache} holds {cached} px crops, rebuilding at {size} px", file=sys.stderr)
@@ -154,7 +219,10 @@ def crops_for_split(benchmark: Path, split: str, cache: Path, progress: bool = T
     if not bags:
         raise UserError(f"no {split} sequences under {benchmark / split}; "
                         f"run: surround-reid simulate --benchmark {benchmark}")
-    return build_reid_crops(bags, cache, size=size, progress=progress)
+    crops = build_reid_crops(bags, cache, size=size, progress=progress)
+    if masks:
+        build_reid_masks(benchmark, crops, progress)
+    return crops
 
 
 class PKSampler:
@@ -205,8 +273,13 @@ class AugmentConfig:
     erase_area: tuple[float, float] = (0.02, 0.25)
 
 
-def augment(crop: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
-    """Geometric jitter (affine, grey border like the letterbox), colour jitter, flip, random erasing."""
+def augment(crop: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig,
+            mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Geometric jitter (affine, grey border like the letterbox), colour jitter, flip, random erasing.
+
+    ``mask`` (the crop's vehicle mask) follows the geometry, and is cleared where random erasing
+    paints over the vehicle; the random draws are the same with and without it.
+    """
     size = crop.shape[0]
     s = rng.uniform(*cfg.scale)
     tx, ty = rng.uniform(-cfg.shift, cfg.shift, 2) * size
@@ -214,8 +287,12 @@ def augment(crop: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> n
     m = np.array([[s, 0, c - s * c + tx], [0, s, c - s * c + ty]], np.float32)
     out = cv2.warpAffine(crop, m, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                          borderValue=(PAD_VALUE,) * 3)
+    if mask is not None:
+        mask = cv2.warpAffine(np.asarray(mask), m, (size, size), flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     if rng.random() < cfg.flip:
         out = out[:, ::-1]
+        mask = None if mask is None else mask[:, ::-1]
     img = out.astype(np.float32)
     img *= 1 + rng.uniform(-cfg.brightness, cfg.brightness)
     mean = img.mean()
@@ -230,4 +307,7 @@ def augment(crop: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> n
         w = int(min(size, round(np.sqrt(area / aspect))))
         y, x = rng.integers(0, size - h + 1), rng.integers(0, size - w + 1)
         out[y:y + h, x:x + w] = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
-    return out
+        if mask is not None:
+            mask = mask.copy()
+            mask[y:y + h, x:x + w] = 0
+    return out, mask

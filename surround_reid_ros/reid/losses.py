@@ -51,3 +51,10 @@ def reid_loss(out: dict, labels: torch.Tensor, epsilon: float = 0.1,
     tri = sum(batch_hard_triplet(e, labels, normalize) for e in out["embeddings"])
     ce = sum(smoothed_cross_entropy(logit, labels, epsilon) for logit in out["logits"])
     return tri + ce, float(tri.detach()), float(ce.detach())
+
+
+def attention_mask_loss(attention: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """Binary cross-entropy of the attention map A (N, 1, h, w) against the share of each of its
+    cells that the crop's own vehicle covers (``masks`` (N, H, W) in [0, 1], area-pooled to h x w)."""
+    target = F.adaptive_avg_pool2d(masks[:, None].to(attention.dtype), attention.shape[-2:])
+    return F.binary_cross_entropy(attention.clamp(1e-6, 1 - 1e-6), target)

@@ -19,7 +19,10 @@ backbone (stride 16) -> feature map F, then two branches:
   to find evidence outside the single most salient part, like BDB, but on the vehicle rather
   than on a fixed strip (which, in a letterboxed wide crop, is often padding); the soft path
   is what trains A. At inference F' is multiplied by A (the soft mask acts, no drop), so the
-  learnt vehicle-region weighting is kept.
+  learnt vehicle-region weighting is kept. Left to the ID losses alone A stays nearly flat;
+  trained with ``TrainConfig.mask_weight`` it is also pulled towards each crop's vehicle mask
+  (which the simulator draws again, ``reid.data.build_reid_masks``), so that it does mark the
+  vehicle: the network never needs a mask at inference.
 
 The inference feature is the branches' embeddings concatenated (512 + 1024, or 512).
 """

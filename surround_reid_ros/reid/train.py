@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from surround_reid_ros.reid.data import AugmentConfig, PKSampler, ReidCrops, augment, load_reid_crops, to_tensor_batch
-from surround_reid_ros.reid.losses import reid_loss
+from surround_reid_ros.reid.losses import attention_mask_loss, reid_loss
 from surround_reid_ros.reid.model import BDBNet, ReidConfig
 from surround_reid_ros.runtime.provenance import provenance
 from surround_reid_ros.tracking.training.train import learning_rate, pick_device
@@ -48,16 +48,22 @@ class TrainConfig:
     log_every: int = 20
     seed: int = 0
     threads: int = 2
+    # attention variant: weight of the attention map's cross-entropy against the crop's vehicle
+    # mask (drawn again by the simulator); 0 leaves the mask to learn from the ID losses alone
+    mask_weight: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
 def _batch(crops: ReidCrops, images: np.ndarray, idx: np.ndarray, label_of: dict[int, int],
-           rng: np.random.Generator, cfg: AugmentConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    x = to_tensor_batch(np.stack([augment(np.asarray(images[i]), rng, cfg) for i in idx]))
+           rng: np.random.Generator, cfg: AugmentConfig,
+           masks: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    pairs = [augment(np.asarray(images[i]), rng, cfg, None if masks is None else np.asarray(masks[i])) for i in idx]
+    x = to_tensor_batch(np.stack([p[0] for p in pairs]))
     y = torch.tensor([label_of[int(crops.identities[i])] for i in idx], dtype=torch.long)
-    return x, y
+    m = None if masks is None else torch.from_numpy(np.stack([p[1] for p in pairs]).astype(np.float32) / 255)
+    return x, y, m
 
 
 def train(crops_dir: Path, out: Path, config: TrainConfig, device: str = "auto", progress: bool = True) -> Path:
@@ -72,6 +78,16 @@ def train(crops_dir: Path, out: Path, config: TrainConfig, device: str = "auto",
         from surround_reid_ros.errors import UserError
 
         raise UserError(f"crops in {crops_dir} are {images.shape[1]} px, the model takes {config.model.size} px")
+    masks = None
+    if config.mask_weight > 0:
+        from surround_reid_ros.errors import UserError
+
+        if config.model.drop != "attention":
+            raise UserError(f"mask_weight supervises the attention mask: it needs drop 'attention', not "
+                            f"{config.model.drop!r}")
+        masks = crops.masks
+        if masks is None:
+            raise UserError(f"no vehicle masks in {crops_dir} (reid.data.build_reid_masks draws them)")
     sampler = PKSampler(crops.identities, config.p, config.k, rng)
     label_of = {ident: i for i, ident in enumerate(sorted(sampler.members))}
     config.model.num_classes = len(label_of)
@@ -106,24 +122,33 @@ def train(crops_dir: Path, out: Path, config: TrainConfig, device: str = "auto",
             lr = learning_rate(config, step, elapsed)  # type: ignore[arg-type]  (same fields as the tracker's)
             for group in optimiser.param_groups:
                 group["lr"] = lr
-            x, y = _batch(crops, images, sampler.batch(), label_of, rng, config.augment)
+            x, y, m = _batch(crops, images, sampler.batch(), label_of, rng, config.augment, masks)
             out_ = model(x.to(dev))
             loss, tri, ce = reid_loss(out_, y.to(dev), config.epsilon, config.normalize_triplet)
+            att = 0.0
+            if m is not None:
+                att_loss = attention_mask_loss(out_["attention"], m.to(dev))
+                loss = loss + config.mask_weight * att_loss
+                att = float(att_loss.detach())
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
             step += 1
-            running.append((float(loss.detach()), tri, ce))
+            running.append((float(loss.detach()), tri, ce, att))
             if step % config.log_every == 0 or step == 1:
                 mean = np.mean(running, axis=0)
                 record = {"step": step, "loss": float(mean[0]), "triplet": float(mean[1]), "ce": float(mean[2]),
                           "lr": lr, "elapsed_s": round(elapsed, 1)}
+                if masks is not None:
+                    record["mask"] = float(mean[3])
                 running.clear()
                 log.write(json.dumps(record) + "\n")
                 log.flush()
                 if progress:
+                    extra = f", mask {record['mask']:.4f}" if masks is not None else ""
                     print(f"train-reid: step {step} loss {record['loss']:.4f} (triplet {record['triplet']:.4f}, "
-                          f"ce {record['ce']:.4f}) lr {lr:.6f} {elapsed / 60:.1f} min", file=sys.stderr, flush=True)
+                          f"ce {record['ce']:.4f}{extra}) lr {lr:.6f} {elapsed / 60:.1f} min",
+                          file=sys.stderr, flush=True)
             if time.monotonic() - last_ckpt > config.checkpoint_minutes * 60:
                 _checkpoint(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
                 last_ckpt = time.monotonic()

@@ -91,6 +91,14 @@ class CameraPipeline:
         self.ego_mask = (ego_ids == EGO_ID).astype(np.uint8)
         self.hidden = (self.ego_mask > 0) | self.sensor.outside  # no vehicle can be seen here
 
+    def draw_objects(self, image: np.ndarray, ids: np.ndarray, solid) -> list:
+        """Vehicles and scenery into the image and the object-id buffer, the ego body over them,
+        ids cleared where nothing can be seen; returns the raster's record of what was drawn."""
+        drawn = self.raster.draw(image, ids, solid, record=True)
+        cv2.copyTo(self.ego_image, self.ego_mask, image)
+        ids[self.hidden] = 0
+        return drawn
+
     def render(self, ground, solid, vehicles) -> tuple[bytes, list[ObjectTruth], list]:
         clock = time.perf_counter
         t0 = clock()
@@ -98,9 +106,7 @@ class CameraPipeline:
         ids = np.zeros(image.shape[:2], np.uint16)
         self.raster.draw(image, None, ground)
         t1 = clock()
-        drawn = self.raster.draw(image, ids, solid, record=True)
-        cv2.copyTo(self.ego_image, self.ego_mask, image)
-        ids[self.hidden] = 0
+        drawn = self.draw_objects(image, ids, solid)
         t2 = clock()
         truths = self.truth.extract(ids, drawn, vehicles)
         detections = self.detector.detect(truths)
@@ -112,6 +118,33 @@ class CameraPipeline:
         for stage, seconds in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True):
             self.stage_seconds[stage] = self.stage_seconds.get(stage, 0.0) + seconds
         return jpeg, truths, detections
+
+
+class ObjectIdRenderer:
+    """The object-id buffer of any frame and camera of a simulated sequence, without the image.
+
+    The world is a function of (scenario, seed, duration, fps) and of the frame number, so the
+    pixels each vehicle covers in a recorded bag can be drawn again afterwards (about 7 ms a
+    camera at 1280 x 720): the re-ID trainer's vehicle masks come from here.
+    """
+
+    def __init__(self, scenario: str, seed: int, duration: float = 7.0, fps: float = 30.0,
+                 size: tuple[int, int] = (1280, 720)) -> None:
+        self.world = make_world(scenario, seed, duration, fps)
+        rig = load_rig(size)
+        self.pipes = {cam: CameraPipeline(rig[cam], self.world, seed, i, DetectorParams(), 90)
+                      for i, cam in enumerate(CAMERA_ORDER)}
+        self._frame: int | None = None
+        self._solid: list = []
+
+    def ids(self, frame: int, camera: str) -> np.ndarray:
+        """(H, W) uint16 object ids (0: road, sky, ego body or outside the lens circle)."""
+        if frame != self._frame:
+            self._frame, self._solid = frame, self.world.scene(frame)[1]
+        pipe = self.pipes[camera]
+        ids = np.zeros((pipe.camera.height, pipe.camera.width), np.uint16)
+        self.pipes[camera].draw_objects(np.zeros((*ids.shape, 3), np.uint8), ids, self._solid)
+        return ids
 
 
 @dataclass(frozen=True)
