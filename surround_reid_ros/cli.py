@@ -294,17 +294,23 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
 
     from surround_reid_ros.evaluation.report import format_table, format_value
     from surround_reid_ros.reid.data import crops_folder, crops_for_split
-    from surround_reid_ros.reid.evaluate import embed_crops, evaluate_features
+    from surround_reid_ros.reid.evaluate import (
+        attention_on_vehicle,
+        embed_crops,
+        evaluate_features,
+        paired_map_difference,
+    )
     from surround_reid_ros.reid.extractor import load_reid_model
 
     torch.set_num_threads(args.threads)
     by_size: dict[int, object] = {}
-    rows = []
+    rows, first = [], {}
     for path in args.weights or [None]:
         model = load_reid_model(path, args.device)
         size = int(model.config.size)
         if size not in by_size:  # each network gets the crops it was trained on (one cache per size)
-            by_size[size] = crops_for_split(args.benchmark, "test", crops_folder(args.crops, size), size=size)
+            by_size[size] = crops_for_split(args.benchmark, "test", crops_folder(args.crops, size), size=size,
+                                            masks=args.attention)
             print(f"eval-reid: {len(by_size[size])} test crops ({size} px) of "
                   f"{len(by_size[size].identity_names)} identities", file=sys.stderr)
         crops = by_size[size]
@@ -314,11 +320,24 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
         score = evaluate_features(features, crops.identities, crops.cameras, crops.frames, args.queries)
         name = "shipped" if path is None else f"{path.parent.name}/{path.stem}"
         cfg = model.config
-        rows.append([name, cfg.drop, cfg.backbone, str(cfg.feature_dim), format_value(score.mAP),
-                     format_value(score.cmc[1]), format_value(score.cmc[5]), str(score.queries), f"{ms:.1f}"])
+        first.setdefault(size, score)
+        diff = ""
+        if first[size] is not score and args.queries == "one":
+            diff = "{:+.3f} ({:+.3f} to {:+.3f})".format(*paired_map_difference(first[size], score, crops.sequences))
+        row = [name, cfg.drop, cfg.backbone, str(cfg.feature_dim), format_value(score.mAP),
+               format_value(score.cmc[1]), format_value(score.cmc[5]), str(score.queries), f"{ms:.1f}", diff]
+        if args.attention:
+            on, share = (attention_on_vehicle(model, crops.images, crops.masks, device=args.device)
+                         if cfg.drop == "attention" else (float("nan"), float("nan")))
+            row += [format_value(on), format_value(share)]
+        rows.append(row)
         print(f"eval-reid: {name}: mAP {score.mAP:.3f}, rank-1 {score.cmc[1]:.3f}", file=sys.stderr, flush=True)
-    print(format_table(["weights", "drop", "backbone", "dim", "mAP", "rank-1", "rank-5", "queries", "ms/crop"],
-                       rows, title="cross-camera re-ID on the test split (same-camera matches excluded)"))
+    header = ["weights", "drop", "backbone", "dim", "mAP", "rank-1", "rank-5", "queries", "ms/crop",
+              "first minus this mAP (90 %)"]
+    if args.attention:
+        header += ["attention on vehicle", "vehicle share"]
+    print(format_table(header, rows, title="cross-camera re-ID on the test split (same-camera matches excluded; "
+                                           "interval: paired bootstrap over sequences)"))
     return 0
 
 
@@ -690,6 +709,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="crop cache of the test split (built on first use)")
     p.add_argument("--queries", choices=("one", "all"), default="one",
                    help="one query per identity and camera (default) or every crop")
+    p.add_argument("--attention", action="store_true",
+                   help="also report where each attention network looks: the share of its attention map on the "
+                        "crop's own vehicle (the test crops' vehicle masks are drawn on first use)")
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
 

@@ -132,6 +132,7 @@ def test_map_and_cmc_with_same_camera_exclusion() -> None:
     assert scores.queries == 2
     assert scores.mAP == pytest.approx((ap0 + ap1) / 2)
     assert scores.cmc == {1: 0.0, 2: 0.0, 3: 0.5}
+    assert scores.ap == pytest.approx([ap0, ap1]) and scores.scored.tolist() == [0, 1]
     # a query whose identity only the query's camera saw is skipped
     alone = evaluate_distances(np.array([[0.1, 0.2]]), np.array([7]), np.array([7, 8]), np.array([0]),
                                np.array([0, 1]))
@@ -147,6 +148,39 @@ def test_query_selection_and_feature_evaluation() -> None:
     features = np.eye(2)[identities] + 0.01 * np.arange(7)[:, None]  # identities perfectly separated
     scores = evaluate_features(features, identities, cameras, frames)
     assert scores.mAP == pytest.approx(1.0) and scores.cmc[1] == 1.0
+
+
+def test_paired_map_difference_draws_whole_sequences() -> None:
+    from surround_reid_ros.reid.evaluate import ReidScores, paired_map_difference
+
+    scored = np.arange(6)
+    sequences = np.array([0, 0, 0, 1, 1, 1])
+    a = ReidScores(0.6, {}, 6, np.array([0.9, 0.9, 0.9, 0.3, 0.3, 0.3]), scored)
+    b = ReidScores(0.4, {}, 6, np.array([0.5, 0.5, 0.5, 0.3, 0.3, 0.3]), scored)
+    diff, low, high = paired_map_difference(a, b, sequences, draws=500)
+    assert diff == pytest.approx(0.2)
+    # the draws hold sequence 0 twice (+0.4), once (+0.2) or never (0): nothing else
+    assert low == pytest.approx(0.0) and high == pytest.approx(0.4)
+    by_query = paired_map_difference(a, b, np.arange(6), draws=500)  # each query its own group: narrower
+    assert by_query[1] > low and by_query[2] < high
+    with pytest.raises(ValueError, match="different queries"):
+        paired_map_difference(a, ReidScores(0.4, {}, 5, b.ap[:5], scored[:5]), sequences)
+
+
+def test_attention_on_vehicle_share() -> None:
+    from surround_reid_ros.reid.evaluate import attention_on_vehicle
+
+    class Looks(torch.nn.Module):  # an "attention network" that looks at the left half only
+        def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+            att = torch.zeros(len(x), 1, 8, 8)
+            att[..., :4] = 1
+            return {"attention": att}
+
+    images = np.zeros((3, 64, 64, 3), np.uint8)
+    masks = np.zeros((3, 64, 64), np.uint8)
+    masks[:, :, :16] = 255  # the vehicle: the left quarter
+    on, share = attention_on_vehicle(Looks(), images, masks, batch=2)
+    assert on == pytest.approx(0.5) and share == pytest.approx(0.25)
 
 
 def test_preprocess_crop_letterboxes_and_clips() -> None:
@@ -369,6 +403,22 @@ def test_cli_errors_are_one_line(tmp_path: Path) -> None:
     result = run_cli("train-reid", "--benchmark", tmp_path / "none", "--crops", tmp_path / "no_cache")
     assert result.returncode == 2 and "no train sequences" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_eval_reid_pairs_the_difference_and_says_where_attention_looks(tmp_path: Path) -> None:
+    from conftest import run_cli
+
+    cache = _tiny_cache(tmp_path)
+    masks = np.zeros((24, 64, 64), np.uint8)
+    masks[:, 16:48, 8:56] = 255
+    np.save(cache / "masks.npy", masks)
+    result = run_cli("eval-reid", SHIPPED, BASELINE, "--crops", cache, "--attention", "--threads", "1")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert "first minus this mAP (90 %)" in lines[1] and "attention on vehicle" in lines[1]
+    shipped, baseline = lines[3].split(), lines[4].split()
+    assert shipped[1] == "attention" and 0 < float(shipped[-2]) <= 1 and float(shipped[-1]) == pytest.approx(0.375)
+    assert baseline[1] == "batch" and baseline[-2:] == ["-", "-"] and "to" in baseline  # paired difference
 
 
 def test_crop_folders_per_size_and_cli_default() -> None:

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+
+BOOTSTRAP_DRAWS = 2000
 
 
 @dataclass(frozen=True)
@@ -21,6 +23,8 @@ class ReidScores:
     mAP: float  # noqa: N815
     cmc: dict[int, float]  # rank -> share of queries with a true match in the top rank
     queries: int
+    ap: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (queries,) each scored query's AP
+    scored: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # their rows in the inputs
 
 
 def select_queries(identities: np.ndarray, cameras: np.ndarray, frames: np.ndarray, mode: str = "one") -> np.ndarray:
@@ -40,7 +44,7 @@ def select_queries(identities: np.ndarray, cameras: np.ndarray, frames: np.ndarr
 def evaluate_distances(dist: np.ndarray, q_ids: np.ndarray, g_ids: np.ndarray, q_cams: np.ndarray,
                        g_cams: np.ndarray, ranks: Sequence[int] = (1, 5)) -> ReidScores:
     """mAP and CMC of a (queries x gallery) distance matrix, with same-identity same-camera exclusion."""
-    aps, hits = [], {r: 0 for r in ranks}
+    aps, scored, hits = [], [], {r: 0 for r in ranks}
     for q in range(dist.shape[0]):
         keep = ~((g_ids == q_ids[q]) & (g_cams == q_cams[q]))
         order = np.argsort(dist[q, keep], kind="stable")
@@ -49,11 +53,13 @@ def evaluate_distances(dist: np.ndarray, q_ids: np.ndarray, g_ids: np.ndarray, q
             continue
         positions = np.flatnonzero(match)  # 0-based ranks of the true matches
         aps.append(float(np.mean((np.arange(len(positions)) + 1) / (positions + 1))))
+        scored.append(q)
         for r in ranks:
             hits[r] += int(positions[0] < r)
     n = len(aps)
     return ReidScores(float(np.mean(aps)) if n else float("nan"),
-                      {r: hits[r] / n if n else float("nan") for r in ranks}, n)
+                      {r: hits[r] / n if n else float("nan") for r in ranks}, n, np.array(aps, float),
+                      np.array(scored, np.int64))
 
 
 def evaluate_features(features: np.ndarray, identities: np.ndarray, cameras: np.ndarray, frames: np.ndarray,
@@ -63,8 +69,53 @@ def evaluate_features(features: np.ndarray, identities: np.ndarray, cameras: np.
     g = np.setdiff1d(np.arange(len(identities)), q) if mode == "one" else np.arange(len(identities))
     fq, fg = features[q].astype(np.float64), features[g].astype(np.float64)
     d2 = (fq * fq).sum(1)[:, None] + (fg * fg).sum(1)[None, :] - 2 * fq @ fg.T
-    return evaluate_distances(np.sqrt(np.maximum(d2, 0)), identities[q], identities[g], cameras[q], cameras[g],
-                              ranks)
+    scores = evaluate_distances(np.sqrt(np.maximum(d2, 0)), identities[q], identities[g], cameras[q], cameras[g],
+                                ranks)
+    return ReidScores(scores.mAP, scores.cmc, scores.queries, scores.ap, q[scores.scored])  # rows: crop indices
+
+
+def paired_map_difference(a: ReidScores, b: ReidScores, groups: np.ndarray, draws: int = BOOTSTRAP_DRAWS,
+                          level: float = 0.9, seed: int = 0) -> tuple[float, float, float]:
+    """mAP of ``a`` minus that of ``b`` on the same queries, with a paired bootstrap interval in
+    which whole groups of queries (``groups[row]``: the query's sequence) are drawn again.
+
+    By sequence, not by query: the queries of one scene share its vehicles, light and
+    confusers, so drawing queries alone would treat them as independent and narrow the interval.
+    """
+    if not np.array_equal(a.scored, b.scored):
+        raise ValueError("the two scores are of different queries")
+    if not len(a.ap):
+        return float("nan"), float("nan"), float("nan")
+    _, group = np.unique(np.asarray(groups)[a.scored], return_inverse=True)
+    n = int(group.max()) + 1
+    diff = np.bincount(group, a.ap - b.ap, n)
+    count = np.bincount(group, None, n).astype(float)
+    picks = np.random.default_rng(seed).integers(0, n, size=(draws, n))
+    drawn = diff[picks].sum(1) / np.maximum(count[picks].sum(1), 1)
+    tail = (1 - level) / 2 * 100
+    low, high = np.percentile(drawn, [tail, 100 - tail])
+    return a.mAP - b.mAP, float(low), float(high)
+
+
+def attention_on_vehicle(model, images: np.ndarray, masks: np.ndarray, batch: int = 128,
+                         device: str = "cpu") -> tuple[float, float]:
+    """Where an attention network looks: the mean over crops of the share of its attention map A
+    that falls on the crop's own vehicle (``masks``, area-pooled to A's grid), and beside it the
+    vehicle's share of the grid (what a flat A would score)."""
+    import torch
+    import torch.nn.functional as F  # noqa: N812
+
+    from surround_reid_ros.reid.data import to_tensor_batch
+
+    on, share = [], []
+    with torch.no_grad():
+        for s in range(0, len(images), batch):
+            att = model(to_tensor_batch(np.asarray(images[s:s + batch])).to(device))["attention"].float().cpu()
+            m = torch.from_numpy(np.asarray(masks[s:s + batch], np.float32) / 255)[:, None]
+            m = F.adaptive_avg_pool2d(m, att.shape[-2:])
+            on.append(((att * m).sum((1, 2, 3)) / att.sum((1, 2, 3)).clamp_min(1e-12)).numpy())
+            share.append(m.mean((1, 2, 3)).numpy())
+    return float(np.concatenate(on).mean()), float(np.concatenate(share).mean())
 
 
 def embed_crops(model, images: np.ndarray, batch: int = 128, device: str = "cpu") -> np.ndarray:
