@@ -304,7 +304,7 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     by_size: dict[int, object] = {}
-    rows, first = [], {}
+    rows, first, strips = [], {}, {}
     for path in args.weights or [None]:
         model = load_reid_model(path, args.device)
         size = int(model.config.size)
@@ -330,6 +330,8 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
             on, share = (attention_on_vehicle(model, crops.images, crops.masks, device=args.device)
                          if cfg.drop == "attention" else (float("nan"), float("nan")))
             row += [format_value(on), format_value(share)]
+        if cfg.drop == "attention" and args.attention_strip:
+            strips.setdefault(size, []).append((name, model))
         rows.append(row)
         print(f"eval-reid: {name}: mAP {score.mAP:.3f}, rank-1 {score.cmc[1]:.3f}", file=sys.stderr, flush=True)
     header = ["weights", "drop", "backbone", "dim", "mAP", "rank-1", "rank-5", "queries", "ms/crop",
@@ -338,6 +340,23 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
         header += ["attention on vehicle", "vehicle share"]
     print(format_table(header, rows, title="cross-camera re-ID on the test split (same-camera matches excluded; "
                                            "interval: paired bootstrap over sequences)"))
+    if args.attention_strip:
+        import cv2
+        import numpy as np
+
+        from surround_reid_ros.reid.evaluate import attention_strip
+
+        if not strips:
+            raise UserError("--attention-strip: none of the weights has an attention map (drop attention)")
+        pictures = [attention_strip(models, by_size[size].images, by_size[size].masks)
+                    for size, models in strips.items()]
+        width = max(p.shape[1] for p in pictures)
+        picture = np.concatenate([np.pad(p, ((0, 4), (0, width - p.shape[1]), (0, 0))) for p in pictures], 0)
+        args.attention_strip.parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(args.attention_strip), picture)
+        names = ", ".join(name for models in strips.values() for name, _ in models)
+        print(f"eval-reid: attention maps of {names} (one row each, under the crops"
+              f"{' and their vehicle masks' if args.attention else ''}) in {args.attention_strip}", file=sys.stderr)
     return 0
 
 
@@ -712,6 +731,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--attention", action="store_true",
                    help="also report where each attention network looks: the share of its attention map on the "
                         "crop's own vehicle (the test crops' vehicle masks are drawn on first use)")
+    p.add_argument("--attention-strip", type=Path, metavar="OUT.png",
+                   help="also draw twelve test crops with each attention network's map over them to this PNG")
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
 

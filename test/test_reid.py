@@ -412,13 +412,20 @@ def test_eval_reid_pairs_the_difference_and_says_where_attention_looks(tmp_path:
     masks = np.zeros((24, 64, 64), np.uint8)
     masks[:, 16:48, 8:56] = 255
     np.save(cache / "masks.npy", masks)
-    result = run_cli("eval-reid", SHIPPED, BASELINE, "--crops", cache, "--attention", "--threads", "1")
+    strip = tmp_path / "strip.png"
+    result = run_cli("eval-reid", SHIPPED, BASELINE, "--crops", cache, "--attention", "--threads", "1",
+                     "--attention-strip", strip)
     assert result.returncode == 0, result.stderr
+    import cv2
+
+    assert cv2.imread(str(strip)).shape == (2 * 64 * 3 + 4, 2 * 64 * 12, 3)  # crops, masks, one network's maps
     lines = result.stdout.splitlines()
     assert "first minus this mAP (90 %)" in lines[1] and "attention on vehicle" in lines[1]
     shipped, baseline = lines[3].split(), lines[4].split()
     assert shipped[1] == "attention" and 0 < float(shipped[-2]) <= 1 and float(shipped[-1]) == pytest.approx(0.375)
     assert baseline[1] == "batch" and baseline[-2:] == ["-", "-"] and "to" in baseline  # paired difference
+    result = run_cli("eval-reid", BASELINE, "--crops", cache, "--attention-strip", strip)
+    assert result.returncode == 2 and "none of the weights has an attention map" in result.stderr
 
 
 def test_crop_folders_per_size_and_cli_default() -> None:

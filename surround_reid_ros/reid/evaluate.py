@@ -130,3 +130,34 @@ def embed_crops(model, images: np.ndarray, batch: int = 128, device: str = "cpu"
             f = model(to_tensor_batch(np.asarray(images[s:s + batch])).to(device))["feature"]
             out.append(torch.nn.functional.normalize(f.float(), dim=1).cpu().numpy())
     return np.concatenate(out).astype(np.float32) if out else np.zeros((0, model.config.feature_dim), np.float32)
+
+
+def attention_strip(models: Sequence[tuple[str, object]], images: np.ndarray, masks: np.ndarray | None,
+                    count: int = 12, scale: int = 2) -> np.ndarray:
+    """A BGR picture: ``count`` crops spread over the set in the top row, their vehicle masks
+    under them (when given), then one row per attention network with its map A laid over the
+    crop (red: attended). A flat A shows as an even tint."""
+    import cv2
+    import torch
+
+    from surround_reid_ros.reid.data import to_tensor_batch
+
+    picks = np.linspace(0, len(images) - 1, min(count, len(images))).round().astype(int)
+    crops = np.asarray(images[picks])
+    size = crops.shape[1]
+    rows = [np.concatenate(list(crops), 1)]
+    if masks is not None:
+        rows.append(np.concatenate([cv2.cvtColor(np.ascontiguousarray(m), cv2.COLOR_GRAY2BGR)
+                                    for m in np.asarray(masks[picks])], 1))
+    for _, model in models:
+        with torch.no_grad():
+            att = model(to_tensor_batch(crops))["attention"].float().numpy()[:, 0]
+        tiles = []
+        for crop, a in zip(crops, att, strict=True):
+            heat = cv2.resize(a, (size, size), interpolation=cv2.INTER_NEAREST)
+            red = np.zeros_like(crop)
+            red[..., 2] = np.clip(heat * 255, 0, 255).astype(np.uint8)
+            tiles.append(cv2.addWeighted((crop * 0.6).astype(np.uint8), 1.0, red, 0.7, 0))
+        rows.append(np.concatenate(tiles, 1))
+    strip = np.concatenate(rows, 0)
+    return cv2.resize(strip, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
