@@ -337,7 +337,7 @@ def test_vehicle_masks_drawn_again_match_the_recorded_boxes(tmp_path: Path) -> N
     cache = tmp_path / "cache"
     crops = build_reid_crops([bag], cache, every=2, min_visible=0.5, min_side=4, size=32, progress=False)
     assert crops.masks is None
-    with pytest.raises(FileNotFoundError):  # the masks need the benchmark's index (scenario, seed)
+    with pytest.raises(UserError, match=r"benchmark\.json"):  # the masks need its index (scenario, seed)
         crops_for_split(tmp_path, "train", cache, size=32, masks=True)
     (tmp_path / "benchmark.json").write_text(json.dumps({
         "duration_s": 0.1, "fps": 30.0, "size": [640, 360],

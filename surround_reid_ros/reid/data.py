@@ -139,9 +139,13 @@ def build_reid_masks(benchmark: Path, crops: ReidCrops, progress: bool = True) -
     Training-time supervision for the attention mask (``TrainConfig.mask_weight``); the
     network never sees a mask at inference. Written as ``masks.npy`` beside the crops.
     """
+    from surround_reid_ros.errors import UserError
     from surround_reid_ros.simulation.sequence import ObjectIdRenderer
 
     index = json.loads((crops.path / "index.json").read_text())
+    if not (benchmark / "benchmark.json").exists():
+        raise UserError(f"no {benchmark / 'benchmark.json'}: the vehicle masks are drawn again from each "
+                        f"sequence's scenario and seed, which the benchmark's index holds")
     meta = json.loads((benchmark / "benchmark.json").read_text())
     info = {s["name"]: s for s in meta["sequences"]}
     size = crops.images.shape[1]
@@ -154,8 +158,6 @@ def build_reid_masks(benchmark: Path, crops: ReidCrops, progress: bool = True) -
     begin = time.monotonic()
     for q, name in enumerate(crops.sequence_names):
         if name not in info:
-            from surround_reid_ros.errors import UserError
-
             raise UserError(f"{name} is not in {benchmark / 'benchmark.json'}: the crops come from another benchmark")
         seq = info[name]
         renderer = ObjectIdRenderer(seq["scenario"], int(seq["seed"]), meta["duration_s"], meta["fps"],
@@ -174,8 +176,6 @@ def build_reid_masks(benchmark: Path, crops: ReidCrops, progress: bool = True) -
             print(f"reid masks: {q + 1}/{len(crops.sequence_names)} sequences, {int(filled.sum())}/{len(crops)} "
                   f"crops ({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
     if not filled.all():
-        from surround_reid_ros.errors import UserError
-
         raise UserError(f"{int((~filled).sum())} of {len(crops)} crops in {crops.path} have no ground truth in "
                         f"{benchmark}: rebuild the crops (delete the folder)")
     masks.flush()
