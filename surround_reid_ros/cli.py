@@ -322,7 +322,7 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
         cfg = model.config
         first.setdefault(size, score)
         diff = ""
-        if first[size] is not score and args.queries == "one":
+        if first[size] is not score:
             diff = "{:+.3f} ({:+.3f} to {:+.3f})".format(*paired_map_difference(first[size], score, crops.sequences))
         row = [name, cfg.drop, cfg.backbone, str(cfg.feature_dim), format_value(score.mAP),
                format_value(score.cmc[1]), format_value(score.cmc[5]), str(score.queries), f"{ms:.1f}", diff]
