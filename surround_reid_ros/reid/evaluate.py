@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-BOOTSTRAP_DRAWS = 2000
+from surround_reid_ros.evaluation.bootstrap import BOOTSTRAP_DRAWS, percentile_interval
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ def evaluate_features(features: np.ndarray, identities: np.ndarray, cameras: np.
     d2 = (fq * fq).sum(1)[:, None] + (fg * fg).sum(1)[None, :] - 2 * fq @ fg.T
     scores = evaluate_distances(np.sqrt(np.maximum(d2, 0)), identities[q], identities[g], cameras[q], cameras[g],
                                 ranks)
-    return ReidScores(scores.mAP, scores.cmc, scores.queries, scores.ap, q[scores.scored])  # rows: crop indices
+    return replace(scores, scored=q[scores.scored])  # rows: crop indices
 
 
 def paired_map_difference(a: ReidScores, b: ReidScores, groups: np.ndarray, draws: int = BOOTSTRAP_DRAWS,
@@ -92,9 +92,7 @@ def paired_map_difference(a: ReidScores, b: ReidScores, groups: np.ndarray, draw
     count = np.bincount(group, None, n).astype(float)
     picks = np.random.default_rng(seed).integers(0, n, size=(draws, n))
     drawn = diff[picks].sum(1) / np.maximum(count[picks].sum(1), 1)
-    tail = (1 - level) / 2 * 100
-    low, high = np.percentile(drawn, [tail, 100 - tail])
-    return a.mAP - b.mAP, float(low), float(high)
+    return (a.mAP - b.mAP, *percentile_interval(drawn, level))
 
 
 def attention_on_vehicle(model, images: np.ndarray, masks: np.ndarray, batch: int = 128,

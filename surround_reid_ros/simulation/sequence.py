@@ -134,6 +134,8 @@ class ObjectIdRenderer:
         rig = load_rig(size)
         self.pipes = {cam: CameraPipeline(rig[cam], self.world, seed, i, DetectorParams(), 90)
                       for i, cam in enumerate(CAMERA_ORDER)}
+        self._scratch = {cam: np.zeros((p.camera.height, p.camera.width, 3), np.uint8)  # colours, discarded
+                         for cam, p in self.pipes.items()}
         self._frame: int | None = None
         self._solid: list = []
 
@@ -141,9 +143,9 @@ class ObjectIdRenderer:
         """(H, W) uint16 object ids (0: road, sky, ego body or outside the lens circle)."""
         if frame != self._frame:
             self._frame, self._solid = frame, self.world.scene(frame)[1]
-        pipe = self.pipes[camera]
-        ids = np.zeros((pipe.camera.height, pipe.camera.width), np.uint16)
-        self.pipes[camera].draw_objects(np.zeros((*ids.shape, 3), np.uint8), ids, self._solid)
+        scratch = self._scratch[camera]
+        ids = np.zeros(scratch.shape[:2], np.uint16)
+        self.pipes[camera].draw_objects(scratch, ids, self._solid)
         return ids
 
 

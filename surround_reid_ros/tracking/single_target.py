@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from surround_reid_ros.evaluation.bootstrap import BOOTSTRAP_DRAWS, percentile_interval
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic, image_topic
@@ -27,7 +28,6 @@ from surround_reid_ros.tracking.quality import box_iou
 from surround_reid_ros.tracking.siamrpn_params import TrackerParams
 
 THRESHOLDS = np.linspace(0, 1, 21)
-BOOTSTRAP_DRAWS = 2000
 
 
 @dataclass
@@ -97,19 +97,13 @@ def _bootstrap_aucs(per_sequence: list[np.ndarray], picks: np.ndarray) -> np.nda
     return (above[picks].sum(axis=1) / np.maximum(frames[picks].sum(axis=1), 1)[:, None]).mean(axis=1)
 
 
-def _percentiles(values: np.ndarray, level: float) -> tuple[float, float]:
-    tail = (1 - level) / 2 * 100
-    low, high = np.percentile(values, [tail, 100 - tail])
-    return float(low), float(high)
-
-
 def bootstrap_auc_interval(per_sequence: list[np.ndarray], draws: int = BOOTSTRAP_DRAWS, level: float = 0.9,
                            seed: int = 0) -> tuple[float, float]:
     """Percentile interval of the success AUC when the sequences are drawn again with replacement."""
     if not any(len(s) for s in per_sequence):
         return float("nan"), float("nan")
     picks = np.random.default_rng(seed).integers(0, len(per_sequence), size=(draws, len(per_sequence)))
-    return _percentiles(_bootstrap_aucs(per_sequence, picks), level)
+    return percentile_interval(_bootstrap_aucs(per_sequence, picks), level)
 
 
 def paired_auc_difference(a: SingleTargetScore, b: SingleTargetScore, draws: int = BOOTSTRAP_DRAWS,
@@ -122,7 +116,7 @@ def paired_auc_difference(a: SingleTargetScore, b: SingleTargetScore, draws: int
     n = len(a.per_sequence)
     picks = np.random.default_rng(seed).integers(0, n, size=(draws, n))
     diff = _bootstrap_aucs(a.per_sequence, picks) - _bootstrap_aucs(b.per_sequence, picks)
-    return (a.auc - b.auc, *_percentiles(diff, level))
+    return (a.auc - b.auc, *percentile_interval(diff, level))
 
 
 Tracker = Callable[[np.ndarray, np.ndarray], None]  # init(image, box)
