@@ -34,6 +34,16 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     assert "Table 1" in text and "Table 2" in text and "ByteTrack (peer)" in text and "N=4" in text
     assert "0.940" in text  # the paper's +IoU_R+C_R IC_front, printed beside ours
+    # Table 1's row order: one sequence, so every bootstrap draw is that sequence and the
+    # interval collapses onto the difference itself
+    order = {(d["row"], d["minus"]): d for d in numbers["table1_order"]}
+    assert set(order) == {("+IoU_T+C_T", "Default"), ("+IoU_R+C_R", "+IoU_T+C_T"), ("+IoU_R+C_R", "Default"),
+                          ("+IoU_R+C_R", "ByteTrack (peer)")}
+    full_vs_default = order["+IoU_R+C_R", "Default"]["IC_front"]
+    assert full_vs_default["difference"] == pytest.approx(numbers["table1"]["+IoU_R+C_R"]["IC_front"]
+                                                          - numbers["table1"]["Default"]["IC_front"])
+    assert full_vs_default["low"] == pytest.approx(full_vs_default["difference"]) == full_vs_default["high"]
+    assert "Table 1's row order" in text and "+IoU_R+C_R minus ByteTrack (peer)" in text
 
 
 def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
@@ -55,6 +65,17 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert all(0.0 <= row["recall"] <= 1.0 and row["recall"] > 0 for row in rows.values())
     assert rows["+Attention +Spatial constraint"]["paper IC_right"] == 0.97
     assert "Table 3" in text and "hand-over" in text
+    order = json.loads((tmp_path / "t3.json").read_text())["table3_order"]
+    assert [(d["row"], d["minus"]) for d in order] == [("+Attention module", "Baseline"),
+                                                       ("+Attention +Spatial constraint", "+Attention module"),
+                                                       ("+Attention +Spatial constraint", "Baseline")]
+    for d in order:
+        for cam in ("front", "left", "right"):
+            cell = d[f"IC_{cam}"]
+            if cell["difference"] is not None:
+                assert cell["difference"] == pytest.approx(rows[d["row"]][f"IC_{cam}"] - rows[d["minus"]][f"IC_{cam}"])
+                assert cell["verdict"] in ("above", "below", "level")
+    assert "Table 3's row order" in text
     per_sequence = json.loads((tmp_path / "t3.json").read_text())["per_sequence_ic"]
     assert set(per_sequence) == {"crossing_tiny"} and set(per_sequence["crossing_tiny"]) == set(rows)
     assert "IC over the three cameras per sequence" in text and "crossing_tiny" in text

@@ -10,6 +10,7 @@ import numbers
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from surround_reid_ros.evaluation.bootstrap import ORDER_LEVEL, RowDifference
 from surround_reid_ros.evaluation.metrics import EvaluationResult, Metrics, switch_counts
 from surround_reid_ros.io.topics import CAMERAS
 
@@ -112,6 +113,22 @@ def format_paper_table(title: str, rows: Sequence[Row], columns: Sequence[str] =
     body = [cells(name, values) for name, values in rows]
     quoted = [cells(name, values) for name, values in reference]
     return format_table(["method", *columns], body + quoted, title, rule_before=[len(body)] if quoted else [])
+
+
+def format_row_order(differences: Sequence[RowDifference], title: str, cameras: Sequence[str] = CAMERAS,
+                     digits: int = 4, level: float = ORDER_LEVEL) -> str:
+    """Whether a table's rows are in the order the paper's are: each pair's IC difference per camera
+    with its paired bootstrap interval over sequences, and "above" / "below" / "level" (the
+    interval holds 0)."""
+    def cell(difference: RowDifference, cam: str) -> str:
+        d, low, high = difference.per_camera[cam]
+        if math.isnan(d):
+            return "-"
+        return f"{d:+.{digits}f} ({low:+.{digits}f}..{high:+.{digits}f}) {difference.verdict(cam)}"
+
+    body = [[f"{d.row} minus {d.minus}"] + [cell(d, c) for c in cameras] for d in differences]
+    header = ["rows", *(f"IC_{c}, {round(100 * level)} % interval" for c in cameras)]
+    return format_table(header, body, title)
 
 
 def plot_results(result: EvaluationResult, path: str | Path, title: str | None = None) -> Path:

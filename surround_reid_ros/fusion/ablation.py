@@ -11,8 +11,10 @@ full method (s1 and s2, with the uncertainty gate, and the track-to-track merge 
 first associations later). Two extra rows: the full method without that merge (the paper's
 association, at a target's first frames only), and the spatial constraint alone. A row whose
 features are not given (the Baseline without plain BDB weights) is left out. Below the table:
-each sequence's IC per row, the full method's switches by kind, and its conflict frames by what
-held the track-to-track step back (``fusion.conflicts``).
+the rows' order (each pair's IC difference per camera with a paired bootstrap interval over
+the sequences, ``evaluation.bootstrap``), each sequence's IC per row, the full method's
+switches by kind, and its conflict frames by what held the track-to-track step back
+(``fusion.conflicts``).
 """
 
 from __future__ import annotations
@@ -26,9 +28,11 @@ from dataclasses import dataclass, replace
 from functools import partial, reduce
 from pathlib import Path
 
+from surround_reid_ros.evaluation.bootstrap import row_differences
 from surround_reid_ros.evaluation.metrics import Metrics, switch_counts
 from surround_reid_ros.evaluation.report import (
     format_paper_table,
+    format_row_order,
     format_switch_counts,
     format_table,
     format_value,
@@ -61,6 +65,8 @@ class FusionVariant:
 APPEARANCE_ONLY_THRESHOLD = 0.7
 FULL_METHOD = "+Attention +Spatial constraint"
 SPATIAL_ONLY_THRESHOLD = 0.4
+# the paper's order of Table 3, each row above the one before: (row, the row it should be above)
+TABLE3_ORDER = (("+Attention module", "Baseline"), (FULL_METHOD, "+Attention module"), (FULL_METHOD, "Baseline"))
 
 
 def table3_variants(base: FusionParams) -> list[FusionVariant]:
@@ -127,8 +133,10 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     # sequence -> row -> IC over the three cameras
     per_sequence = {b.name: {name: t.per_sequence[b.name] for name, t in tallies.items()} for b in bags}
     rows = [_row(v.name, totals[v.name]) for v in variants]
+    order = row_differences({name: t.per_sequence_camera for name, t in tallies.items()}, TABLE3_ORDER, CAMERAS)
     if json_path is not None:
         json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows),
+                                         "table3_order": [d.to_dict() for d in order],
                                          "per_sequence_ic": per_sequence,
                                          "switches_by_kind": {n: switch_counts(e) for n, e in switches.items()},
                                          "conflict_blockers": {n: t.blockers for n, t in tallies.items()
@@ -138,7 +146,9 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     table = format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split)", rows, COLUMNS)
     breakdown = format_switch_counts(switch_counts(switches.get(FULL_METHOD, [])),
                                      f"{FULL_METHOD}: global id switches by kind")
-    text = table + "\n\n" + format_per_sequence(per_sequence, [v.name for v in variants]) + "\n\n" + breakdown
+    text = table + "\n\n" + format_row_order(order, "Table 3's row order: IC differences, paired bootstrap over "
+                                                  "the sequences", digits=3)
+    text += "\n\n" + format_per_sequence(per_sequence, [v.name for v in variants]) + "\n\n" + breakdown
     if FULL_METHOD in tallies:
         text += "\n\n" + format_blockers({FULL_METHOD: tallies[FULL_METHOD].blockers})
     return text

@@ -266,6 +266,7 @@ class Tally:
     per_camera: dict[str, Metrics] = field(default_factory=dict)
     switches: list[SwitchEvent] = field(default_factory=list)
     per_sequence: dict[str, float] = field(default_factory=dict)
+    per_sequence_camera: dict[str, dict[str, Metrics]] = field(default_factory=dict)  # sequence -> camera -> scores
     by_range: dict[str, dict[str, int]] = field(default_factory=dict)
     blockers: dict[str, int] = field(default_factory=dict)  # conflict frames by what held the merge back
 
@@ -279,6 +280,7 @@ class Tally:
             for reason, n in conflict_blockers(frames, result.switches, explain).items():
                 self.blockers[reason] = self.blockers.get(reason, 0) + n
         self.per_sequence[sequence] = result.overall.ic
+        self.per_sequence_camera[sequence] = dict(result.per_camera)
         self.switches += result.switches
         for kind, counts in switch_ranges(fused, result.switches, engine.rig).items():
             mine = self.by_range.setdefault(kind, {})

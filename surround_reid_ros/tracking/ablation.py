@@ -2,7 +2,9 @@
 
 Every variant runs the same CameraTracker offline over the test bags (the code the
 camera_tracker node runs), and is scored on local ids per camera with the project's scorer:
-IC beside recall and IDF1, and the paper's numbers beside ours.
+IC beside recall and IDF1, and the paper's numbers beside ours. Below Table 1, its row order:
+each pair's IC difference per camera with a paired bootstrap interval over the sequences
+(``evaluation.bootstrap``), which says whether a row is above the one before or level with it.
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from surround_reid_ros.evaluation.bootstrap import row_differences
 from surround_reid_ros.evaluation.metrics import Metrics, evaluate
-from surround_reid_ros.evaluation.report import format_paper_table, ic_bars
+from surround_reid_ros.evaluation.report import format_paper_table, format_row_order, ic_bars
 from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
@@ -45,6 +48,10 @@ TABLE1_GATES: dict[str, dict] = {
     "+IoU_T+C_T": {"template_update": "iou_t", "t1": 0.9, "t2": 0.8},
     "+IoU_R+C_R": {"template_update": "iou_r"},
 }
+# the paper's order of Table 1 (each row above the one before) and the peer below our full method:
+# (row, the row it should be above)
+TABLE1_ORDER = (("+IoU_T+C_T", "Default"), ("+IoU_R+C_R", "+IoU_T+C_T"), ("+IoU_R+C_R", "Default"),
+                ("+IoU_R+C_R", "ByteTrack (peer)"))
 
 
 def camera_frames(bag: Path, camera: str):
@@ -72,9 +79,9 @@ def camera_frames(bag: Path, camera: str):
         reader.close()
 
 
-def run_variant(make: Callable[[], object], bags: list[Path]) -> dict[str, Metrics]:
-    """Local-id scores per camera, summed over the bags (each bag scored on its own: ids restart)."""
-    totals: dict[str, Metrics] = {}
+def run_variant_per_sequence(make: Callable[[], object], bags: list[Path]) -> dict[str, dict[str, Metrics]]:
+    """Local-id scores per bag and camera (each bag scored on its own: ids restart)."""
+    scores: dict[str, dict[str, Metrics]] = {}
     for bag in bags:
         frames = []
         for cam in CAMERAS:
@@ -86,10 +93,22 @@ def run_variant(make: Callable[[], object], bags: list[Path]) -> dict[str, Metri
                                         np.array(gt_boxes, float).reshape(-1, 4),
                                         np.array([t.local_id for t in out], np.int64),
                                         np.array([t.box for t in out], float).reshape(-1, 4)))
-        result = evaluate(frames, mode="local")
-        for cam, metrics in result.per_camera.items():
+        scores[bag.name] = dict(evaluate(frames, mode="local").per_camera)
+    return scores
+
+
+def summed(per_sequence: dict[str, dict[str, Metrics]]) -> dict[str, Metrics]:
+    """Per-camera scores summed over the sequences."""
+    totals: dict[str, Metrics] = {}
+    for per_camera in per_sequence.values():
+        for cam, metrics in per_camera.items():
             totals[cam] = totals[cam] + metrics if cam in totals else metrics
     return totals
+
+
+def run_variant(make: Callable[[], object], bags: list[Path]) -> dict[str, Metrics]:
+    """Local-id scores per camera, summed over the bags."""
+    return summed(run_variant_per_sequence(make, bags))
 
 
 def _row(name: str, per_camera: dict[str, Metrics], paper: tuple[float, float, float] | None) -> tuple[str, dict]:
@@ -130,14 +149,18 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
     columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
                "paper IC_right")
 
-    measured: dict[CameraTrackerParams | None, dict[str, Metrics]] = {}  # a row that repeats a setting is not rerun
+    # a row that repeats a setting is not rerun; setting -> sequence -> camera -> scores
+    measured: dict[CameraTrackerParams | None, dict[str, dict[str, Metrics]]] = {}
+    of_row: dict[str, dict[str, dict[str, Metrics]]] = {}
 
     def variant(name: str, params: CameraTrackerParams | None, paper) -> tuple[str, dict]:
         """One row: our tracker with ``params``, or the peer for None."""
         begin = time.monotonic()
         if params not in measured:
-            measured[params] = run_variant(ByteTracker if params is None else lambda: tracker_factory(params), bags)
-        row = _row(name, measured[params], paper)
+            measured[params] = run_variant_per_sequence(
+                ByteTracker if params is None else lambda: tracker_factory(params), bags)
+        of_row[name] = measured[params]
+        row = _row(name, summed(measured[params]), paper)
         if progress:
             print(f"ablate: {name}: IC {[round(row[1].get(f'IC_{c}', float('nan')), 3) for c in CAMERAS]} "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
@@ -146,13 +169,16 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
     table1 = [variant(name, replace(base, **gate), PAPER_TABLE1[name]) for name, gate in TABLE1_GATES.items()]
     table1.append(variant("ByteTrack (peer)", None, None))
     table2 = [variant(f"N={n}", replace(base, n_occluded=n), PAPER_TABLE2[n]) for n in (0, 2, 3, 4, 5)]
+    order = row_differences(of_row, TABLE1_ORDER, CAMERAS)
     if json_path is not None:
         json_path.write_text(json.dumps({"test_sequences": [b.name for b in bags], "table1": dict(table1),
-                                         "table2": dict(table2)}, indent=1))
+                                         "table2": dict(table2), "table1_order": [d.to_dict() for d in order]},
+                                        indent=1))
     if plot_path is not None:
         plot_ablation(table1, table2, plot_path)
     return "\n\n".join([
         format_paper_table("Table 1: template update (IC on local ids, test split)", table1, columns),
+        format_row_order(order, "Table 1's row order: IC differences, paired bootstrap over the sequences"),
         format_paper_table("Table 2: frames N an occluded vehicle keeps its id", table2, columns),
     ])
 
