@@ -448,14 +448,19 @@ def cmd_ablate(args: argparse.Namespace) -> int:
         from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 
         make = siamrpn_tracker_factory(args.weights)
-        features = {"attention": FeatureExtractor(args.reid_weights)}
-        if args.baseline_weights.is_file():
-            features["bdb"] = FeatureExtractor(args.baseline_weights)
+        reid_weights = args.reid_weights or [None]
+        for path in reid_weights:
+            if path is not None and not path.is_file():
+                raise UserError(f"re-ID weights {path} not found")
+        features = {"attention": [FeatureExtractor(path) for path in reid_weights]}
+        missing = [path for path in args.baseline_weights if not path.is_file()]
+        if not missing:
+            features["bdb"] = [FeatureExtractor(path) for path in args.baseline_weights]
         else:
-            print(f"ablate: no plain BDB weights at {args.baseline_weights}, so no Baseline row; train them with: "
-                  f"surround-reid train-reid --drop batch --out {args.baseline_weights.parent}", file=sys.stderr)
+            print(f"ablate: no plain BDB weights at {missing[0]}, so no Baseline row; train them with: "
+                  f"surround-reid train-reid --drop batch --out {missing[0].parent}", file=sys.stderr)
         params = CameraTrackerParams()
-        cache = (track_cache(args.cache, args.weights, params, args.threads, args.reid_weights)
+        cache = (track_cache(args.cache, args.weights, params, args.threads, reid_weights[0])
                  if args.cache is not None else None)
         print(ablate_multi_camera(args.benchmark, lambda: make(params), load_rig((1280, 720)),
                                   features, max_sequences=args.max_sequences, split=split, json_path=args.json,
@@ -767,10 +772,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, help="also write the tables' numbers to this JSON file")
     p.add_argument("--plot", type=Path, help="also draw the tables to this PNG")
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
-    p.add_argument("--reid-weights", type=Path, help="multi-camera: attention-BDBnet weights (default: shipped)")
-    p.add_argument("--baseline-weights", type=Path, default=BASELINE_REID_WEIGHTS,
+    p.add_argument("--reid-weights", type=Path, nargs="+", metavar="FILE",
+                   help="multi-camera: attention-BDBnet weights (default: shipped); several (e.g. one per "
+                        "training seed): the rows that use them are measured with each and pooled")
+    p.add_argument("--baseline-weights", type=Path, nargs="+", default=[BASELINE_REID_WEIGHTS], metavar="FILE",
                    help="multi-camera: plain BDB weights of the Baseline row (default: the shipped ones, "
-                        "from surround-reid train-reid --drop batch)")
+                        "from surround-reid train-reid --drop batch); several: pooled, as --reid-weights")
     p.add_argument("--split", choices=["test", "train"], default="test",
                    help="multi-camera: which split (train: for tuning the fusion parameters; default test)")
     p.add_argument("--cache", type=Path, metavar="DIR",

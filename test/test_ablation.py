@@ -105,3 +105,16 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert set(no_bdb) == set(rows) - {"Baseline"} and cache.tracked == 1
     assert json.loads((tmp_path / "t3_cached.json").read_text())["table3"] == no_bdb
     assert no_bdb["+Attention +Spatial constraint"] == pytest.approx(rows["+Attention +Spatial constraint"])
+    # a row measured with several networks pools them: the same network twice gives the same row,
+    # the same row order (its draws of networks cannot differ), and each network's row below
+    twice = ablate_multi_camera(tmp_path / "bench", no_tracking, load_rig((1280, 720)),
+                                {"attention": [features, features]}, progress=False,
+                                json_path=tmp_path / "t3_twice.json", cache=cache)
+    pooled = json.loads((tmp_path / "t3_twice.json").read_text())
+    assert set(pooled["table3"]) == set(no_bdb)
+    assert all(pooled["table3"][name] == pytest.approx(row) for name, row in no_bdb.items())
+    assert pooled["networks"]["+Attention module"] == 2 and pooled["networks"]["Spatial constraint only"] == 1
+    assert [r["IC_left"] for r in pooled["per_network"]["+Attention module"]] == pytest.approx(
+        [no_bdb["+Attention module"]["IC_left"]] * 2)
+    assert pooled["table3_order"] == json.loads((tmp_path / "t3_cached.json").read_text())["table3_order"]
+    assert "each network's row" in twice and "+Attention module [2]" in twice and "2 networks pooled" in twice

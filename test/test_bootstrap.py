@@ -7,7 +7,7 @@ from dataclasses import fields
 
 import pytest
 
-from surround_reid_ros.evaluation.bootstrap import paired_ic_difference, row_differences
+from surround_reid_ros.evaluation.bootstrap import ic_difference_over_runs, paired_ic_difference, row_differences
 from surround_reid_ros.evaluation.metrics import Metrics
 from surround_reid_ros.evaluation.report import format_row_order
 
@@ -52,5 +52,24 @@ def test_a_camera_without_matches_has_no_difference() -> None:
     assert all(math.isnan(v) for v in order.per_camera["front"])
     assert order.verdict("front") == "level" and order.to_dict()["IC_front"]["difference"] is None
     assert format_row_order([order], "order", cameras=["front"]).splitlines()[-1].split()[-1] == "-"
-    with pytest.raises(ValueError, match="2 sequences against 1"):
+    with pytest.raises(ValueError, match="different numbers of sequences"):
         paired_ic_difference([scores(0, 1)] * 2, [scores(0, 1)])
+
+
+def test_several_networks_a_row_carry_the_seed_spread() -> None:
+    # one sequence, so only the networks are drawn again: row a's two networks score 1.00 and 0.90,
+    # row b's one 0.95. Pooled, a is level with b; a draw of a's good network twice is +0.05
+    # (p = 1/4), one of each 0, the bad one twice -0.05: the interval is [-0.05, +0.05].
+    good, bad, mid = scores(0, 100), scores(10, 100), scores(5, 100)
+    difference, low, high = ic_difference_over_runs([[good], [bad]], [[mid]])
+    assert difference == pytest.approx(0.0)
+    assert (low, high) == pytest.approx((-0.05, 0.05))
+    # networks that agree add nothing: the same interval as one network
+    a, b = [scores(1, 100), scores(0, 120)], [scores(3, 100), scores(2, 120)]
+    assert ic_difference_over_runs([a, a, a], [b, b]) == pytest.approx(paired_ic_difference(a, b))
+    # rows given as lists of runs
+    rows = {"new": [{"s0": {"front": good}}, {"s0": {"front": bad}}], "old": {"s0": {"front": mid}}}
+    (order,) = row_differences(rows, [("new", "old")], ["front"])
+    assert order.per_camera["front"] == pytest.approx((0.0, -0.05, 0.05))
+    with pytest.raises(ValueError, match="without a run"):
+        ic_difference_over_runs([], [b])

@@ -109,3 +109,9 @@ def test_rig_command(tmp_path: Path) -> None:
     assert made.returncode == 0, made.stderr
     assert "rear   1280x800" in made.stdout
     assert_one_line_error(run_cli("rig", "--woodscape", tmp_path / "none.json", "--out", out), "no such calibration")
+
+
+def test_ablate_missing_reid_weights(tmp_path: Path) -> None:
+    (tmp_path / "test").mkdir()
+    assert_one_line_error(run_cli("ablate", "multi-camera", "--benchmark", tmp_path, "--reid-weights",
+                                  tmp_path / "seed0.pt"), "re-ID weights", "seed0.pt not found")

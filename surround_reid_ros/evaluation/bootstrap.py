@@ -31,16 +31,41 @@ def paired_ic_difference(a: Sequence[Metrics], b: Sequence[Metrics], draws: int 
     """IC of ``a`` minus IC of ``b`` (``a[i]`` and ``b[i]``: the same sequence scored two ways), with
     a paired bootstrap interval: the same sequences are drawn for both, and each draw pools the
     switches and matches of its sequences, as the tables pool them (a longer sequence weighs more)."""
-    if len(a) != len(b):
-        raise ValueError(f"{len(a)} sequences against {len(b)}")
-    switches = np.array([[m.idsw for m in a], [m.idsw for m in b]], float).reshape(2, -1)
-    matches = np.array([[m.matches for m in a], [m.matches for m in b]], float).reshape(2, -1)
+    return ic_difference_over_runs([a], [b], draws, level, seed)
+
+
+def ic_difference_over_runs(a: Sequence[Sequence[Metrics]], b: Sequence[Sequence[Metrics]],
+                            draws: int = BOOTSTRAP_DRAWS, level: float = ORDER_LEVEL,
+                            seed: int = 0) -> tuple[float, float, float]:
+    """The same for rows measured with several networks each (``a[k][i]``: network k, e.g. one
+    training seed, on sequence i): each row's IC pools its networks, and each draw also draws
+    every row's networks again (a hierarchical bootstrap, independently per row, since the two
+    rows' networks are not pairs), so that the interval holds the seed's spread as well as the
+    sequences'. With one network a row it is the paired bootstrap over sequences."""
+    if not a or not b:
+        raise ValueError("a row without a run")
+    n = len(a[0])
+    if any(len(run) != n for run in (*a, *b)):
+        raise ValueError(f"runs over different numbers of sequences: {sorted({len(r) for r in (*a, *b)})}")
+    switches = [np.array([[m.idsw for m in run] for run in row], float).reshape(len(row), n) for row in (a, b)]
+    matches = [np.array([[m.matches for m in run] for run in row], float).reshape(len(row), n) for row in (a, b)]
     if not (matches[0].sum() and matches[1].sum()):  # no IC to compare (an empty table cell)
         return float("nan"), float("nan"), float("nan")
-    picks = np.random.default_rng(seed).integers(0, len(a), size=(draws, len(a)))
-    drawn = [1 - switches[k][picks].sum(1) / np.maximum(matches[k][picks].sum(1), 1) for k in (0, 1)]
-    whole = [1 - switches[k].sum() / matches[k].sum() for k in (0, 1)]
+    rng = np.random.default_rng(seed)
+    sequence_counts = _draw_counts(rng, n, draws)
+    drawn = []
+    for sw, m in zip(switches, matches, strict=True):
+        run_counts = _draw_counts(rng, len(sw), draws) if len(sw) > 1 else np.ones((draws, 1))
+        pooled = [np.einsum("dk,kn,dn->d", run_counts, x, sequence_counts) for x in (sw, m)]
+        drawn.append(1 - pooled[0] / np.maximum(pooled[1], 1))
+    whole = [1 - sw.sum() / m.sum() for sw, m in zip(switches, matches, strict=True)]
     return (float(whole[0] - whole[1]), *percentile_interval(drawn[0] - drawn[1], level))
+
+
+def _draw_counts(rng: np.random.Generator, n: int, draws: int) -> np.ndarray:
+    """(draws, n): how often each of n items is drawn in each resample of n with replacement."""
+    picks = rng.integers(0, n, size=(draws, n))
+    return np.stack([np.bincount(row, minlength=n) for row in picks]).astype(float)
 
 
 @dataclass(frozen=True)
@@ -69,20 +94,22 @@ def _number(value: float) -> float | None:
 PerSequence = Mapping[str, Mapping[str, Metrics]]  # sequence -> camera -> that sequence's metrics
 
 
-def row_differences(rows: Mapping[str, PerSequence], pairs: Sequence[tuple[str, str]], cameras: Sequence[str],
-                    level: float = ORDER_LEVEL) -> list[RowDifference]:
-    """The paired IC difference per camera of each (row, minus) pair of ``rows`` (pairs naming a
-    row that is not there are left out); a camera a sequence has no score on counts as empty."""
+def row_differences(rows: Mapping[str, PerSequence | Sequence[PerSequence]], pairs: Sequence[tuple[str, str]],
+                    cameras: Sequence[str], level: float = ORDER_LEVEL) -> list[RowDifference]:
+    """The IC difference per camera of each (row, minus) pair of ``rows`` (pairs naming a row that
+    is not there are left out). A row is one run's scores, or a list of runs (one per network,
+    ``ic_difference_over_runs``); a camera a sequence has no score on counts as empty."""
     empty = Metrics(*(0 for _ in fields(Metrics)))
+    runs = {name: [row] if isinstance(row, Mapping) else list(row) for name, row in rows.items()}
     out = []
     for row, minus in pairs:
-        if row not in rows or minus not in rows:
+        if row not in runs or minus not in runs:
             continue
-        sequences = sorted(set(rows[row]) | set(rows[minus]))
+        sequences = sorted({s for run in runs[row] + runs[minus] for s in run})
         per_camera = {}
         for cam in cameras:
-            a = [rows[row].get(s, {}).get(cam, empty) for s in sequences]
-            b = [rows[minus].get(s, {}).get(cam, empty) for s in sequences]
-            per_camera[cam] = paired_ic_difference(a, b, level=level)
+            a = [[run.get(s, {}).get(cam, empty) for s in sequences] for run in runs[row]]
+            b = [[run.get(s, {}).get(cam, empty) for s in sequences] for run in runs[minus]]
+            per_camera[cam] = ic_difference_over_runs(a, b, level=level)
         out.append(RowDifference(row, minus, per_camera))
     return out

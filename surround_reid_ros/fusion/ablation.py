@@ -23,7 +23,7 @@ import json
 import operator
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import partial, reduce
 from pathlib import Path
@@ -107,51 +107,92 @@ def plot_table3(rows: list[tuple[str, dict]], path: Path) -> Path:
 
 
 def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracker], rig: Rig,
-                        features: dict[str, FeatureSource], base: FusionParams | None = None,
-                        max_sequences: int | None = None, split: str = "test", progress: bool = True,
-                        json_path: Path | None = None, plot_path: Path | None = None,
+                        features: Mapping[str, FeatureSource | Sequence[FeatureSource]],
+                        base: FusionParams | None = None, max_sequences: int | None = None, split: str = "test",
+                        progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
                         cache: TrackCache | None = None) -> str:
     """Table 3; with ``cache`` the tracks of a bag are read from (or kept in) it instead of tracked
-    again. Each crop's features are computed once per bag and shared by the rows that use them."""
+    again. Each crop's features are computed once per bag and shared by the rows that use them.
+
+    A feature key may name several networks (e.g. one per training seed): every row that uses it
+    then runs once per network, and its numbers pool them (the mean IC over the networks, as each
+    has the same matches); its row order interval draws the networks again as well as the sequences
+    (``evaluation.bootstrap.ic_difference_over_runs``), and each network's row is printed below."""
+    networks = {key: [source] if not isinstance(source, Sequence) else list(source)
+                for key, source in features.items()}
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
-    variants = [v for v in table3_variants(base or FusionParams()) if v.features is None or v.features in features]
-    tallies = {v.name: Tally() for v in variants}
+    variants = [v for v in table3_variants(base or FusionParams()) if v.features is None or v.features in networks]
+    runs = {v.name: [Tally() for _ in (networks[v.features] if v.features else [None])] for v in variants}
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = cache.tracks(bag, make_tracker) if cache is not None else track_bag(bag, make_tracker)
-        memos = {name: MemoisedFeatures(source) for name, source in features.items()}
+        memos = {key: [MemoisedFeatures(source) for source in sources] for key, sources in networks.items()}
         for v in variants:
-            make = partial(FusionEngine, rig, memos[v.features] if v.features else None, v.params)
-            # the full method also with what held its merge back at each conflict frame
-            tallies[v.name].add(bag.name, frames, make(), explain=make if v.name == FULL_METHOD else None)
+            for k, tally in enumerate(runs[v.name]):
+                make = partial(FusionEngine, rig, memos[v.features][k] if v.features else None, v.params)
+                # the full method also with what held its merge back at each conflict frame
+                tally.add(bag.name, frames, make(), explain=make if v.name == FULL_METHOD else None)
         if progress:
-            ic = {n: [round(t.per_camera[c].ic, 3) for c in CAMERAS if c in t.per_camera] for n, t in tallies.items()}
+            ic = {n: [round(pooled[c].ic, 3) for c in CAMERAS if c in pooled]
+                  for n, pooled in ((n, _pooled(t)) for n, t in runs.items())}
             print(f"ablate: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s); IC so far: {ic}",
                   file=sys.stderr, flush=True)
-    totals = {name: t.per_camera for name, t in tallies.items()}
-    switches = {name: t.switches for name, t in tallies.items()}
-    # sequence -> row -> IC over the three cameras
-    per_sequence = {b.name: {name: t.per_sequence[b.name] for name, t in tallies.items()} for b in bags}
-    rows = [_row(v.name, totals[v.name]) for v in variants]
-    order = row_differences({name: t.per_sequence_camera for name, t in tallies.items()}, TABLE3_ORDER, CAMERAS)
+    switches = {name: [e for t in tallies for e in t.switches] for name, tallies in runs.items()}
+    blockers = _summed_counts(t.blockers for t in runs.get(FULL_METHOD, []))
+    # sequence -> row -> IC over the three cameras, pooled over the row's networks
+    per_sequence = {b.name: {name: reduce(operator.add, _pooled(t, b.name).values()).ic for name, t in runs.items()}
+                    for b in bags}
+    rows = [_row(v.name, _pooled(runs[v.name])) for v in variants]
+    several = {name: [_row(f"{name} [{k + 1}]", t.per_camera)[1] for k, t in enumerate(tallies)]
+               for name, tallies in runs.items() if len(tallies) > 1}
+    order = row_differences({name: [t.per_sequence_camera for t in tallies] for name, tallies in runs.items()},
+                            TABLE3_ORDER, CAMERAS)
     if json_path is not None:
         json_path.write_text(json.dumps({"sequences": [b.name for b in bags], "table3": dict(rows),
+                                         "networks": {name: len(tallies) for name, tallies in runs.items()},
+                                         "per_network": several,
                                          "table3_order": [d.to_dict() for d in order],
                                          "per_sequence_ic": per_sequence,
                                          "switches_by_kind": {n: switch_counts(e) for n, e in switches.items()},
-                                         "conflict_blockers": {n: t.blockers for n, t in tallies.items()
-                                                               if n == FULL_METHOD}}, indent=1))
+                                         "conflict_blockers": {FULL_METHOD: blockers} if FULL_METHOD in runs else {}},
+                                        indent=1))
     if plot_path is not None:
         plot_table3(rows, plot_path)
-    table = format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split)", rows, COLUMNS)
+    counts = sorted({len(t) for t in runs.values()} - {1})
+    pooled_note = f", rows of {' / '.join(map(str, counts))} networks pooled" if counts else ""
+    table = format_paper_table(f"Table 3: cross-camera matching (IC on global ids, {split} split{pooled_note})",
+                               rows, COLUMNS)
+    if several:
+        table += "\n" + format_table(["network", *COLUMNS[:6]],
+                                      [[f"{name} [{k + 1}]"] + [format_value(r.get(c)) for c in COLUMNS[:6]]
+                                       for name, per in several.items() for k, r in enumerate(per)],
+                                      title="each network's row")
     breakdown = format_switch_counts(switch_counts(switches.get(FULL_METHOD, [])),
                                      f"{FULL_METHOD}: global id switches by kind")
-    text = table + "\n\n" + format_row_order(order, "Table 3's row order: IC differences, paired bootstrap over "
-                                                  "the sequences", digits=3)
+    text = table + "\n\n" + format_row_order(order, "Table 3's row order: IC differences, bootstrap over the "
+                                                  "sequences" + (" and networks" if several else ""), digits=3)
     text += "\n\n" + format_per_sequence(per_sequence, [v.name for v in variants]) + "\n\n" + breakdown
-    if FULL_METHOD in tallies:
-        text += "\n\n" + format_blockers({FULL_METHOD: tallies[FULL_METHOD].blockers})
+    if FULL_METHOD in runs:
+        text += "\n\n" + format_blockers({FULL_METHOD: blockers})
     return text
+
+
+def _pooled(tallies: Sequence[Tally], sequence: str | None = None) -> dict[str, Metrics]:
+    """Per-camera scores summed over a row's networks (and, without ``sequence``, over sequences)."""
+    parts = [t.per_camera if sequence is None else t.per_sequence_camera.get(sequence, {}) for t in tallies]
+    out: dict[str, Metrics] = {}
+    for part in parts:
+        for cam, m in part.items():
+            out[cam] = out[cam] + m if cam in out else m
+    return out
+
+
+def _summed_counts(counts: Iterable[Mapping[str, int]]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for c in counts:
+        for key, n in c.items():
+            out[key] = out.get(key, 0) + n
+    return out
 
 
 def format_per_sequence(per_sequence: dict[str, dict[str, float]], names: list[str]) -> str:
