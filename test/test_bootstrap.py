@@ -46,6 +46,16 @@ def test_a_row_better_on_every_sequence_is_above_and_the_reverse_below() -> None
     assert forward.to_dict()["IC_front"]["verdict"] == "above"
 
 
+def test_more_matches_under_the_same_switches_is_level() -> None:
+    # every draw favours a by a few matches' worth (IC 0.99500 against 0.99495), far below one switch
+    a, b = [scores(5, 1000), scores(5, 1000)], [scores(5, 990), scores(5, 990)]
+    (order,) = row_differences({"a": {f"s{i}": {"front": m} for i, m in enumerate(a)},
+                                "b": {f"s{i}": {"front": m} for i, m in enumerate(b)}}, [("a", "b")], ["front"])
+    difference, low, high = order.per_camera["front"]
+    assert 0 < low <= difference <= high < order.resolution["front"] == pytest.approx(1 / 1980)
+    assert order.verdict("front") == "level" and order.to_dict()["IC_front"]["one_switch"] == pytest.approx(1 / 1980)
+
+
 def test_a_camera_without_matches_has_no_difference() -> None:
     rows = {"new": {"s0": {"front": scores(0, 10)}}, "old": {"s0": {}}}
     (order,) = row_differences(rows, [("new", "old")], ["front"])

@@ -9,7 +9,7 @@ would make an interval too narrow.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -70,20 +70,27 @@ def _draw_counts(rng: np.random.Generator, n: int, draws: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RowDifference:
-    """One row of a table minus another, per camera: (difference, low, high) of IC."""
+    """One row of a table minus another, per camera: (difference, low, high) of IC, and the IC of
+    one switch there (``resolution``: 1 / the matches of one run over all the sequences)."""
 
     row: str
     minus: str
     per_camera: dict[str, tuple[float, float, float]]
+    resolution: dict[str, float] = field(default_factory=dict)
 
     def verdict(self, camera: str) -> str:
-        """"above" / "below" when the interval leaves out 0, else "level" (also with no scores)."""
+        """"above" / "below" when the interval leaves out 0 by at least one switch's worth of IC,
+        else "level" (also with no scores). The margin matters: two rows with the same switches
+        but a few more matches in one still differ in IC, by far less than a switch, and an
+        interval built of such draws says nothing about the order of the rows' switches."""
         _, low, high = self.per_camera[camera]
-        return "above" if low > 0 else "below" if high < 0 else "level"
+        margin = self.resolution.get(camera, 0.0)
+        return "above" if low >= margin and low > 0 else "below" if high <= -margin and high < 0 else "level"
 
     def to_dict(self) -> dict:
         return {"row": self.row, "minus": self.minus,
                 **{f"IC_{c}": {"difference": _number(d), "low": _number(lo), "high": _number(hi),
+                                 "one_switch": _number(self.resolution.get(c, float("nan"))),
                                  "verdict": self.verdict(c)} for c, (d, lo, hi) in self.per_camera.items()}}
 
 
@@ -106,10 +113,12 @@ def row_differences(rows: Mapping[str, PerSequence | Sequence[PerSequence]], pai
         if row not in runs or minus not in runs:
             continue
         sequences = sorted({s for run in runs[row] + runs[minus] for s in run})
-        per_camera = {}
+        per_camera, resolution = {}, {}
         for cam in cameras:
             a = [[run.get(s, {}).get(cam, empty) for s in sequences] for run in runs[row]]
             b = [[run.get(s, {}).get(cam, empty) for s in sequences] for run in runs[minus]]
             per_camera[cam] = ic_difference_over_runs(a, b, level=level)
-        out.append(RowDifference(row, minus, per_camera))
+            matches = min(sum(m.matches for run in side for m in run) / len(side) for side in (a, b))
+            resolution[cam] = 1 / matches if matches else float("nan")
+        out.append(RowDifference(row, minus, per_camera, resolution))
     return out

@@ -118,8 +118,8 @@ def format_paper_table(title: str, rows: Sequence[Row], columns: Sequence[str] =
 def format_row_order(differences: Sequence[RowDifference], title: str, cameras: Sequence[str] = CAMERAS,
                      digits: int = 4, level: float = ORDER_LEVEL) -> str:
     """Whether a table's rows are in the order the paper's are: each pair's IC difference per camera
-    with its paired bootstrap interval over sequences, and "above" / "below" / "level" (the
-    interval holds 0)."""
+    with its bootstrap interval over sequences, and "above" / "below" / "level" (the interval
+    holds 0, or leaves it out by less than one switch: ``RowDifference.verdict``)."""
     def cell(difference: RowDifference, cam: str) -> str:
         d, low, high = difference.per_camera[cam]
         if math.isnan(d):

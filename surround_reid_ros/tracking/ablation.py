@@ -178,7 +178,7 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
         plot_ablation(table1, table2, plot_path)
     return "\n\n".join([
         format_paper_table("Table 1: template update (IC on local ids, test split)", table1, columns),
-        format_row_order(order, "Table 1's row order: IC differences, paired bootstrap over the sequences"),
+        format_row_order(order, "Table 1's row order: IC differences, paired bootstrap over the sequences", digits=5),
         format_paper_table("Table 2: frames N an occluded vehicle keeps its id", table2, columns),
     ])
 
