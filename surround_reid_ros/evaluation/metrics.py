@@ -113,6 +113,15 @@ class Metrics:
         return out
 
 
+def summed_per_camera(parts: Iterable[Mapping[str, Metrics]]) -> dict[str, Metrics]:
+    """Per-camera scores of independent runs (sequences, networks) added camera by camera."""
+    out: dict[str, Metrics] = {}
+    for part in parts:
+        for cam, metrics in part.items():
+            out[cam] = out[cam] + metrics if cam in out else metrics
+    return out
+
+
 @dataclass(frozen=True)
 class SwitchEvent:
     """One identity switch, for finding out why a score is low.

@@ -29,7 +29,7 @@ from functools import partial, reduce
 from pathlib import Path
 
 from surround_reid_ros.evaluation.bootstrap import row_differences
-from surround_reid_ros.evaluation.metrics import Metrics, switch_counts
+from surround_reid_ros.evaluation.metrics import Metrics, summed_per_camera, switch_counts
 from surround_reid_ros.evaluation.report import (
     format_paper_table,
     format_row_order,
@@ -179,12 +179,8 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
 
 def _pooled(tallies: Sequence[Tally], sequence: str | None = None) -> dict[str, Metrics]:
     """Per-camera scores summed over a row's networks (and, without ``sequence``, over sequences)."""
-    parts = [t.per_camera if sequence is None else t.per_sequence_camera.get(sequence, {}) for t in tallies]
-    out: dict[str, Metrics] = {}
-    for part in parts:
-        for cam, m in part.items():
-            out[cam] = out[cam] + m if cam in out else m
-    return out
+    return summed_per_camera(t.per_camera if sequence is None else t.per_sequence_camera.get(sequence, {})
+                             for t in tallies)
 
 
 def _summed_counts(counts: Iterable[Mapping[str, int]]) -> dict[str, int]:

@@ -36,7 +36,7 @@ import numpy as np
 
 from surround_reid_ros import __version__
 from surround_reid_ros.errors import UserError
-from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, switch_counts
+from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, summed_per_camera, switch_counts
 from surround_reid_ros.evaluation.report import format_table, format_value, grouped_bars
 from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.fusion.conflicts import conflict_blockers
@@ -286,8 +286,7 @@ class Tally:
             mine = self.by_range.setdefault(kind, {})
             for where, n in counts.items():
                 mine[where] = mine.get(where, 0) + n
-        for cam, m in result.per_camera.items():
-            self.per_camera[cam] = self.per_camera[cam] + m if cam in self.per_camera else m
+        self.per_camera = summed_per_camera([self.per_camera, result.per_camera])
 
     def row(self) -> dict[str, Any]:
         overall = reduce(operator.add, self.per_camera.values())

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from surround_reid_ros.evaluation.bootstrap import row_differences
-from surround_reid_ros.evaluation.metrics import Metrics, evaluate
+from surround_reid_ros.evaluation.metrics import Metrics, evaluate, summed_per_camera
 from surround_reid_ros.evaluation.report import format_paper_table, format_row_order, ic_bars
 from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.io import typestore as ts
@@ -97,18 +97,9 @@ def run_variant_per_sequence(make: Callable[[], object], bags: list[Path]) -> di
     return scores
 
 
-def summed(per_sequence: dict[str, dict[str, Metrics]]) -> dict[str, Metrics]:
-    """Per-camera scores summed over the sequences."""
-    totals: dict[str, Metrics] = {}
-    for per_camera in per_sequence.values():
-        for cam, metrics in per_camera.items():
-            totals[cam] = totals[cam] + metrics if cam in totals else metrics
-    return totals
-
-
 def run_variant(make: Callable[[], object], bags: list[Path]) -> dict[str, Metrics]:
     """Local-id scores per camera, summed over the bags."""
-    return summed(run_variant_per_sequence(make, bags))
+    return summed_per_camera(run_variant_per_sequence(make, bags).values())
 
 
 def _row(name: str, per_camera: dict[str, Metrics], paper: tuple[float, float, float] | None) -> tuple[str, dict]:
@@ -160,7 +151,7 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
             measured[params] = run_variant_per_sequence(
                 ByteTracker if params is None else lambda: tracker_factory(params), bags)
         of_row[name] = measured[params]
-        row = _row(name, summed(measured[params]), paper)
+        row = _row(name, summed_per_camera(measured[params].values()), paper)
         if progress:
             print(f"ablate: {name}: IC {[round(row[1].get(f'IC_{c}', float('nan')), 3) for c in CAMERAS]} "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
