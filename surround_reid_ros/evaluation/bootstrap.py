@@ -1,9 +1,10 @@
 """Bootstrap intervals shared by the evaluations: the percentile interval of resampled values
-(single-target AUC, re-ID mAP) and the paired difference of two ablation rows' IC.
+(single-target AUC, re-ID mAP) and the IC difference of two ablation rows (the tables' row order).
 
 Every one resamples whole sequences, not frames or queries: within a sequence the same vehicles,
 light and confusers recur, so its frames are not independent draws, and resampling them alone
-would make an interval too narrow.
+would make an interval too narrow. A row measured with several networks (training seeds) has
+them drawn again too.
 """
 
 from __future__ import annotations
