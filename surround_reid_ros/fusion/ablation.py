@@ -23,7 +23,8 @@ import json
 import operator
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import partial, reduce
 from pathlib import Path
@@ -138,7 +139,7 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
             print(f"ablate: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s); IC so far: {ic}",
                   file=sys.stderr, flush=True)
     switches = {name: [e for t in tallies for e in t.switches] for name, tallies in runs.items()}
-    blockers = _summed_counts(t.blockers for t in runs.get(FULL_METHOD, []))
+    blockers = dict(sum((Counter(t.blockers) for t in runs.get(FULL_METHOD, [])), Counter()))
     # sequence -> row -> IC over the three cameras, pooled over the row's networks
     per_sequence = {b.name: {name: reduce(operator.add, _pooled(t, b.name).values()).ic for name, t in runs.items()}
                     for b in bags}
@@ -181,14 +182,6 @@ def _pooled(tallies: Sequence[Tally], sequence: str | None = None) -> dict[str, 
     """Per-camera scores summed over a row's networks (and, without ``sequence``, over sequences)."""
     return summed_per_camera(t.per_camera if sequence is None else t.per_sequence_camera.get(sequence, {})
                              for t in tallies)
-
-
-def _summed_counts(counts: Iterable[Mapping[str, int]]) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for c in counts:
-        for key, n in c.items():
-            out[key] = out.get(key, 0) + n
-    return out
 
 
 def format_per_sequence(per_sequence: dict[str, dict[str, float]], names: list[str]) -> str:

@@ -265,7 +265,6 @@ class Tally:
 
     per_camera: dict[str, Metrics] = field(default_factory=dict)
     switches: list[SwitchEvent] = field(default_factory=list)
-    per_sequence: dict[str, float] = field(default_factory=dict)
     per_sequence_camera: dict[str, dict[str, Metrics]] = field(default_factory=dict)  # sequence -> camera -> scores
     by_range: dict[str, dict[str, int]] = field(default_factory=dict)
     blockers: dict[str, int] = field(default_factory=dict)  # conflict frames by what held the merge back
@@ -279,7 +278,6 @@ class Tally:
         if explain is not None:
             for reason, n in conflict_blockers(frames, result.switches, explain).items():
                 self.blockers[reason] = self.blockers.get(reason, 0) + n
-        self.per_sequence[sequence] = result.overall.ic
         self.per_sequence_camera[sequence] = dict(result.per_camera)
         self.switches += result.switches
         for kind, counts in switch_ranges(fused, result.switches, engine.rig).items():
@@ -287,6 +285,12 @@ class Tally:
             for where, n in counts.items():
                 mine[where] = mine.get(where, 0) + n
         self.per_camera = summed_per_camera([self.per_camera, result.per_camera])
+
+    @property
+    def per_sequence(self) -> dict[str, float]:
+        """Each sequence's IC over the three cameras (switches and matches summed, as ``overall``)."""
+        return {seq: reduce(operator.add, cams.values()).ic if cams else float("nan")
+                for seq, cams in self.per_sequence_camera.items()}
 
     def row(self) -> dict[str, Any]:
         overall = reduce(operator.add, self.per_camera.values())
