@@ -432,14 +432,17 @@ def cmd_ablate(args: argparse.Namespace) -> int:
 
     from surround_reid_ros.tracking.ablation import ablate_single_camera, siamrpn_tracker_factory
 
-    split = "test" if args.study == "single-camera" else args.split
+    split = args.split
+    if args.tables != [1, 2] and args.study != "single-camera":
+        raise UserError("--tables picks single-camera's tables (1, 2); multi-camera has Table 3 only")
     if not (args.benchmark / split).is_dir():
         raise UserError(f"no {split} split under {args.benchmark}; "
                         f"run: surround-reid simulate --benchmark {args.benchmark}")
     torch.set_num_threads(args.threads)
     if args.study == "single-camera":
         print(ablate_single_camera(args.benchmark, siamrpn_tracker_factory(args.weights), args.max_sequences,
-                                   json_path=args.json, plot_path=args.plot))
+                                   json_path=args.json, plot_path=args.plot, split=split,
+                                   tables=tuple(sorted(set(args.tables)))))
     else:
         from surround_reid_ros.fusion.ablation import ablate_multi_camera
         from surround_reid_ros.fusion.tuning import track_cache
@@ -768,7 +771,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("study", choices=["single-camera", "multi-camera"], help="which tables")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
-    p.add_argument("--max-sequences", type=int, help="only the first N test sequences (quick look)")
+    p.add_argument("--max-sequences", type=int, help="only the first N sequences of the split (quick look)")
     p.add_argument("--json", type=Path, help="also write the tables' numbers to this JSON file")
     p.add_argument("--plot", type=Path, help="also draw the tables to this PNG")
     p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
@@ -779,7 +782,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="multi-camera: plain BDB weights of the Baseline row (default: the shipped ones, "
                         "from surround-reid train-reid --drop batch); several: pooled, as --reid-weights")
     p.add_argument("--split", choices=["test", "train"], default="test",
-                   help="multi-camera: which split (train: for tuning the fusion parameters; default test)")
+                   help="which split (default test, the tables' split; train: for tuning the fusion parameters, "
+                        "or for Table 1's row order on four times the sequences)")
+    p.add_argument("--tables", type=int, nargs="+", choices=[1, 2], default=[1, 2], metavar="N",
+                   help="single-camera: which of Tables 1 and 2 to run (default both; Table 2's N=4 row is "
+                        "Table 1's full method, run again when Table 1 is not)")
     p.add_argument("--cache", type=Path, metavar="DIR",
                    help="multi-camera: read the tracks from (or keep them in) this cache, the one tune-fusion "
                         "uses (e.g. runs/tune_fusion; tracks made with other --threads are made again); "

@@ -45,6 +45,19 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert full_vs_default["low"] == pytest.approx(full_vs_default["difference"]) == full_vs_default["high"]
     assert "Table 1's row order" in text and "+IoU_R+C_R minus ByteTrack (peer)" in text
 
+    # Table 1 alone on the train split: the same bag there gives the same rows, and no Table 2
+    (tmp_path / "bench" / "train").mkdir()
+    (tmp_path / "bench" / "train" / "crossing_tiny").symlink_to(bag)
+    text1 = ablate_single_camera(tmp_path / "bench", make, progress=False, json_path=tmp_path / "t1.json",
+                                 plot_path=tmp_path / "t1.png", split="train", tables=(1,))
+    train = json.loads((tmp_path / "t1.json").read_text())
+    assert train["split"] == "train" and train["train_sequences"] == ["crossing_tiny"]
+    assert train["table1"] == numbers["table1"] and train["table2"] == {}
+    assert "train split" in text1 and "Table 2" not in text1
+    assert (tmp_path / "t1.png").read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(ValueError, match="subset"):
+        ablate_single_camera(tmp_path / "bench", make, progress=False, tables=(3,))
+
 
 def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     from surround_reid_ros.fusion.ablation import ablate_multi_camera

@@ -1,5 +1,8 @@
 """`surround-reid ablate single-camera`: the paper's Tables 1 and 2 on the benchmark's test split.
 
+(``split="train"`` runs them on the 29 train sequences instead: four times the sequences for the
+row order, on the split where the tracker's parameters were chosen, so it is not a test score.)
+
 Every variant runs the same CameraTracker offline over the test bags (the code the
 camera_tracker node runs), and is scored on local ids per camera with the project's scorer:
 IC beside recall and IDF1, and the paper's numbers beside ours. Below Table 1, its row order:
@@ -113,29 +116,37 @@ def _row(name: str, per_camera: dict[str, Metrics], paper: tuple[float, float, f
 
 
 def plot_ablation(table1: list[tuple[str, dict]], table2: list[tuple[str, dict]], path: Path) -> Path:
-    """Table 1 as bars and Table 2 as IC against N, ours (solid) beside the paper's (dashed)."""
+    """Table 1 as bars and Table 2 as IC against N, ours (solid) beside the paper's (dashed); a
+    table that was not run gets no panel."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=(11, 3.8), layout="constrained")
+    panels = int(bool(table1)) + int(bool(table2))
+    figure = Figure(figsize=(5.5 * panels, 3.8), layout="constrained")
     FigureCanvasAgg(figure)
-    bars, lines = figure.subplots(1, 2)
-    ic_bars(bars, table1, "Table 1: template update", ylim=(0.75, 1.04))
-    ns = [int(name.removeprefix("N=")) for name, _ in table2]
-    for cam in CAMERAS:
-        line = lines.plot(ns, [row[f"IC_{cam}"] for _, row in table2], marker="o", label=f"IC_{cam}")[0]
-        lines.plot(ns, [row[f"paper IC_{cam}"] for _, row in table2], linestyle="--", color=line.get_color())
-    lines.set_xlabel("N (frames an occluded vehicle keeps its id)")
-    lines.set_title("Table 2: ours (solid), paper (dashed)")
-    lines.legend(fontsize=8)
+    axes = list(np.atleast_1d(figure.subplots(1, panels)))
+    if table1:
+        ic_bars(axes.pop(0), table1, "Table 1: template update", ylim=(0.75, 1.04))
+    if table2:
+        lines = axes.pop(0)
+        ns = [int(name.removeprefix("N=")) for name, _ in table2]
+        for cam in CAMERAS:
+            line = lines.plot(ns, [row[f"IC_{cam}"] for _, row in table2], marker="o", label=f"IC_{cam}")[0]
+            lines.plot(ns, [row[f"paper IC_{cam}"] for _, row in table2], linestyle="--", color=line.get_color())
+        lines.set_xlabel("N (frames an occluded vehicle keeps its id)")
+        lines.set_title("Table 2: ours (solid), paper (dashed)")
+        lines.legend(fontsize=8)
     figure.savefig(path, dpi=100)
     return path
 
 
 def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrackerParams], object],
                          max_sequences: int | None = None, progress: bool = True, json_path: Path | None = None,
-                         plot_path: Path | None = None) -> str:
-    bags = sorted(p for p in (benchmark / "test").iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
+                         plot_path: Path | None = None, split: str = "test", tables: tuple[int, ...] = (1, 2)) -> str:
+    """The tables in ``tables`` (1: template update with its row order, 2: N) as text."""
+    if not tables or set(tables) - {1, 2}:
+        raise ValueError(f"tables must be a non-empty subset of (1, 2), not {tables!r}")
+    bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     base = CameraTrackerParams()
     columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
                "paper IC_right")
@@ -157,21 +168,28 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
         return row
 
-    table1 = [variant(name, replace(base, **gate), PAPER_TABLE1[name]) for name, gate in TABLE1_GATES.items()]
-    table1.append(variant("ByteTrack (peer)", None, None))
-    table2 = [variant(f"N={n}", replace(base, n_occluded=n), PAPER_TABLE2[n]) for n in (0, 2, 3, 4, 5)]
-    order = row_differences(of_row, TABLE1_ORDER, CAMERAS)
+    table1: list[tuple[str, dict]] = []
+    table2: list[tuple[str, dict]] = []
+    order = []
+    parts = []
+    if 1 in tables:
+        table1 = [variant(name, replace(base, **gate), PAPER_TABLE1[name]) for name, gate in TABLE1_GATES.items()]
+        table1.append(variant("ByteTrack (peer)", None, None))
+        order = row_differences(of_row, TABLE1_ORDER, CAMERAS)
+        parts += [format_paper_table(f"Table 1: template update (IC on local ids, {split} split)", table1, columns),
+                  format_row_order(order, "Table 1's row order: IC differences, paired bootstrap over the sequences",
+                                   digits=5)]
+    if 2 in tables:
+        table2 = [variant(f"N={n}", replace(base, n_occluded=n), PAPER_TABLE2[n]) for n in (0, 2, 3, 4, 5)]
+        parts.append(format_paper_table(f"Table 2: frames N an occluded vehicle keeps its id ({split} split)",
+                                        table2, columns))
     if json_path is not None:
-        json_path.write_text(json.dumps({"test_sequences": [b.name for b in bags], "table1": dict(table1),
-                                         "table2": dict(table2), "table1_order": [d.to_dict() for d in order]},
-                                        indent=1))
+        json_path.write_text(json.dumps({"split": split, f"{split}_sequences": [b.name for b in bags],
+                                         "table1": dict(table1), "table2": dict(table2),
+                                         "table1_order": [d.to_dict() for d in order]}, indent=1))
     if plot_path is not None:
         plot_ablation(table1, table2, plot_path)
-    return "\n\n".join([
-        format_paper_table("Table 1: template update (IC on local ids, test split)", table1, columns),
-        format_row_order(order, "Table 1's row order: IC differences, paired bootstrap over the sequences", digits=5),
-        format_paper_table("Table 2: frames N an occluded vehicle keeps its id", table2, columns),
-    ])
+    return "\n\n".join(parts)
 
 
 def siamrpn_tracker_factory(weights: Path | None = None, device: str = "cpu"):
