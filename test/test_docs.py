@@ -1,5 +1,6 @@
-"""README stays true to the code: parameter tables and the topic contract."""
+"""README stays true to the code: parameter tables, the topic contract, and the docs it points to."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -8,7 +9,8 @@ from surround_reid_ros.io.topics import CONTRACT
 from surround_reid_ros.nodes.base import BASE_PARAMETERS
 from surround_reid_ros.nodes.registry import NODE_TYPES, resolve
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
 
 
 @pytest.mark.parametrize("node_type", sorted(NODE_TYPES))
@@ -22,3 +24,10 @@ def test_every_contract_topic_is_documented() -> None:
         name = spec.pattern.replace("{cam}", "{front,left,right}" if "image" in spec.pattern else "{cam}")
         assert f"`{name}`" in README, spec.pattern
         assert spec.msgtype.replace("/msg/", "/") in README, spec.msgtype
+
+
+def test_every_docs_page_named_is_there_and_named() -> None:
+    named = set(re.findall(r"docs/[\w-]+\.md", README))
+    assert named, "README names no docs/ page"
+    assert sorted(p for p in named if not (ROOT / p).is_file()) == []
+    assert {f"docs/{p.name}" for p in (ROOT / "docs").glob("*.md")} <= named  # no page the README never names

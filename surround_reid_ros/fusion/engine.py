@@ -76,7 +76,7 @@ class OutOfOrder(ValueError):
 class FusionParams:
     alpha: float = 1.0  # weight of s1 (appearance)
     beta: float = 1.0  # weight of s2 (spatial)
-    threshold: float = 0.55  # least fused score s that inherits an id (tuned on train sequences, README)
+    threshold: float = 0.55  # least fused score s that inherits an id (tuned on train sequences, docs/fusion.md)
     appearance_only_threshold: float = 0.8  # the same for a candidate scored on s1 alone (no wheels to compare)
     use_appearance: bool = True
     use_spatial: bool = True

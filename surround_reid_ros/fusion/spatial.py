@@ -62,10 +62,10 @@ class SpatialParams:
     pixel_sigma_px: float = 1.5  # keypoint noise: base ...
     # ... plus this share of the box height. The camera trackers' wheel points lie 0.06-0.09 box
     # heights from the true ones at the median, 0.16-0.25 at p90 (train sequences); 0.07 did best
-    # with the 4-frame track-to-track merge on 29 train sequences (README, the fusion section).
+    # with the 4-frame track-to-track merge on 29 train sequences (docs/fusion.md).
     pixel_sigma_rel: float = 0.07
     # isotropic ground-plane term (calibration, contact-point definition): 0.5 until the bearing term took over
-    # the precision across the line of sight, 0.7 since (README, the fusion section)
+    # the precision across the line of sight, 0.7 since (docs/fusion.md)
     ground_sigma_m: float = 0.7
     gate_chi2: float = 9.21  # chi-square 2 dof, 99 %
     max_range_m: float = 100.0  # lifted points farther than this from the camera are not used
@@ -73,12 +73,12 @@ class SpatialParams:
     half_track_m: float = 0.8  # half the track width: contact points -> axle centres (0: off)
     normalised: bool = True  # D_K in units of the uncertainty (Mahalanobis) rather than metres
     # The box centre's bearing (beyond the paper; 0: off): its noise in pixels, base ... (1 and 0.2
-    # chosen on train A / B, checked on C and the test split: README, the fusion section)
+    # chosen on train A / B, checked on C and the test split: docs/fusion.md)
     bearing_sigma_px: float = 1.0
     bearing_sigma_rel: float = 0.2  # ... plus this share of the box width (a near vehicle's silhouette centre)
     bearing_ground_sigma_m: float = 0.25  # across the bearing: the silhouette centre is not the footprint's
     # a target without wheel points: its box's bottom centre on the ground, with this uncertainty (0: off;
-    # chosen on train A / B, checked on C: README, the fusion section)
+    # chosen on train A / B, checked on C: docs/fusion.md)
     box_ground_sigma_m: float = 2.5
 
 

@@ -25,7 +25,7 @@ from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.io.topics import CAMERAS, image_topic
 from surround_reid_ros.simulation.benchmark import labelled_boxes
 
-CROP_SIZE = 64  # side of the square network input: at 64 px a step costs a quarter of 128 px (see README)
+CROP_SIZE = 64  # side of the square network input: at 64 px a step costs a quarter of 128 px (docs/reid.md)
 PAD_VALUE = 114  # grey of the letterbox padding (BGR, all channels)
 MEAN = np.array([0.406, 0.456, 0.485], np.float32) * 255  # BGR ImageNet statistics
 STD = np.array([0.225, 0.224, 0.229], np.float32) * 255

@@ -101,7 +101,7 @@ class CameraTrackerParams:
     recover_iou: float = 0.05  # second association stage: least IoU that lets a drifted track claim a detection
     # ... and the least share of the track's box inside that detection: a track grown over by its approaching
     # vehicle's box passes, one beside a neighbour whose box covers its centre does not (0: off; 0.85 chosen
-    # on train A / B / C: README)
+    # on train A / B / C: docs/tracking.md)
     recover_containment: float = 0.85
     motion_weight: float = 0.8  # share of the motion-predicted box's IoU in the first stage (0: tracker's box only)
     unsupported_motion_weight: float = 0.3  # weight of the motion prediction in the box of a track without a detection

@@ -6,7 +6,7 @@ benchmark's train split as generated now: the fusion node's features. ``bdb_batc
 plain BDB (fixed Batch DropBlock mask), trained the same way with ``--drop batch``: the features
 of Table 3's Baseline row. The ``.config.json`` and ``.train_log.jsonl`` beside each are that
 run's configuration (command, commit, machine) and log. Seed 0 is train-reid's default; no seed
-was chosen by its score (README, the re-ID section).
+was chosen by its score (docs/reid.md).
 """
 
 from __future__ import annotations

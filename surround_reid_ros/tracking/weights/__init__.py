@@ -2,8 +2,8 @@
 
 ``siamrpn_light.pt`` (half precision) was trained by ``surround-reid train-tracker`` on the
 benchmark's train split, from scratch and then fine-tuned (``--init``); ``siamrpn_light.config.json``
-and ``siamrpn_light.train_log.jsonl`` beside it are those runs' configurations and logs (see README,
-"Single-camera tracking").
+and ``siamrpn_light.train_log.jsonl`` beside it are those runs' configurations and logs (README,
+"Single-camera tracking", and docs/tracking.md).
 """
 
 from __future__ import annotations
