@@ -115,3 +115,11 @@ def test_ablate_missing_reid_weights(tmp_path: Path) -> None:
     (tmp_path / "test").mkdir()
     assert_one_line_error(run_cli("ablate", "multi-camera", "--benchmark", tmp_path, "--reid-weights",
                                   tmp_path / "seed0.pt"), "re-ID weights", "seed0.pt not found")
+
+
+def test_ablate_tables_only_for_single_camera(tmp_path: Path) -> None:
+    (tmp_path / "test").mkdir()
+    assert_one_line_error(run_cli("ablate", "multi-camera", "--benchmark", tmp_path, "--tables", "1"),
+                          "--tables", "Table 3 only")
+    assert_one_line_error(run_cli("ablate", "single-camera", "--benchmark", tmp_path, "--split", "train"),
+                          "no train split")
