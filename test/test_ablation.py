@@ -117,6 +117,23 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     no_bdb = json.loads((tmp_path / "t3_no_bdb.json").read_text())["table3"]
     assert set(no_bdb) == set(rows) - {"Baseline"} and cache.tracked == 1
     assert json.loads((tmp_path / "t3_cached.json").read_text())["table3"] == no_bdb
+    # ... and the crop features of each network: a source of the same weights that cannot compute
+    # any gets the same rows from what the first run kept; plain BDB's go into a file of their own
+    kept = sorted(p.name.split("-")[0] for p in (tmp_path / "cache" / "crossing_tiny").glob("features_*.pkl"))
+    assert len(kept) == 1
+
+    class KeptOnly:
+        weights = features.weights
+
+        def extract(self, image, boxes):
+            raise AssertionError("features computed again although the cache has them")
+
+    ablate_multi_camera(tmp_path / "bench", no_tracking, load_rig((1280, 720)), {"attention": KeptOnly()},
+                        progress=False, json_path=tmp_path / "t3_kept.json", cache=cache)
+    assert json.loads((tmp_path / "t3_kept.json").read_text())["table3"] == no_bdb
+    ablate_multi_camera(tmp_path / "bench", no_tracking, load_rig((1280, 720)),
+                        {"attention": KeptOnly(), "bdb": FeatureExtractor(BASELINE)}, progress=False, cache=cache)
+    assert len(list((tmp_path / "cache" / "crossing_tiny").glob("features_*.pkl"))) == 2
     assert no_bdb["+Attention +Spatial constraint"] == pytest.approx(rows["+Attention +Spatial constraint"])
     # a row measured with several networks pools them: the same network twice gives the same row,
     # the same row order (its draws of networks cannot differ), and each network's row below

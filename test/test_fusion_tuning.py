@@ -109,7 +109,7 @@ def test_a_sweep_replays_cached_tracks_with_the_direct_runs_numbers(tmp_path: Pa
     assert (tmp_path / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "Fusion sweep over 1 sequences" in text and "threshold=0.9" in text and "+0.0000" in text
     (tracks,) = (tmp_path / "cache" / "crossing_tiny").glob("tracks-*.pkl")
-    (features,) = (tmp_path / "cache" / "crossing_tiny").glob("features-*.pkl")
+    (features,) = (tmp_path / "cache" / "crossing_tiny").glob("features_*.pkl")
 
     def no_tracking():
         raise AssertionError("tracked again although the tracks are cached")

@@ -42,7 +42,7 @@ from surround_reid_ros.evaluation.report import (
 )
 from surround_reid_ros.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import track_bag
-from surround_reid_ros.fusion.tuning import MemoisedFeatures, Tally, TrackCache, format_blockers
+from surround_reid_ros.fusion.tuning import MemoisedFeatures, Tally, TrackCache, features_key_of, format_blockers
 from surround_reid_ros.geometry.rig import Rig
 from surround_reid_ros.io.topics import CAMERAS
 from surround_reid_ros.tracking.camera_tracker import CameraTracker
@@ -83,6 +83,12 @@ def table3_variants(base: FusionParams) -> list[FusionVariant]:
     ]
 
 
+def _memo(source: FeatureSource, bag: Path, cache: TrackCache | None) -> MemoisedFeatures:
+    """The source memoised on this bag, with what the cache kept for its network before."""
+    digest = features_key_of(source) if cache is not None else None
+    return cache.features(bag, source, digest) if digest is not None else MemoisedFeatures(source)
+
+
 def _row(name: str, per_camera: dict[str, Metrics]) -> tuple[str, dict]:
     row: dict[str, float] = {f"IC_{c}": per_camera[c].ic for c in CAMERAS if c in per_camera}
     overall = reduce(operator.add, per_camera.values())
@@ -113,7 +119,9 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
                         progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
                         cache: TrackCache | None = None) -> str:
     """Table 3; with ``cache`` the tracks of a bag are read from (or kept in) it instead of tracked
-    again. Each crop's features are computed once per bag and shared by the rows that use them.
+    again, and so are each network's crop features (for sources that name their weights file, as
+    ``FeatureExtractor`` does). Each crop's features are computed once per bag and network and
+    shared by the rows that use them.
 
     A feature key may name several networks (e.g. one per training seed): every row that uses it
     then runs once per network, and its numbers pool them (the mean IC over the networks, as each
@@ -127,12 +135,16 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = cache.tracks(bag, make_tracker) if cache is not None else track_bag(bag, make_tracker)
-        memos = {key: [MemoisedFeatures(source) for source in sources] for key, sources in networks.items()}
+        memos = {key: [_memo(source, bag, cache) for source in sources] for key, sources in networks.items()}
         for v in variants:
             for k, tally in enumerate(runs[v.name]):
                 make = partial(FusionEngine, rig, memos[v.features][k] if v.features else None, v.params)
                 # the full method also with what held its merge back at each conflict frame
                 tally.add(bag.name, frames, make(), explain=make if v.name == FULL_METHOD else None)
+        if cache is not None:
+            for source, memo in ((s, m) for key in networks for s, m in zip(networks[key], memos[key], strict=True)):
+                if (digest := features_key_of(source)) is not None:
+                    cache.keep(bag, memo, digest)
         if progress:
             ic = {n: [round(pooled[c].ic, 3) for c in CAMERAS if c in pooled]
                   for n, pooled in ((n, _pooled(t)) for n, t in runs.items())}

@@ -160,8 +160,10 @@ def _store(path: Path, value: Any) -> None:
 
 @dataclass
 class TrackCache:
-    """Tracks (and crop features) per sequence under ``root``: ``<sequence>/tracks-<fp>.pkl`` and
-    ``<sequence>/features-<fp>.pkl``; a file of another fingerprint is replaced when rebuilt."""
+    """Tracks (and crop features) per sequence under ``root``: ``<sequence>/tracks-<fp>.pkl`` and,
+    one per re-ID network, ``<sequence>/features_<network>-<fp>.pkl``; a file of another
+    fingerprint of the same kind (other tracks, another package version) is replaced when rebuilt,
+    so several networks' features live side by side in one cache."""
 
     root: Path
     tracker_key: str  # what made the tracks besides the bag (weights digest, parameters, threads)
@@ -180,8 +182,28 @@ class TrackCache:
             self.tracked += 1
         return frames
 
-    def features_path(self, bag: Path) -> Path:
-        return self._path(bag, "features", self.tracker_key + "|" + self.features_key)
+    def features_path(self, bag: Path, features_key: str | None = None) -> Path:
+        """Where the crop features of ``features_key`` (a weights digest; default this cache's
+        network) on this bag's tracks are kept."""
+        key = features_key or self.features_key
+        return self._path(bag, f"features_{_fingerprint(key)[:8]}", self.tracker_key + "|" + key)
+
+    def features(self, bag: Path, source: FeatureSource, features_key: str | None = None) -> MemoisedFeatures:
+        """``source`` memoised, with the features kept for it on this bag before (``keep`` writes
+        them back)."""
+        return MemoisedFeatures(source, _load(self.features_path(bag, features_key)) or {})
+
+    def keep(self, bag: Path, memo: MemoisedFeatures, features_key: str | None = None) -> None:
+        """Write the memo's features to the cache if it computed any."""
+        if memo.computed:
+            _store(self.features_path(bag, features_key), memo.memo)
+
+
+def features_key_of(source: object) -> str | None:
+    """The cache key of a feature source's network: its weights file's digest (None for a source
+    that names no weights file, whose features are then not kept on disk)."""
+    weights = getattr(source, "weights", None)
+    return file_digest(Path(weights)) if weights is not None and Path(weights).is_file() else None
 
 
 def track_cache(root: Path, tracker_weights: Path | None, tracker_params: object, threads: int,
@@ -328,13 +350,12 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = cache.tracks(bag, make_tracker)
-        memo_path = cache.features_path(bag)
-        memo = MemoisedFeatures(features, _load(memo_path) or {}) if features is not None else None
+        memo = cache.features(bag, features) if features is not None else None
         for v in variants:
             make = partial(FusionEngine, rig, memo, v.fusion, spatial=v.spatial)
             tallies[v.name].add(bag.name, frames, make(), explain=make if explain else None)
-        if memo is not None and memo.computed:
-            _store(memo_path, memo.memo)
+        if memo is not None:
+            cache.keep(bag, memo)
         if progress:
             best = max(variants, key=lambda v: tallies[v.name].row()["IC"])
             print(f"tune-fusion: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s, "

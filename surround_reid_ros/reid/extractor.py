@@ -37,6 +37,7 @@ class FeatureExtractor:
 
     def __init__(self, weights: str | Path | None = None, device: str = "cpu") -> None:
         self.device = torch.device(device)
+        self.weights = Path(weights) if weights else SHIPPED  # which network: caches key on it
         self.model = load_reid_model(weights, str(self.device))
         self.size = int(self.model.config.size)
 
