@@ -788,8 +788,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="single-camera: which of Tables 1 and 2 to run (default both; Table 2's N=4 row is "
                         "Table 1's full method, run again when Table 1 is not)")
     p.add_argument("--cache", type=Path, metavar="DIR",
-                   help="multi-camera: read the tracks from (or keep them in) this cache, the one tune-fusion "
-                        "uses (e.g. runs/tune_fusion; tracks made with other --threads are made again); "
+                   help="multi-camera: read the tracks and each network's crop features from (or keep them in) "
+                        "this cache, the one tune-fusion uses (e.g. runs/tune_fusion; tracks made with other "
+                        "--threads are made again); "
                         "default: track afresh")
 
     p = add("tune-fusion", cmd_tune_fusion,

@@ -83,12 +83,6 @@ def table3_variants(base: FusionParams) -> list[FusionVariant]:
     ]
 
 
-def _memo(source: FeatureSource, bag: Path, cache: TrackCache | None) -> MemoisedFeatures:
-    """The source memoised on this bag, with what the cache kept for its network before."""
-    digest = features_key_of(source) if cache is not None else None
-    return cache.features(bag, source, digest) if digest is not None else MemoisedFeatures(source)
-
-
 def _row(name: str, per_camera: dict[str, Metrics]) -> tuple[str, dict]:
     row: dict[str, float] = {f"IC_{c}": per_camera[c].ic for c in CAMERAS if c in per_camera}
     overall = reduce(operator.add, per_camera.values())
@@ -132,18 +126,23 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     variants = [v for v in table3_variants(base or FusionParams()) if v.features is None or v.features in networks]
     runs = {v.name: [Tally() for _ in (networks[v.features] if v.features else [None])] for v in variants}
+    # each network's features are kept in the cache under its weights' digest (None: not kept)
+    digests = {key: [features_key_of(source) if cache is not None else None for source in sources]
+               for key, sources in networks.items()}
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = cache.tracks(bag, make_tracker) if cache is not None else track_bag(bag, make_tracker)
-        memos = {key: [_memo(source, bag, cache) for source in sources] for key, sources in networks.items()}
+        memos = {key: [cache.features(bag, source, digest) if cache is not None and digest is not None
+                       else MemoisedFeatures(source) for source, digest in zip(sources, digests[key], strict=True)]
+                 for key, sources in networks.items()}
         for v in variants:
             for k, tally in enumerate(runs[v.name]):
                 make = partial(FusionEngine, rig, memos[v.features][k] if v.features else None, v.params)
                 # the full method also with what held its merge back at each conflict frame
                 tally.add(bag.name, frames, make(), explain=make if v.name == FULL_METHOD else None)
-        if cache is not None:
-            for source, memo in ((s, m) for key in networks for s, m in zip(networks[key], memos[key], strict=True)):
-                if (digest := features_key_of(source)) is not None:
+        for key in networks:
+            for memo, digest in zip(memos[key], digests[key], strict=True):
+                if cache is not None and digest is not None:
                     cache.keep(bag, memo, digest)
         if progress:
             ic = {n: [round(pooled[c].ic, 3) for c in CAMERAS if c in pooled]
