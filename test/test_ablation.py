@@ -44,6 +44,13 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
                                                           - numbers["table1"]["Default"]["IC_front"])
     assert full_vs_default["low"] == pytest.approx(full_vs_default["difference"]) == full_vs_default["high"]
     assert "Table 1's row order" in text and "+IoU_R+C_R minus ByteTrack (peer)" in text
+    # how often each gate re-initialised a template: never without a gate, and for every camera
+    updates = numbers["template_updates"]
+    assert set(updates) == set(numbers["table1"]) - {"ByteTrack (peer)"} | set(numbers["table2"])
+    assert all(updates["Default"][cam]["updates"] == 0 for cam in ("front", "left", "right"))
+    assert all(by["track_frames"] >= by["updates"] >= 0 for row in updates.values() for by in row.values())
+    assert sum(by["track_frames"] for by in updates["+IoU_R+C_R"].values()) > 0
+    assert updates["N=4"] == updates["+IoU_R+C_R"] and "template updates per 1,000 track-frames" in text
 
     # Table 1 alone on the train split: the same bag there gives the same rows, and no Table 2
     (tmp_path / "bench" / "train").mkdir()

@@ -16,6 +16,7 @@ import json
 import operator
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import replace
 from functools import reduce
@@ -82,8 +83,11 @@ def camera_frames(bag: Path, camera: str):
         reader.close()
 
 
-def run_variant_per_sequence(make: Callable[[], object], bags: list[Path]) -> dict[str, dict[str, Metrics]]:
-    """Local-id scores per bag and camera (each bag scored on its own: ids restart)."""
+def run_variant_per_sequence(make: Callable[[], object], bags: list[Path],
+                             updates: Counter | None = None) -> dict[str, dict[str, Metrics]]:
+    """Local-id scores per bag and camera (each bag scored on its own: ids restart). ``updates``,
+    if given, counts per camera the template updates (``(camera, "updates")``) among the tracks
+    the tracker returned (``(camera, "track_frames")``)."""
     scores: dict[str, dict[str, Metrics]] = {}
     for bag in bags:
         frames = []
@@ -91,7 +95,11 @@ def run_variant_per_sequence(make: Callable[[], object], bags: list[Path]) -> di
             tracker = make()
             for stamp, jpeg, dets, gt_ids, gt_boxes in camera_frames(bag, cam):
                 image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
-                out = [t for t in tracker.step(image, dets) if t.report_state in REPORTED]
+                stepped = tracker.step(image, dets)
+                if updates is not None:
+                    updates[cam, "updates"] += sum(bool(getattr(t, "template_updated", False)) for t in stepped)
+                    updates[cam, "track_frames"] += len(stepped)
+                out = [t for t in stepped if t.report_state in REPORTED]
                 frames.append(FrameData(cam, stamp, np.array(gt_ids, np.int64),
                                         np.array(gt_boxes, float).reshape(-1, 4),
                                         np.array([t.local_id for t in out], np.int64),
@@ -153,15 +161,21 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
 
     # a row that repeats a setting is not rerun; setting -> sequence -> camera -> scores
     measured: dict[CameraTrackerParams | None, dict[str, dict[str, Metrics]]] = {}
+    counted: dict[CameraTrackerParams | None, Counter] = {}
     of_row: dict[str, dict[str, dict[str, Metrics]]] = {}
+    updates_of_row: dict[str, dict[str, dict[str, int]]] = {}
 
     def variant(name: str, params: CameraTrackerParams | None, paper) -> tuple[str, dict]:
         """One row: our tracker with ``params``, or the peer for None."""
         begin = time.monotonic()
         if params not in measured:
+            counted[params] = Counter()
             measured[params] = run_variant_per_sequence(
-                ByteTracker if params is None else lambda: tracker_factory(params), bags)
+                ByteTracker if params is None else lambda: tracker_factory(params), bags, counted[params])
         of_row[name] = measured[params]
+        if params is not None:
+            updates_of_row[name] = {cam: {kind: counted[params][cam, kind] for kind in ("updates", "track_frames")}
+                                    for cam in CAMERAS}
         row = _row(name, summed_per_camera(measured[params].values()), paper)
         if progress:
             print(f"ablate: {name}: IC {[round(row[1].get(f'IC_{c}', float('nan')), 3) for c in CAMERAS]} "
@@ -177,6 +191,7 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
         table1.append(variant("ByteTrack (peer)", None, None))
         order = row_differences(of_row, TABLE1_ORDER, CAMERAS)
         parts += [format_paper_table(f"Table 1: template update (IC on local ids, {split} split)", table1, columns),
+                  format_update_rates({name: updates_of_row[name] for name in TABLE1_GATES}),
                   format_row_order(order, "Table 1's row order: IC differences, paired bootstrap over the sequences",
                                    digits=5)]
     if 2 in tables:
@@ -186,10 +201,22 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
     if json_path is not None:
         json_path.write_text(json.dumps({"split": split, f"{split}_sequences": [b.name for b in bags],
                                          "table1": dict(table1), "table2": dict(table2),
-                                         "table1_order": [d.to_dict() for d in order]}, indent=1))
+                                         "table1_order": [d.to_dict() for d in order],
+                                         "template_updates": updates_of_row}, indent=1))
     if plot_path is not None:
         plot_ablation(table1, table2, plot_path)
     return "\n\n".join(parts)
+
+
+def format_update_rates(updates: dict[str, dict[str, dict[str, int]]]) -> str:
+    """How often each row's gate re-initialised a template: per 1,000 track-frames and camera."""
+    lines = ["template updates per 1,000 track-frames (front / left / right; in all)"]
+    for name, by_camera in updates.items():
+        rates = [1000 * c["updates"] / c["track_frames"] if c["track_frames"] else float("nan")
+                 for c in (by_camera[cam] for cam in CAMERAS)]
+        total = sum(c["updates"] for c in by_camera.values())
+        lines.append(f"  {name:<12} " + " / ".join(f"{r:.1f}" for r in rates) + f"  ({total})")
+    return "\n".join(lines)
 
 
 def siamrpn_tracker_factory(weights: Path | None = None, device: str = "cpu"):
