@@ -132,8 +132,9 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     begin = time.monotonic()
     for i, bag in enumerate(bags):
         frames = cache.tracks(bag, make_tracker) if cache is not None else track_bag(bag, make_tracker)
-        memos = {key: [cache.features(bag, source, digest) if cache is not None and digest is not None
-                       else MemoisedFeatures(source) for source, digest in zip(sources, digests[key], strict=True)]
+        # a digest is only there with a cache
+        memos = {key: [cache.features(bag, source, digest) if digest else MemoisedFeatures(source)
+                       for source, digest in zip(sources, digests[key], strict=True)]
                  for key, sources in networks.items()}
         for v in variants:
             for k, tally in enumerate(runs[v.name]):
@@ -142,7 +143,7 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
                 tally.add(bag.name, frames, make(), explain=make if v.name == FULL_METHOD else None)
         for key in networks:
             for memo, digest in zip(memos[key], digests[key], strict=True):
-                if cache is not None and digest is not None:
+                if digest:
                     cache.keep(bag, memo, digest)
         if progress:
             ic = {n: [round(pooled[c].ic, 3) for c in CAMERAS if c in pooled]

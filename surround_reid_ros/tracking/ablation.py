@@ -97,7 +97,7 @@ def run_variant_per_sequence(make: Callable[[], object], bags: list[Path],
                 image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
                 stepped = tracker.step(image, dets)
                 if updates is not None:
-                    updates[cam, "updates"] += sum(bool(getattr(t, "template_updated", False)) for t in stepped)
+                    updates[cam, "updates"] += sum(t.template_updated for t in stepped)
                     updates[cam, "track_frames"] += len(stepped)
                 out = [t for t in stepped if t.report_state in REPORTED]
                 frames.append(FrameData(cam, stamp, np.array(gt_ids, np.int64),
@@ -161,20 +161,20 @@ def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrack
 
     # a row that repeats a setting is not rerun; setting -> sequence -> camera -> scores
     measured: dict[CameraTrackerParams | None, dict[str, dict[str, Metrics]]] = {}
-    counted: dict[CameraTrackerParams | None, Counter] = {}
+    counted: dict[CameraTrackerParams | None, Counter | None] = {}
     of_row: dict[str, dict[str, dict[str, Metrics]]] = {}
     updates_of_row: dict[str, dict[str, dict[str, int]]] = {}
 
     def variant(name: str, params: CameraTrackerParams | None, paper) -> tuple[str, dict]:
         """One row: our tracker with ``params``, or the peer for None."""
         begin = time.monotonic()
-        if params not in measured:
-            counted[params] = Counter()
+        if params not in measured:  # the peer has no template to update: nothing counted
+            counted[params] = Counter() if params is not None else None
             measured[params] = run_variant_per_sequence(
                 ByteTracker if params is None else lambda: tracker_factory(params), bags, counted[params])
         of_row[name] = measured[params]
-        if params is not None:
-            updates_of_row[name] = {cam: {kind: counted[params][cam, kind] for kind in ("updates", "track_frames")}
+        if (counts := counted[params]) is not None:
+            updates_of_row[name] = {cam: {kind: counts[cam, kind] for kind in ("updates", "track_frames")}
                                     for cam in CAMERAS}
         row = _row(name, summed_per_camera(measured[params].values()), paper)
         if progress:
