@@ -435,14 +435,20 @@ def cmd_ablate(args: argparse.Namespace) -> int:
     split = args.split
     if args.tables != [1, 2] and args.study != "single-camera":
         raise UserError("--tables picks single-camera's tables (1, 2); multi-camera has Table 3 only")
+    if args.jobs != 1 and args.study != "single-camera":
+        raise UserError("--jobs is single-camera's (each row and sequence a process); multi-camera runs in one")
+    if args.jobs < 1 or args.threads < 1:
+        raise UserError("--jobs and --threads are at least 1")
     if not (args.benchmark / split).is_dir():
         raise UserError(f"no {split} split under {args.benchmark}; "
                         f"run: surround-reid simulate --benchmark {args.benchmark}")
     torch.set_num_threads(args.threads)
     if args.study == "single-camera":
-        print(ablate_single_camera(args.benchmark, siamrpn_tracker_factory(args.weights), args.max_sequences,
-                                   json_path=args.json, plot_path=args.plot, split=split,
-                                   tables=tuple(sorted(set(args.tables)))))
+        if args.weights is not None and not args.weights.is_file():
+            raise UserError(f"weights {args.weights} not found")
+        print(ablate_single_camera(args.benchmark, args.weights, args.max_sequences, json_path=args.json,
+                                   plot_path=args.plot, split=split, tables=tuple(sorted(set(args.tables))),
+                                   jobs=args.jobs, threads=args.threads))
     else:
         from surround_reid_ros.fusion.ablation import ablate_multi_camera
         from surround_reid_ros.fusion.tuning import track_cache
@@ -477,7 +483,10 @@ def cmd_ablate(args: argparse.Namespace) -> int:
 def cmd_tune_fusion(args: argparse.Namespace) -> int:
     import torch
 
+    from surround_reid_ros.evaluation import sweep
     from surround_reid_ros.fusion.tuning import (
+        SCHEMA,
+        WHAT,
         make_variants,
         parse_setting,
         select_sequences,
@@ -490,10 +499,7 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
     from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 
     settings = [parse_setting(t) for t in args.set or []]
-    base_settings = [parse_setting(t) for t in args.base or []]
-    if any(len(values) > 1 for _, values in base_settings):
-        raise UserError("--base takes one value per parameter (NAME=VALUE)")
-    base = [(name, values[0]) for name, values in base_settings]
+    base = sweep.parse_base(args.base or [], SCHEMA, WHAT)
     variants = make_variants(settings, grid=args.grid, base=base)
     bags = select_sequences(args.benchmark, args.split, args.sequences)
     torch.set_num_threads(args.threads)
@@ -507,6 +513,29 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
     for path in (args.json, args.plot):
         if path is not None:
             print(f"tune-fusion: wrote {path}", file=sys.stderr)
+    return 0
+
+
+def cmd_tune_tracker(args: argparse.Namespace) -> int:
+    from surround_reid_ros.evaluation import sweep
+    from surround_reid_ros.fusion.tuning import select_sequences
+    from surround_reid_ros.tracking.tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
+
+    settings = [sweep.parse_setting(t, SCHEMA, WHAT) for t in args.set or []]
+    base = sweep.parse_base(args.base or [], SCHEMA, WHAT)
+    variants = make_tracker_variants(settings, grid=args.grid, base=base)
+    bags = select_sequences(args.benchmark, args.split, args.sequences)
+    if args.weights is not None and not args.weights.is_file():
+        raise UserError(f"weights {args.weights} not found")
+    if args.jobs < 1 or args.threads < 1:
+        raise UserError("--jobs and --threads are at least 1")
+    print(f"tune-tracker: {len(variants)} variants x {len(bags)} {args.split} sequences, {args.jobs} processes",
+          file=sys.stderr)
+    print(tune_tracker(bags, variants, args.weights, jobs=args.jobs, threads=args.threads, json_path=args.json,
+                       plot_path=args.plot))
+    for path in (args.json, args.plot):
+        if path is not None:
+            print(f"tune-tracker: wrote {path}", file=sys.stderr)
     return 0
 
 
@@ -774,7 +803,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-sequences", type=int, help="only the first N sequences of the split (quick look)")
     p.add_argument("--json", type=Path, help="also write the tables' numbers to this JSON file")
     p.add_argument("--plot", type=Path, help="also draw the tables to this PNG")
-    p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
+    p.add_argument("--threads", type=int, default=2,
+                   help="torch threads (per process with --jobs; default 2, the README's numbers use 1)")
     p.add_argument("--reid-weights", type=Path, nargs="+", metavar="FILE",
                    help="multi-camera: attention-BDBnet weights (default: shipped); several (e.g. one per "
                         "training seed): the rows that use them are measured with each and pooled")
@@ -787,6 +817,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tables", type=int, nargs="+", choices=[1, 2], default=[1, 2], metavar="N",
                    help="single-camera: which of Tables 1 and 2 to run (default both; Table 2's N=4 row is "
                         "Table 1's full method, run again when Table 1 is not)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="single-camera: processes, each scoring one (row, sequence) at a time with --threads "
+                        "torch threads (default 1; the numbers do not depend on it)")
     p.add_argument("--cache", type=Path, metavar="DIR",
                    help="multi-camera: read the tracks and each network's crop features from (or keep them in) "
                         "this cache, the one tune-fusion uses (e.g. runs/tune_fusion; tracks made with other "
@@ -820,6 +853,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--explain-conflicts", action="store_true",
                    help="also count each variant's conflict frames by what held the track-to-track merge back "
                         "(one more replay per variant)")
+
+    p = add("tune-tracker", cmd_tune_tracker,
+            "Sweep the camera tracker's parameters on benchmark sequences (Table 1's offline path, scored on "
+            "local ids), each variant against the defaults with a bootstrap interval over the sequences.")
+    p.add_argument("--set", action="append", metavar="NAME=V1,V2",
+                   help="values of one CameraTrackerParams field, repeatable (t1, t2, template_update, "
+                        "n_occluded, ...); each value is one variant")
+    p.add_argument("--grid", action="store_true", help="every combination of the --set values instead of one "
+                                                       "parameter at a time")
+    p.add_argument("--base", action="append", metavar="NAME=VALUE",
+                   help="move the defaults of every variant, repeatable (e.g. template_update=iou_t)")
+    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--split", choices=["train", "test"], default="train",
+                   help="which split (default train: choose there, confirm on test once)")
+    p.add_argument("--sequences", nargs="+", metavar="PATTERN",
+                   help="only sequences whose names match these shell patterns (e.g. '*_00')")
+    p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="processes, each running one (variant, sequence) at a time (default 1)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads per process (default 1)")
+    p.add_argument("--json", type=Path, help="also write every variant's parameters, numbers and per-sequence IC")
+    p.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw each variant's IC per camera to this PNG")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
     p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")

@@ -22,7 +22,7 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     make = siamrpn_tracker_factory()
     ours = run_variant(lambda: make(CameraTrackerParams()), [bag])
     assert sum(m.matches for m in ours.values()) > 0  # the shipped tracker follows something
-    text = ablate_single_camera(tmp_path / "bench", make, progress=False, json_path=tmp_path / "t.json",
+    text = ablate_single_camera(tmp_path / "bench", progress=False, json_path=tmp_path / "t.json",
                                 plot_path=tmp_path / "t.png")
     numbers = json.loads((tmp_path / "t.json").read_text())
     assert numbers["test_sequences"] == ["crossing_tiny"]
@@ -55,15 +55,18 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     # Table 1 alone on the train split: the same bag there gives the same rows, and no Table 2
     (tmp_path / "bench" / "train").mkdir()
     (tmp_path / "bench" / "train" / "crossing_tiny").symlink_to(bag)
-    text1 = ablate_single_camera(tmp_path / "bench", make, progress=False, json_path=tmp_path / "t1.json",
-                                 plot_path=tmp_path / "t1.png", split="train", tables=(1,))
+    # ... in two processes, each (row, sequence) a job: the numbers do not depend on how many
+    text1 = ablate_single_camera(tmp_path / "bench", progress=False, json_path=tmp_path / "t1.json",
+                                 plot_path=tmp_path / "t1.png", split="train", tables=(1,), jobs=2)
     train = json.loads((tmp_path / "t1.json").read_text())
     assert train["split"] == "train" and train["train_sequences"] == ["crossing_tiny"]
     assert train["table1"] == numbers["table1"] and train["table2"] == {}
+    assert train["template_updates"] == {name: numbers["template_updates"][name] for name in train["table1"]
+                                         if name != "ByteTrack (peer)"}
     assert "train split" in text1 and "Table 2" not in text1
     assert (tmp_path / "t1.png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(ValueError, match="subset"):
-        ablate_single_camera(tmp_path / "bench", make, progress=False, tables=(3,))
+        ablate_single_camera(tmp_path / "bench", progress=False, tables=(3,))
 
 
 def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:

@@ -22,7 +22,7 @@ def test_every_command_has_help() -> None:
     top = run_cli("--help")
     assert top.returncode == 0
     commands = ["play", "record", "launch", "node", "info", "pattern-bag", "simulate", "eval", "rig", "bench",
-                "train-tracker", "eval-tracker", "ablate", "tune-fusion", "view", "demo"]
+                "train-tracker", "eval-tracker", "ablate", "tune-fusion", "tune-tracker", "view", "demo"]
     for command in commands:
         assert command in top.stdout
         result = run_cli(command, "--help")
@@ -123,3 +123,6 @@ def test_ablate_tables_only_for_single_camera(tmp_path: Path) -> None:
                           "--tables", "Table 3 only")
     assert_one_line_error(run_cli("ablate", "single-camera", "--benchmark", tmp_path, "--split", "train"),
                           "no train split")
+    assert_one_line_error(run_cli("ablate", "multi-camera", "--benchmark", tmp_path, "--jobs", "2"),
+                          "--jobs is single-camera's")
+    assert_one_line_error(run_cli("ablate", "single-camera", "--benchmark", tmp_path, "--jobs", "0"), "--jobs")

@@ -17,7 +17,6 @@ the first row, and every row says how far its IC is from them.
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 import operator
@@ -26,7 +25,7 @@ import pickle
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from fnmatch import fnmatch
 from functools import partial, reduce
 from pathlib import Path
@@ -36,6 +35,7 @@ import numpy as np
 
 from surround_reid_ros import __version__
 from surround_reid_ros.errors import UserError
+from surround_reid_ros.evaluation import sweep
 from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, summed_per_camera, switch_counts
 from surround_reid_ros.evaluation.report import format_table, format_value, grouped_bars
 from surround_reid_ros.evaluation.tables import FrameData
@@ -48,40 +48,16 @@ from surround_reid_ros.io.topics import CAMERAS
 from surround_reid_ros.tracking.camera_tracker import CameraTracker
 
 SPATIAL_PREFIX = "spatial."
-_TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
 
 
 # -- settings and variants -----------------------------------------------------
-def _parse_value(name: str, kind: type, text: str) -> bool | int | float:
-    text = text.strip()
-    if kind is bool:
-        if text.lower() in _TRUE + _FALSE:
-            return text.lower() in _TRUE
-        raise UserError(f"{name} is a bool (true/false), got {text!r}")
-    try:
-        return kind(text)
-    except ValueError:
-        raise UserError(f"{name} is {'an int' if kind is int else 'a float'}, got {text!r}") from None
-
-
-def _field_kind(name: str) -> type:
-    cls, attr = (SpatialParams, name[len(SPATIAL_PREFIX):]) if name.startswith(SPATIAL_PREFIX) else (FusionParams,
-                                                                                                     name)
-    kinds = {f.name: type(getattr(cls(), f.name)) for f in fields(cls)}
-    if attr not in kinds:
-        known = [f.name for f in fields(FusionParams)] + [SPATIAL_PREFIX + f.name for f in fields(SpatialParams)]
-        raise UserError(f"unknown fusion parameter {name!r}; one of: {', '.join(known)}")
-    return kinds[attr]
+SCHEMA = {"": FusionParams, SPATIAL_PREFIX: SpatialParams}
+WHAT = "fusion parameter"
 
 
 def parse_setting(text: str) -> tuple[str, list[bool | int | float]]:
     """``"threshold=0.5,0.6"`` -> ("threshold", [0.5, 0.6]), each value of the field's type."""
-    name, sep, values = text.partition("=")
-    name = name.strip()
-    if not sep or not name or not values.strip():
-        raise UserError(f"a setting is NAME=VALUE[,VALUE...], got {text!r}")
-    kind = _field_kind(name)
-    return name, [_parse_value(name, kind, v) for v in values.split(",")]
+    return sweep.parse_setting(text, SCHEMA, WHAT)
 
 
 @dataclass(frozen=True)
@@ -91,32 +67,12 @@ class Variant:
     spatial: SpatialParams
 
 
-def _apply(fusion: FusionParams, spatial: SpatialParams, assignment: Sequence[tuple[str, Any]]):
-    for name, value in assignment:
-        if name.startswith(SPATIAL_PREFIX):
-            spatial = replace(spatial, **{name[len(SPATIAL_PREFIX):]: value})
-        else:
-            fusion = replace(fusion, **{name: value})
-    return fusion, spatial
-
-
 def make_variants(settings: Sequence[tuple[str, list]], grid: bool = False,
                   base: Sequence[tuple[str, Any]] = ()) -> list[Variant]:
     """The defaults (moved by ``base``) first, then one variant per value (or per combination)."""
-    fusion, spatial = _apply(FusionParams(), SpatialParams(), base)
-    variants = [Variant("defaults", fusion, spatial)]
-    if grid:
-        names = [n for n, _ in settings]
-        assignments = [list(zip(names, combo, strict=True))
-                       for combo in itertools.product(*(values for _, values in settings))]
-    else:
-        assignments = [[(n, v)] for n, values in settings for v in values]
-    for assignment in assignments:
-        name = " ".join(f"{n}={v}" for n, v in assignment)
-        f, s = _apply(fusion, spatial, assignment)
-        if (f, s) != (fusion, spatial) and all(v.name != name for v in variants):
-            variants.append(Variant(name, f, s))
-    return variants
+    defaults = {"": FusionParams(), SPATIAL_PREFIX: SpatialParams()}
+    return [Variant(name, objs[""], objs[SPATIAL_PREFIX])
+            for name, objs in sweep.variants(defaults, settings, SCHEMA, grid, list(base))]
 
 
 # -- caches --------------------------------------------------------------------

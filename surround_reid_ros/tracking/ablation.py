@@ -17,9 +17,11 @@ import operator
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
-from functools import reduce
+from functools import partial, reduce
+from multiprocessing import get_context
 from pathlib import Path
 
 import cv2
@@ -148,54 +150,105 @@ def plot_ablation(table1: list[tuple[str, dict]], table2: list[tuple[str, dict]]
     return path
 
 
-def ablate_single_camera(benchmark: Path, tracker_factory: Callable[[CameraTrackerParams], object],
-                         max_sequences: int | None = None, progress: bool = True, json_path: Path | None = None,
-                         plot_path: Path | None = None, split: str = "test", tables: tuple[int, ...] = (1, 2)) -> str:
-    """The tables in ``tables`` (1: template update with its row order, 2: N) as text."""
+Job = tuple[CameraTrackerParams | None, Path]  # a setting (None: the ByteTrack peer) on one sequence
+_FACTORIES: dict[Path | None, Callable[[CameraTrackerParams], CameraTracker]] = {}  # per process: weights -> factory
+
+
+def _score_job(job: tuple[Path | None, int, CameraTrackerParams | None, Path]
+               ) -> tuple[dict[str, Metrics], Counter | None]:
+    """One setting on one sequence: local-id scores per camera and the template updates counted."""
+    import torch
+
+    weights, threads, params, bag = job
+    torch.set_num_threads(threads)
+    if params is None:  # the peer has no template to update: nothing counted
+        make: Callable[[], object] = ByteTracker
+        updates = None
+    else:
+        if weights not in _FACTORIES:
+            _FACTORIES[weights] = siamrpn_tracker_factory(weights)
+        make, updates = partial(_FACTORIES[weights], params), Counter()
+    scores = run_variant_per_sequence(make, [bag], updates)
+    return scores[bag.name], updates
+
+
+def score_jobs(jobs: Sequence[Job], weights: Path | None = None, processes: int = 1, threads: int = 1,
+               progress: Callable[[int, Job], None] | None = None) -> list[tuple[dict[str, Metrics], Counter | None]]:
+    """Each (setting, sequence) scored on local ids per camera, with its template updates; in
+    ``processes`` worker processes (spawned, one model each) or, for 1, in this one. Every job
+    is independent, so the numbers do not depend on ``processes``; ``progress(k, job)`` is
+    called as the k-th result comes in (in order)."""
+    args = [(weights, threads, params, bag) for params, bag in jobs]
+    out = []
+    if processes <= 1:
+        results = map(_score_job, args)
+        for k, (job, result) in enumerate(zip(jobs, results, strict=True), 1):
+            out.append(result)
+            if progress:
+                progress(k, job)
+        return out
+    with ProcessPoolExecutor(max_workers=processes, mp_context=get_context("spawn")) as pool:
+        for k, (job, result) in enumerate(zip(jobs, pool.map(_score_job, args), strict=True), 1):
+            out.append(result)
+            if progress:
+                progress(k, job)
+    return out
+
+
+def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_sequences: int | None = None,
+                         progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
+                         split: str = "test", tables: tuple[int, ...] = (1, 2), jobs: int = 1,
+                         threads: int = 1) -> str:
+    """The tables in ``tables`` (1: template update with its row order, 2: N) as text; every
+    (row, sequence) is one job of ``score_jobs`` (``jobs`` processes, ``threads`` torch threads each)."""
     if not tables or set(tables) - {1, 2}:
         raise ValueError(f"tables must be a non-empty subset of (1, 2), not {tables!r}")
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     base = CameraTrackerParams()
     columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
                "paper IC_right")
+    # row name -> (setting, the paper's IC); None: the peer
+    rows: dict[str, tuple[CameraTrackerParams | None, tuple | None]] = {}
+    if 1 in tables:
+        rows.update({name: (replace(base, **gate), PAPER_TABLE1[name]) for name, gate in TABLE1_GATES.items()})
+        rows["ByteTrack (peer)"] = (None, None)
+    if 2 in tables:
+        rows.update({f"N={n}": (replace(base, n_occluded=n), PAPER_TABLE2[n]) for n in (0, 2, 3, 4, 5)})
+    settings = list(dict.fromkeys(setting for setting, _ in rows.values()))  # a repeated setting runs once
+    todo = [(setting, bag) for setting in settings for bag in bags]
+    begin = time.monotonic()
 
-    # a row that repeats a setting is not rerun; setting -> sequence -> camera -> scores
-    measured: dict[CameraTrackerParams | None, dict[str, dict[str, Metrics]]] = {}
-    counted: dict[CameraTrackerParams | None, Counter | None] = {}
-    of_row: dict[str, dict[str, dict[str, Metrics]]] = {}
-    updates_of_row: dict[str, dict[str, dict[str, int]]] = {}
-
-    def variant(name: str, params: CameraTrackerParams | None, paper) -> tuple[str, dict]:
-        """One row: our tracker with ``params``, or the peer for None."""
-        begin = time.monotonic()
-        if params not in measured:  # the peer has no template to update: nothing counted
-            counted[params] = Counter() if params is not None else None
-            measured[params] = run_variant_per_sequence(
-                ByteTracker if params is None else lambda: tracker_factory(params), bags, counted[params])
-        of_row[name] = measured[params]
-        if (counts := counted[params]) is not None:
-            updates_of_row[name] = {cam: {kind: counts[cam, kind] for kind in ("updates", "track_frames")}
-                                    for cam in CAMERAS}
-        row = _row(name, summed_per_camera(measured[params].values()), paper)
+    def said(k: int, job: Job) -> None:
         if progress:
-            print(f"ablate: {name}: IC {[round(row[1].get(f'IC_{c}', float('nan')), 3) for c in CAMERAS]} "
+            names = [name for name, (setting, _) in rows.items() if setting == job[0]]
+            print(f"ablate: {k}/{len(todo)} {' = '.join(names)} on {job[1].name} "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
-        return row
 
-    table1: list[tuple[str, dict]] = []
-    table2: list[tuple[str, dict]] = []
-    order = []
+    results = score_jobs(todo, weights, jobs, threads, said)
+    # setting -> sequence -> camera -> scores, and the template updates counted per camera
+    measured: dict[CameraTrackerParams | None, dict[str, dict[str, Metrics]]] = {s: {} for s in settings}
+    counted: dict[CameraTrackerParams | None, Counter] = {s: Counter() for s in settings}
+    for (setting, bag), (scores, updates) in zip(todo, results, strict=True):
+        measured[setting][bag.name] = scores
+        counted[setting].update(updates or {})
+    of_row = {name: measured[setting] for name, (setting, _) in rows.items()}
+    updates_of_row = {name: {cam: {kind: counted[setting][cam, kind] for kind in ("updates", "track_frames")}
+                             for cam in CAMERAS}
+                      for name, (setting, _) in rows.items() if setting is not None}
+
+    def row(name: str) -> tuple[str, dict]:
+        return _row(name, summed_per_camera(of_row[name].values()), rows[name][1])
+
+    table1 = [row(name) for name in [*TABLE1_GATES, "ByteTrack (peer)"]] if 1 in tables else []
+    table2 = [row(f"N={n}") for n in (0, 2, 3, 4, 5)] if 2 in tables else []
+    order = row_differences(of_row, TABLE1_ORDER, CAMERAS) if 1 in tables else []
     parts = []
     if 1 in tables:
-        table1 = [variant(name, replace(base, **gate), PAPER_TABLE1[name]) for name, gate in TABLE1_GATES.items()]
-        table1.append(variant("ByteTrack (peer)", None, None))
-        order = row_differences(of_row, TABLE1_ORDER, CAMERAS)
         parts += [format_paper_table(f"Table 1: template update (IC on local ids, {split} split)", table1, columns),
                   format_update_rates({name: updates_of_row[name] for name in TABLE1_GATES}),
                   format_row_order(order, "Table 1's row order: IC differences, paired bootstrap over the sequences",
                                    digits=5)]
     if 2 in tables:
-        table2 = [variant(f"N={n}", replace(base, n_occluded=n), PAPER_TABLE2[n]) for n in (0, 2, 3, 4, 5)]
         parts.append(format_paper_table(f"Table 2: frames N an occluded vehicle keeps its id ({split} split)",
                                         table2, columns))
     if json_path is not None:

@@ -1,0 +1,86 @@
+"""`tune-tracker`: typed settings over CameraTrackerParams, and a sweep that scores like Table 1."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from test_cli_errors import assert_one_line_error
+
+from conftest import run_cli
+from surround_reid_ros.errors import UserError
+from surround_reid_ros.evaluation import sweep
+from surround_reid_ros.simulation.sequence import simulate_sequence
+from surround_reid_ros.tracking.ablation import run_variant_per_sequence, siamrpn_tracker_factory
+from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
+from surround_reid_ros.tracking.tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
+
+
+def parse(text: str):
+    return sweep.parse_setting(text, SCHEMA, WHAT)
+
+
+def test_tracker_settings_are_typed_and_a_literal_takes_only_its_choices() -> None:
+    assert parse("t2=0.9,0.95") == ("t2", [0.9, 0.95])
+    _, values = parse("n_occluded=2,5")
+    assert values == [2, 5] and all(type(v) is int for v in values)
+    assert parse("template_update=none,iou_t") == ("template_update", ["none", "iou_t"])
+    assert parse("wheel_filter=off") == ("wheel_filter", [False])
+    for bad, says in [("t9=1", "unknown camera tracker parameter 't9'"), ("template_update=iou_q", "one of none"),
+                      ("n_occluded=2.5", "is an int"), ("wheel_filter=maybe", "is a bool"), ("t1", "NAME=VALUE")]:
+        with pytest.raises(UserError, match=says):
+            parse(bad)
+    with pytest.raises(UserError, match="one value per parameter"):
+        sweep.parse_base(["t1=0.8,0.9"], SCHEMA, WHAT)
+
+
+def test_tracker_variants_start_from_the_moved_defaults() -> None:
+    base = sweep.parse_base(["template_update=iou_t"], SCHEMA, WHAT)
+    grid = make_tracker_variants([parse("t1=0.8,0.9"), parse("t2=0.7,0.95")], grid=True, base=base)
+    assert grid[0].name == "defaults" and grid[0].params == CameraTrackerParams(template_update="iou_t")
+    # t1=0.8 t2=0.7 is the defaults' row already: not repeated
+    assert [v.name for v in grid[1:]] == ["t1=0.8 t2=0.95", "t1=0.9 t2=0.7", "t1=0.9 t2=0.95"]
+    assert all(v.params.template_update == "iou_t" for v in grid)
+    assert (grid[3].params.t1, grid[3].params.t2) == (0.9, 0.95)
+
+
+def test_a_sweep_scores_what_table1_scores_whatever_the_processes(tmp_path: Path) -> None:
+    bag = tmp_path / "bench" / "train" / "crossing_tiny"
+    simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)
+    variants = make_tracker_variants([parse("template_update=none")])
+    text = tune_tracker([bag], variants, jobs=2, progress=False, json_path=tmp_path / "s.json",
+                        plot_path=tmp_path / "s.png")
+    numbers = json.loads((tmp_path / "s.json").read_text())
+    assert numbers["sequences"] == ["crossing_tiny"]
+    assert list(numbers["rows"]) == ["defaults", "template_update=none"]
+    assert numbers["variants"]["template_update=none"]["template_update"] == "none"
+    # the defaults' row is the offline path of Table 1 with the shipped parameters, number for number
+    make = siamrpn_tracker_factory()
+    table1 = run_variant_per_sequence(lambda: make(CameraTrackerParams()), [bag])["crossing_tiny"]
+    assert {cam: m.ic for cam, m in table1.items()} == numbers["per_sequence_ic"]["defaults"]["crossing_tiny"]
+    assert numbers["rows"]["defaults"]["switches"] == sum(m.idsw for m in table1.values())
+    assert numbers["rows"]["template_update=none"]["template_updates"] == 0
+    assert numbers["rows"]["defaults"]["track_frames"] > 0
+    # one sequence: every bootstrap draw is that sequence, so the interval is the difference itself
+    (order,) = numbers["order"]
+    assert (order["row"], order["minus"]) == ("template_update=none", "defaults")
+    front = order["IC_front"]
+    assert front["low"] == pytest.approx(front["difference"]) == front["high"]
+    assert "Tracker sweep over 1 sequences" in text and "template_update=none minus defaults" in text
+    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+    # one process gives the same numbers as two
+    tune_tracker([bag], variants, jobs=1, progress=False, json_path=tmp_path / "one.json")
+    assert json.loads((tmp_path / "one.json").read_text())["rows"] == numbers["rows"]
+
+
+def test_tune_tracker_bad_setting_or_benchmark(tmp_path: Path) -> None:
+    assert_one_line_error(run_cli("tune-tracker", "--set", "t9=0.5"), "unknown camera tracker parameter 't9'")
+    assert_one_line_error(run_cli("tune-tracker", "--set", "template_update=iou_q"),
+                          "template_update is one of none, iou_t, iou_r")
+    assert_one_line_error(run_cli("tune-tracker", "--benchmark", tmp_path), "no train split")
+    (tmp_path / "train" / "crossing_00").mkdir(parents=True)
+    (tmp_path / "train" / "crossing_00" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    assert_one_line_error(run_cli("tune-tracker", "--benchmark", tmp_path, "--jobs", "0"), "--jobs")
+    assert_one_line_error(run_cli("tune-tracker", "--benchmark", tmp_path, "--weights", tmp_path / "no.pt"),
+                          "no.pt not found")
