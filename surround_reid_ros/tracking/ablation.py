@@ -19,6 +19,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import replace
 from functools import partial, reduce
 from multiprocessing import get_context
@@ -47,11 +48,12 @@ PAPER_TABLE1 = {"Default": (0.82, 0.81, 0.87), "+IoU_T+C_T": (0.88, 0.91, 0.90),
 PAPER_TABLE2 = {0: (0.83, 0.81, 0.80), 2: (0.85, 0.83, 0.84), 3: (0.92, 0.90, 0.93), 4: (0.94, 0.96, 0.97),
                 5: (0.93, 0.91, 0.92)}
 REPORTED = (TRACKED, OCCLUDED)
-# Table 1's gates, each with the thresholds that did best for it on four train sequences
-# (crossing_00, cut_in_00, overtaken_right_00, oncoming_00); the IoU_R ones are the defaults.
+# Table 1's gates, each with the thresholds that did best for it (fewest switches) on the ten
+# `_00` train sequences (`surround-reid tune-tracker`, README): the IoU_R ones are the defaults;
+# C_T stays near 1 (median 0.99), so the plain gate fires only with T2 close to it.
 TABLE1_GATES: dict[str, dict] = {
     "Default": {"template_update": "none"},
-    "+IoU_T+C_T": {"template_update": "iou_t", "t1": 0.9, "t2": 0.8},
+    "+IoU_T+C_T": {"template_update": "iou_t", "t1": 0.9, "t2": 0.99},
     "+IoU_R+C_R": {"template_update": "iou_r"},
 }
 # the paper's order of Table 1 (each row above the one before) and the peer below our full method:
@@ -180,15 +182,10 @@ def score_jobs(jobs: Sequence[Job], weights: Path | None = None, processes: int 
     called as the k-th result comes in (in order)."""
     args = [(weights, threads, params, bag) for params, bag in jobs]
     out = []
-    if processes <= 1:
-        results = map(_score_job, args)
-        for k, (job, result) in enumerate(zip(jobs, results, strict=True), 1):
-            out.append(result)
-            if progress:
-                progress(k, job)
-        return out
-    with ProcessPoolExecutor(max_workers=processes, mp_context=get_context("spawn")) as pool:
-        for k, (job, result) in enumerate(zip(jobs, pool.map(_score_job, args), strict=True), 1):
+    with (ProcessPoolExecutor(max_workers=processes, mp_context=get_context("spawn")) if processes > 1
+          else nullcontext()) as pool:
+        mapped = pool.map(_score_job, args) if pool is not None else map(_score_job, args)
+        for k, (job, result) in enumerate(zip(jobs, mapped, strict=True), 1):
             out.append(result)
             if progress:
                 progress(k, job)
