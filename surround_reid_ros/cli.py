@@ -625,6 +625,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 # -- parser --------------------------------------------------------------------
+def add_sweep_arguments(p: argparse.ArgumentParser, names: str, base_example: str) -> None:
+    """The options tune-fusion and tune-tracker share: the settings and the sequences."""
+    p.add_argument("--set", action="append", metavar="NAME=V1,V2",
+                   help=f"values of one parameter, repeatable: {names}; each value is one variant")
+    p.add_argument("--grid", action="store_true", help="every combination of the --set values instead of one "
+                                                       "parameter at a time")
+    p.add_argument("--base", action="append", metavar="NAME=VALUE",
+                   help=f"move the defaults of every variant, repeatable (e.g. {base_example})")
+    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--split", choices=["train", "test"], default="train",
+                   help="which split (default train: choose there, confirm on test once)")
+    p.add_argument("--sequences", nargs="+", metavar="PATTERN",
+                   help="only sequences whose names match these shell patterns (e.g. '*_00')")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="surround-reid",
@@ -829,18 +844,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("tune-fusion", cmd_tune_fusion,
             "Sweep the fusion's parameters on benchmark sequences: each sequence is tracked once (tracks cached "
             "on disk), every variant replays the tracks through the fusion engine and is scored on global ids.")
-    p.add_argument("--set", action="append", metavar="NAME=V1,V2",
-                   help="values of one parameter, repeatable: a FusionParams field (threshold, merge_frames, ...) "
-                        "or spatial.<field> (spatial.ground_sigma_m, ...); each value is one variant")
-    p.add_argument("--grid", action="store_true", help="every combination of the --set values instead of one "
-                                                       "parameter at a time")
-    p.add_argument("--base", action="append", metavar="NAME=VALUE",
-                   help="move the defaults of every variant, repeatable (e.g. use_appearance=false)")
-    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
-    p.add_argument("--split", choices=["train", "test"], default="train",
-                   help="which split (default train: choose there, confirm on test once)")
-    p.add_argument("--sequences", nargs="+", metavar="PATTERN",
-                   help="only sequences whose names match these shell patterns (e.g. '*_00')")
+    add_sweep_arguments(p, "a FusionParams field (threshold, merge_frames, ...) or spatial.<field> "
+                           "(spatial.ground_sigma_m, ...)", "use_appearance=false")
     p.add_argument("--cache", type=Path, default=Path("runs/tune_fusion"),
                    help="folder of the cached tracks and features (default runs/tune_fusion)")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
@@ -857,18 +862,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("tune-tracker", cmd_tune_tracker,
             "Sweep the camera tracker's parameters on benchmark sequences (Table 1's offline path, scored on "
             "local ids), each variant against the defaults with a bootstrap interval over the sequences.")
-    p.add_argument("--set", action="append", metavar="NAME=V1,V2",
-                   help="values of one CameraTrackerParams field, repeatable (t1, t2, template_update, "
-                        "n_occluded, ...); each value is one variant")
-    p.add_argument("--grid", action="store_true", help="every combination of the --set values instead of one "
-                                                       "parameter at a time")
-    p.add_argument("--base", action="append", metavar="NAME=VALUE",
-                   help="move the defaults of every variant, repeatable (e.g. template_update=iou_t)")
-    p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
-    p.add_argument("--split", choices=["train", "test"], default="train",
-                   help="which split (default train: choose there, confirm on test once)")
-    p.add_argument("--sequences", nargs="+", metavar="PATTERN",
-                   help="only sequences whose names match these shell patterns (e.g. '*_00')")
+    add_sweep_arguments(p, "a CameraTrackerParams field (t1, t2, template_update, n_occluded, ...)",
+                        "template_update=iou_t")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--jobs", type=int, default=1,
                    help="processes, each running one (variant, sequence) at a time (default 1)")
