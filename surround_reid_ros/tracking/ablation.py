@@ -117,7 +117,7 @@ def run_variant(make: Callable[[], object], bags: list[Path]) -> dict[str, Metri
     return summed_per_camera(run_variant_per_sequence(make, bags).values())
 
 
-def _row(name: str, per_camera: dict[str, Metrics], paper: tuple[float, float, float] | None) -> tuple[str, dict]:
+def table_row(name: str, per_camera: dict[str, Metrics], paper: tuple[float, float, float] | None) -> tuple[str, dict]:
     row: dict[str, float] = {f"IC_{c}": per_camera[c].ic for c in CAMERAS if c in per_camera}
     overall = reduce(operator.add, per_camera.values())
     row["recall"] = overall.recall
@@ -234,7 +234,7 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
                       for name, (setting, _) in rows.items() if setting is not None}
 
     def row(name: str) -> tuple[str, dict]:
-        return _row(name, summed_per_camera(of_row[name].values()), rows[name][1])
+        return table_row(name, summed_per_camera(of_row[name].values()), rows[name][1])
 
     table1 = [row(name) for name in [*TABLE1_GATES, "ByteTrack (peer)"]] if 1 in tables else []
     table2 = [row(f"N={n}") for n in (0, 2, 3, 4, 5)] if 2 in tables else []

@@ -32,7 +32,7 @@ from surround_reid_ros.evaluation.bootstrap import row_differences
 from surround_reid_ros.evaluation.metrics import Metrics, summed_per_camera
 from surround_reid_ros.evaluation.report import format_row_order, format_table, format_value, grouped_bars
 from surround_reid_ros.io.topics import CAMERAS
-from surround_reid_ros.tracking.ablation import score_jobs
+from surround_reid_ros.tracking.ablation import score_jobs, table_row
 from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 
 SCHEMA = {"": CameraTrackerParams}
@@ -92,11 +92,11 @@ def tune_tracker(bags: Sequence[Path], variants: Sequence[TrackerVariant], weigh
 
 
 def _row(per_sequence: dict[str, dict[str, Metrics]], updates: Counter) -> dict[str, Any]:
+    """Table 1's row (IC per camera, recall, IDF1), with IC over the cameras, switches and updates."""
     per_camera = summed_per_camera(per_sequence.values())
     overall = reduce(operator.add, per_camera.values())
-    row: dict[str, Any] = {f"IC_{c}": per_camera[c].ic for c in CAMERAS if c in per_camera}
-    row.update(IC=overall.ic, recall=overall.recall, IDF1=overall.idf1, switches=overall.idsw,
-               template_updates=sum(updates[c, "updates"] for c in CAMERAS),
+    _, row = table_row("", per_camera, None)
+    row.update(IC=overall.ic, switches=overall.idsw, template_updates=sum(updates[c, "updates"] for c in CAMERAS),
                track_frames=sum(updates[c, "track_frames"] for c in CAMERAS))
     return row
 
