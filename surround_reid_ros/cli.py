@@ -500,7 +500,8 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
 
     settings = [parse_setting(t) for t in args.set or []]
     base = sweep.parse_base(args.base or [], SCHEMA, WHAT)
-    variants = make_variants(settings, grid=args.grid, base=base)
+    extra = sweep.parse_variants(args.variant or [], SCHEMA, WHAT)
+    variants = make_variants(settings, grid=args.grid, base=base, extra=extra)
     bags = select_sequences(args.benchmark, args.split, args.sequences)
     torch.set_num_threads(args.threads)
     params = CameraTrackerParams()
@@ -523,7 +524,8 @@ def cmd_tune_tracker(args: argparse.Namespace) -> int:
 
     settings = [sweep.parse_setting(t, SCHEMA, WHAT) for t in args.set or []]
     base = sweep.parse_base(args.base or [], SCHEMA, WHAT)
-    variants = make_tracker_variants(settings, grid=args.grid, base=base)
+    extra = sweep.parse_variants(args.variant or [], SCHEMA, WHAT)
+    variants = make_tracker_variants(settings, grid=args.grid, base=base, extra=extra)
     bags = select_sequences(args.benchmark, args.split, args.sequences)
     if args.weights is not None and not args.weights.is_file():
         raise UserError(f"weights {args.weights} not found")
@@ -625,7 +627,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 # -- parser --------------------------------------------------------------------
-def add_sweep_arguments(p: argparse.ArgumentParser, names: str, base_example: str) -> None:
+def add_sweep_arguments(p: argparse.ArgumentParser, names: str, base_example: str, variant_example: str) -> None:
     """The options tune-fusion and tune-tracker share: the settings and the sequences."""
     p.add_argument("--set", action="append", metavar="NAME=V1,V2",
                    help=f"values of one parameter, repeatable: {names}; each value is one variant")
@@ -633,6 +635,9 @@ def add_sweep_arguments(p: argparse.ArgumentParser, names: str, base_example: st
                                                        "parameter at a time")
     p.add_argument("--base", action="append", metavar="NAME=VALUE",
                    help=f"move the defaults of every variant, repeatable (e.g. {base_example})")
+    p.add_argument("--variant", action="append", nargs="+", metavar="NAME=VALUE",
+                   help="one variant that sets several parameters together, repeatable (e.g. --variant "
+                        f"{variant_example}); after the --set variants")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
     p.add_argument("--split", choices=["train", "test"], default="train",
                    help="which split (default train: choose there, confirm on test once)")
@@ -845,7 +850,8 @@ def build_parser() -> argparse.ArgumentParser:
             "Sweep the fusion's parameters on benchmark sequences: each sequence is tracked once (tracks cached "
             "on disk), every variant replays the tracks through the fusion engine and is scored on global ids.")
     add_sweep_arguments(p, "a FusionParams field (threshold, merge_frames, ...) or spatial.<field> "
-                           "(spatial.ground_sigma_m, ...)", "use_appearance=false")
+                           "(spatial.ground_sigma_m, ...)", "use_appearance=false",
+                        "use_appearance=false threshold=0.4")
     p.add_argument("--cache", type=Path, default=Path("runs/tune_fusion"),
                    help="folder of the cached tracks and features (default runs/tune_fusion)")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
@@ -863,7 +869,7 @@ def build_parser() -> argparse.ArgumentParser:
             "Sweep the camera tracker's parameters on benchmark sequences (Table 1's offline path, scored on "
             "local ids), each variant against the defaults with a bootstrap interval over the sequences.")
     add_sweep_arguments(p, "a CameraTrackerParams field (t1, t2, template_update, n_occluded, ...)",
-                        "template_update=iou_t")
+                        "template_update=iou_t", "template_update=iou_t t1=0.9 t2=0.99")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--jobs", type=int, default=1,
                    help="processes, each running one (variant, sequence) at a time (default 1)")

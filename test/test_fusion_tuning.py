@@ -10,11 +10,20 @@ import numpy as np
 import pytest
 
 from surround_reid_ros.errors import UserError
+from surround_reid_ros.evaluation import sweep
 from surround_reid_ros.evaluation.metrics import evaluate
 from surround_reid_ros.fusion.engine import FusionEngine, FusionParams
 from surround_reid_ros.fusion.offline import FrameImage, fuse, track_bag
 from surround_reid_ros.fusion.spatial import SpatialParams
-from surround_reid_ros.fusion.tuning import MemoisedFeatures, TrackCache, make_variants, parse_setting, tune_fusion
+from surround_reid_ros.fusion.tuning import (
+    SCHEMA,
+    WHAT,
+    MemoisedFeatures,
+    TrackCache,
+    make_variants,
+    parse_setting,
+    tune_fusion,
+)
 from surround_reid_ros.reid.extractor import FeatureExtractor
 from surround_reid_ros.simulation.sequence import load_rig, simulate_sequence
 from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
@@ -48,6 +57,11 @@ def test_variants_one_factor_at_a_time_or_a_grid_after_the_defaults() -> None:
     assert (grid[1].fusion.threshold, grid[1].spatial.ground_sigma_m) == (0.5, 0.3)
     based = make_variants([parse_setting("threshold=0.3")], base=[("use_appearance", False)])
     assert all(not v.fusion.use_appearance for v in based) and based[1].fusion.threshold == 0.3
+    extra = sweep.parse_variants([["use_appearance=false", "spatial.ground_sigma_m=0.4"]], SCHEMA, WHAT)
+    joint = make_variants([parse_setting("threshold=0.5")], extra=extra)
+    assert [v.name for v in joint] == ["defaults", "threshold=0.5", "use_appearance=False spatial.ground_sigma_m=0.4"]
+    assert not joint[2].fusion.use_appearance and joint[2].spatial.ground_sigma_m == 0.4
+    assert joint[2].fusion.threshold == FusionParams().threshold
 
 
 def test_memoised_features_equal_the_extractors_and_decode_only_for_new_boxes() -> None:

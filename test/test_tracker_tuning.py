@@ -45,6 +45,26 @@ def test_tracker_variants_start_from_the_moved_defaults() -> None:
     assert (grid[3].params.t1, grid[3].params.t2) == (0.9, 0.95)
 
 
+def test_a_variant_sets_several_parameters_together_after_the_set_values() -> None:
+    extra = sweep.parse_variants([["template_update=iou_t", "t1=0.9", "t2=0.99"], ["template_update=none"],
+                                  ["t1=0.8"]], SCHEMA, WHAT)
+    out = make_tracker_variants([parse("m=3")], extra=extra)
+    # t1=0.8 is the defaults' row: not repeated
+    assert [v.name for v in out] == ["defaults", "m=3", "template_update=iou_t t1=0.9 t2=0.99",
+                                     "template_update=none"]
+    assert out[2].params == CameraTrackerParams(template_update="iou_t", t1=0.9, t2=0.99)
+    # the base moves the variants too; a variant overrides the base where both name a parameter
+    based = make_tracker_variants([], base=[("t2", 0.95)], extra=extra[:2])
+    assert based[1].params == CameraTrackerParams(template_update="iou_t", t1=0.9, t2=0.99)
+    assert based[2].params == CameraTrackerParams(template_update="none", t2=0.95)
+    with pytest.raises(UserError, match="--variant names a parameter twice"):
+        sweep.parse_variants([["t1=0.9", "t1=0.8"]], SCHEMA, WHAT)
+    with pytest.raises(UserError, match="--variant takes one value per parameter"):
+        sweep.parse_variants([["t1=0.9,0.8"]], SCHEMA, WHAT)
+    with pytest.raises(UserError, match="unknown camera tracker parameter 't9'"):
+        sweep.parse_variants([["t9=1"]], SCHEMA, WHAT)
+
+
 def test_a_sweep_scores_what_table1_scores_whatever_the_processes(tmp_path: Path) -> None:
     bag = tmp_path / "bench" / "train" / "crossing_tiny"
     simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)
@@ -78,6 +98,7 @@ def test_tune_tracker_bad_setting_or_benchmark(tmp_path: Path) -> None:
     assert_one_line_error(run_cli("tune-tracker", "--set", "t9=0.5"), "unknown camera tracker parameter 't9'")
     assert_one_line_error(run_cli("tune-tracker", "--set", "template_update=iou_q"),
                           "template_update is one of none, iou_t, iou_r")
+    assert_one_line_error(run_cli("tune-tracker", "--variant", "t1=0.9", "t1=0.8"), "--variant names a parameter twice")
     assert_one_line_error(run_cli("tune-tracker", "--benchmark", tmp_path), "no train split")
     (tmp_path / "train" / "crossing_00").mkdir(parents=True)
     (tmp_path / "train" / "crossing_00" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")

@@ -73,12 +73,22 @@ def parse_setting(text: str, schema: Schema, what: str) -> tuple[str, list[Any]]
     return name, [parse_value(name, kind, v) for v in values.split(",")]
 
 
-def parse_base(texts: Sequence[str], schema: Schema, what: str) -> Assignment:
-    """``--base`` settings: one value each."""
+def parse_base(texts: Sequence[str], schema: Schema, what: str, option: str = "--base") -> Assignment:
+    """``--base`` settings (or one ``--variant``'s): one value each, each parameter once."""
     settings = [parse_setting(t, schema, what) for t in texts]
     if any(len(values) > 1 for _, values in settings):
-        raise UserError("--base takes one value per parameter (NAME=VALUE)")
+        raise UserError(f"{option} takes one value per parameter (NAME=VALUE)")
+    names = [name for name, _ in settings]
+    if len(set(names)) < len(names):
+        raise UserError(f"{option} names a parameter twice: {' '.join(texts)}")
     return [(name, values[0]) for name, values in settings]
+
+
+def parse_variants(groups: Sequence[Sequence[str]], schema: Schema, what: str) -> list[Assignment]:
+    """``--variant NAME=VALUE [NAME=VALUE ...]`` options: each one variant that sets several
+    parameters together (``template_update=iou_t t1=0.9 t2=0.99``), which one-at-a-time
+    ``--set`` values cannot express."""
+    return [parse_base(group, schema, what, "--variant") for group in groups]
 
 
 def apply(params: Mapping[str, Any], assignment: Assignment, schema: Schema) -> dict[str, Any]:
@@ -104,12 +114,14 @@ def variant_name(assignment: Assignment) -> str:
 
 
 def variants(defaults: Mapping[str, Any], settings: Sequence[tuple[str, list]], schema: Schema,
-             grid: bool = False, base: Assignment = ()) -> list[tuple[str, dict[str, Any]]]:
+             grid: bool = False, base: Assignment = (),
+             extra: Sequence[Assignment] = ()) -> list[tuple[str, dict[str, Any]]]:
     """(name, parameter objects) per variant: "defaults" (moved by ``base``) first, then one per
-    assignment that changes something, each name once."""
+    assignment of the settings, then the ``extra`` assignments (``--variant``), each kept when it
+    changes something and under a name not taken."""
     based = apply(defaults, list(base), schema)
     out = [("defaults", based)]
-    for assignment in assignments(settings, grid):
+    for assignment in [*assignments(settings, grid), *extra]:
         name, moved = variant_name(assignment), apply(based, assignment, schema)
         if moved != based and all(n != name for n, _ in out):
             out.append((name, moved))

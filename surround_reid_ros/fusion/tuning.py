@@ -68,11 +68,12 @@ class Variant:
 
 
 def make_variants(settings: Sequence[tuple[str, list]], grid: bool = False,
-                  base: Sequence[tuple[str, Any]] = ()) -> list[Variant]:
-    """The defaults (moved by ``base``) first, then one variant per value (or per combination)."""
+                  base: Sequence[tuple[str, Any]] = (), extra: Sequence[sweep.Assignment] = ()) -> list[Variant]:
+    """The defaults (moved by ``base``) first, then one variant per value (or per combination),
+    then one per ``extra`` assignment (``--variant``)."""
     defaults = {"": FusionParams(), SPATIAL_PREFIX: SpatialParams()}
     return [Variant(name, objs[""], objs[SPATIAL_PREFIX])
-            for name, objs in sweep.variants(defaults, settings, SCHEMA, grid, list(base))]
+            for name, objs in sweep.variants(defaults, settings, SCHEMA, grid, list(base), extra)]
 
 
 # -- caches --------------------------------------------------------------------

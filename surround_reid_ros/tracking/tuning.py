@@ -46,10 +46,13 @@ class TrackerVariant:
 
 
 def make_tracker_variants(settings: Sequence[tuple[str, list]], grid: bool = False,
-                          base: Sequence[tuple[str, Any]] = ()) -> list[TrackerVariant]:
-    """The defaults (moved by ``base``) first, then one variant per value (or per combination)."""
+                          base: Sequence[tuple[str, Any]] = (),
+                          extra: Sequence[sweep.Assignment] = ()) -> list[TrackerVariant]:
+    """The defaults (moved by ``base``) first, then one variant per value (or per combination),
+    then one per ``extra`` assignment (``--variant``)."""
     return [TrackerVariant(name, objs[""])
-            for name, objs in sweep.variants({"": CameraTrackerParams()}, settings, SCHEMA, grid, list(base))]
+            for name, objs in sweep.variants({"": CameraTrackerParams()}, settings, SCHEMA, grid, list(base),
+                                             extra)]
 
 
 def tune_tracker(bags: Sequence[Path], variants: Sequence[TrackerVariant], weights: Path | None = None,
