@@ -437,6 +437,8 @@ def cmd_ablate(args: argparse.Namespace) -> int:
         raise UserError("--tables picks single-camera's tables (1, 2); multi-camera has Table 3 only")
     if args.jobs != 1 and args.study != "single-camera":
         raise UserError("--jobs is single-camera's (each row and sequence a process); multi-camera runs in one")
+    if args.base and args.study != "single-camera":
+        raise UserError("--base moves single-camera's tracker parameters; multi-camera's are tune-fusion's")
     if args.jobs < 1 or args.threads < 1:
         raise UserError("--jobs and --threads are at least 1")
     if not (args.benchmark / split).is_dir():
@@ -444,11 +446,15 @@ def cmd_ablate(args: argparse.Namespace) -> int:
                         f"run: surround-reid simulate --benchmark {args.benchmark}")
     torch.set_num_threads(args.threads)
     if args.study == "single-camera":
+        from surround_reid_ros.evaluation import sweep
+        from surround_reid_ros.tracking.tuning import SCHEMA, WHAT
+
+        base = sweep.parse_base(args.base or [], SCHEMA, WHAT)
         if args.weights is not None and not args.weights.is_file():
             raise UserError(f"weights {args.weights} not found")
         print(ablate_single_camera(args.benchmark, args.weights, args.max_sequences, json_path=args.json,
                                    plot_path=args.plot, split=split, tables=tuple(sorted(set(args.tables))),
-                                   jobs=args.jobs, threads=args.threads))
+                                   jobs=args.jobs, threads=args.threads, base=base))
     else:
         from surround_reid_ros.fusion.ablation import ablate_multi_camera
         from surround_reid_ros.fusion.tuning import track_cache
@@ -840,6 +846,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=1,
                    help="single-camera: processes, each scoring one (row, sequence) at a time with --threads "
                         "torch threads (default 1; the numbers do not depend on it)")
+    p.add_argument("--base", action="append", metavar="NAME=VALUE",
+                   help="single-camera: move every row's camera tracker parameters, repeatable (e.g. "
+                        "detection_weight=0: the tracker's boxes alone, as the paper's trackers; each row's "
+                        "gate and N are set over it)")
     p.add_argument("--cache", type=Path, metavar="DIR",
                    help="multi-camera: read the tracks and each network's crop features from (or keep them in) "
                         "this cache, the one tune-fusion uses (e.g. runs/tune_fusion; tracks made with other "

@@ -8,7 +8,13 @@ from pathlib import Path
 import pytest
 
 from surround_reid_ros.simulation.sequence import load_rig, simulate_sequence
-from surround_reid_ros.tracking.ablation import ablate_single_camera, run_variant, siamrpn_tracker_factory
+from surround_reid_ros.tracking.ablation import (
+    PAPER_TABLE2,
+    ablate_single_camera,
+    run_variant,
+    siamrpn_tracker_factory,
+    table_row,
+)
 from surround_reid_ros.tracking.bytetrack import ByteTracker
 from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 
@@ -67,6 +73,15 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert (tmp_path / "t1.png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(ValueError, match="subset"):
         ablate_single_camera(tmp_path / "bench", progress=False, tables=(3,))
+
+    # a base moves every row: Table 2 with the tracker's boxes alone, each row as its own run would score it
+    text2 = ablate_single_camera(tmp_path / "bench", progress=False, json_path=tmp_path / "t2.json",
+                                 tables=(2,), base=[("detection_weight", 0.0)])
+    moved = json.loads((tmp_path / "t2.json").read_text())
+    assert moved["base"] == {"detection_weight": 0.0} and numbers["base"] == {}
+    assert "every row with detection_weight=0.0" in text2 and "Table 1" not in text2
+    alone = run_variant(lambda: make(CameraTrackerParams(detection_weight=0.0, n_occluded=2)), [bag])
+    assert moved["table2"]["N=2"] == table_row("N=2", alone, PAPER_TABLE2[2])[1]
 
 
 def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:

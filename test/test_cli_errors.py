@@ -126,3 +126,7 @@ def test_ablate_tables_only_for_single_camera(tmp_path: Path) -> None:
     assert_one_line_error(run_cli("ablate", "multi-camera", "--benchmark", tmp_path, "--jobs", "2"),
                           "--jobs is single-camera's")
     assert_one_line_error(run_cli("ablate", "single-camera", "--benchmark", tmp_path, "--jobs", "0"), "--jobs")
+    assert_one_line_error(run_cli("ablate", "multi-camera", "--benchmark", tmp_path, "--base", "t1=0.9"),
+                          "--base moves single-camera's")
+    assert_one_line_error(run_cli("ablate", "single-camera", "--benchmark", tmp_path, "--base", "t9=0.9"),
+                          "unknown camera tracker parameter 't9'")

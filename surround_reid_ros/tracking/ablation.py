@@ -24,10 +24,12 @@ from dataclasses import replace
 from functools import partial, reduce
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 
+from surround_reid_ros.evaluation import sweep
 from surround_reid_ros.evaluation.bootstrap import row_differences
 from surround_reid_ros.evaluation.metrics import Metrics, evaluate, summed_per_camera
 from surround_reid_ros.evaluation.report import format_paper_table, format_row_order, ic_bars
@@ -195,22 +197,27 @@ def score_jobs(jobs: Sequence[Job], weights: Path | None = None, processes: int 
 def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_sequences: int | None = None,
                          progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
                          split: str = "test", tables: tuple[int, ...] = (1, 2), jobs: int = 1,
-                         threads: int = 1) -> str:
+                         threads: int = 1, base: Sequence[tuple[str, Any]] = ()) -> str:
     """The tables in ``tables`` (1: template update with its row order, 2: N) as text; every
-    (row, sequence) is one job of ``score_jobs`` (``jobs`` processes, ``threads`` torch threads each)."""
+    (row, sequence) is one job of ``score_jobs`` (``jobs`` processes, ``threads`` torch threads each).
+    ``base`` moves every row's CameraTrackerParams (e.g. ``[("detection_weight", 0.0)]``: the
+    tracker's boxes alone, as the paper's trackers); each row's own setting (its gate, its N) is
+    applied over it."""
     if not tables or set(tables) - {1, 2}:
         raise ValueError(f"tables must be a non-empty subset of (1, 2), not {tables!r}")
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
-    base = CameraTrackerParams()
+    moved = dict(base)
+    where = f"{split} split" + (f"; every row with {sweep.variant_name(list(base))}" if moved else "")
+    start = replace(CameraTrackerParams(), **moved)  # every row's parameters before its own setting
     columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
                "paper IC_right")
     # row name -> (setting, the paper's IC); None: the peer
     rows: dict[str, tuple[CameraTrackerParams | None, tuple | None]] = {}
     if 1 in tables:
-        rows.update({name: (replace(base, **gate), PAPER_TABLE1[name]) for name, gate in TABLE1_GATES.items()})
+        rows.update({name: (replace(start, **gate), PAPER_TABLE1[name]) for name, gate in TABLE1_GATES.items()})
         rows["ByteTrack (peer)"] = (None, None)
     if 2 in tables:
-        rows.update({f"N={n}": (replace(base, n_occluded=n), PAPER_TABLE2[n]) for n in (0, 2, 3, 4, 5)})
+        rows.update({f"N={n}": (replace(start, n_occluded=n), PAPER_TABLE2[n]) for n in (0, 2, 3, 4, 5)})
     settings = list(dict.fromkeys(setting for setting, _ in rows.values()))  # a repeated setting runs once
     todo = [(setting, bag) for setting in settings for bag in bags]
     begin = time.monotonic()
@@ -241,15 +248,16 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
     order = row_differences(of_row, TABLE1_ORDER, CAMERAS) if 1 in tables else []
     parts = []
     if 1 in tables:
-        parts += [format_paper_table(f"Table 1: template update (IC on local ids, {split} split)", table1, columns),
+        parts += [format_paper_table(f"Table 1: template update (IC on local ids, {where})", table1, columns),
                   format_update_rates({name: updates_of_row[name] for name in TABLE1_GATES}),
                   format_row_order(order, "Table 1's row order: IC differences, paired bootstrap over the sequences",
                                    digits=5)]
     if 2 in tables:
-        parts.append(format_paper_table(f"Table 2: frames N an occluded vehicle keeps its id ({split} split)",
+        parts.append(format_paper_table(f"Table 2: frames N an occluded vehicle keeps its id ({where})",
                                         table2, columns))
     if json_path is not None:
         json_path.write_text(json.dumps({"split": split, f"{split}_sequences": [b.name for b in bags],
+                                         "base": moved,
                                          "table1": dict(table1), "table2": dict(table2),
                                          "table1_order": [d.to_dict() for d in order],
                                          "template_updates": updates_of_row}, indent=1))
