@@ -489,12 +489,10 @@ def cmd_ablate(args: argparse.Namespace) -> int:
 def cmd_tune_fusion(args: argparse.Namespace) -> int:
     import torch
 
-    from surround_reid_ros.evaluation import sweep
     from surround_reid_ros.fusion.tuning import (
         SCHEMA,
         WHAT,
         make_variants,
-        parse_setting,
         select_sequences,
         track_cache,
         tune_fusion,
@@ -504,9 +502,7 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
     from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
     from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 
-    settings = [parse_setting(t) for t in args.set or []]
-    base = sweep.parse_base(args.base or [], SCHEMA, WHAT)
-    extra = sweep.parse_variants(args.variant or [], SCHEMA, WHAT)
+    settings, base, extra = parse_sweep_arguments(args, SCHEMA, WHAT)
     variants = make_variants(settings, grid=args.grid, base=base, extra=extra)
     bags = select_sequences(args.benchmark, args.split, args.sequences)
     torch.set_num_threads(args.threads)
@@ -524,13 +520,10 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
 
 
 def cmd_tune_tracker(args: argparse.Namespace) -> int:
-    from surround_reid_ros.evaluation import sweep
     from surround_reid_ros.fusion.tuning import select_sequences
     from surround_reid_ros.tracking.tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
 
-    settings = [sweep.parse_setting(t, SCHEMA, WHAT) for t in args.set or []]
-    base = sweep.parse_base(args.base or [], SCHEMA, WHAT)
-    extra = sweep.parse_variants(args.variant or [], SCHEMA, WHAT)
+    settings, base, extra = parse_sweep_arguments(args, SCHEMA, WHAT)
     variants = make_tracker_variants(settings, grid=args.grid, base=base, extra=extra)
     bags = select_sequences(args.benchmark, args.split, args.sequences)
     if args.weights is not None and not args.weights.is_file():
@@ -630,6 +623,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from surround_reid_ros.demo import run_demo
 
     return run_demo(Path(args.out), duration_s=args.duration, scenario=args.scenario, seed=args.seed, rate=args.rate)
+
+
+def parse_sweep_arguments(args: argparse.Namespace, schema, what: str):
+    """The ``--set`` settings, the ``--base`` assignment and the ``--variant`` assignments of
+    ``add_sweep_arguments``, typed by ``schema`` (tune-fusion's or tune-tracker's)."""
+    from surround_reid_ros.evaluation import sweep
+
+    return ([sweep.parse_setting(t, schema, what) for t in args.set or []],
+            sweep.parse_base(args.base or [], schema, what),
+            sweep.parse_variants(args.variant or [], schema, what))
 
 
 # -- parser --------------------------------------------------------------------
