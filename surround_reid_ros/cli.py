@@ -454,7 +454,7 @@ def cmd_ablate(args: argparse.Namespace) -> int:
             raise UserError(f"weights {args.weights} not found")
         print(ablate_single_camera(args.benchmark, args.weights, args.max_sequences, json_path=args.json,
                                    plot_path=args.plot, split=split, tables=tuple(sorted(set(args.tables))),
-                                   jobs=args.jobs, threads=args.threads, base=base))
+                                   jobs=args.jobs, threads=args.threads, base=base, cache=args.cache))
     else:
         from surround_reid_ros.fusion.ablation import ablate_multi_camera
         from surround_reid_ros.fusion.tuning import track_cache
@@ -533,7 +533,7 @@ def cmd_tune_tracker(args: argparse.Namespace) -> int:
     print(f"tune-tracker: {len(variants)} variants x {len(bags)} {args.split} sequences, {args.jobs} processes",
           file=sys.stderr)
     print(tune_tracker(bags, variants, args.weights, jobs=args.jobs, threads=args.threads, json_path=args.json,
-                       plot_path=args.plot))
+                       plot_path=args.plot, cache=None if args.no_cache else args.cache))
     for path in (args.json, args.plot):
         if path is not None:
             print(f"tune-tracker: wrote {path}", file=sys.stderr)
@@ -855,8 +855,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "gate and N are set over it)")
     p.add_argument("--cache", type=Path, metavar="DIR",
                    help="multi-camera: read the tracks and each network's crop features from (or keep them in) "
-                        "this cache, the one tune-fusion uses (e.g. runs/tune_fusion; tracks made with other "
-                        "--threads are made again); "
+                        "this cache, the one tune-fusion uses (e.g. runs/tune_fusion); single-camera: each "
+                        "(row, sequence)'s scores, the cache tune-tracker uses (e.g. runs/tracker_scores); "
+                        "an entry made with other --threads, weights, bags or code is made again; "
                         "default: track afresh")
 
     p = add("tune-fusion", cmd_tune_fusion,
@@ -887,6 +888,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=1,
                    help="processes, each running one (variant, sequence) at a time (default 1)")
     p.add_argument("--threads", type=int, default=1, help="torch threads per process (default 1)")
+    p.add_argument("--cache", type=Path, default=Path("runs/tracker_scores"),
+                   help="folder where each (variant, sequence)'s scores are kept and read again, so a setting "
+                        "measured before (the defaults' row of every sweep) is not tracked again; an entry made "
+                        "with other --threads, weights, bags or code is made again (default runs/tracker_scores; "
+                        "ablate single-camera --cache reads it too)")
+    p.add_argument("--no-cache", action="store_true", help="measure every variant afresh and keep nothing")
     p.add_argument("--json", type=Path, help="also write every variant's parameters, numbers and per-sequence IC")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw each variant's IC per camera to this PNG")
 

@@ -82,6 +82,12 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     assert "every row with detection_weight=0.0" in text2 and "Table 1" not in text2
     alone = run_variant(lambda: make(CameraTrackerParams(detection_weight=0.0, n_occluded=2)), [bag])
     assert moved["table2"]["N=2"] == table_row("N=2", alone, PAPER_TABLE2[2])[1]
+    # a base the plain gate's row overrides with its own thresholds: the title and the JSON say so
+    text3 = ablate_single_camera(tmp_path / "bench", progress=False, json_path=tmp_path / "t3.json",
+                                 tables=(1,), base=[("t2", 0.8)])
+    assert "every row with t2=0.8; +IoU_T+C_T keeps its own t2=0.99" in text3
+    assert json.loads((tmp_path / "t3.json").read_text())["base_not_applied"] == {"+IoU_T+C_T": ["t2"]}
+    assert moved["base_not_applied"] == {}
 
 
 def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:

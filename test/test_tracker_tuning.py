@@ -105,3 +105,70 @@ def test_tune_tracker_bad_setting_or_benchmark(tmp_path: Path) -> None:
     assert_one_line_error(run_cli("tune-tracker", "--benchmark", tmp_path, "--jobs", "0"), "--jobs")
     assert_one_line_error(run_cli("tune-tracker", "--benchmark", tmp_path, "--weights", tmp_path / "no.pt"),
                           "no.pt not found")
+
+
+def test_measured_settings_are_read_from_the_score_cache_and_remade_when_anything_changes(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from surround_reid_ros.tracking import ablation
+
+    bag = tmp_path / "bench" / "train" / "crossing_tiny"
+    simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)
+    cache = tmp_path / "scores"
+    calls: list[object] = []
+    real = ablation._score_job
+
+    def counted(job):
+        calls.append(job[2])
+        return real(job)
+
+    monkeypatch.setattr(ablation, "_score_job", counted)
+    variants = make_tracker_variants([parse("template_update=none")])
+    tune_tracker([bag], variants, progress=False, json_path=tmp_path / "a.json", cache=cache)
+    assert len(calls) == 2 and len(list((cache / "crossing_tiny").glob("scores_*.pkl"))) == 2
+    first = json.loads((tmp_path / "a.json").read_text())
+    # the same sweep again: nothing tracked, the same numbers
+    tune_tracker([bag], variants, progress=False, json_path=tmp_path / "b.json", cache=cache)
+    assert len(calls) == 2
+    assert json.loads((tmp_path / "b.json").read_text())["rows"] == first["rows"]
+    # a new variant beside the defaults: only it is tracked, and its numbers are those of a run without the cache
+    more = make_tracker_variants([parse("n_occluded=2")])
+    tune_tracker([bag], more, progress=False, json_path=tmp_path / "c.json", cache=cache)
+    assert [p.n_occluded for p in calls[2:]] == [2]
+    tune_tracker([bag], more[1:], progress=False, json_path=tmp_path / "fresh.json")
+    assert (json.loads((tmp_path / "c.json").read_text())["rows"]["n_occluded=2"]
+            == json.loads((tmp_path / "fresh.json").read_text())["rows"]["n_occluded=2"])
+    calls.clear()
+    # ablate single-camera reads the same cache: Table 2's N=4 row is the defaults, measured above
+    text = ablation.ablate_single_camera(tmp_path / "bench", progress=False, split="train", tables=(2,),
+                                         cache=cache, json_path=tmp_path / "t2.json")
+    assert sorted(p.n_occluded for p in calls) == [0, 3, 5] and "N=4" in text  # N=2 was measured above too
+    assert json.loads((tmp_path / "t2.json").read_text())["table2"]["N=2"]["IDF1"] == \
+        json.loads((tmp_path / "c.json").read_text())["rows"]["n_occluded=2"]["IDF1"]
+    calls.clear()
+    # other torch threads, other code or an unreadable entry: measured again
+    tune_tracker([bag], variants[:1], threads=2, progress=False, cache=cache)
+    assert len(calls) == 1
+    monkeypatch.setattr(ablation, "source_digest", lambda: "edited")
+    tune_tracker([bag], variants[:1], progress=False, cache=cache)
+    assert len(calls) == 2
+    entry = ablation.ScoreCache.for_run(cache, None, 1).path((CameraTrackerParams(), bag))
+    entry.write_bytes(b"not a pickle")
+    tune_tracker([bag], variants[:1], progress=False, cache=cache)
+    assert len(calls) == 3
+
+
+def test_the_source_digest_changes_with_any_edit_of_the_code(tmp_path: Path) -> None:
+    from surround_reid_ros.io.cache import source_digest
+
+    (tmp_path / "pkg" / "sub").mkdir(parents=True)
+    (tmp_path / "pkg" / "a.py").write_text("x = 1\n")
+    (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 2\n")
+    before = source_digest(tmp_path / "pkg")
+    (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 3\n")
+    source_digest.cache_clear()
+    assert source_digest(tmp_path / "pkg") != before
+    (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 2\n")
+    (tmp_path / "pkg" / "notes.txt").write_text("not code")
+    source_digest.cache_clear()
+    assert source_digest(tmp_path / "pkg") == before
+    source_digest.cache_clear()

@@ -3,10 +3,11 @@
 The camera trackers do not depend on the fusion's parameters, and they are most of the cost, so
 each sequence is tracked once (``offline.track_bag``) and its tracks are kept on disk
 (``TrackCache``), keyed by what made them: the bag, the tracker weights and parameters, the
-torch thread count and the package version. Every variant then replays those tracks through its
-own ``FusionEngine`` (``offline.fuse``, the code the ablation and the node run) and is scored on
-global ids. Appearance features are memoised per crop (``MemoisedFeatures``) and kept on disk
-too, so a sweep costs about the fusion's own work: seconds per sequence and variant.
+torch thread count and the package's source code (``io.cache``). Every variant then replays
+those tracks through its own ``FusionEngine`` (``offline.fuse``, the code the ablation and the
+node run) and is scored on global ids. Appearance features are memoised per crop
+(``MemoisedFeatures``) and kept on disk too, so a sweep costs about the fusion's own work:
+seconds per sequence and variant.
 
 A setting is ``NAME=V1,V2,...`` with NAME a ``FusionParams`` field or ``spatial.`` and a
 ``SpatialParams`` field. Without ``grid`` each value is one variant, the others at their
@@ -16,12 +17,9 @@ the first row, and every row says how far its IC is from them.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import operator
-import os
-import pickle
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -33,7 +31,6 @@ from typing import Any
 
 import numpy as np
 
-from surround_reid_ros import __version__
 from surround_reid_ros.errors import UserError
 from surround_reid_ros.evaluation import sweep
 from surround_reid_ros.evaluation.metrics import Metrics, SwitchEvent, evaluate, summed_per_camera, switch_counts
@@ -44,6 +41,7 @@ from surround_reid_ros.fusion.engine import MERGE_BLOCKERS, FeatureSource, Fusio
 from surround_reid_ros.fusion.offline import TrackedFrame, fuse, track_bag
 from surround_reid_ros.fusion.spatial import SpatialParams
 from surround_reid_ros.geometry.rig import Rig
+from surround_reid_ros.io.cache import bag_digest, file_digest, fingerprint, load, source_digest, store
 from surround_reid_ros.io.topics import CAMERAS
 from surround_reid_ros.tracking.camera_tracker import CameraTracker
 
@@ -77,49 +75,11 @@ def make_variants(settings: Sequence[tuple[str, list]], grid: bool = False,
 
 
 # -- caches --------------------------------------------------------------------
-def file_digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-
-
-def bag_digest(bag: Path) -> str:
-    """Names, sizes and modification times of the bag's files: a re-simulated bag is another bag."""
-    parts = [f"{p.name}:{p.stat().st_size}:{p.stat().st_mtime_ns}" for p in sorted(bag.iterdir()) if p.is_file()]
-    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
-
-
-def _fingerprint(*parts: object) -> str:
-    return hashlib.sha256(repr(parts).encode()).hexdigest()[:12]
-
-
-def _load(path: Path) -> Any | None:
-    try:
-        with path.open("rb") as f:
-            return pickle.load(f)
-    except FileNotFoundError:
-        return None
-    except Exception as exc:  # a half-written or foreign file: made again
-        print(f"tune-fusion: ignoring unreadable cache {path} ({exc.__class__.__name__}); rebuilding it",
-              file=sys.stderr)
-        return None
-
-
-def _store(path: Path, value: Any) -> None:
-    """Written beside and renamed into place: an interrupted run leaves no half file under the name."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with tmp.open("wb") as f:
-        pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
-    tmp.replace(path)
-    for old in path.parent.glob(f"{path.name.split('-')[0]}-*.pkl"):  # other fingerprints of the same kind
-        if old != path:
-            old.unlink(missing_ok=True)
-
-
 @dataclass
 class TrackCache:
     """Tracks (and crop features) per sequence under ``root``: ``<sequence>/tracks-<fp>.pkl`` and,
     one per re-ID network, ``<sequence>/features_<network>-<fp>.pkl``; a file of another
-    fingerprint of the same kind (other tracks, another package version) is replaced when rebuilt,
+    fingerprint of the same kind (other tracks, other code) is replaced when rebuilt,
     so several networks' features live side by side in one cache."""
 
     root: Path
@@ -128,14 +88,14 @@ class TrackCache:
     tracked: int = 0  # sequences tracked in this run (not read from the cache)
 
     def _path(self, bag: Path, kind: str, key: str) -> Path:
-        return self.root / bag.name / f"{kind}-{_fingerprint(__version__, bag_digest(bag), key)}.pkl"
+        return self.root / bag.name / f"{kind}-{fingerprint(source_digest(), bag_digest(bag), key)}.pkl"
 
     def tracks(self, bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[TrackedFrame]:
         path = self._path(bag, "tracks", self.tracker_key)
-        frames = _load(path)
+        frames = load(path)
         if frames is None:
             frames = track_bag(bag, make_tracker)
-            _store(path, frames)
+            store(path, frames)
             self.tracked += 1
         return frames
 
@@ -143,17 +103,17 @@ class TrackCache:
         """Where the crop features of ``features_key`` (a weights digest; default this cache's
         network) on this bag's tracks are kept."""
         key = features_key or self.features_key
-        return self._path(bag, f"features_{_fingerprint(key)[:8]}", self.tracker_key + "|" + key)
+        return self._path(bag, f"features_{fingerprint(key)[:8]}", self.tracker_key + "|" + key)
 
     def features(self, bag: Path, source: FeatureSource, features_key: str | None = None) -> MemoisedFeatures:
         """``source`` memoised, with the features kept for it on this bag before (``keep`` writes
         them back)."""
-        return MemoisedFeatures(source, _load(self.features_path(bag, features_key)) or {})
+        return MemoisedFeatures(source, load(self.features_path(bag, features_key)) or {})
 
     def keep(self, bag: Path, memo: MemoisedFeatures, features_key: str | None = None) -> None:
         """Write the memo's features to the cache if it computed any."""
         if memo.computed:
-            _store(self.features_path(bag, features_key), memo.memo)
+            store(self.features_path(bag, features_key), memo.memo)
 
 
 def features_key_of(source: object) -> str | None:

@@ -20,7 +20,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import nullcontext
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from functools import partial, reduce
 from multiprocessing import get_context
 from pathlib import Path
@@ -36,6 +36,7 @@ from surround_reid_ros.evaluation.report import format_paper_table, format_row_o
 from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.cache import bag_digest, file_digest, fingerprint, load, source_digest, store
 from surround_reid_ros.io.topics import CAMERAS, detections_topic, ground_truth_topic, image_topic
 from surround_reid_ros.tracking.bytetrack import ByteTracker
 from surround_reid_ros.tracking.camera_tracker import (
@@ -176,38 +177,80 @@ def _score_job(job: tuple[Path | None, int, CameraTrackerParams | None, Path]
     return scores[bag.name], updates
 
 
+@dataclass(frozen=True)
+class ScoreCache:
+    """Each (setting, sequence)'s scores and template updates under ``root``, as
+    ``<sequence>/scores_<setting>-<fingerprint>.pkl``: the fingerprint names the bag's files, the
+    tracker weights' digest, the torch thread count (it moves the network's sixth decimal, then
+    the tracks) and the package's sources (``io.cache``), so a setting measured once is read
+    again by the next tune-tracker or ablate run, and one measured by other code is made again."""
+
+    root: Path
+    key: str  # the tracker weights' digest and the thread count
+
+    @classmethod
+    def for_run(cls, root: Path, weights: Path | None, threads: int) -> ScoreCache:
+        from surround_reid_ros.tracking.weights import SHIPPED
+
+        path = Path(weights or SHIPPED)
+        return cls(root, f"{file_digest(path) if path.is_file() else path}|{threads}")
+
+    def path(self, job: Job) -> Path:
+        params, bag = job
+        setting = "ByteTrack (peer)" if params is None else repr(params)
+        return self.root / bag.name / (f"scores_{fingerprint(setting)[:8]}-"
+                                       f"{fingerprint(source_digest(), bag_digest(bag), self.key, setting)}.pkl")
+
+
 def score_jobs(jobs: Sequence[Job], weights: Path | None = None, processes: int = 1, threads: int = 1,
-               progress: Callable[[int, Job], None] | None = None) -> list[tuple[dict[str, Metrics], Counter | None]]:
+               progress: Callable[[int, Job], None] | None = None, cache: Path | None = None
+               ) -> list[tuple[dict[str, Metrics], Counter | None]]:
     """Each (setting, sequence) scored on local ids per camera, with its template updates; in
     ``processes`` worker processes (spawned, one model each) or, for 1, in this one. Every job
     is independent, so the numbers do not depend on ``processes``; ``progress(k, job)`` is
-    called as the k-th result comes in (in order)."""
-    args = [(weights, threads, params, bag) for params, bag in jobs]
-    out = []
-    with (ProcessPoolExecutor(max_workers=processes, mp_context=get_context("spawn")) if processes > 1
-          else nullcontext()) as pool:
-        mapped = pool.map(_score_job, args) if pool is not None else map(_score_job, args)
-        for k, (job, result) in enumerate(zip(jobs, mapped, strict=True), 1):
-            out.append(result)
+    called as the k-th result comes in (in order). With ``cache`` a job measured before is read
+    from it (``ScoreCache``) and every job measured now is kept there."""
+    store_of = ScoreCache.for_run(cache, weights, threads) if cache is not None else None
+    out: list[tuple[dict[str, Metrics], Counter | None] | None] = [
+        load(store_of.path(job)) if store_of is not None else None for job in jobs]
+    missing = [i for i, result in enumerate(out) if result is None]
+    if store_of is not None and len(missing) < len(jobs):
+        print(f"{len(jobs) - len(missing)} of {len(jobs)} (setting, sequence) scores read from {cache}",
+              file=sys.stderr, flush=True)
+    args = [(weights, threads, *jobs[i]) for i in missing]
+    with (ProcessPoolExecutor(max_workers=processes, mp_context=get_context("spawn"))
+          if processes > 1 and len(args) > 1 else nullcontext()) as pool:
+        mapped = iter(pool.map(_score_job, args) if pool is not None else map(_score_job, args))
+        for k, job in enumerate(jobs, 1):
+            if out[k - 1] is None:
+                out[k - 1] = next(mapped)
+                if store_of is not None:
+                    store(store_of.path(job), out[k - 1])
             if progress:
                 progress(k, job)
-    return out
+    return out  # type: ignore[return-value]  # every slot is filled above
 
 
 def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_sequences: int | None = None,
                          progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
                          split: str = "test", tables: tuple[int, ...] = (1, 2), jobs: int = 1,
-                         threads: int = 1, base: Sequence[tuple[str, Any]] = ()) -> str:
+                         threads: int = 1, base: Sequence[tuple[str, Any]] = (), cache: Path | None = None) -> str:
     """The tables in ``tables`` (1: template update with its row order, 2: N) as text; every
     (row, sequence) is one job of ``score_jobs`` (``jobs`` processes, ``threads`` torch threads each).
     ``base`` moves every row's CameraTrackerParams (e.g. ``[("detection_weight", 0.0)]``: the
     tracker's boxes alone, as the paper's trackers); each row's own setting (its gate, its N) is
-    applied over it."""
+    applied over it. ``cache``: a folder where each (row, sequence)'s scores are kept and read
+    again (``ScoreCache``, shared with tune-tracker)."""
     if not tables or set(tables) - {1, 2}:
         raise ValueError(f"tables must be a non-empty subset of (1, 2), not {tables!r}")
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     moved = dict(base)
+    # a row's own setting wins over the base: say where it does (the plain gate's own T1 / T2)
+    kept = {name: sorted(set(gate) & set(moved)) for name, gate in TABLE1_GATES.items()
+            if 1 in tables and set(gate) & set(moved)}
     where = f"{split} split" + (f"; every row with {sweep.variant_name(list(base))}" if moved else "")
+    where += "".join(f"; {name} keeps its own {', '.join(f'{k}={TABLE1_GATES[name][k]}' for k in keys)}"
+                     for name, keys in kept.items())
     start = replace(CameraTrackerParams(), **moved)  # every row's parameters before its own setting
     columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
                "paper IC_right")
@@ -228,7 +271,7 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
             print(f"ablate: {k}/{len(todo)} {' = '.join(names)} on {job[1].name} "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
 
-    results = score_jobs(todo, weights, jobs, threads, said)
+    results = score_jobs(todo, weights, jobs, threads, said, cache)
     # setting -> sequence -> camera -> scores, and the template updates counted per camera
     measured: dict[CameraTrackerParams | None, dict[str, dict[str, Metrics]]] = {s: {} for s in settings}
     counted: dict[CameraTrackerParams | None, Counter] = {s: Counter() for s in settings}
@@ -257,7 +300,7 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
                                         table2, columns))
     if json_path is not None:
         json_path.write_text(json.dumps({"split": split, f"{split}_sequences": [b.name for b in bags],
-                                         "base": moved,
+                                         "base": moved, "base_not_applied": kept,
                                          "table1": dict(table1), "table2": dict(table2),
                                          "table1_order": [d.to_dict() for d in order],
                                          "template_updates": updates_of_row}, indent=1))

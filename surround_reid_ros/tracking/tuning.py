@@ -2,8 +2,10 @@
 
 A variant is a ``CameraTrackerParams``; it runs over each sequence on the offline path of
 Table 1 (``ablation.run_variant_per_sequence``: the CameraTracker the node runs, on the bag's
-images and detections) and is scored on local ids per camera. Unlike `tune-fusion` there is
-nothing to cache: the parameters change the tracks themselves. Each (variant, sequence) is one
+images and detections) and is scored on local ids per camera. Unlike `tune-fusion` the tracks
+cannot be shared between variants (the parameters change them), but each (variant, sequence)'s
+scores can: with a cache (``ablation.ScoreCache``) a setting measured before, the defaults' row
+of every sweep first of all, is read instead of tracked again. Each (variant, sequence) is one
 job of ``ablation.score_jobs``, so ``jobs`` processes share the work and the numbers do not
 depend on how many there are.
 
@@ -57,8 +59,10 @@ def make_tracker_variants(settings: Sequence[tuple[str, list]], grid: bool = Fal
 
 def tune_tracker(bags: Sequence[Path], variants: Sequence[TrackerVariant], weights: Path | None = None,
                  jobs: int = 1, threads: int = 1, progress: bool = True, json_path: Path | None = None,
-                 plot_path: Path | None = None) -> str:
-    """Every variant on every bag; the sweep table and each variant's IC difference from the first."""
+                 plot_path: Path | None = None, cache: Path | None = None) -> str:
+    """Every variant on every bag; the sweep table and each variant's IC difference from the first.
+    ``cache``: a folder where each (variant, sequence)'s scores are kept and read again
+    (``ablation.ScoreCache``), so the defaults' row, rerun by every sweep, is measured once."""
     todo = [(v, bag) for v in variants for bag in bags]
     begin = time.monotonic()
 
@@ -68,7 +72,7 @@ def tune_tracker(bags: Sequence[Path], variants: Sequence[TrackerVariant], weigh
             print(f"tune-tracker: {k}/{len(todo)} {variant.name} on {bag.name} "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
 
-    results = score_jobs([(v.params, bag) for v, bag in todo], weights, jobs, threads, said)
+    results = score_jobs([(v.params, bag) for v, bag in todo], weights, jobs, threads, said, cache)
     per_sequence: dict[str, dict[str, dict[str, Metrics]]] = {v.name: {} for v in variants}
     updates: dict[str, Counter] = {v.name: Counter() for v in variants}
     for (variant, bag), (scores, counts) in zip(todo, results, strict=True):
