@@ -157,18 +157,43 @@ def test_measured_settings_are_read_from_the_score_cache_and_remade_when_anythin
     assert len(calls) == 3
 
 
-def test_the_source_digest_changes_with_any_edit_of_the_code(tmp_path: Path) -> None:
+def test_the_source_digest_changes_with_an_edit_of_the_library_and_not_of_a_front_end(tmp_path: Path) -> None:
     from surround_reid_ros.io.cache import source_digest
 
-    (tmp_path / "pkg" / "sub").mkdir(parents=True)
-    (tmp_path / "pkg" / "a.py").write_text("x = 1\n")
-    (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 2\n")
-    before = source_digest(tmp_path / "pkg")
-    (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 3\n")
-    source_digest.cache_clear()
-    assert source_digest(tmp_path / "pkg") != before
-    (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 2\n")
+    for name in ("tracking/a.py", "nodes/fusion.py", "cli.py", "runtime/launcher.py", "runtime/provenance.py"):
+        (tmp_path / "pkg" / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / "pkg" / name).write_text("x = 1\n")
+
+    def digest_after(name: str, text: str) -> str:
+        (tmp_path / "pkg" / name).write_text(text)
+        source_digest.cache_clear()
+        return source_digest(tmp_path / "pkg")
+
+    before = digest_after("tracking/a.py", "x = 1\n")
+    assert digest_after("tracking/a.py", "x = 2\n") != before  # the library: made again
+    assert digest_after("tracking/a.py", "x = 1\n") == before
+    assert digest_after("runtime/provenance.py", "x = 2\n") != before  # not a front end
+    digest_after("runtime/provenance.py", "x = 1\n")
+    for front_end in ("cli.py", "nodes/fusion.py", "runtime/launcher.py"):
+        assert digest_after(front_end, "x = 3\n") == before, front_end
     (tmp_path / "pkg" / "notes.txt").write_text("not code")
+    assert digest_after("tracking/a.py", "x = 1\n") == before
     source_digest.cache_clear()
-    assert source_digest(tmp_path / "pkg") == before
-    source_digest.cache_clear()
+
+
+def test_the_library_never_imports_a_front_end() -> None:
+    """What keeps an edit of a front end out of the caches' keys honest (``io.cache.FRONT_ENDS``)."""
+    import re
+
+    from surround_reid_ros.io.cache import FRONT_ENDS, PACKAGE_ROOT
+
+    modules = [f.removesuffix(".py").removesuffix("/").replace("/", ".") for f in FRONT_ENDS]
+    pattern = re.compile(r"surround_reid_ros\.(" + "|".join(re.escape(m) for m in modules) + r")\b"
+                         r"|from surround_reid_ros import (" + "|".join(m for m in modules if "." not in m) + r")\b")
+    offenders = []
+    for path in sorted(PACKAGE_ROOT.rglob("*.py")):
+        name = path.relative_to(PACKAGE_ROOT).as_posix()
+        if any(name == f or (f.endswith("/") and name.startswith(f)) for f in FRONT_ENDS):
+            continue
+        offenders += [f"{name}: {m.group(0)}" for m in pattern.finditer(path.read_text())]
+    assert modules and not offenders, offenders

@@ -18,6 +18,11 @@ from pathlib import Path
 from typing import Any
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+# The front ends: the command line, the ROS nodes and the graph runtime. The library code that
+# offline results come from never imports them (test_tracker_tuning checks), so editing them
+# leaves the caches valid; every other file, a new one too, is part of ``source_digest``.
+FRONT_ENDS = ("cli.py", "demo.py", "__main__.py", "nodes/", "runtime/bench_graph.py", "runtime/graph.py",
+              "runtime/launcher.py", "runtime/session.py")
 
 
 def file_digest(path: Path) -> str:
@@ -33,13 +38,16 @@ def bag_digest(bag: Path) -> str:
 
 @cache
 def source_digest(root: Path = PACKAGE_ROOT) -> str:
-    """A digest of every ``.py`` file under ``root`` (path and content): any edit of the package's
-    code, not only a version bump, changes it. Computed once per process (a few ms)."""
+    """A digest of the library's ``.py`` files under ``root`` (path and content; every file but
+    the ``FRONT_ENDS``): any edit of the code that makes tracks, features or scores, not only a
+    version bump, changes it. Computed once per process (a few ms)."""
     h = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
-        if "__pycache__" in path.parts:
+        name = path.relative_to(root).as_posix()
+        if "__pycache__" in path.parts or any(name == f or (f.endswith("/") and name.startswith(f))
+                                              for f in FRONT_ENDS):
             continue
-        h.update(path.relative_to(root).as_posix().encode() + b"\0")
+        h.update(name.encode() + b"\0")
         h.update(path.read_bytes() + b"\0")
     return h.hexdigest()[:16]
 
