@@ -1,7 +1,8 @@
 """ROS 2 launch file for machines with ROS 2 Jazzy from apt (`ros2 launch surround_reid_ros surround_reid.launch.py`).
 
 Equivalent to `surround-reid launch --processes`: it reads the same params file,
-starts the same nodes (one process each, same names, namespaces and parameters)
+starts the same nodes (one process each, same names, namespaces and parameters,
+the network nodes' torch threads shared out the same way: `network_threads`)
 and, like the launcher, ends the whole launch when any node exits.
 Arguments: params_file (default: the package's params/graph.yaml), use_sim_time.
 It cannot run where ROS 2 comes from PyPI (no launch / launch_ros there).
@@ -17,13 +18,14 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
-from surround_reid_ros.runtime.graph import executables, load_graph
+from surround_reid_ros.runtime.graph import executables, load_graph, network_threads
 
 
 def _nodes(context, *args, **kwargs):
     params_file = LaunchConfiguration("params_file").perform(context)
     use_sim_time = LaunchConfiguration("use_sim_time").perform(context).lower() in ("1", "true", "yes")
     graph = load_graph(params_file)
+    threads = network_threads(graph)  # the CPUs shared among the network nodes, as launch --processes
     return [
         Node(
             package="surround_reid_ros",
@@ -31,11 +33,12 @@ def _nodes(context, *args, **kwargs):
             arguments=list(spec.arguments),
             name=spec.name,
             namespace=spec.namespace,
-            parameters=[str(graph.params_file), {"use_sim_time": use_sim_time}],
+            parameters=[str(graph.params_file), {"use_sim_time": use_sim_time},
+                        *([{"threads": threads[entry.fqn]}] if entry.fqn in threads else [])],
             output="screen",
             on_exit=Shutdown(reason=f"node {spec.namespace}/{spec.name} exited"),
         )
-        for spec in executables(graph)
+        for spec, entry in zip(executables(graph), graph.nodes, strict=True)
     ]
 
 

@@ -614,7 +614,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 raise UserError("bench graph needs a bag: --bag DIR, or generate the benchmark with: "
                                 "surround-reid simulate --benchmark bags/benchmark")
             bag = candidates[0].parent
-        print(bench_graph(Path(bag), tuple(args.rates), args.params))
+        print(bench_graph(Path(bag), tuple(args.rates), args.params, processes=args.processes))
         return 0
     raise UserError(f"unknown benchmark {args.target!r}")
 
@@ -921,6 +921,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rates", nargs="+", type=_positive, default=[0.1, 0.2, 0.4],
                    help="graph: replay rates, one run each (default 0.1 0.2 0.4)")
     p.add_argument("--params", type=Path, help="graph: params file of the graph (default: the shipped one)")
+    p.add_argument("--processes", action="store_true",
+                   help="graph: one process per node (launch --processes) instead of every node on one "
+                        "executor in one process")
     p.add_argument("--configs", nargs="+", default=["light", "resnet50"], choices=["light", "resnet50"],
                    help="tracker: network configurations")
     p.add_argument("--targets", nargs="+", type=int, default=[1, 4, 8, 16], help="tracker: targets per frame")

@@ -78,3 +78,35 @@ def test_ros_launch_file_matches_the_launcher(tmp_path: Path) -> None:
     params.write_text(FAILING_GRAPH)
     custom = executables(load_graph(params))[1]
     assert (custom.executable, custom.arguments) == ("surround-reid", ("node", "nodes_for_tests:FailingNode"))
+
+
+def test_one_process_per_node_shares_the_cpus_among_the_network_nodes(tmp_path: Path) -> None:
+    """Every network node's default of 2 torch threads, each in its own process, oversubscribes
+    a small machine; `launch --processes` and the ROS launch file give them a share instead,
+    unless the params file sets their threads."""
+    from surround_reid_ros.paths import default_params_file
+    from surround_reid_ros.runtime.graph import load_graph, network_threads
+
+    graph = load_graph(default_params_file())
+    networks = ["/surround_reid/tracker_front", "/surround_reid/tracker_left", "/surround_reid/tracker_right",
+                "/surround_reid/fusion"]
+    assert network_threads(graph, cpus=2) == dict.fromkeys(networks, 1)  # no sensor monitor: it runs none
+    assert network_threads(graph, cpus=16) == dict.fromkeys(networks, 4)
+    assert network_threads(graph, cpus=6) == dict.fromkeys(networks, 1)
+    text = default_params_file().read_text().replace("    camera: left\n", "    camera: left\n    threads: 3\n")
+    params = tmp_path / "graph.yaml"
+    params.write_text(text)
+    assert network_threads(load_graph(params), cpus=16) == {n: 4 for n in networks if not n.endswith("left")}
+    params.write_text(text + "/**:\n  ros__parameters:\n    threads: 2\n")
+    assert network_threads(load_graph(params), cpus=16) == {}
+    params.write_text(FAILING_GRAPH)
+    assert network_threads(load_graph(params), cpus=2) == {}
+
+
+def test_a_node_process_takes_its_share_over_the_params_files_default(background) -> None:
+    launch = background("launch", "launch", "--processes")
+    launch.wait_for("graph up")
+    share = max(1, (os.cpu_count() or 1) // 4)
+    assert f"torch threads /surround_reid/tracker_front: {share}" in launch.output()
+    launch.wait_for(f"camera_tracker front: cpu, torch threads {share}", timeout=90)  # the node's own word
+    assert launch.stop(signal.SIGINT) == 0, launch.output()

@@ -123,6 +123,7 @@ class CameraTrackerNode(SurroundNode):
         # frames are processed from a timer so that messages arriving meanwhile are taken first and
         # only the newest synchronised frame is worked on (steady clock: also while a replay pauses)
         self._work = self.create_timer(0.005, self._guard(self._process), clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"camera_tracker {self.camera}: {device}, torch threads {torch.get_num_threads()}")
 
     def _on_image(self, msg: CompressedImage) -> None:
         self._offer(self.sync.add("image", stamp_ns(msg.header), msg))

@@ -179,7 +179,8 @@ class FusionNode(SurroundNode):
         self.get_logger().info(f"fusion: regions front split u={r.front_split_u:.0f}, "
                                f"left outer u<{r.left_outer_u:.0f}, right outer u>{r.right_outer_u:.0f}; "
                                f"appearance={'on' if features else 'off'}, "
-                               f"spatial={'on' if fusion.use_spatial else 'off'}")
+                               f"spatial={'on' if fusion.use_spatial else 'off'}"
+                               + (f"; {device}, torch threads {torch.get_num_threads()}" if features else ""))
 
     def _on_image(self, camera: str, msg: CompressedImage) -> None:
         buf = self.images[camera]

@@ -41,7 +41,7 @@ class GraphRun:
                 f"{np.percentile(lat, 50):.0f}", f"{np.percentile(lat, 99):.0f}"]
 
 
-def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float) -> GraphRun:
+def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, processes: bool = False) -> GraphRun:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import CompressedImage
@@ -51,7 +51,8 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float) -> 
     from surround_reid_ros.io.player import BagPlayer, PlayOptions
     from surround_reid_ros.io.qos import reliable_qos, sensor_qos
 
-    cmd = [sys.executable, "-m", "surround_reid_ros", "launch"] + (["--params", str(params)] if params else [])
+    cmd = [sys.executable, "-m", "surround_reid_ros", "launch", *(["--params", str(params)] if params else []),
+           *(["--processes"] if processes else [])]
     graph = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     run = GraphRun(rate)
     seen_image: dict[tuple[str, int], float] = {}
@@ -118,7 +119,10 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float) -> 
     return run
 
 
-def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None, startup_s: float = 120.0) -> str:
+def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None, startup_s: float = 120.0,
+                processes: bool = False) -> str:
+    """One run per replay rate; ``processes``: the graph as one process per node (``launch
+    --processes``), else all nodes on one executor in one process (``launch``'s default)."""
     from surround_reid_ros.runtime.session import ros_context
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -126,10 +130,11 @@ def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None,
     with ros_context():
         for rate in rates:
             print(f"bench graph: replaying {bag} at {rate:g}x ...", file=sys.stderr, flush=True)
-            runs.append(_run_once(bag, rate, params, startup_s))
+            runs.append(_run_once(bag, rate, params, startup_s, processes))
     import torch
 
     where = "GPU available to the graph" if torch.cuda.is_available() else "CPU only"
     headers = ["replay", "frames in", "global-id msgs", "share", "in Hz", "out Hz", "p50 ms", "p99 ms"]
+    layout = "one process per node" if processes else "one process"
     return format_table(headers, [r.row() for r in runs],
-                        f"whole graph, image -> global ids ({os.cpu_count()} CPUs, {where})")
+                        f"whole graph, image -> global ids ({os.cpu_count()} CPUs, {where}, {layout})")

@@ -15,6 +15,7 @@ A params file is an ordinary ROS 2 parameter file. Besides each node's own
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,6 +67,36 @@ def executables(graph: GraphSpec) -> list[ExecutableSpec]:
         else:
             specs.append(ExecutableSpec("surround-reid", ("node", entry.type), entry.name, entry.namespace))
     return specs
+
+
+def network_threads(graph: GraphSpec, cpus: int | None = None) -> dict[str, int]:
+    """Torch threads per node (by fully qualified name) for the graph as one process per node:
+    the machine's CPUs shared among the nodes that run a network (a ``threads`` parameter), at
+    least 1 each, for those whose params file leaves ``threads`` unset.
+
+    In one process the nodes share torch's one thread pool; in a process each, every network
+    node's default of 2 threads would put 8 threads on a 2-CPU machine, and the graph then kept
+    up with 41 % of the frames at 18 frames per second against 96 % with 1 each (README, "Speed
+    of the whole graph")."""
+    from surround_reid_ros.nodes.registry import resolve
+
+    def runs_network(entry: NodeEntry) -> bool:
+        try:
+            return any(spec.name == "threads" for spec in getattr(resolve(entry.type), "PARAMETERS", ()))
+        except LookupError:
+            return False
+
+    networks = [e for e in graph.nodes if runs_network(e)]
+    if not networks:
+        return {}
+    data = load_params_yaml(graph.params_file)
+
+    def sets_threads(entry: NodeEntry) -> bool:
+        return any("threads" in ((data.get(key) or {}).get("ros__parameters") or {})
+                   for key in (entry.fqn, entry.name, "/**"))
+
+    share = max(1, (cpus or os.cpu_count() or 1) // len(networks))
+    return {e.fqn: share for e in networks if not sets_threads(e)}
 
 
 def load_params_yaml(path: str | Path) -> dict:

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from surround_reid_ros.errors import ParameterError, UserError
 from surround_reid_ros.nodes.base import NodeFailure
 from surround_reid_ros.nodes.registry import resolve
-from surround_reid_ros.runtime.graph import GraphSpec, NodeEntry
+from surround_reid_ros.runtime.graph import GraphSpec, NodeEntry, network_threads
 from surround_reid_ros.runtime.session import StopFlag, ros_context
 
 
@@ -95,17 +95,22 @@ def _ignore_interrupts() -> None:
 def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = False, grace_s: float = 15.0) -> int:
     procs: dict[NodeEntry, subprocess.Popen[bytes]] = {}
     status = 0
+    threads = network_threads(graph)
     try:
         for entry in graph.nodes:
             cmd = [sys.executable, "-m", "surround_reid_ros", "node", entry.type, "--name", entry.name,
                    "--namespace", entry.namespace, "--params", str(graph.params_file)]
             if use_sim_time:
                 cmd.append("--use-sim-time")
+            if entry.fqn in threads:
+                cmd += ["--ros-args", "-p", f"threads:={threads[entry.fqn]}"]
             # children ignore Ctrl-C until their own handler is in place (a node still importing
             # torch must not die with a traceback); the shutdown below repeats the signal
             procs[entry] = subprocess.Popen(cmd, env=dict(os.environ), preexec_fn=_ignore_interrupts)
         _log(f"graph up: {len(procs)} node process(es): "
-             + ", ".join(f"{e.fqn} (pid {p.pid})" for e, p in procs.items()))
+             + ", ".join(f"{e.fqn} (pid {p.pid})" for e, p in procs.items())
+             + (f"; torch threads {', '.join(f'{n}: {k}' for n, k in threads.items())} "
+                f"({os.cpu_count()} CPUs shared; a params file's threads is kept)" if threads else ""))
         while not stop.is_set():
             for entry, proc in procs.items():
                 code = proc.poll()
