@@ -38,11 +38,11 @@ def test_the_device_scripts_are_valid_bash(script: Path) -> None:
 def test_every_command_of_the_device_check_parses_with_todays_cli() -> None:
     text = CHECK.read_text()
     env = defaults(CHECK)
-    assert {"SEQ", "RATES", "TRACKER_ARGS"} <= set(env)
+    assert {"SEQ", "RATES", "TRACKER_ARGS", "GRAPH_ARGS"} <= set(env)
     # the three surround-reid calls, as the script makes them
     for call in ('-m surround_reid_ros simulate --benchmark "$WORK/bench" --only "$SEQ" --jobs 1',
                  "-m surround_reid_ros bench tracker $TRACKER_ARGS",
-                 '-m surround_reid_ros bench graph --bag "$BAG" --rates $RATES'):
+                 '-m surround_reid_ros bench graph --bag "$BAG" --rates $RATES $GRAPH_ARGS'):
         assert call in text, f"device_check.sh no longer runs: {call}"
     parser = build_parser()
     simulate = parser.parse_args(["simulate", "--benchmark", "/tmp/b", "--only", env["SEQ"], "--jobs", "1"])
@@ -51,6 +51,8 @@ def test_every_command_of_the_device_check_parses_with_todays_cli() -> None:
     assert tracker.configs == ["light", "resnet50"] and tracker.targets == [1, 4, 8, 16]
     graph = parser.parse_args(["bench", "graph", "--bag", "/tmp/bag", "--rates", *env["RATES"].split()])
     assert graph.rates == [float(r) for r in env["RATES"].split()]
+    assert env["GRAPH_ARGS"] == "" and not graph.processes
+    assert parser.parse_args(["bench", "graph", "--bag", "/tmp/bag", "--rates", "1.0", "--processes"]).processes
     # the sequence it simulates is one of the benchmark's, in the split the bench reads
     (spec,) = [s for s in sequences() if s.name == env["SEQ"]]
     assert spec.split == "test"

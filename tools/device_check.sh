@@ -24,6 +24,7 @@
 #   SEQ           benchmark sequence to simulate (crossing_03, the test split's first)
 #   BAG           an existing bag to replay instead of simulating one
 #   RATES         bench graph replay rates ("0.2 0.4 1.0")
+#   GRAPH_ARGS    more bench graph options ("": one process; "--processes": one per node)
 #   TRACKER_ARGS  bench tracker options ("--configs light resnet50 --targets 1 4 8 16 --frames 6")
 #   JOBS          parallel build jobs (nproc)
 #   UNTIL=build   stop after the venv, msg_defs, the ROS smoke test and the bag (a dry run without torch)
@@ -40,6 +41,7 @@ SEQ=${SEQ:-crossing_03}
 BAG=${BAG:-}
 UNTIL=${UNTIL:-}
 RATES=${RATES:-0.2 0.4 1.0}
+GRAPH_ARGS=${GRAPH_ARGS:-}
 TRACKER_ARGS=${TRACKER_ARGS:---configs light resnet50 --targets 1 4 8 16 --frames 6}
 JOBS=${JOBS:-$(nproc)}
 TRACKER_TIMEOUT=${TRACKER_TIMEOUT:-180}
@@ -192,7 +194,7 @@ print("torch", torch.__version__, "from", torch.__file__, "- cuda available:", t
   # shellcheck disable=SC2086
   timeout -k 10 "$TRACKER_TIMEOUT" "$VPY" -m surround_reid_ros bench tracker $TRACKER_ARGS | tee "$OUT/bench_tracker.txt"
 
-  step "bench graph --rates $RATES"
+  step "bench graph --rates $RATES $GRAPH_ARGS"
   if command -v nvidia-smi >/dev/null; then
     # which processes hold the GPU while the graph runs (the node processes should, on cuda)
     (while sleep 5; do
@@ -203,7 +205,7 @@ print("torch", torch.__version__, "from", torch.__file__, "- cuda available:", t
     SAMPLER=$!
   fi
   # shellcheck disable=SC2086
-  timeout -k 20 "$GRAPH_TIMEOUT" "$VPY" -m surround_reid_ros bench graph --bag "$BAG" --rates $RATES \
+  timeout -k 20 "$GRAPH_TIMEOUT" "$VPY" -m surround_reid_ros bench graph --bag "$BAG" --rates $RATES $GRAPH_ARGS \
     | tee "$OUT/bench_graph.txt"
   if [ -n "$SAMPLER" ]; then
     kill "$SAMPLER" 2>/dev/null || true
