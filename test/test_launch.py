@@ -104,9 +104,11 @@ def test_one_process_per_node_shares_the_cpus_among_the_network_nodes(tmp_path: 
 
 
 def test_a_node_process_takes_its_share_over_the_params_files_default(background) -> None:
+    from surround_reid_ros.runtime.graph import usable_cpus
+
     launch = background("launch", "launch", "--processes")
     launch.wait_for("graph up")
-    share = max(1, (os.cpu_count() or 1) // 4)
+    share = max(1, usable_cpus() // 4)
     assert f"torch threads /surround_reid/tracker_front: {share}" in launch.output()
     launch.wait_for(f"camera_tracker front: cpu, torch threads {share}", timeout=90)  # the node's own word
     assert launch.stop(signal.SIGINT) == 0, launch.output()

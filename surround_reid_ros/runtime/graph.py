@@ -69,6 +69,14 @@ def executables(graph: GraphSpec) -> list[ExecutableSpec]:
     return specs
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask: a cpuset or ``taskset`` counts), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # no affinity call on this platform
+        return max(1, os.cpu_count() or 1)
+
+
 def network_threads(graph: GraphSpec, cpus: int | None = None) -> dict[str, int]:
     """Torch threads per node (by fully qualified name) for the graph as one process per node:
     the machine's CPUs shared among the nodes that run a network (a ``threads`` parameter), at
@@ -95,7 +103,7 @@ def network_threads(graph: GraphSpec, cpus: int | None = None) -> dict[str, int]
         return any("threads" in ((data.get(key) or {}).get("ros__parameters") or {})
                    for key in (entry.fqn, entry.name, "/**"))
 
-    share = max(1, (cpus or os.cpu_count() or 1) // len(networks))
+    share = max(1, (cpus or usable_cpus()) // len(networks))
     return {e.fqn: share for e in networks if not sets_threads(e)}
 
 

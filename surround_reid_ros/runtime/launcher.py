@@ -23,7 +23,7 @@ from rclpy.node import Node
 from surround_reid_ros.errors import ParameterError, UserError
 from surround_reid_ros.nodes.base import NodeFailure
 from surround_reid_ros.nodes.registry import resolve
-from surround_reid_ros.runtime.graph import GraphSpec, NodeEntry, network_threads
+from surround_reid_ros.runtime.graph import GraphSpec, NodeEntry, network_threads, usable_cpus
 from surround_reid_ros.runtime.session import StopFlag, ros_context
 
 
@@ -110,7 +110,7 @@ def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = Fals
         _log(f"graph up: {len(procs)} node process(es): "
              + ", ".join(f"{e.fqn} (pid {p.pid})" for e, p in procs.items())
              + (f"; torch threads {', '.join(f'{n}: {k}' for n, k in threads.items())} "
-                f"({os.cpu_count()} CPUs shared; a params file's threads is kept)" if threads else ""))
+                f"({usable_cpus()} CPUs shared; a params file's threads is kept)" if threads else ""))
         while not stop.is_set():
             for entry, proc in procs.items():
                 code = proc.poll()
