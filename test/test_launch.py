@@ -112,3 +112,26 @@ def test_a_node_process_takes_its_share_over_the_params_files_default(background
     assert f"torch threads /surround_reid/tracker_front: {share}" in launch.output()
     launch.wait_for(f"camera_tracker front: cpu, torch threads {share}", timeout=90)  # the node's own word
     assert launch.stop(signal.SIGINT) == 0, launch.output()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, IndexError):
+        return False
+    return state not in ("Z", "X")  # a zombie has ended; only its exit status is left
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
+def test_no_node_process_outlives_a_killed_launcher(background) -> None:
+    """A launcher killed outright (SIGKILL: no cleanup of its own) takes its node processes with it,
+    or they would go on publishing into the next graph on the same DDS domain."""
+    launch = background("launch", "launch", "--processes")
+    launch.wait_for("graph up")
+    pids = [int(p) for p in re.findall(r"\(pid (\d+)\)", launch.output())]
+    assert len(pids) == 5 and all(_alive(p) for p in pids)
+    launch.kill()
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    assert not [p for p in pids if _alive(p)]

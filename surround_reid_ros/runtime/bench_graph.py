@@ -14,10 +14,12 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
@@ -41,7 +43,10 @@ class GraphRun:
                 f"{np.percentile(lat, 50):.0f}", f"{np.percentile(lat, 99):.0f}"]
 
 
-def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, processes: bool = False) -> GraphRun:
+def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, processes: bool,
+              log: IO[str]) -> GraphRun:
+    """One replay through a freshly launched graph; the graph's log goes to ``log`` (a file, not a
+    pipe: nodes that log into a pipe nobody reads block)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import CompressedImage
@@ -53,7 +58,7 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
 
     cmd = [sys.executable, "-m", "surround_reid_ros", "launch", *(["--params", str(params)] if params else []),
            *(["--processes"] if processes else [])]
-    graph = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    graph = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log, text=True)
     run = GraphRun(rate)
     seen_image: dict[tuple[str, int], float] = {}
     last_global = [0.0]
@@ -90,7 +95,8 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
         deadline = time.monotonic() + startup_s
         while node.count_publishers(GLOBAL_IDS_TOPIC) == 0:
             if graph.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"the graph did not come up: {graph.stderr.read()[-2000:] if graph.stderr else ''}")
+                log.seek(0)
+                raise RuntimeError(f"the graph did not come up: {log.read()[-2000:]}")
             time.sleep(0.2)
         topics = [t for cam in CAMERAS for t in (image_topic(cam), detections_topic(cam))]
         player = BagPlayer(node, bag, PlayOptions(rate=rate, topics=topics, wait_for_subscribers_s=60.0,
@@ -115,7 +121,8 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
         try:
             graph.wait(timeout=20)
         except subprocess.TimeoutExpired:
-            graph.kill()
+            graph.kill()  # its node processes end with it (launcher: PR_SET_PDEATHSIG)
+            graph.wait()
     return run
 
 
@@ -130,7 +137,8 @@ def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None,
     with ros_context():
         for rate in rates:
             print(f"bench graph: replaying {bag} at {rate:g}x ...", file=sys.stderr, flush=True)
-            runs.append(_run_once(bag, rate, params, startup_s, processes))
+            with tempfile.TemporaryFile(mode="w+") as log:
+                runs.append(_run_once(bag, rate, params, startup_s, processes, log))
     import torch
 
     where = "GPU available to the graph" if torch.cuda.is_available() else "CPU only"

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 
 from rclpy.executors import SingleThreadedExecutor
@@ -88,8 +89,21 @@ def _describe_exit(code: int) -> str:
     return f"exited with status {code}"
 
 
-def _ignore_interrupts() -> None:
+def _node_process_setup(launcher_pid: int) -> None:
+    """In a node process before it runs (``preexec_fn``): ignore Ctrl-C until the node's own
+    handler is in place (a node still importing torch must not die with a traceback; the
+    shutdown repeats the signal), and on Linux end with the launcher: a SIGTERM when it dies,
+    even by SIGKILL, so that no node outlives it and goes on publishing into the graph."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1: PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            return
+        if os.getppid() != launcher_pid:  # the launcher died before the line above
+            os._exit(1)
 
 
 def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = False, grace_s: float = 15.0) -> int:
@@ -104,9 +118,8 @@ def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = Fals
                 cmd.append("--use-sim-time")
             if entry.fqn in threads:
                 cmd += ["--ros-args", "-p", f"threads:={threads[entry.fqn]}"]
-            # children ignore Ctrl-C until their own handler is in place (a node still importing
-            # torch must not die with a traceback); the shutdown below repeats the signal
-            procs[entry] = subprocess.Popen(cmd, env=dict(os.environ), preexec_fn=_ignore_interrupts)
+            procs[entry] = subprocess.Popen(cmd, env=dict(os.environ),
+                                            preexec_fn=partial(_node_process_setup, os.getpid()))
         _log(f"graph up: {len(procs)} node process(es): "
              + ", ".join(f"{e.fqn} (pid {p.pid})" for e, p in procs.items())
              + (f"; torch threads {', '.join(f'{n}: {k}' for n, k in threads.items())} "
