@@ -2,8 +2,8 @@
 
 An entry is named by a fingerprint of everything that made it: the bag's files, the weights'
 digests, the parameters, the torch thread count and ``source_digest()``, a digest of the
-package's own Python sources, so that a change to the code makes new entries instead of
-reading results the old code made. A file is written beside its name and renamed into place,
+library's Python sources (the front ends left out), so that a change to the code makes new
+entries instead of reading results the old code made. A file is written beside its name and renamed into place,
 so an interrupted run leaves no half entry; an unreadable one is made again.
 """
 

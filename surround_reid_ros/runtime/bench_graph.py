@@ -25,6 +25,7 @@ import numpy as np
 
 from surround_reid_ros.evaluation.report import format_table
 from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, detections_topic, image_topic
+from surround_reid_ros.runtime.graph import usable_cpus
 
 
 @dataclass
@@ -145,4 +146,4 @@ def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None,
     headers = ["replay", "frames in", "global-id msgs", "share", "in Hz", "out Hz", "p50 ms", "p99 ms"]
     layout = "one process per node" if processes else "one process"
     return format_table(headers, [r.row() for r in runs],
-                        f"whole graph, image -> global ids ({os.cpu_count()} CPUs, {where}, {layout})")
+                        f"whole graph, image -> global ids ({usable_cpus()} CPUs, {where}, {layout})")

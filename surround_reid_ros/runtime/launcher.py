@@ -14,7 +14,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 
@@ -89,19 +89,26 @@ def _describe_exit(code: int) -> str:
     return f"exited with status {code}"
 
 
-def _node_process_setup(launcher_pid: int) -> None:
+def _prctl() -> Callable[..., int] | None:
+    """libc's prctl on Linux, looked up in the launcher (not in a freshly forked child)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+def _node_process_setup(launcher_pid: int, prctl: Callable[..., int] | None) -> None:
     """In a node process before it runs (``preexec_fn``): ignore Ctrl-C until the node's own
     handler is in place (a node still importing torch must not die with a traceback; the
     shutdown repeats the signal), and on Linux end with the launcher: a SIGTERM when it dies,
     even by SIGKILL, so that no node outlives it and goes on publishing into the graph."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1: PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            return
+    if prctl is not None:
+        prctl(1, signal.SIGTERM)  # 1: PR_SET_PDEATHSIG
         if os.getppid() != launcher_pid:  # the launcher died before the line above
             os._exit(1)
 
@@ -110,6 +117,7 @@ def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = Fals
     procs: dict[NodeEntry, subprocess.Popen[bytes]] = {}
     status = 0
     threads = network_threads(graph)
+    setup = partial(_node_process_setup, os.getpid(), _prctl())
     try:
         for entry in graph.nodes:
             cmd = [sys.executable, "-m", "surround_reid_ros", "node", entry.type, "--name", entry.name,
@@ -118,8 +126,7 @@ def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = Fals
                 cmd.append("--use-sim-time")
             if entry.fqn in threads:
                 cmd += ["--ros-args", "-p", f"threads:={threads[entry.fqn]}"]
-            procs[entry] = subprocess.Popen(cmd, env=dict(os.environ),
-                                            preexec_fn=partial(_node_process_setup, os.getpid()))
+            procs[entry] = subprocess.Popen(cmd, env=dict(os.environ), preexec_fn=setup)
         _log(f"graph up: {len(procs)} node process(es): "
              + ", ".join(f"{e.fqn} (pid {p.pid})" for e, p in procs.items())
              + (f"; torch threads {', '.join(f'{n}: {k}' for n, k in threads.items())} "
