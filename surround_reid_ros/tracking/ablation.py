@@ -182,7 +182,7 @@ class ScoreCache:
     """Each (setting, sequence)'s scores and template updates under ``root``, as
     ``<sequence>/scores_<setting>-<fingerprint>.pkl``: the fingerprint names the bag's files, the
     tracker weights' digest, the torch thread count (it moves the network's sixth decimal, then
-    the tracks) and the package's sources (``io.cache``), so a setting measured once is read
+    the tracks) and the library's sources (``io.cache``), so a setting measured once is read
     again by the next tune-tracker or ablate run, and one measured by other code is made again."""
 
     root: Path
@@ -246,8 +246,8 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
     moved = dict(base)
     # a row's own setting wins over the base: say where it does (the plain gate's own T1 / T2)
-    kept = {name: sorted(set(gate) & set(moved)) for name, gate in TABLE1_GATES.items()
-            if 1 in tables and set(gate) & set(moved)}
+    overridden = {name: sorted(set(gate) & set(moved)) for name, gate in TABLE1_GATES.items()} if 1 in tables else {}
+    kept = {name: keys for name, keys in overridden.items() if keys}
     where = f"{split} split" + (f"; every row with {sweep.variant_name(list(base))}" if moved else "")
     where += "".join(f"; {name} keeps its own {', '.join(f'{k}={TABLE1_GATES[name][k]}' for k in keys)}"
                      for name, keys in kept.items())
