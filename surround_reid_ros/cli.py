@@ -592,17 +592,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.target == "simulate":
         from surround_reid_ros.simulation.bench import bench_simulate
 
-        print(bench_simulate(args.scenario, args.seconds, args.size, args.threads))
+        print(bench_simulate(args.scenario, args.seconds, args.size, 3 if args.threads is None else args.threads))
         return 0
     if args.target == "tracker":
         import torch
 
+        from surround_reid_ros.runtime.graph import usable_cpus
         from surround_reid_ros.tracking.bench import bench_tracker
 
+        threads = usable_cpus() if args.threads is None else args.threads
         devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
         for device in devices:
             print(bench_tracker(tuple(args.configs), tuple(args.targets), args.frames, device,
-                                max(1, args.threads if device == "cpu" else 1)))
+                                max(1, threads if device == "cpu" else 1)))
         return 0
     if args.target == "graph":
         from surround_reid_ros.runtime.bench_graph import bench_graph
@@ -614,7 +616,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 raise UserError("bench graph needs a bag: --bag DIR, or generate the benchmark with: "
                                 "surround-reid simulate --benchmark bags/benchmark")
             bag = candidates[0].parent
-        print(bench_graph(Path(bag), tuple(args.rates), args.params, processes=args.processes))
+        if args.processes and args.layouts:
+            raise UserError("give --processes or --layouts, not both (--processes is --layouts processes)")
+        layouts = ("processes",) if args.processes else tuple(args.layouts or ["one"])
+        if len(set(layouts)) != len(layouts):
+            raise UserError(f"--layouts names a layout twice: {' '.join(layouts)}")
+        print(bench_graph(Path(bag), tuple(args.rates), args.params, layouts=layouts))
         return 0
     raise UserError(f"unknown benchmark {args.target!r}")
 
@@ -923,7 +930,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--params", type=Path, help="graph: params file of the graph (default: the shipped one)")
     p.add_argument("--processes", action="store_true",
                    help="graph: one process per node (launch --processes) instead of every node on one "
-                        "executor in one process")
+                        "executor in one process (the same as --layouts processes)")
+    p.add_argument("--layouts", nargs="+", choices=["one", "processes"],
+                   help="graph: the layouts to run, rate by rate alternately: one (every node in one process, "
+                        "the default) and/or processes (one per node); two print their ratios as well")
     p.add_argument("--configs", nargs="+", default=["light", "resnet50"], choices=["light", "resnet50"],
                    help="tracker: network configurations")
     p.add_argument("--targets", nargs="+", type=int, default=[1, 4, 8, 16], help="tracker: targets per frame")
@@ -931,8 +941,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="stop_and_go", help="scenario to simulate (default stop_and_go)")
     p.add_argument("--seconds", type=_positive, default=3.0, help="seconds of scenario (default 3)")
     p.add_argument("--size", type=_size, default=(1280, 720), help="image size WxH (default 1280x720)")
-    p.add_argument("--threads", type=int, default=3, help="simulate: render threads (default 3, one per camera); "
-                                                          "tracker: torch threads")
+    p.add_argument("--threads", type=int, help="simulate: render threads (default 3, one per camera); "
+                                               "tracker: torch threads (default: the usable CPUs; more "
+                                               "threads than cores slows torch down)")
 
     p = add("demo", cmd_demo, "The main job on the built-in default: simulate -> node graph over DDS -> record.")
     p.add_argument("--out", default="demo_output", help="folder for the demo's bags (default demo_output)")

@@ -130,3 +130,15 @@ def test_ablate_tables_only_for_single_camera(tmp_path: Path) -> None:
                           "--base moves single-camera's")
     assert_one_line_error(run_cli("ablate", "single-camera", "--benchmark", tmp_path, "--base", "t9=0.9"),
                           "unknown camera tracker parameter 't9'")
+
+
+def test_bench_graph_bad_bag_or_layouts(pattern_bag: Path, tmp_path: Path) -> None:
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(next(pattern_bag.glob("*.mcap")).read_bytes()[:20000])
+    for bag, fragment in ((tmp_path / "none", "does not exist"), (cut, "cut.mcap")):
+        result = run_cli("bench", "graph", "--bag", bag)
+        assert_one_line_error(result, fragment)
+        assert "replaying" not in result.stderr  # refused before a graph was started
+    assert_one_line_error(run_cli("bench", "graph", "--bag", pattern_bag, "--processes", "--layouts", "one"),
+                          "not both")
+    assert_one_line_error(run_cli("bench", "graph", "--bag", pattern_bag, "--layouts", "one", "one"), "twice")

@@ -140,14 +140,20 @@ def test_folding_batch_norm_keeps_the_function() -> None:
             assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)
 
 
-def test_bench_tracker_reports_every_stage_batched_against_the_loop() -> None:
+def test_bench_tracker_reports_every_stage_and_the_memory_batched_against_the_loop() -> None:
     from surround_reid_ros.tracking.bench import STAGES, bench_tracker
 
     text = bench_tracker(("light",), (1, 3), frames=1, device="cpu", threads=1)
-    rows = [line.split() for line in text.splitlines()[2:]]
+    lines = text.splitlines()
+    rows = [line.split() for line in lines[2:-1]]
     assert [(r[0], r[1], r[2]) for r in rows] == [("light", "1", "loop"), ("light", "1", "batched"),
                                                   ("light", "3", "loop"), ("light", "3", "batched")]
     for r in rows:
         stages = [float(v) for v in r[3:3 + len(STAGES)]]
         assert all(v >= 0 for v in stages) and abs(sum(stages) - float(r[3 + len(STAGES)])) < 0.3
-    assert float(rows[3][-1]) > 0  # the batched / loop ratio
+        assert len(r) == (11 if r[2] == "loop" else 13)  # loop rows leave the two ratios blank
+    peak, time_ratio, memory_ratio = rows[3][-3:]
+    assert float(time_ratio) > 0
+    if peak != "n/a":  # Linux: a frame's activations are resident memory it adds
+        assert float(peak) > 0 and float(memory_ratio) > 0
+    assert lines[-1].startswith("network resident after loading") and "light" in lines[-1]

@@ -24,7 +24,8 @@
 #   SEQ           benchmark sequence to simulate (crossing_03, the test split's first)
 #   BAG           an existing bag to replay instead of simulating one
 #   RATES         bench graph replay rates ("0.2 0.4 1.0")
-#   GRAPH_ARGS    more bench graph options ("": one process; "--processes": one per node)
+#   GRAPH_ARGS    more bench graph options ("": one process; "--processes": one per node;
+#                 "--layouts one processes": both, alternately, with their ratios)
 #   TRACKER_ARGS  bench tracker options ("--configs light resnet50 --targets 1 4 8 16 --frames 6")
 #   JOBS          parallel build jobs (nproc)
 #   UNTIL=build   stop after the venv, msg_defs, the ROS smoke test and the bag (a dry run without torch)

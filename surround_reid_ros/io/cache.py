@@ -18,11 +18,13 @@ from pathlib import Path
 from typing import Any
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
-# The front ends: the command line, the ROS nodes and the graph runtime. The library code that
-# offline results come from never imports them (test_tracker_tuning checks), so editing them
-# leaves the caches valid; every other file, a new one too, is part of ``source_digest``.
+# The front ends: the command line, the ROS nodes, the graph runtime and the speed benchmarks.
+# The library code that offline results come from never imports them (test_tracker_tuning
+# checks), so editing them leaves the caches valid; every other file, a new one too, is part of
+# ``source_digest``.
 FRONT_ENDS = ("cli.py", "demo.py", "__main__.py", "nodes/", "runtime/bench_graph.py", "runtime/graph.py",
-              "runtime/launcher.py", "runtime/session.py")
+              "runtime/launcher.py", "runtime/memory.py", "runtime/session.py", "simulation/bench.py",
+              "tracking/bench.py")
 
 
 def file_digest(path: Path) -> str:

@@ -5,7 +5,9 @@ This process replays a bag's camera topics and, on the same executor, a probe su
 images and to /surround_reid/global_ids: latency is the wall time from an image reaching the
 probe (its publication, within a DDS hop) to the global ids of that image's stamp reaching it;
 throughput is the global-id frames per second of wall time, beside the rate frames were offered
-at. Frames the graph dropped to keep up are counted, not timed. Each replay rate is one run.
+at. Frames the graph dropped to keep up are counted, not timed. Memory is the peak resident memory
+of the graph's processes at the end of the run (each process's own peak, summed). Each replay rate
+is one run per layout; with two layouts the runs alternate and a table of their ratios follows.
 """
 
 from __future__ import annotations
@@ -26,6 +28,9 @@ import numpy as np
 from surround_reid_ros.evaluation.report import format_table
 from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, detections_topic, image_topic
 from surround_reid_ros.runtime.graph import usable_cpus
+from surround_reid_ros.runtime.memory import mib, process_memory, process_name, process_tree
+
+LAYOUTS = {"one": "one process", "processes": "one process per node"}
 
 
 @dataclass
@@ -36,12 +41,34 @@ class GraphRun:
     play_s: float = 0.0  # wall time of the replay
     out_s: float = 0.0  # wall time from the first image to the last global ids
     latencies_ms: list[float] = field(default_factory=list)
+    memory: dict[str, int] = field(default_factory=dict)  # process -> peak resident bytes
+
+    @property
+    def out_hz(self) -> float:
+        return self.fused / max(self.out_s, 1e-9)
+
+    def latency_ms(self, q: float) -> float:
+        return float(np.percentile(self.latencies_ms, q)) if self.latencies_ms else float("nan")
+
+    @property
+    def peak_memory(self) -> int | None:
+        return sum(self.memory.values()) if self.memory else None
 
     def row(self) -> list[str]:
-        lat = np.array(self.latencies_ms) if self.latencies_ms else np.array([np.nan])
         return [f"{self.rate:g}x", str(self.offered), str(self.fused), f"{self.fused / max(1, self.offered):.2f}",
-                f"{self.offered / max(self.play_s, 1e-9):.1f}", f"{self.fused / max(self.out_s, 1e-9):.1f}",
-                f"{np.percentile(lat, 50):.0f}", f"{np.percentile(lat, 99):.0f}"]
+                f"{self.offered / max(self.play_s, 1e-9):.1f}", f"{self.out_hz:.1f}",
+                f"{self.latency_ms(50):.0f}", f"{self.latency_ms(99):.0f}", mib(self.peak_memory)]
+
+
+def graph_memory(pid: int, launcher: str) -> dict[str, int]:
+    """Peak resident bytes of each process of the graph started as ``pid`` (``launcher``: what to
+    call that process), by name; empty where /proc cannot tell."""
+    out = {}
+    for p in process_tree(pid):
+        memory = process_memory(p)
+        if memory is not None:
+            out[launcher if p == pid else process_name(p)] = memory.peak
+    return out
 
 
 def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, processes: bool,
@@ -112,6 +139,7 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
         with lock:
             first_image = min(seen_image.values(), default=0.0)
             run.out_s = max(last_global[0] - first_image, 0.0)
+        run.memory = graph_memory(graph.pid, "launcher" if processes else "graph")
     finally:
         done.set()
         spinner.join(timeout=2.0)
@@ -127,23 +155,50 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
     return run
 
 
+def _ratio(a: float | None, b: float | None, digits: int = 2) -> str:
+    if a is None or b is None or not (np.isfinite(a) and np.isfinite(b)) or b == 0:
+        return "n/a"
+    return f"{a / b:.{digits}f}"
+
+
 def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None, startup_s: float = 120.0,
-                processes: bool = False) -> str:
-    """One run per replay rate; ``processes``: the graph as one process per node (``launch
-    --processes``), else all nodes on one executor in one process (``launch``'s default)."""
+                layouts: tuple[str, ...] = ("one",)) -> str:
+    """One run per replay rate and layout: ``one``, all nodes on one executor in one process
+    (``launch``'s default), ``processes``, one process per node (``launch --processes``). Two
+    layouts run alternately, rate by rate, and their ratios (the second over the first) follow."""
+    from surround_reid_ros.io.bag import open_reader
     from surround_reid_ros.runtime.session import ros_context
 
+    unknown = [name for name in layouts if name not in LAYOUTS]
+    if unknown or not layouts:
+        raise ValueError(f"layouts are {', '.join(LAYOUTS)}, not {', '.join(unknown) or 'none'}")
+    open_reader(bag).close()  # a missing or corrupt bag: one line now, before a graph is started
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    runs = []
+    runs: dict[str, list[GraphRun]] = {name: [] for name in layouts}
     with ros_context():
         for rate in rates:
-            print(f"bench graph: replaying {bag} at {rate:g}x ...", file=sys.stderr, flush=True)
-            with tempfile.TemporaryFile(mode="w+") as log:
-                runs.append(_run_once(bag, rate, params, startup_s, processes, log))
+            for name in layouts:
+                print(f"bench graph: replaying {bag} at {rate:g}x, {LAYOUTS[name]} ...", file=sys.stderr, flush=True)
+                with tempfile.TemporaryFile(mode="w+") as log:
+                    runs[name].append(_run_once(bag, rate, params, startup_s, name == "processes", log))
     import torch
 
     where = "GPU available to the graph" if torch.cuda.is_available() else "CPU only"
-    headers = ["replay", "frames in", "global-id msgs", "share", "in Hz", "out Hz", "p50 ms", "p99 ms"]
-    layout = "one process per node" if processes else "one process"
-    return format_table(headers, [r.row() for r in runs],
-                        f"whole graph, image -> global ids ({usable_cpus()} CPUs, {where}, {layout})")
+    headers = ["replay", "frames in", "global-id msgs", "share", "in Hz", "out Hz", "p50 ms", "p99 ms", "peak MiB"]
+    out = []
+    for name in layouts:
+        out.append(format_table(headers, [r.row() for r in runs[name]],
+                                f"whole graph, image -> global ids ({usable_cpus()} CPUs, {where}, {LAYOUTS[name]})"))
+        last = runs[name][-1]
+        if last.memory:
+            out.append(f"peak resident memory by process at {last.rate:g}x (MiB): "
+                       + ", ".join(f"{p} {mib(v)}" for p, v in last.memory.items()) + "\n")
+    if len(layouts) == 2:
+        first, second = (runs[name] for name in layouts)
+        rows = [[f"{a.rate:g}x", _ratio(b.fused / max(1, b.offered), a.fused / max(1, a.offered)),
+                 _ratio(b.out_hz, a.out_hz), _ratio(b.latency_ms(50), a.latency_ms(50)),
+                 _ratio(b.latency_ms(99), a.latency_ms(99)), _ratio(b.peak_memory, a.peak_memory)]
+                for a, b in zip(first, second, strict=True)]
+        out.append(format_table(["replay", "share", "out Hz", "p50", "p99", "peak memory"], rows,
+                                f"{LAYOUTS[layouts[1]]} over {LAYOUTS[layouts[0]]}, run alternately"))
+    return "\n".join(out)

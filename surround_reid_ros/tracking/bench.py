@@ -1,7 +1,8 @@
 """`surround-reid bench tracker`: per-frame cost of one camera's tracking at 1, 4, 8 and 16
 targets at 1280x720, by stage (decode, crop, backbone, heads, post-process), batched against a
 loop of single-target calls measured in the same process, for the light and the ResNet-50
-configurations."""
+configurations; beside the time, the peak memory each way of tracking adds (a batch holds every
+target's activations at once) and what each network keeps resident."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import cv2
 import numpy as np
 import torch
 
+from surround_reid_ros.runtime.memory import PeakMemory, mib, process_memory, release_free_memory
 from surround_reid_ros.tracking.model import ModelConfig, SiamRPNPP
 from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker
 
@@ -59,35 +61,56 @@ def _time_frame(tracker: SiamRPNTracker, jpeg: bytes, states, batched: bool) -> 
     return t
 
 
+def _resident(device: str) -> int | None:
+    """Bytes held now: this process's resident memory, or torch's allocations on CUDA."""
+    if device.startswith("cuda"):
+        torch.cuda.synchronize(device)
+        return torch.cuda.memory_allocated(device)
+    release_free_memory()
+    now = process_memory()
+    return None if now is None else now.rss
+
+
 def bench_tracker(configs: tuple[str, ...] = ("light", "resnet50"), targets: tuple[int, ...] = (1, 4, 8, 16),
                   frames: int = 5, device: str = "cpu", threads: int = 2) -> str:
     torch.set_num_threads(threads)
     jpeg = _frame()
     image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
     rng = np.random.default_rng(1)
+    where = "GPU memory allocated by torch" if device.startswith("cuda") else "resident memory of the process"
     lines = [f"tracking cost per frame of one camera, 1280x720, device {device}, {threads} thread(s), "
-             f"mean of {frames} frames (ms)"]
+             f"mean of {frames} frames (ms); peak MiB: what a frame adds to the {where}"]
     header = f"{'config':<9} {'targets':>7} {'mode':<8} " + " ".join(f"{s:>8}" for s in STAGES) + \
-        f" {'total':>8} {'fps':>6} {'batched/loop':>12}"
+        f" {'total':>8} {'fps':>6} {'peak MiB':>8} {'batched/loop':>12} {'memory b/l':>10}"
     lines.append(header)
+    resident = []
     for name in configs:
-        model = SiamRPNPP(ModelConfig() if name == "light" else ModelConfig.resnet50()).to(device).eval()
-        tracker = SiamRPNTracker(model, device=device)
+        before = _resident(device)
+        tracker = SiamRPNTracker(SiamRPNPP(ModelConfig() if name == "light" else ModelConfig.resnet50())
+                                 .to(device).eval(), device=device)
+        after = _resident(device)
+        resident.append(f"{name} {mib(None if before is None or after is None else after - before)} MiB")
         reps = frames if name == "light" else max(1, frames // 3)
         for n in targets:
             xy = rng.uniform([100, 100], [1100, 560], (n, 2))
             wh = rng.uniform(40, 160, (n, 2))
             boxes = np.concatenate([xy, xy + wh], axis=1)
-            totals = {}
+            totals, peaks = {}, {}
             for batched in (False, True):
                 states = tracker.init(image, boxes)
                 _time_frame(tracker, jpeg, states, batched)  # warm-up
-                runs = [_time_frame(tracker, jpeg, states, batched) for _ in range(reps)]
+                with PeakMemory(device) as memory:
+                    runs = [_time_frame(tracker, jpeg, states, batched) for _ in range(reps)]
                 mean = {s: 1e3 * float(np.mean([r[s] for r in runs])) for s in STAGES}
                 total = sum(mean.values())
-                totals[batched] = total
+                totals[batched], peaks[batched] = total, memory.increase
                 ratio = f"{totals[True] / totals[False]:.2f}" if batched else ""
+                memory_ratio = ""
+                if batched:
+                    memory_ratio = "n/a" if not (peaks[True] and peaks[False]) else f"{peaks[True] / peaks[False]:.2f}"
                 lines.append(f"{name:<9} {n:>7} {'batched' if batched else 'loop':<8} "
                              + " ".join(f"{mean[s]:8.1f}" for s in STAGES) + f" {total:8.1f} {1e3 / total:6.1f}"
-                             f" {ratio:>12}")
+                             f" {mib(memory.increase, 1):>8} {ratio:>12} {memory_ratio:>10}")
+        del tracker
+    lines.append(f"network resident after loading ({where}): " + ", ".join(resident))
     return "\n".join(lines)
