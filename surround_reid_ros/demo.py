@@ -135,6 +135,10 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
           f"{fusion.get('ids_inherited', '?')} inherited an id, {fusion.get('new_ids', '?')} new global ids, "
           f"{fusion.get('ids_merged', '?')} merged, {fusion.get('tracks_relabelled', '?')} relabelled "
           f"(its last status, once the replay had ended: {fusion.get('_message', 'no status')})")
+    processes = {v["pid"]: v for name, v in statuses.items() if name.endswith(": process") and "peak_rss_mib" in v}
+    if processes:
+        peak = sum(float(v["peak_rss_mib"]) for v in processes.values())
+        print(f"memory: {len(processes)} process(es) for the graph's nodes, peak {peak:.0f} MiB resident in all")
     scores = read_bag_outputs(recorded, input_bag)
     if not scores.global_:
         print("demo: the fusion node published no global ids", file=sys.stderr)

@@ -100,6 +100,9 @@ def test_monitor_reports_faults_and_follows_sim_time(pattern_bag: Path, tmp_path
     else:
         assert level == 1 and "unmatched" in message
     assert values["image_size"] == "320x240"
+    level, values, message = last[prefix + "process"]  # the node's process, for a graph's memory
+    assert level == 0 and message.startswith(f"pid {values['pid']}, ")
+    assert 0 < float(values["rss_mib"]) <= float(values["peak_rss_mib"]) and float(values["cpu_s"]) > 0
     # use_sim_time: diagnostics are stamped with the bag's time (2023), not the wall clock
     summary = summarize(bag)
     replayed = [s for s in stamps if summary.start_ns <= s <= summary.end_ns]

@@ -11,6 +11,7 @@ launcher reports it and stops the graph with a non-zero status).
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from typing import Any, ClassVar
@@ -28,6 +29,7 @@ from surround_reid_ros.io.qos import reliable_qos, sensor_qos
 from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
 from surround_reid_ros.nodes.input_stats import InputSnapshot, InputStats
 from surround_reid_ros.nodes.parameters import ParamSpec, ParamValue
+from surround_reid_ros.runtime.memory import MIB, process_memory
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -180,6 +182,21 @@ class SurroundNode(Node):
             values=values,
         )
 
+    def process_status(self) -> DiagnosticStatus:
+        """The node's process: resident memory (now and its peak) and CPU time, so that a graph's
+        memory can be watched, or a leak seen, in a recorded /diagnostics. Nodes that share a
+        process (``launch`` without ``--processes``) report the same one; ``pid`` tells."""
+        memory = process_memory()
+        times = os.times()
+        values = [_kv("pid", os.getpid()), _kv("cpu_s", times.user + times.system),
+                  _kv("uptime_s", time.monotonic() - self._started)]
+        message = f"pid {os.getpid()}"
+        if memory is not None:
+            values += [_kv("rss_mib", memory.rss / MIB), _kv("peak_rss_mib", memory.peak / MIB)]
+            message += f", {memory.rss / MIB:.0f} MiB resident (peak {memory.peak / MIB:.0f})"
+        return DiagnosticStatus(level=OK, name=f"{self.get_fully_qualified_name()}: process", message=message,
+                                hardware_id=self.get_fully_qualified_name(), values=values)
+
     def extra_statuses(self) -> list[DiagnosticStatus]:
         """Node-specific statuses added to each /diagnostics message (override)."""
         return []
@@ -190,4 +207,5 @@ class SurroundNode(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [self.input_status(t, s.snapshot(now)) for t, s in sorted(self._inputs.items())]
         array.status += self.extra_statuses()
+        array.status.append(self.process_status())
         self._diagnostics.publish(array)
