@@ -220,6 +220,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if result.mode == "global" and result.switches:
             print(format_switch_table(result))
     numbers = {k: r.to_dict() for k, r in results.items()}
+    if args.run_bag is not None:
+        from surround_reid_ros.io.diagnostics import format_memory, memory_over_time
+
+        memory = memory_over_time(args.run_bag)  # recorded with /diagnostics: the graph's memory over the run
+        if memory:
+            print(format_memory(memory))
+            numbers["memory"] = {str(pid): series.to_dict() for pid, series in memory.items()}
     if wheels is not None:
         print(format_wheel_table(wheels))
         print()

@@ -19,8 +19,8 @@ import sys
 import time
 from pathlib import Path
 
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import iter_raw, open_reader, summarize
+from surround_reid_ros.io.bag import summarize
+from surround_reid_ros.io.diagnostics import format_memory, last_statuses, memory_over_time
 from surround_reid_ros.io.topics import (
     CAMERAS,
     DIAGNOSTICS_TOPIC,
@@ -49,23 +49,6 @@ def _stop(proc: subprocess.Popen[bytes], name: str, timeout: float = 10.0) -> in
         print(f"demo: {name} did not stop in {timeout:.0f} s; killing it", file=sys.stderr)
         proc.kill()
         return proc.wait()
-
-
-def last_camera_statuses(bag: Path) -> dict[str, dict[str, str]]:
-    """The sensor monitor's last per-camera diagnostic values in a recorded bag."""
-    reader = open_reader(bag)
-    latest: dict[str, dict[str, str]] = {}
-    try:
-        for raw in iter_raw(reader, [DIAGNOSTICS_TOPIC]):
-            msg = ts.deserialize(raw.data, raw.msgtype)
-            for status in msg.status:
-                values = {kv.key: kv.value for kv in status.values}
-                values["_message"] = status.message
-                values["_level"] = str(int(status.level[0]) if hasattr(status.level, "__len__") else status.level)
-                latest[status.name] = values
-    finally:
-        reader.close()
-    return latest
 
 
 def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", seed: int = 1, rate: float = 0.05) -> int:
@@ -118,7 +101,7 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
         return 1
 
     _step(f"4/5 what the graph reported (recorded in {recorded})")
-    statuses = last_camera_statuses(recorded)
+    statuses = last_statuses(recorded)
     print(f"{'camera':<8} {'frames in bag':>13} {'synced':>7} {'tracked':>7} {'dropped':>7} {'image Hz':>9}  status")
     ok = True
     for cam in CAMERAS:
@@ -135,10 +118,10 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
           f"{fusion.get('ids_inherited', '?')} inherited an id, {fusion.get('new_ids', '?')} new global ids, "
           f"{fusion.get('ids_merged', '?')} merged, {fusion.get('tracks_relabelled', '?')} relabelled "
           f"(its last status, once the replay had ended: {fusion.get('_message', 'no status')})")
-    processes = {v["pid"]: v for name, v in statuses.items() if name.endswith(": process") and "peak_rss_mib" in v}
-    if processes:
-        peak = sum(float(v["peak_rss_mib"]) for v in processes.values())
-        print(f"memory: {len(processes)} process(es) for the graph's nodes, peak {peak:.0f} MiB resident in all")
+    memory = memory_over_time(recorded)
+    if memory:
+        print()
+        print(format_memory(memory), end="")
     scores = read_bag_outputs(recorded, input_bag)
     if not scores.global_:
         print("demo: the fusion node published no global ids", file=sys.stderr)

@@ -11,7 +11,14 @@ import pytest
 from conftest import run_cli
 from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
 from surround_reid_ros.evaluation.metrics import evaluate
-from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, detections_topic, image_topic, tracklets_topic
+from surround_reid_ros.io.topics import (
+    CAMERAS,
+    DIAGNOSTICS_TOPIC,
+    GLOBAL_IDS_TOPIC,
+    detections_topic,
+    image_topic,
+    tracklets_topic,
+)
 
 GRAPH = """
 surround_reid_launch:
@@ -42,7 +49,7 @@ def test_graph_gives_one_global_id_per_vehicle(crossing_bag: Path, tmp_path: Pat
     params = tmp_path / "graph.yaml"
     params.write_text(GRAPH)
     launch = background("launch", "launch", "--params", params)
-    rec = background("record", "record", tmp_path / "out", "--topics", GLOBAL_IDS_TOPIC,
+    rec = background("record", "record", tmp_path / "out", "--topics", GLOBAL_IDS_TOPIC, DIAGNOSTICS_TOPIC,
                      *[tracklets_topic(c) for c in CAMERAS], "--quiet")
     launch.wait_for("graph up", timeout=90)
     rec.wait_for(f"recording {GLOBAL_IDS_TOPIC}", timeout=60)
@@ -66,3 +73,9 @@ def test_graph_gives_one_global_id_per_vehicle(crossing_bag: Path, tmp_path: Pat
     assert overall.recall > 0.5, overall
     assert overall.handover_accuracy > 0.4, overall  # vehicles keep their id from one camera to the next
     assert overall.ic > 0.5, {c: m.ic for c, m in result.per_camera.items()}
+    # the graph's memory over the run, from the nodes' process statuses: one process, four nodes
+    from surround_reid_ros.io.diagnostics import memory_over_time
+
+    (series,) = memory_over_time(tmp_path / "out").values()
+    assert series.pid == launch.popen.pid and len(series.nodes) == 4
+    assert 0 < min(series.rss_mib) <= max(series.rss_mib) <= series.peak_mib

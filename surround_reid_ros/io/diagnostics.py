@@ -1,0 +1,103 @@
+"""What a recorded /diagnostics says: each status's last values, and the graph's memory over a run.
+
+Every node publishes a ``<node>: process`` status (``nodes.base``) with its pid and resident
+memory; read back from a bag, it gives each process's memory over the drive, so a leak shows as a
+slope that a replay of a long drive can measure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
+
+PROCESS_SUFFIX = ": process"
+
+
+def last_statuses(bag: Path) -> dict[str, dict[str, str]]:
+    """Each status name's last values in a recorded bag, with its ``_message`` and ``_level``."""
+    latest: dict[str, dict[str, str]] = {}
+    reader = open_reader(bag)
+    try:
+        for raw in iter_raw(reader, [DIAGNOSTICS_TOPIC]):
+            for status in ts.deserialize(raw.data, raw.msgtype).status:
+                values = {kv.key: kv.value for kv in status.values}
+                values["_message"] = status.message
+                values["_level"] = str(int(status.level[0]) if hasattr(status.level, "__len__") else status.level)
+                latest[status.name] = values
+    finally:
+        reader.close()
+    return latest
+
+
+@dataclass
+class ProcessMemorySeries:
+    """One process of the graph over a recording: which nodes it runs, resident MiB per sample."""
+
+    pid: int
+    nodes: list[str] = field(default_factory=list)
+    t_s: list[float] = field(default_factory=list)  # recording time since the first sample of any process
+    rss_mib: list[float] = field(default_factory=list)
+    peak_mib: float = 0.0
+
+    def to_dict(self) -> dict:
+        growth = self.growth_mib_per_min()
+        return {"nodes": self.nodes, "seconds": self.t_s[-1] - self.t_s[0], "first_mib": self.rss_mib[0],
+                "last_mib": self.rss_mib[-1], "peak_mib": self.peak_mib,
+                "growth_mib_per_min": None if np.isnan(growth) else growth}
+
+    def growth_mib_per_min(self, skip: float = 0.25) -> float:
+        """The slope of a line through the samples after the first ``skip`` of the run (the
+        start-up: models load, buffers fill), MiB per minute; NaN with fewer than 4 samples."""
+        t, rss = np.asarray(self.t_s), np.asarray(self.rss_mib)
+        keep = t >= t[0] + skip * (t[-1] - t[0]) if len(t) else np.zeros(0, bool)
+        if keep.sum() < 4 or np.ptp(t[keep]) <= 0:
+            return float("nan")
+        return float(np.polyfit(t[keep] / 60.0, rss[keep], 1)[0])
+
+
+def memory_over_time(bag: Path) -> dict[int, ProcessMemorySeries]:
+    """Each process's resident memory over a recorded run, from the nodes' process statuses
+    (a process running several nodes is sampled once per node's status; one sample per message)."""
+    series: dict[int, ProcessMemorySeries] = {}
+    t0 = None
+    reader = open_reader(bag)
+    try:
+        for raw in iter_raw(reader, [DIAGNOSTICS_TOPIC]):
+            for status in ts.deserialize(raw.data, raw.msgtype).status:
+                if not status.name.endswith(PROCESS_SUFFIX):
+                    continue
+                values = {kv.key: kv.value for kv in status.values}
+                if "pid" not in values or "rss_mib" not in values:
+                    continue
+                t0 = raw.timestamp_ns if t0 is None else t0
+                s = series.setdefault(int(values["pid"]), ProcessMemorySeries(int(values["pid"])))
+                node = status.name.removesuffix(PROCESS_SUFFIX)
+                if node not in s.nodes:
+                    s.nodes.append(node)
+                s.t_s.append((raw.timestamp_ns - t0) / 1e9)
+                s.rss_mib.append(float(values["rss_mib"]))
+                s.peak_mib = max(s.peak_mib, float(values.get("peak_rss_mib", values["rss_mib"])))
+    finally:
+        reader.close()
+    return series
+
+
+def format_memory(series: dict[int, ProcessMemorySeries]) -> str:
+    """A table: per process its nodes, resident MiB at the start, the middle and the end, its
+    peak, and the growth after start-up in MiB per minute."""
+    from surround_reid_ros.evaluation.report import format_table
+
+    rows = []
+    for s in series.values():
+        mid, growth = s.rss_mib[len(s.rss_mib) // 2], s.growth_mib_per_min()
+        rows.append([", ".join(n.rsplit("/", 1)[-1] for n in s.nodes), str(s.pid), f"{s.t_s[-1] - s.t_s[0]:.0f}",
+                     f"{s.rss_mib[0]:.0f}", f"{mid:.0f}", f"{s.rss_mib[-1]:.0f}", f"{s.peak_mib:.0f}",
+                     "n/a" if np.isnan(growth) else f"{growth:+.1f}"])
+    return format_table(["nodes", "pid", "seconds", "MiB first", "middle", "last", "peak", "MiB/min after start-up"],
+                        rows, "the graph's processes over the recording (resident memory, from /diagnostics)")
