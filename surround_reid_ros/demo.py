@@ -102,16 +102,19 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
 
     _step(f"4/5 what the graph reported (recorded in {recorded})")
     statuses = last_statuses(recorded)
-    print(f"{'camera':<8} {'frames in bag':>13} {'synced':>7} {'tracked':>7} {'dropped':>7} {'image Hz':>9}  status")
+    print(f"{'camera':<8} {'frames in bag':>13} {'synced':>7} {'tracked':>7} {'dropped':>7} {'missing':>7} "
+          f"{'image Hz':>9}  status")
     ok = True
     for cam in CAMERAS:
         cam_status = statuses.get(f"/surround_reid/sensor_monitor: camera {cam}", {})
         image_status = statuses.get(f"/surround_reid/sensor_monitor: input {image_topic(cam)}", {})
         tracker = statuses.get(f"/surround_reid/tracker_{cam}: tracker {cam}", {})
+        tracker_images = statuses.get(f"/surround_reid/tracker_{cam}: input {image_topic(cam)}", {})
         synced = int(cam_status.get("synced_frames", 0))
         ok &= synced >= 0.9 * info.frames  # sensor-data QoS: a busy executor may lose a few
         print(f"{cam:<8} {info.frames:>13} {synced:>7} {tracker.get('frames_tracked', '?'):>7} "
-              f"{tracker.get('frames_dropped_behind', '?'):>7} {image_status.get('rate_hz', '?'):>9}  "
+              f"{tracker.get('frames_dropped_behind', '?'):>7} {tracker_images.get('missing', '?'):>7} "
+              f"{image_status.get('rate_hz', '?'):>9}  "
               f"{cam_status.get('_message', 'no status')}")
     fusion = statuses.get("/surround_reid/fusion: fusion", {})
     print(f"fusion: {fusion.get('frames_fused', '?')} frames fused, {fusion.get('new_targets', '?')} new targets, "

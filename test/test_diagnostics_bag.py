@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from surround_reid_ros.io import typestore as ts
@@ -22,7 +23,7 @@ def _status(name: str, message: str, **values: object):
                                                       values=kvs)
 
 
-def _write(path: Path, minutes: float = 4.0) -> None:
+def _write(path: Path, minutes: float = 5.0) -> None:
     """Two processes, a status a second each: one holds 300 MiB after a start-up climb, the
     other grows 5 MiB a minute throughout; plus a status that is not a process's."""
     with BagWriter(path) as bag:
@@ -47,12 +48,13 @@ def test_memory_over_time_tells_a_steady_process_from_a_growing_one(tmp_path: Pa
     assert steady.nodes == ["/g/tracker_front", "/g/tracker_left"] and growing.nodes == ["/g/fusion"]
     assert steady.rss_mib[0] == pytest.approx(100.0) and steady.peak_mib == 300.0
     assert abs(steady.growth_mib_per_min()) < 0.1  # the start-up climb is left out
+    assert np.isnan(steady.growth_mib_per_min(min_span_s=200))  # too short a second half to tell
     assert growing.growth_mib_per_min() == pytest.approx(5.0, rel=0.02)
-    assert growing.t_s[-1] == pytest.approx(239.0)
+    assert growing.t_s[-1] == pytest.approx(299.0)
     table = format_memory(series)
     assert "tracker_front, tracker_left" in table and "+5.0" in table
     assert growing.to_dict()["growth_mib_per_min"] == pytest.approx(5.0, rel=0.02)
-    assert last_statuses(tmp_path / "run")["/g/fusion: fusion"]["frames_fused"] == "239"
+    assert last_statuses(tmp_path / "run")["/g/fusion: fusion"]["frames_fused"] == "299"
 
 
 def test_a_short_or_process_less_recording_reads_as_no_growth(tmp_path: Path) -> None:

@@ -33,7 +33,8 @@ SENSOR_TOPICS = [t for cam in CAMERAS for t in (image_topic(cam), detections_top
 
 def faulty_bag(source: Path, out: Path) -> None:
     """The pattern bag with faults: left goes silent after 0.5 s, right has a NaN box
-    at frame 10 and two images swapped (stamps go backwards once) at frames 20/21."""
+    at frame 10, two images swapped (stamps go backwards once) at frames 20/21 and no
+    image at frames 40-45."""
     reader = open_reader(source)
     start = reader.start_time
     raws = list(iter_raw(reader, SENSOR_TOPICS))
@@ -41,12 +42,15 @@ def faulty_bag(source: Path, out: Path) -> None:
     right_images = [r for r in raws if r.topic == image_topic("right")]
     swap = {right_images[20].timestamp_ns: right_images[21].data, right_images[21].timestamp_ns: right_images[20].data}
     right_dets = [r for r in raws if r.topic == detections_topic("right")]
+    no_image = {r.timestamp_ns for r in right_images[40:46]}
     with BagWriter(out) as bag:
         for topic in SENSOR_TOPICS:
             bag.add_topic(topic, next(r.msgtype for r in raws if r.topic == topic))
         for raw in raws:
             data = raw.data
             if raw.topic.startswith("/cameras/left/") and raw.timestamp_ns - start > 500_000_000:
+                continue
+            if raw.topic == image_topic("right") and raw.timestamp_ns in no_image:
                 continue
             if raw.topic == image_topic("right") and raw.timestamp_ns in swap:
                 data = swap[raw.timestamp_ns]
@@ -88,6 +92,9 @@ def test_monitor_reports_faults_and_follows_sim_time(pattern_bag: Path, tmp_path
     level, values, _ = last[prefix + f"input {detections_topic('right')}"]
     assert values["dropped"] == "1" and values["dropped[non-finite box]"] == "1"
     assert 55 <= int(values["processed"]) <= 59  # 59 good ones (a busy machine may overwrite a few)
+    level, values, _ = last[prefix + f"input {image_topic('right')}"]
+    # seen from the stamps (no event tells of messages never sent); the swapped pair is not a gap
+    assert 6 <= int(values["missing"]) <= 10  # a busy machine may overwrite a few more
     level, values, message = last[prefix + "camera right"]
     assert level == 1 and values["stamps_backwards"] == "1" and "went backwards" in message
     level, values, message = last[prefix + "camera front"]

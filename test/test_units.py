@@ -54,6 +54,33 @@ def test_input_stats_window() -> None:
     assert later.rate_hz == 0.0 and later.since_last_s == pytest.approx(9.0)
 
 
+def test_input_stats_counts_messages_missing_between_stamps() -> None:
+    period = 33_333_333  # 30 fps, in the stamps' own time whatever the replay rate
+    stats = InputStats(window_s=1.0)
+    jitter = [0, 400_000, -300_000, 200_000]
+    arrived = [k for k in range(60) if k < 20 or k % 3]  # from frame 20 on, every third frame lost
+    for n, k in enumerate(arrived):
+        now = 10.0 + 0.05 * n
+        stats.on_receive(now)
+        stats.on_stamp(now, 5_000_000_000 + k * period + jitter[k % 4])
+    lost = 60 - len(arrived)
+    assert stats.missing == lost
+    snap = stats.snapshot(10.0 + 0.05 * len(arrived))
+    assert snap.missing == lost and snap.missing_share_window == pytest.approx(1 / 3, abs=0.06)
+    # two messages swapped on the way: the late one fills the gap the early one opened
+    base = 5_000_000_000 + 60 * period
+    for n, k in enumerate((0, 2, 1, 3, 4)):
+        stats.on_stamp(12.0 + 0.05 * n, base + k * period)
+    assert stats.missing == lost
+    # a replay that starts again (stamps go far back) and a repeated stamp are not gaps
+    stats.on_stamp(20.0, 5_000_000_000)
+    stats.on_stamp(20.1, 5_000_000_000)
+    stats.on_stamp(20.2, 5_000_000_000 + period)
+    assert stats.missing == lost and stats.snapshot(30.0).missing_share_window == 0.0
+    # a camera that comes back after a second of silence: its missing frames are counted
+    assert stats.on_stamp(21.0, 5_000_000_000 + 31 * period) == 29
+
+
 def test_param_spec_types_and_choices() -> None:
     from rcl_interfaces.msg import ParameterType
 

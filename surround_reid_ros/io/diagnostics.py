@@ -51,12 +51,14 @@ class ProcessMemorySeries:
                 "last_mib": self.rss_mib[-1], "peak_mib": self.peak_mib,
                 "growth_mib_per_min": None if np.isnan(growth) else growth}
 
-    def growth_mib_per_min(self, skip: float = 0.25) -> float:
+    def growth_mib_per_min(self, skip: float = 0.5, min_span_s: float = 120.0) -> float:
         """The slope of a line through the samples after the first ``skip`` of the run (the
-        start-up: models load, buffers fill), MiB per minute; NaN with fewer than 4 samples."""
+        start-up: models load, tracks and buffers fill as the first vehicles come), MiB per
+        minute; NaN where those samples span less than ``min_span_s`` (a short run's slope is
+        its start-up, not a leak) or are fewer than 4."""
         t, rss = np.asarray(self.t_s), np.asarray(self.rss_mib)
         keep = t >= t[0] + skip * (t[-1] - t[0]) if len(t) else np.zeros(0, bool)
-        if keep.sum() < 4 or np.ptp(t[keep]) <= 0:
+        if keep.sum() < 4 or np.ptp(t[keep]) < min_span_s:
             return float("nan")
         return float(np.polyfit(t[keep] / 60.0, rss[keep], 1)[0])
 
@@ -90,7 +92,7 @@ def memory_over_time(bag: Path) -> dict[int, ProcessMemorySeries]:
 
 def format_memory(series: dict[int, ProcessMemorySeries]) -> str:
     """A table: per process its nodes, resident MiB at the start, the middle and the end, its
-    peak, and the growth after start-up in MiB per minute."""
+    peak, and the growth over the second half of the run in MiB per minute (n/a: too short)."""
     from surround_reid_ros.evaluation.report import format_table
 
     rows = []
@@ -99,5 +101,5 @@ def format_memory(series: dict[int, ProcessMemorySeries]) -> str:
         rows.append([", ".join(n.rsplit("/", 1)[-1] for n in s.nodes), str(s.pid), f"{s.t_s[-1] - s.t_s[0]:.0f}",
                      f"{s.rss_mib[0]:.0f}", f"{mid:.0f}", f"{s.rss_mib[-1]:.0f}", f"{s.peak_mib:.0f}",
                      "n/a" if np.isnan(growth) else f"{growth:+.1f}"])
-    return format_table(["nodes", "pid", "seconds", "MiB first", "middle", "last", "peak", "MiB/min after start-up"],
+    return format_table(["nodes", "pid", "seconds", "MiB first", "middle", "last", "peak", "MiB/min, second half"],
                         rows, "the graph's processes over the recording (resident memory, from /diagnostics)")

@@ -25,6 +25,7 @@ from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
 from surround_reid_ros.errors import ParameterError
+from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos, sensor_qos
 from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
 from surround_reid_ros.nodes.input_stats import InputSnapshot, InputStats
@@ -52,6 +53,8 @@ BASE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", min=0.05, max=60.0),
     ParamSpec("stall_timeout", 2.0, "seconds without messages after which an input is reported silent",
               min=0.1, max=3600.0),
+    ParamSpec("missing_warn_share", 0.1, "share of an input's messages missing between header stamps over the "
+              "last 5 s (gaps of the stamps' own period) above which the input is a WARN", min=0.0, max=1.0),
 )
 
 
@@ -115,6 +118,9 @@ class SurroundNode(Node):
         def on_message(msg: Any) -> None:
             t0 = time.monotonic()
             stats.on_receive(t0)
+            stamp = getattr(msg, "header", None)
+            if stamp is not None:
+                stats.on_stamp(t0, stamp_ns(stamp))
             try:
                 kept = callback(msg)
             except BadMessage as exc:
@@ -162,13 +168,18 @@ class SurroundNode(Node):
                 message = "waiting for first message"
         elif snap.since_last_s > stall:
             level, message = WARN, f"silent for {snap.since_last_s:.1f} s"
-        elif snap.dropped or snap.lost:
-            message = f"ok, {snap.dropped} dropped, {snap.lost} lost so far"
+        elif snap.missing_share_window > float(self.params["missing_warn_share"]):
+            level, message = WARN, (f"{100 * snap.missing_share_window:.0f} % of the messages missing between "
+                                    f"stamps over the last 5 s ({snap.missing} so far)")
+        elif snap.dropped or snap.lost or snap.missing:
+            message = f"ok, {snap.dropped} dropped, {snap.lost} lost, {snap.missing} missing between stamps so far"
         values = [
             _kv("received", snap.received),
             _kv("processed", snap.processed),
             _kv("dropped", snap.dropped),
             _kv("lost", snap.lost),
+            _kv("missing", snap.missing),
+            _kv("missing_share_5s", snap.missing_share_window),
             _kv("rate_hz", snap.rate_hz),
             _kv("latency_ms_mean", snap.latency_ms_mean),
             _kv("latency_ms_max", snap.latency_ms_max),

@@ -1,12 +1,25 @@
 """Per-input health figures for /diagnostics: rate, processing latency, drops, losses.
 
 Plain Python (no rclpy) so the arithmetic is tested on its own.
+
+Messages that never reach the callback are not all reported by the middleware: a sensor-data
+subscription keeps the last few samples, and when the executor is busy longer than they cover
+the oldest are overwritten without a "message lost" event. So the header stamps are watched too:
+a camera's frames come at a steady period (the stamps' own, whatever the replay rate), and a gap
+of k periods between two stamps means k - 1 frames that did not arrive.
 """
 
 from __future__ import annotations
 
 from collections import Counter, deque
 from dataclasses import dataclass
+
+import numpy as np
+
+GAP_FACTOR = 1.5  # a stamp step above this many periods is a gap
+PERIOD_DELTAS = 64  # stamp steps the period is estimated over
+PERIOD_QUANTILE = 25  # the period: this percentile of them (robust to gaps that are not too frequent)
+RESTART_PERIODS = 8  # a stamp this many periods behind the last one starts the count again
 
 
 @dataclass(frozen=True)
@@ -20,6 +33,8 @@ class InputSnapshot:
     latency_ms_max: float
     since_last_s: float | None  # None before the first message
     dropped_by_reason: dict[str, int]
+    missing: int = 0  # messages missing between header stamps (gaps of the stamps' period)
+    missing_share_window: float = 0.0  # missing / (received + missing) over the window
 
 
 class InputStats:
@@ -35,11 +50,43 @@ class InputStats:
         self._arrivals: deque[float] = deque()
         self._latencies: deque[tuple[float, float]] = deque()
         self._last: float | None = None
+        self.missing = 0
+        self._missing_events: deque[tuple[float, int]] = deque()  # (arrival, frames missing before it)
+        self._last_stamp: int | None = None
+        self._steps: deque[int] = deque(maxlen=PERIOD_DELTAS)
+        self._gap: list[int] | None = None  # the last gap: [stamp before, stamp after, still missing]
 
     def on_receive(self, now: float) -> None:
         self.received += 1
         self._last = now
         self._arrivals.append(now)
+
+    def on_stamp(self, now: float, stamp_ns: int) -> int:
+        """A received message's header stamp; returns how many messages are missing before it.
+
+        A message that arrives late, inside the gap just counted, takes one off the count; a stamp
+        far behind the last (a replay started again) starts the count afresh."""
+        last = self._last_stamp
+        period = float(np.percentile(self._steps, PERIOD_QUANTILE)) if len(self._steps) >= 8 else None
+        if last is None or (stamp_ns < last and (period is None or last - stamp_ns > RESTART_PERIODS * period)):
+            self._last_stamp, self._gap = stamp_ns, None
+            return 0
+        if stamp_ns <= last:  # a repeat, or a late message
+            if self._gap is not None and self._gap[0] < stamp_ns < self._gap[1] and self._gap[2] > 0:
+                self._gap[2] -= 1
+                self.missing -= 1
+                self._missing_events.append((now, -1))
+            return 0
+        self._last_stamp = stamp_ns
+        step = stamp_ns - last
+        missing = round(step / period) - 1 if period is not None and step > GAP_FACTOR * period else 0
+        if missing <= 0:
+            self._steps.append(step)
+            return 0
+        self.missing += missing
+        self._missing_events.append((now, missing))
+        self._gap = [last, stamp_ns, missing]
+        return missing
 
     def on_processed(self, now: float, latency_s: float) -> None:
         self.processed += 1
@@ -58,6 +105,8 @@ class InputStats:
             self._arrivals.popleft()
         while self._latencies and self._latencies[0][0] < start:
             self._latencies.popleft()
+        while self._missing_events and self._missing_events[0][0] < start:
+            self._missing_events.popleft()
 
     def snapshot(self, now: float) -> InputSnapshot:
         self._trim(now)
@@ -67,6 +116,7 @@ class InputStats:
         else:
             rate = 0.0
         lat = [latency for _, latency in self._latencies]
+        missing_window = max(0, sum(n for _, n in self._missing_events))
         return InputSnapshot(
             received=self.received,
             processed=self.processed,
@@ -77,4 +127,6 @@ class InputStats:
             latency_ms_max=1e3 * max(lat) if lat else 0.0,
             since_last_s=None if self._last is None else now - self._last,
             dropped_by_reason=dict(self.dropped_by_reason),
+            missing=self.missing,
+            missing_share_window=missing_window / max(1, len(arrivals) + missing_window),
         )
