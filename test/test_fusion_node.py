@@ -126,7 +126,7 @@ def test_fusion_node_publishes_consistent_global_ids(tracklet_bag: Path, tmp_pat
     reader.close()
 
     for cam in CAMERAS:  # one GlobalTrackArray per frame, with the source stamp, in order
-        assert set(got[cam]) == sent[cam], cam
+        assert set(got[cam]) == sent[cam], (cam, len(got[cam]), len(sent[cam]), fusion_status)
         assert got[cam] == sorted(got[cam])
     shared = [set(v.values()) for v in ids.values() if len(v) >= 2]
     assert len(shared) >= 20  # the scenario has vehicles in two cameras at once
