@@ -221,9 +221,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
             print(format_switch_table(result))
     numbers = {k: r.to_dict() for k, r in results.items()}
     if args.run_bag is not None:
-        from surround_reid_ros.io.diagnostics import format_memory, memory_over_time
+        from surround_reid_ros.io.diagnostics import format_inputs, format_memory, last_statuses, memory_over_time
 
-        memory = memory_over_time(args.run_bag)  # recorded with /diagnostics: the graph's memory over the run
+        inputs = format_inputs(last_statuses(args.run_bag))  # recorded with /diagnostics: what the nodes took in
+        if inputs:
+            print(inputs)
+        memory = memory_over_time(args.run_bag)  # ... and the graph's memory over the run
         if memory:
             print(format_memory(memory))
             numbers["memory"] = {str(pid): series.to_dict() for pid, series in memory.items()}

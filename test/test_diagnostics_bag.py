@@ -10,7 +10,7 @@ import pytest
 
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import BagWriter
-from surround_reid_ros.io.diagnostics import format_memory, last_statuses, memory_over_time
+from surround_reid_ros.io.diagnostics import format_inputs, format_memory, last_statuses, memory_over_time
 from surround_reid_ros.io.messages import header
 
 T = ts.typestore().types
@@ -33,6 +33,8 @@ def _write(path: Path, minutes: float = 5.0) -> None:
             steady = 300.0 if k >= 30 else 100.0 + 200.0 * k / 30
             growing = 200.0 + 5.0 * k / 60
             statuses = [_status("/g/tracker_front: process", "", pid=11, rss_mib=steady, peak_rss_mib=300.0),
+                        _status("/g/tracker_front: input /cameras/front/image/compressed", "ok", received=k + 1,
+                                processed=k, dropped=1, lost=0, missing=2 * k),
                         _status("/g/fusion: process", "", pid=12, rss_mib=growing, peak_rss_mib=growing),
                         _status("/g/fusion: fusion", f"frame {k}", frames_fused=k)]
             if k % 2:  # a second node in the first process
@@ -54,7 +56,10 @@ def test_memory_over_time_tells_a_steady_process_from_a_growing_one(tmp_path: Pa
     table = format_memory(series)
     assert "tracker_front, tracker_left" in table and "+5.0" in table
     assert growing.to_dict()["growth_mib_per_min"] == pytest.approx(5.0, rel=0.02)
-    assert last_statuses(tmp_path / "run")["/g/fusion: fusion"]["frames_fused"] == "299"
+    statuses = last_statuses(tmp_path / "run")
+    assert statuses["/g/fusion: fusion"]["frames_fused"] == "299"
+    (row,) = [line.split() for line in format_inputs(statuses).splitlines() if line.startswith("tracker_front")]
+    assert row == ["tracker_front", "/cameras/front/image/compressed", "300", "299", "1", "0", "598", "ok"]
 
 
 def test_a_short_or_process_less_recording_reads_as_no_growth(tmp_path: Path) -> None:
@@ -66,3 +71,4 @@ def test_a_short_or_process_less_recording_reads_as_no_growth(tmp_path: Path) ->
         bag.add_topic("/diagnostics", DIAG)
         bag.write("/diagnostics", 1, T[DIAG](header=header(1, ""), status=[_status("/g/x: input", "ok")]))
     assert memory_over_time(tmp_path / "none") == {}
+    assert format_inputs({"/g/x: fusion": {"frames": "1"}}) == ""

@@ -17,6 +17,7 @@ from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
 
 PROCESS_SUFFIX = ": process"
+INPUT_INFIX = ": input "
 
 
 def last_statuses(bag: Path) -> dict[str, dict[str, str]]:
@@ -103,3 +104,22 @@ def format_memory(series: dict[int, ProcessMemorySeries]) -> str:
                      "n/a" if np.isnan(growth) else f"{growth:+.1f}"])
     return format_table(["nodes", "pid", "seconds", "MiB first", "middle", "last", "peak", "MiB/min, second half"],
                         rows, "the graph's processes over the recording (resident memory, from /diagnostics)")
+
+
+def format_inputs(statuses: dict[str, dict[str, str]]) -> str:
+    """A table of every node's inputs as last reported (``last_statuses``): messages received,
+    processed, dropped, lost by the middleware and missing between stamps, and the status."""
+    from surround_reid_ros.evaluation.report import format_table
+
+    rows = []
+    for name, v in sorted(statuses.items()):
+        if INPUT_INFIX not in name:
+            continue
+        node, topic = name.split(INPUT_INFIX, 1)
+        rows.append([node.rsplit("/", 1)[-1], topic] + [v.get(k, "?") for k in ("received", "processed", "dropped",
+                                                                                 "lost", "missing")]
+                    + [v.get("_message", "")])
+    if not rows:
+        return ""
+    return format_table(["node", "input", "received", "processed", "dropped", "lost", "missing", "last status"],
+                        rows, "the nodes' inputs as they last reported them (/diagnostics)")
