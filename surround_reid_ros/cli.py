@@ -221,7 +221,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
             print(format_switch_table(result))
     numbers = {k: r.to_dict() for k, r in results.items()}
     if args.run_bag is not None:
-        from surround_reid_ros.io.diagnostics import format_inputs, format_memory, last_statuses, memory_over_time
+        from surround_reid_ros.io.diagnostics import (
+            format_inputs,
+            format_memory,
+            last_statuses,
+            memory_over_time,
+            plot_memory,
+        )
 
         inputs = format_inputs(last_statuses(args.run_bag))  # recorded with /diagnostics: what the nodes took in
         if inputs:
@@ -229,6 +235,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
         memory = memory_over_time(args.run_bag)  # ... and the graph's memory over the run
         if memory:
             print(format_memory(memory))
+            if args.memory_plot:
+                print(f"eval: wrote {plot_memory(memory, args.memory_plot)}")
+        elif args.memory_plot:
+            raise UserError(f"--memory-plot: bag {args.run_bag} has no process statuses on /diagnostics")
             numbers["memory"] = {str(pid): series.to_dict() for pid, series in memory.items()}
     if wheels is not None:
         print(format_wheel_table(wheels))
@@ -760,6 +770,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "heights, share beyond the fusion's gate)")
     p.add_argument("--json", type=Path, metavar="OUT", help="also write the numbers as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="also plot IC and recall per camera")
+    p.add_argument("--memory-plot", type=Path, metavar="OUT.png",
+                   help="also plot the graph's processes' resident memory over the recording (from /diagnostics)")
 
     p = add("train-tracker", cmd_train_tracker,
             "Train the light SiamRPN++ on crop pairs of the benchmark's train split (resumes if stopped).")

@@ -142,3 +142,22 @@ def test_bench_graph_bad_bag_or_layouts(pattern_bag: Path, tmp_path: Path) -> No
     assert_one_line_error(run_cli("bench", "graph", "--bag", pattern_bag, "--processes", "--layouts", "one"),
                           "not both")
     assert_one_line_error(run_cli("bench", "graph", "--bag", pattern_bag, "--layouts", "one", "one"), "twice")
+
+
+def test_eval_memory_plot_needs_process_statuses(pattern_bag: Path, tmp_path: Path) -> None:
+    from surround_reid_ros.io import messages as msgs
+    from surround_reid_ros.io import typestore as ts
+    from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
+    from surround_reid_ros.io.topics import ground_truth_topic, tracklets_topic
+
+    reader = open_reader(pattern_bag)
+    stamps = [msgs.stamp_ns(ts.deserialize(r.data, r.msgtype).header)
+              for r in iter_raw(reader, [ground_truth_topic("front")])][:3]
+    reader.close()
+    run = tmp_path / "run"  # tracklets to score against the pattern bag, but no /diagnostics recorded
+    with BagWriter(run) as bag:
+        bag.add_topic(tracklets_topic("front"), "surround_reid_msgs/msg/TrackletArray")
+        for stamp in stamps:
+            bag.write(tracklets_topic("front"), stamp, msgs.tracklet_array(msgs.header(stamp, "front"), "front", []))
+    assert_one_line_error(run_cli("eval", run, "--gt", pattern_bag, "--memory-plot", tmp_path / "m.png"),
+                          "has no process statuses")

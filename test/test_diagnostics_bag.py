@@ -10,7 +10,13 @@ import pytest
 
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import BagWriter
-from surround_reid_ros.io.diagnostics import format_inputs, format_memory, last_statuses, memory_over_time
+from surround_reid_ros.io.diagnostics import (
+    format_inputs,
+    format_memory,
+    last_statuses,
+    memory_over_time,
+    plot_memory,
+)
 from surround_reid_ros.io.messages import header
 
 T = ts.typestore().types
@@ -56,6 +62,8 @@ def test_memory_over_time_tells_a_steady_process_from_a_growing_one(tmp_path: Pa
     table = format_memory(series)
     assert "tracker_front, tracker_left" in table and "+5.0" in table
     assert growing.to_dict()["growth_mib_per_min"] == pytest.approx(5.0, rel=0.02)
+    png = plot_memory(series, tmp_path / "memory.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     statuses = last_statuses(tmp_path / "run")
     assert statuses["/g/fusion: fusion"]["frames_fused"] == "299"
     (row,) = [line.split() for line in format_inputs(statuses).splitlines() if line.startswith("tracker_front")]

@@ -123,3 +123,24 @@ def format_inputs(statuses: dict[str, dict[str, str]]) -> str:
         return ""
     return format_table(["node", "input", "received", "processed", "dropped", "lost", "missing", "last status"],
                         rows, "the nodes' inputs as they last reported them (/diagnostics)")
+
+
+def plot_memory(series: dict[int, ProcessMemorySeries], path: str | Path) -> Path:
+    """Each process's resident memory over the recording, one line per process, as a PNG."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(8, 3.5), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    for s in series.values():
+        label = ", ".join(n.rsplit("/", 1)[-1] for n in s.nodes) if len(s.nodes) < 3 else f"{len(s.nodes)} nodes"
+        axes.plot(s.t_s, s.rss_mib, label=f"pid {s.pid}: {label}")
+    axes.set_xlabel("seconds into the recording")
+    axes.set_ylabel("resident MiB")
+    axes.set_ylim(bottom=0)
+    axes.set_title("the graph's processes over the recording (from /diagnostics)")
+    axes.legend(loc="lower right", fontsize="small")
+    path = Path(path)
+    figure.savefig(path, dpi=100)
+    return path
