@@ -235,11 +235,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
         memory = memory_over_time(args.run_bag)  # ... and the graph's memory over the run
         if memory:
             print(format_memory(memory))
+            numbers["memory"] = {str(pid): series.to_dict() for pid, series in memory.items()}
             if args.memory_plot:
                 print(f"eval: wrote {plot_memory(memory, args.memory_plot)}")
         elif args.memory_plot:
             raise UserError(f"--memory-plot: bag {args.run_bag} has no process statuses on /diagnostics")
-            numbers["memory"] = {str(pid): series.to_dict() for pid, series in memory.items()}
     if wheels is not None:
         print(format_wheel_table(wheels))
         print()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -161,3 +162,22 @@ def test_eval_memory_plot_needs_process_statuses(pattern_bag: Path, tmp_path: Pa
             bag.write(tracklets_topic("front"), stamp, msgs.tracklet_array(msgs.header(stamp, "front"), "front", []))
     assert_one_line_error(run_cli("eval", run, "--gt", pattern_bag, "--memory-plot", tmp_path / "m.png"),
                           "has no process statuses")
+    # with the nodes' process statuses recorded beside the tracklets: the table, the JSON and the plot
+    types = ts.typestore().types
+    with BagWriter(tmp_path / "run2") as bag:
+        bag.add_topic(tracklets_topic("front"), "surround_reid_msgs/msg/TrackletArray")
+        bag.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
+        for k, stamp in enumerate(stamps):
+            bag.write(tracklets_topic("front"), stamp, msgs.tracklet_array(msgs.header(stamp, "front"), "front", []))
+            kvs = [types["diagnostic_msgs/msg/KeyValue"](key=key, value=str(v))
+                   for key, v in (("pid", 7), ("rss_mib", 100.0 + k), ("peak_rss_mib", 103.0))]
+            status = types["diagnostic_msgs/msg/DiagnosticStatus"](
+                level=0, name="/g/tracker_front: process", message="", hardware_id="", values=kvs)
+            bag.write("/diagnostics", stamp, types["diagnostic_msgs/msg/DiagnosticArray"](
+                header=msgs.header(stamp, ""), status=[status]))
+    result = run_cli("eval", tmp_path / "run2", "--gt", pattern_bag, "--json", tmp_path / "e.json",
+                     "--memory-plot", tmp_path / "m.png")
+    assert result.returncode == 0, result.stderr
+    assert "the graph's processes over the recording" in result.stdout and (tmp_path / "m.png").is_file()
+    memory = json.loads((tmp_path / "e.json").read_text())["memory"]["7"]
+    assert memory["nodes"] == ["/g/tracker_front"] and memory["last_mib"] == 102.0 and memory["peak_mib"] == 103.0
