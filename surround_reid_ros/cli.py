@@ -227,12 +227,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
             last_statuses,
             memory_over_time,
             plot_memory,
+            read_diagnostics,
         )
 
-        inputs = format_inputs(last_statuses(args.run_bag))  # recorded with /diagnostics: what the nodes took in
+        diagnostics = read_diagnostics(args.run_bag)
+        inputs = format_inputs(last_statuses(diagnostics))  # recorded with /diagnostics: what the nodes took in
         if inputs:
             print(inputs)
-        memory = memory_over_time(args.run_bag)  # ... and the graph's memory over the run
+        memory = memory_over_time(diagnostics)  # ... and the graph's memory over the run
         if memory:
             print(format_memory(memory))
             numbers["memory"] = {str(pid): series.to_dict() for pid, series in memory.items()}

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from surround_reid_ros.io.bag import summarize
-from surround_reid_ros.io.diagnostics import format_memory, last_statuses, memory_over_time
+from surround_reid_ros.io.diagnostics import format_memory, last_statuses, memory_over_time, read_diagnostics
 from surround_reid_ros.io.topics import (
     CAMERAS,
     DIAGNOSTICS_TOPIC,
@@ -101,7 +101,8 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
         return 1
 
     _step(f"4/5 what the graph reported (recorded in {recorded})")
-    statuses = last_statuses(recorded)
+    diagnostics = read_diagnostics(recorded)
+    statuses = last_statuses(diagnostics)
     print(f"{'camera':<8} {'frames in bag':>13} {'synced':>7} {'tracked':>7} {'dropped':>7} {'missing':>7} "
           f"{'image Hz':>9}  status")
     ok = True
@@ -121,7 +122,7 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
           f"{fusion.get('ids_inherited', '?')} inherited an id, {fusion.get('new_ids', '?')} new global ids, "
           f"{fusion.get('ids_merged', '?')} merged, {fusion.get('tracks_relabelled', '?')} relabelled "
           f"(its last status, once the replay had ended: {fusion.get('_message', 'no status')})")
-    memory = memory_over_time(recorded)
+    memory = memory_over_time(diagnostics)
     if memory:
         print()
         print(format_memory(memory), end="")

@@ -16,6 +16,7 @@ from surround_reid_ros.io.diagnostics import (
     last_statuses,
     memory_over_time,
     plot_memory,
+    read_diagnostics,
 )
 from surround_reid_ros.io.messages import header
 
@@ -50,7 +51,7 @@ def _write(path: Path, minutes: float = 5.0) -> None:
 
 def test_memory_over_time_tells_a_steady_process_from_a_growing_one(tmp_path: Path) -> None:
     _write(tmp_path / "run")
-    series = memory_over_time(tmp_path / "run")
+    series = memory_over_time(read_diagnostics(tmp_path / "run"))
     assert set(series) == {11, 12}
     steady, growing = series[11], series[12]
     assert steady.nodes == ["/g/tracker_front", "/g/tracker_left"] and growing.nodes == ["/g/fusion"]
@@ -64,7 +65,7 @@ def test_memory_over_time_tells_a_steady_process_from_a_growing_one(tmp_path: Pa
     assert growing.to_dict()["growth_mib_per_min"] == pytest.approx(5.0, rel=0.02)
     png = plot_memory(series, tmp_path / "memory.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    statuses = last_statuses(tmp_path / "run")
+    statuses = last_statuses(read_diagnostics(tmp_path / "run"))
     assert statuses["/g/fusion: fusion"]["frames_fused"] == "299"
     (row,) = [line.split() for line in format_inputs(statuses).splitlines() if line.startswith("tracker_front")]
     assert row == ["tracker_front", "/cameras/front/image/compressed", "300", "299", "1", "0", "598", "ok"]
@@ -72,11 +73,11 @@ def test_memory_over_time_tells_a_steady_process_from_a_growing_one(tmp_path: Pa
 
 def test_a_short_or_process_less_recording_reads_as_no_growth(tmp_path: Path) -> None:
     _write(tmp_path / "short", minutes=3 / 60)
-    series = memory_over_time(tmp_path / "short")
+    series = memory_over_time(read_diagnostics(tmp_path / "short"))
     assert series[12].to_dict()["growth_mib_per_min"] is None  # 3 samples: no slope to tell
     assert format_memory(series).splitlines()[-1].endswith("n/a")
     with BagWriter(tmp_path / "none") as bag:
         bag.add_topic("/diagnostics", DIAG)
         bag.write("/diagnostics", 1, T[DIAG](header=header(1, ""), status=[_status("/g/x: input", "ok")]))
-    assert memory_over_time(tmp_path / "none") == {}
+    assert memory_over_time(read_diagnostics(tmp_path / "none")) == {}
     assert format_inputs({"/g/x: fusion": {"frames": "1"}}) == ""

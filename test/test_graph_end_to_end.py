@@ -74,8 +74,8 @@ def test_graph_gives_one_global_id_per_vehicle(crossing_bag: Path, tmp_path: Pat
     assert overall.handover_accuracy > 0.4, overall  # vehicles keep their id from one camera to the next
     assert overall.ic > 0.5, {c: m.ic for c, m in result.per_camera.items()}
     # the graph's memory over the run, from the nodes' process statuses: one process, four nodes
-    from surround_reid_ros.io.diagnostics import memory_over_time
+    from surround_reid_ros.io.diagnostics import memory_over_time, read_diagnostics
 
-    (series,) = memory_over_time(tmp_path / "out").values()
+    (series,) = memory_over_time(read_diagnostics(tmp_path / "out")).values()
     assert series.pid == launch.popen.pid and len(series.nodes) == 4
     assert 0 < min(series.rss_mib) <= max(series.rss_mib) <= series.peak_mib

@@ -20,9 +20,19 @@ PROCESS_SUFFIX = ": process"
 INPUT_INFIX = ": input "
 
 
-def last_statuses(bag: Path) -> dict[str, dict[str, str]]:
-    """Each status name's last values in a recorded bag, with its ``_message`` and ``_level``."""
-    latest: dict[str, dict[str, str]] = {}
+@dataclass(frozen=True)
+class StatusSample:
+    """One status of one recorded /diagnostics message."""
+
+    t_ns: int  # the message's recording time
+    name: str
+    values: dict[str, str]  # its key-values, with its ``_message`` and ``_level``
+
+
+def read_diagnostics(bag: Path) -> list[StatusSample]:
+    """Every status of the bag's /diagnostics, in recording order (the bag read once, for
+    ``last_statuses`` and ``memory_over_time`` alike)."""
+    out = []
     reader = open_reader(bag)
     try:
         for raw in iter_raw(reader, [DIAGNOSTICS_TOPIC]):
@@ -30,10 +40,15 @@ def last_statuses(bag: Path) -> dict[str, dict[str, str]]:
                 values = {kv.key: kv.value for kv in status.values}
                 values["_message"] = status.message
                 values["_level"] = str(int(status.level[0]) if hasattr(status.level, "__len__") else status.level)
-                latest[status.name] = values
+                out.append(StatusSample(raw.timestamp_ns, status.name, values))
     finally:
         reader.close()
-    return latest
+    return out
+
+
+def last_statuses(samples: list[StatusSample]) -> dict[str, dict[str, str]]:
+    """Each status name's last values, with its ``_message`` and ``_level``."""
+    return {s.name: s.values for s in samples}
 
 
 @dataclass
@@ -64,30 +79,23 @@ class ProcessMemorySeries:
         return float(np.polyfit(t[keep] / 60.0, rss[keep], 1)[0])
 
 
-def memory_over_time(bag: Path) -> dict[int, ProcessMemorySeries]:
+def memory_over_time(samples: list[StatusSample]) -> dict[int, ProcessMemorySeries]:
     """Each process's resident memory over a recorded run, from the nodes' process statuses
     (a process running several nodes is sampled once per node's status; one sample per message)."""
     series: dict[int, ProcessMemorySeries] = {}
     t0 = None
-    reader = open_reader(bag)
-    try:
-        for raw in iter_raw(reader, [DIAGNOSTICS_TOPIC]):
-            for status in ts.deserialize(raw.data, raw.msgtype).status:
-                if not status.name.endswith(PROCESS_SUFFIX):
-                    continue
-                values = {kv.key: kv.value for kv in status.values}
-                if "pid" not in values or "rss_mib" not in values:
-                    continue
-                t0 = raw.timestamp_ns if t0 is None else t0
-                s = series.setdefault(int(values["pid"]), ProcessMemorySeries(int(values["pid"])))
-                node = status.name.removesuffix(PROCESS_SUFFIX)
-                if node not in s.nodes:
-                    s.nodes.append(node)
-                s.t_s.append((raw.timestamp_ns - t0) / 1e9)
-                s.rss_mib.append(float(values["rss_mib"]))
-                s.peak_mib = max(s.peak_mib, float(values.get("peak_rss_mib", values["rss_mib"])))
-    finally:
-        reader.close()
+    for sample in samples:
+        values = sample.values
+        if not sample.name.endswith(PROCESS_SUFFIX) or "pid" not in values or "rss_mib" not in values:
+            continue
+        t0 = sample.t_ns if t0 is None else t0
+        s = series.setdefault(int(values["pid"]), ProcessMemorySeries(int(values["pid"])))
+        node = sample.name.removesuffix(PROCESS_SUFFIX)
+        if node not in s.nodes:
+            s.nodes.append(node)
+        s.t_s.append((sample.t_ns - t0) / 1e9)
+        s.rss_mib.append(float(values["rss_mib"]))
+        s.peak_mib = max(s.peak_mib, float(values.get("peak_rss_mib", values["rss_mib"])))
     return series
 
 

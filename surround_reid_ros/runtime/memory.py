@@ -94,6 +94,19 @@ def process_name(pid: int) -> str:
     return " ".join(a.rsplit("/", 1)[-1] for a in argv[:4] if a)
 
 
+def resident_bytes(device: str = "cpu") -> int | None:
+    """Bytes held now: this process's resident memory (after handing free heap pages back), or
+    what torch has allocated on a CUDA device; None where it cannot be read."""
+    if str(device).startswith("cuda"):
+        import torch
+
+        torch.cuda.synchronize(device)
+        return torch.cuda.memory_allocated(device)
+    release_free_memory()
+    now = process_memory()
+    return None if now is None else now.rss
+
+
 class PeakMemory:
     """The peak memory a block of work adds, in bytes (``with PeakMemory(device) as m: ...``, then
     ``m.increase``): resident memory of this process on the CPU, torch's allocations on CUDA;
@@ -106,16 +119,13 @@ class PeakMemory:
         self._base: int | None = None
 
     def __enter__(self) -> PeakMemory:
+        self._base = resident_bytes(self.device)
         if self.cuda:
             import torch
 
-            torch.cuda.synchronize(self.device)
             torch.cuda.reset_peak_memory_stats(self.device)
-            self._base = torch.cuda.memory_allocated(self.device)
-            return self
-        release_free_memory()
-        now = process_memory()
-        self._base = now.rss if now is not None and reset_peak() else None
+        elif not reset_peak():
+            self._base = None
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import torch
 
-from surround_reid_ros.runtime.memory import PeakMemory, mib, process_memory, release_free_memory
+from surround_reid_ros.runtime.memory import PeakMemory, mib, resident_bytes
 from surround_reid_ros.tracking.model import ModelConfig, SiamRPNPP
 from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker
 
@@ -61,16 +61,6 @@ def _time_frame(tracker: SiamRPNTracker, jpeg: bytes, states, batched: bool) -> 
     return t
 
 
-def _resident(device: str) -> int | None:
-    """Bytes held now: this process's resident memory, or torch's allocations on CUDA."""
-    if device.startswith("cuda"):
-        torch.cuda.synchronize(device)
-        return torch.cuda.memory_allocated(device)
-    release_free_memory()
-    now = process_memory()
-    return None if now is None else now.rss
-
-
 def bench_tracker(configs: tuple[str, ...] = ("light", "resnet50"), targets: tuple[int, ...] = (1, 4, 8, 16),
                   frames: int = 5, device: str = "cpu", threads: int = 2) -> str:
     torch.set_num_threads(threads)
@@ -85,10 +75,10 @@ def bench_tracker(configs: tuple[str, ...] = ("light", "resnet50"), targets: tup
     lines.append(header)
     resident = []
     for name in configs:
-        before = _resident(device)
+        before = resident_bytes(device)
         tracker = SiamRPNTracker(SiamRPNPP(ModelConfig() if name == "light" else ModelConfig.resnet50())
                                  .to(device).eval(), device=device)
-        after = _resident(device)
+        after = resident_bytes(device)
         resident.append(f"{name} {mib(None if before is None or after is None else after - before)} MiB")
         reps = frames if name == "light" else max(1, frames // 3)
         for n in targets:
