@@ -71,11 +71,29 @@ def graph_memory(pid: int, launcher: str) -> dict[str, int]:
     return out
 
 
+def _drain(run: GraphRun, lock: threading.Lock, last_global: list[float], quiet_s: float,
+           first_output_s: float) -> None:
+    """After the replay, wait for what the graph still has in hand: until every frame came back,
+    or no global ids came for ``quiet_s``; where none came yet, up to ``first_output_s`` (a slow
+    machine's first frames: the graph's first tracks, features and matches)."""
+    end = time.monotonic()
+    while True:
+        now = time.monotonic()
+        with lock:
+            fused, last = run.fused, last_global[0]
+        if fused >= run.offered:
+            return
+        if (fused == 0 and now - end > first_output_s) or (fused > 0 and now - max(end, last) > quiet_s):
+            return
+        time.sleep(0.05)
+
+
 def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, processes: bool,
-              log: IO[str]) -> GraphRun:
+              log: IO[str], quiet_s: float = 5.0, first_output_s: float = 60.0) -> GraphRun:
     """One replay through a freshly launched graph; the graph's log goes to ``log`` (a file, not a
     pipe: nodes that log into a pipe nobody reads block)."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import CompressedImage
 
@@ -83,7 +101,11 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
     from surround_reid_ros.io.messages import stamp_ns
     from surround_reid_ros.io.player import BagPlayer, PlayOptions
     from surround_reid_ros.io.qos import reliable_qos, sensor_qos
+    from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
+    from surround_reid_ros.paths import default_params_file
+    from surround_reid_ros.runtime.graph import load_graph
 
+    nodes = {entry.fqn for entry in load_graph(params or default_params_file()).nodes}
     cmd = [sys.executable, "-m", "surround_reid_ros", "launch", *(["--params", str(params)] if params else []),
            *(["--processes"] if processes else [])]
     graph = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log, text=True)
@@ -92,6 +114,16 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
     last_global = [0.0]
     node = rclpy.create_node("surround_reid_bench_probe")
     lock = threading.Lock()
+    node_inputs: dict[str, set[str]] = {}  # graph node -> the topics it subscribes to, from /diagnostics
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        with lock:
+            for status in msg.status:
+                name, _, what = status.name.partition(": ")
+                if name in nodes:
+                    topics = node_inputs.setdefault(name, set())
+                    if what.startswith("input "):
+                        topics.add(what[len("input "):])
 
     def on_image(cam: str, msg: CompressedImage) -> None:
         with lock:
@@ -108,7 +140,8 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
 
     for cam in CAMERAS:
         node.create_subscription(CompressedImage, image_topic(cam), lambda m, c=cam: on_image(c, m), sensor_qos())
-    node.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC, on_global, reliable_qos(1000))
+    global_ids = node.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC, on_global, reliable_qos(1000))
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics, reliable_qos(100))
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     done = threading.Event()
@@ -120,22 +153,28 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     try:
+        # up: every node reports on /diagnostics (so it is built and spinning, its subscriptions
+        # made) and the global ids reach the probe; the replay then waits for each topic's readers
         deadline = time.monotonic() + startup_s
-        while node.count_publishers(GLOBAL_IDS_TOPIC) == 0:
+        while global_ids.get_publisher_count() == 0 or len(node_inputs) < len(nodes):
             if graph.poll() is not None or time.monotonic() > deadline:
                 log.seek(0)
                 raise RuntimeError(f"the graph did not come up: {log.read()[-2000:]}")
             time.sleep(0.2)
         topics = [t for cam in CAMERAS for t in (image_topic(cam), detections_topic(cam))]
+        with lock:
+            readers = {t: sum(t in inputs for inputs in node_inputs.values()) for t in topics}
+        readers.update({image_topic(cam): readers[image_topic(cam)] + 1 for cam in CAMERAS})  # and the probe
         player = BagPlayer(node, bag, PlayOptions(rate=rate, topics=topics, wait_for_subscribers_s=60.0,
-                                                  subscribers={image_topic(c): 3 for c in CAMERAS},
-                                                  progress=False))
+                                                  subscribers=readers, progress=False))
         stats = player.play(lambda: False)
         run.offered = stats.published.get(image_topic(CAMERAS[0]), 0) * len(CAMERAS)
         run.play_s = stats.wall_s
-        settle = time.monotonic() + 5.0
-        while time.monotonic() < settle and run.fused < run.offered:
-            time.sleep(0.1)
+        _drain(run, lock, last_global, quiet_s, first_output_s)
+        if run.fused == 0:
+            log.seek(0)
+            raise RuntimeError(f"the graph published no global ids in {first_output_s:g} s after the replay: "
+                               f"{log.read()[-2000:]}")
         with lock:
             first_image = min(seen_image.values(), default=0.0)
             run.out_s = max(last_global[0] - first_image, 0.0)
