@@ -56,7 +56,8 @@ def cmd_play(args: argparse.Namespace) -> int:
     options = PlayOptions(rate=args.rate, start_s=args.start, loop=args.loop, clock=args.clock,
                           clock_hz=args.clock_hz, topics=args.topics,
                           wait_for_subscribers_s=args.wait_for_subscribers, subscribers=subscribers,
-                          progress=not args.quiet)
+                          progress=not args.quiet, lockstep=args.lockstep, lockstep_on=args.lockstep_on,
+                          lockstep_timeout_s=args.lockstep_timeout)
     options.validate()
     stop = StopFlag()
     stop.install()
@@ -71,6 +72,9 @@ def cmd_play(args: argparse.Namespace) -> int:
             node.destroy_node()
     print(f"play: published {stats.total} messages on {len(stats.published)} topics in {stats.wall_s:.2f} s "
           f"({stats.loops} full pass(es), worst lag {stats.max_lag_s * 1e3:.1f} ms)", file=sys.stderr)
+    if args.lockstep:
+        print(f"play: lockstep on {args.lockstep}: {stats.answered} answered, {stats.unanswered} unanswered, "
+              f"{stats.waited_s:.2f} s waiting for answers", file=sys.stderr)
     return 0
 
 
@@ -651,7 +655,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from surround_reid_ros.demo import run_demo
 
-    return run_demo(Path(args.out), duration_s=args.duration, scenario=args.scenario, seed=args.seed, rate=args.rate)
+    return run_demo(Path(args.out), duration_s=args.duration, scenario=args.scenario, seed=args.seed, rate=args.rate,
+                    lockstep=not args.no_lockstep)
 
 
 def parse_sweep_arguments(args: argparse.Namespace, schema, what: str):
@@ -708,6 +713,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wait up to SEC for every topic to have a subscriber before starting")
     p.add_argument("--subscribers", nargs="+", metavar="TOPIC=N",
                    help="with --wait-for-subscribers: topics that must have N subscribers")
+    p.add_argument("--lockstep", metavar="TOPIC",
+                   help="before each new bag time, wait until TOPIC (the graph's output, e.g. "
+                        "/surround_reid/global_ids) has answered every image published so far with a message of "
+                        "its header stamp: nothing is dropped and the result does not depend on the machine's "
+                        "speed; --rate stays the fastest pace")
+    p.add_argument("--lockstep-on", nargs="+", metavar="TOPIC",
+                   help="with --lockstep: the replayed topics whose messages are answered (default: the image topics)")
+    p.add_argument("--lockstep-timeout", type=float, default=10.0, metavar="SEC",
+                   help="with --lockstep: go on after SEC without an answer, counting it unanswered (default 10)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
     p = add("record", cmd_record, "Record DDS topics into a rosbag2 MCAP directory until Ctrl-C or SIGTERM.")
@@ -974,8 +988,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, default=4.0, help="seconds of input (default 4)")
     p.add_argument("--scenario", default="crossing", help="scenario to simulate (default crossing)")
     p.add_argument("--seed", type=int, default=1, help="seed of the scenario (default 1)")
-    p.add_argument("--rate", type=_positive, default=0.05,
-                   help="replay speed (default 0.05: the CPU graph's pace on a slow 2-core machine)")
+    p.add_argument("--rate", type=_positive, default=1.0,
+                   help="fastest replay speed (default 1.0); in lockstep the graph sets the pace below it")
+    p.add_argument("--no-lockstep", action="store_true",
+                   help="replay on the bag's clock at --rate, as a vehicle's cameras would, without waiting for "
+                        "the graph's global ids: the graph drops the frames it cannot keep up with (try --rate 0.05)")
     return parser
 
 

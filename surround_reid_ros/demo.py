@@ -7,6 +7,10 @@ over DDS with /clock, record the tracklets, the global ids and /diagnostics, rep
 graph saw, score the global ids (IC per camera, recall, hand-over accuracy) and the trackers'
 local ids against the ground truth, and draw an image strip of the three cameras with the
 boxes coloured by global id.
+
+The replay is in lockstep with the graph's global ids (``play --lockstep``), so the scores are
+the graph's, not the machine's speed; ``lockstep=False`` replays on the bag's clock alone, as a
+vehicle's cameras would, and the graph drops the frames it cannot keep up with.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -51,7 +56,22 @@ def _stop(proc: subprocess.Popen[bytes], name: str, timeout: float = 10.0) -> in
         return proc.wait()
 
 
-def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", seed: int = 1, rate: float = 0.05) -> int:
+def _watch_for(proc: subprocess.Popen[str], text: str) -> threading.Event:
+    """Pass ``proc``'s stderr through, and set the event returned once a line holds ``text``."""
+    seen = threading.Event()
+
+    def pump() -> None:
+        for line in proc.stderr:
+            sys.stderr.write(line)
+            if text in line:
+                seen.set()
+
+    threading.Thread(target=pump, daemon=True).start()
+    return seen
+
+
+def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", seed: int = 1, rate: float = 1.0,
+             lockstep: bool = True) -> int:
     # The demo's processes talk only to each other: keep discovery on this machine.
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     out.mkdir(parents=True, exist_ok=True)
@@ -75,21 +95,32 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
           "trackers and the fusion node on one executor) and the recorder")
     launch = subprocess.Popen(_cli("launch", "--use-sim-time"))
     outputs = [DIAGNOSTICS_TOPIC, GLOBAL_IDS_TOPIC] + [tracklets_topic(cam) for cam in CAMERAS]
-    record = subprocess.Popen(_cli("record", str(recorded), "--topics", *outputs, "--quiet"))
+    record = subprocess.Popen(_cli("record", str(recorded), "--topics", *outputs, "--quiet"),
+                              stderr=subprocess.PIPE, text=True)
+    recording = _watch_for(record, f"recording {GLOBAL_IDS_TOPIC}")  # the recorder has the fusion node
     try:
         sensor_topics = [t for cam in CAMERAS for t in (image_topic(cam), camera_info_topic(cam),
                                                         detections_topic(cam))]
-        _step(f"3/5 replaying the bag over DDS with /clock at {rate}x (the CPU trackers' pace on 2 cores)")
+        pace = (f"in lockstep with {GLOBAL_IDS_TOPIC} (each time step once the graph has answered the last), "
+                f"at most {rate}x" if lockstep else f"at {rate}x on the bag's clock")
+        _step(f"3/5 replaying the bag over DDS with /clock {pace}")
         # images wait for the monitor, their camera's tracker and the fusion node; detections for the
         # monitor and the tracker
         both = [f"{image_topic(cam)}=3" for cam in CAMERAS] + [f"{detections_topic(cam)}=2" for cam in CAMERAS]
+        deadline = time.monotonic() + 120.0
+        while not recording.wait(0.5):
+            if record.poll() is not None or launch.poll() is not None or time.monotonic() > deadline:
+                print(f"demo: the recorder did not subscribe to {GLOBAL_IDS_TOPIC} (is the graph up?)",
+                      file=sys.stderr)
+                return 1
         play = subprocess.run(_cli("play", str(input_bag), "--clock", "--rate", str(rate),
                                    "--wait-for-subscribers", "90", "--subscribers", *both,
-                                   "--topics", *sensor_topics))
+                                   "--topics", *sensor_topics,
+                                   *(["--lockstep", GLOBAL_IDS_TOPIC] if lockstep else [])))
         if play.returncode != 0:
             print("demo: play failed", file=sys.stderr)
             return 1
-        time.sleep(3.0)  # the trackers and the fusion node finish their last frame, the monitor reports
+        time.sleep(1.5 if lockstep else 3.0)  # the last frames (without lockstep), the nodes' last report
         if launch.poll() is not None:
             print(f"demo: the node graph died (status {launch.returncode})", file=sys.stderr)
             return 1

@@ -136,3 +136,95 @@ def test_loop_and_record_all(tmp_path: Path, background) -> None:
     assert set(source) <= set(recorded) and "/rosout" not in recorded
     images = "/cameras/front/image/compressed"
     assert len(recorded[images]) > 2 * len(source[images])  # several passes
+
+
+def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pattern_bag: Path) -> None:
+    """An answering node in this process echoes every image's header on /echo after a short
+    delay, except one: the replay never sends a newer image while one is unanswered, and the
+    missing answer costs one --lockstep-timeout and is counted."""
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import CompressedImage
+
+    from surround_reid_ros.io.messages import stamp_ns
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import CAMERAS, image_topic
+    from surround_reid_ros.runtime.session import ros_context
+
+    seen: list[tuple[str, int]] = []
+    waiting: dict[int, int] = {}  # stamp -> answers not sent yet
+    early: list[tuple[str, int]] = []  # images sent while an older one was unanswered
+    skipped = (CAMERAS[1], None)  # the 10th stamp's left image is never answered
+    lock = threading.Lock()
+    with ros_context():
+        node = rclpy.create_node("lockstep_echo")
+        echo = node.create_publisher(CompressedImage, "/echo", reliable_qos())
+        stamps: list[int] = []
+
+        def on_image(cam: str, msg: CompressedImage) -> None:
+            stamp = stamp_ns(msg.header)
+            with lock:
+                if stamp not in stamps:
+                    stamps.append(stamp)
+                if any(s < stamp for s in waiting):
+                    early.append((cam, stamp))
+                seen.append((cam, stamp))
+                if cam == skipped[0] and len(stamps) == 10:
+                    return
+                waiting[stamp] = waiting.get(stamp, 0) + 1
+            answer = CompressedImage(header=msg.header)
+
+            def send() -> None:
+                timer.cancel()
+                with lock:
+                    waiting[stamp] -= 1
+                    if not waiting[stamp]:
+                        del waiting[stamp]
+                echo.publish(answer)
+
+            timer = node.create_timer(0.02, send)
+
+        for cam in CAMERAS:
+            node.create_subscription(CompressedImage, image_topic(cam), lambda m, c=cam: on_image(c, m),
+                                     reliable_qos(100))
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        done = threading.Event()
+
+        def spin() -> None:
+            while not done.is_set():
+                executor.spin_once(timeout_sec=0.01)
+
+        spinner = threading.Thread(target=spin)
+        spinner.start()
+        try:
+            play = run_cli("play", pattern_bag, "--topics", *[image_topic(c) for c in CAMERAS],
+                           "--wait-for-subscribers", "30", "--lockstep", "/echo", "--lockstep-timeout", "1",
+                           "--quiet", timeout=60)
+        finally:
+            done.set()
+            spinner.join()
+            executor.remove_node(node)
+            node.destroy_node()
+    assert play.returncode == 0, play.stderr
+    images = 3 * 60  # 2 s at 30 fps, three cameras
+    assert len(seen) == images and not early, early
+    assert f"{images - 1} answered, 1 unanswered" in play.stderr, play.stderr
+    assert "1 message(s) unanswered on /echo after 1.0 s; going on" in play.stderr
+    waited = float(play.stderr.split("unanswered, ")[1].split(" s waiting")[0])
+    wall = float(play.stderr.split(" topics in ")[1].split(" s ")[0])
+    # the bag's pace stays the fastest (59 steps of 1/30 s), plus the one timeout
+    assert waited >= 1.0 and wall >= 59 / 30 + 1.0 - 1 / 30, (waited, wall)
+
+
+def test_play_lockstep_refuses_what_it_cannot_pace(pattern_bag: Path) -> None:
+    from surround_reid_ros.io.topics import image_topic
+
+    play = run_cli("play", pattern_bag, "--lockstep", image_topic("front"), "--quiet")
+    assert play.returncode == 2 and "is one of the topics replayed" in play.stderr, play.stderr
+    play = run_cli("play", pattern_bag, "--lockstep-on", image_topic("front"), "--quiet")
+    assert play.returncode == 2 and "--lockstep-on needs --lockstep" in play.stderr, play.stderr
+    play = run_cli("play", pattern_bag, "--lockstep", "/nobody", "--lockstep-timeout", "1", "--quiet")
+    assert play.returncode == 2 and "nobody publishes it after 1 s" in play.stderr, play.stderr

@@ -4,10 +4,17 @@ Messages are published exactly as stored (no decode / re-encode). Publishers
 are reliable keep-last, which matches both reliable and best-effort (sensor
 data) subscriptions. With ``clock`` the player also publishes /clock, so nodes
 with ``use_sim_time`` follow the bag's time.
+
+With ``lockstep`` the replay waits, before each new bag time, until the graph has answered every
+message of the ``lockstep_on`` topics published so far (one message with the same header stamp
+on the ``lockstep`` topic each: for this graph, one GlobalTrackArray per image). The graph then
+never falls behind and drops nothing, so what it outputs does not depend on the machine's speed;
+``rate`` stays the fastest the replay may go, and /clock holds while it waits.
 """
 
 from __future__ import annotations
 
+import struct
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -36,6 +43,9 @@ class PlayOptions:
     subscribers: dict[str, int] = field(default_factory=dict)  # topics that need more than one subscriber
     depth: int = 100
     progress: bool = True
+    lockstep: str | None = None  # the topic that answers each message of lockstep_on
+    lockstep_on: Sequence[str] | None = None  # default: the replayed image topics
+    lockstep_timeout_s: float = 10.0
 
     def validate(self) -> None:
         if not self.rate > 0:
@@ -44,6 +54,10 @@ class PlayOptions:
             raise UserError(f"--start must be >= 0, got {self.start_s}")
         if not self.clock_hz > 0:
             raise UserError(f"--clock-hz must be > 0, got {self.clock_hz}")
+        if not self.lockstep_timeout_s > 0:
+            raise UserError(f"--lockstep-timeout must be > 0, got {self.lockstep_timeout_s}")
+        if self.lockstep_on and not self.lockstep:
+            raise UserError("--lockstep-on needs --lockstep TOPIC (the topic that answers them)")
 
 
 @dataclass
@@ -52,10 +66,113 @@ class PlayStats:
     loops: int = 0
     wall_s: float = 0.0
     max_lag_s: float = 0.0  # worst lateness of a publish behind its scheduled time
+    answered: int = 0  # lockstep: messages the graph answered in time
+    unanswered: int = 0  # lockstep: messages given up on after lockstep_timeout_s
+    waited_s: float = 0.0  # lockstep: wall time spent waiting for answers
 
     @property
     def total(self) -> int:
         return sum(self.published.values())
+
+
+IMAGE_TYPES = ("sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image")
+
+
+def header_stamp_ns(data: bytes | memoryview) -> int:
+    """The header stamp of a CDR-serialized message whose first field is a std_msgs/Header
+    (the 4-byte encapsulation, then int32 sec and uint32 nanosec), read without a decode."""
+    endian = "<" if data[1] & 1 else ">"  # 0x0001 CDR little-endian, 0x0000 big-endian
+    sec, nanosec = struct.unpack_from(endian + "iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def _starts_with_header(msgtype: str) -> bool:
+    fields = message_class(msgtype).get_fields_and_field_types()
+    return next(iter(fields.items()), None) == ("header", "std_msgs/Header")
+
+
+class Lockstep:
+    """Counts the graph's answers to the messages published on the lockstep topics, by header
+    stamp, and waits for them; spins ``node`` itself (so ``node`` must be in no other executor)."""
+
+    def __init__(self, node: Node, topic: str, timeout_s: float) -> None:
+        self.node = node
+        self.topic = topic
+        self.timeout_s = timeout_s
+        self.outstanding: dict[int, int] = {}  # header stamp -> messages not answered yet
+        self.last_sent_ns: int | None = None  # bag time of the newest message waiting for its answer
+        self.answered = 0
+        self.unanswered = 0
+        self.subscription = None
+        self.executor = None
+
+    def connect(self, timeout_s: float, should_stop: Callable[[], bool]) -> None:
+        """Subscribe to the answer topic once the graph publishes it (its type is the graph's)."""
+        from rclpy.executors import SingleThreadedExecutor
+
+        deadline = time.monotonic() + timeout_s
+        msgtype = None
+        while msgtype is None:
+            types = dict(self.node.get_topic_names_and_types()).get(self.topic)
+            if types:
+                msgtype = types[0]
+            elif time.monotonic() > deadline or should_stop():
+                raise UserError(f"--lockstep {self.topic}: nobody publishes it after {timeout_s:.0f} s "
+                                f"(is the graph up?)")
+            else:
+                time.sleep(0.05)
+        if not _starts_with_header(msgtype):
+            raise UserError(f"--lockstep {self.topic}: its type {msgtype} does not begin with a std_msgs/Header")
+        self.subscription = self.node.create_subscription(message_class(msgtype), self.topic, self._on_answer,
+                                                          reliable_qos(1000))
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        while self.subscription.get_publisher_count() == 0:
+            if time.monotonic() > deadline or should_stop():
+                raise UserError(f"--lockstep {self.topic}: no publisher matched after {timeout_s:.0f} s")
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _on_answer(self, msg: object) -> None:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        left = self.outstanding.get(stamp)
+        if left is not None:
+            self.answered += 1
+            if left > 1:
+                self.outstanding[stamp] = left - 1
+            else:
+                del self.outstanding[stamp]
+
+    def sent(self, data: bytes | memoryview, bag_ns: int) -> None:
+        stamp = header_stamp_ns(data)
+        self.outstanding[stamp] = self.outstanding.get(stamp, 0) + 1
+        self.last_sent_ns = bag_ns
+
+    def due_before(self, bag_ns: int) -> bool:
+        """Whether messages of an earlier bag time still wait for their answers."""
+        return bool(self.outstanding) and self.last_sent_ns is not None and self.last_sent_ns < bag_ns
+
+    def wait(self, should_stop: Callable[[], bool]) -> float:
+        """Spin until every message sent is answered, or the timeout; the seconds waited."""
+        begin = time.monotonic()
+        deadline = begin + self.timeout_s
+        while self.outstanding and time.monotonic() < deadline and not should_stop():
+            self.executor.spin_once(timeout_sec=0.01)
+        if self.outstanding:
+            missed = sum(self.outstanding.values())
+            self.unanswered += missed
+            if not should_stop():
+                self.node.get_logger().warning(f"play: {missed} message(s) unanswered on {self.topic} after "
+                                               f"{self.timeout_s:.1f} s; going on")
+            self.outstanding.clear()
+        self.last_sent_ns = None
+        return time.monotonic() - begin
+
+    def close(self) -> None:
+        if self.executor is not None:
+            self.executor.remove_node(self.node)
+            self.executor.shutdown()
+        if self.subscription is not None:
+            self.node.destroy_subscription(self.subscription)
 
 
 class BagPlayer:
@@ -86,6 +203,19 @@ class BagPlayer:
                 raise BagError(f"cannot play {topic}: message type {self.types[topic]} is not installed") from None
             self.publishers[topic] = node.create_publisher(cls, topic, reliable_qos(options.depth))
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, reliable_qos()) if options.clock else None
+        self.lockstep_on: set[str] = set()
+        if options.lockstep:
+            if options.lockstep in self.topics:
+                raise UserError(f"--lockstep {options.lockstep} is one of the topics replayed; name the graph's output")
+            on = list(options.lockstep_on or [t for t in self.topics if self.types[t] in IMAGE_TYPES])
+            if not on:
+                raise UserError("--lockstep: no image topic is replayed; name the answered topics with --lockstep-on")
+            for topic in on:
+                if topic not in self.publishers:
+                    raise UserError(f"--lockstep-on {topic} is not among the topics replayed")
+                if not _starts_with_header(self.types[topic]):
+                    raise UserError(f"--lockstep-on {topic}: its type {self.types[topic]} has no leading header")
+            self.lockstep_on = set(on)
 
     def _waiting_for(self) -> list[str]:
         want = self.options.subscribers
@@ -113,6 +243,23 @@ class BagPlayer:
         if opts.wait_for_subscribers_s > 0 and not self.wait_for_subscribers(should_stop):
             self.node.get_logger().warning(f"too few subscribers after {opts.wait_for_subscribers_s:.1f} s on: "
                                            f"{self._waiting_for()}")
+        lockstep = None
+        if opts.lockstep:
+            lockstep = Lockstep(self.node, opts.lockstep, opts.lockstep_timeout_s)
+            try:
+                lockstep.connect(max(opts.wait_for_subscribers_s, opts.lockstep_timeout_s), should_stop)
+            except BaseException:
+                lockstep.close()
+                raise
+        try:
+            return self._play(stats, lockstep, should_stop)
+        finally:
+            if lockstep is not None:
+                stats.answered, stats.unanswered = lockstep.answered, lockstep.unanswered
+                lockstep.close()
+
+    def _play(self, stats: PlayStats, lockstep: Lockstep | None, should_stop: Callable[[], bool]) -> PlayStats:
+        opts = self.options
         begin = time.monotonic()
         clock_period = 1.0 / opts.clock_hz
         first_ns = self.start_ns + int(opts.start_s * 1e9)
@@ -123,6 +270,12 @@ class BagPlayer:
                 next_clock = loop_begin
                 last_report = loop_begin
                 for msg in iter_raw(reader, self.topics, start_ns=first_ns):
+                    if lockstep is not None and lockstep.due_before(msg.timestamp_ns):
+                        stats.waited_s += lockstep.wait(should_stop)
+                        late = time.monotonic() - (loop_begin + (msg.timestamp_ns - first_ns) / 1e9 / opts.rate)
+                        if late > 0:  # answered after this message was due: the schedule (and /clock) go on from now
+                            loop_begin += late
+                            next_clock += late
                     due = loop_begin + (msg.timestamp_ns - first_ns) / 1e9 / opts.rate
                     while True:
                         now = time.monotonic()
@@ -140,6 +293,8 @@ class BagPlayer:
                     self._publish_clock(msg.timestamp_ns)
                     self.publishers[msg.topic].publish(msg.data)
                     stats.published[msg.topic] += 1
+                    if lockstep is not None and msg.topic in self.lockstep_on:
+                        lockstep.sent(msg.data, msg.timestamp_ns)
                     if opts.progress and now - last_report >= 2.0:
                         last_report = now
                         done = (msg.timestamp_ns - self.start_ns) / 1e9
@@ -147,6 +302,8 @@ class BagPlayer:
                               file=sys.stderr, flush=True)
             finally:
                 reader.close()
+            if lockstep is not None:  # the bag's last frames are answered before a loop or the end
+                stats.waited_s += lockstep.wait(should_stop)
             stats.loops += 1
             if not opts.loop or should_stop():
                 break
