@@ -70,9 +70,12 @@ def test_tracker_node_publishes_tracklets_per_frame(front_bag: Path, tmp_path: P
                      "--quiet")
     launch.wait_for("graph up", timeout=60)
     rec.wait_for(f"recording {tracklets_topic('front')}", timeout=60)  # the recorder is ready before replay
-    play = run_cli("play", front_bag, "--rate", "0.25", "--wait-for-subscribers", "60", "--quiet", timeout=120)
+    # in lockstep with the node's tracklets: every frame is tracked, whatever the test machine's speed
+    play = run_cli("play", front_bag, "--wait-for-subscribers", "60", "--quiet",
+                   "--lockstep", tracklets_topic("front"), timeout=120)
     assert play.returncode == 0, play.stderr
-    time.sleep(3.0)
+    assert " answered, 0 unanswered" in play.stderr, play.stderr
+    time.sleep(1.5)  # the node's next /diagnostics
     assert launch.stop() == 0, launch.output()
     assert rec.stop() == 0
     image_stamps = []
@@ -96,7 +99,7 @@ def test_tracker_node_publishes_tracklets_per_frame(front_bag: Path, tmp_path: P
         wheels += [(w.u, w.v, w.visibility) for t in msg.tracklets for w in (t.front_wheel, t.rear_wheel)]
     reader.close()
     assert set(stamps) <= set(image_stamps)  # every tracklet array carries its image's stamp
-    assert len(stamps) >= 0.8 * len(image_stamps)  # at 0.25x the node keeps up (frames dropped are counted)
+    assert len(stamps) == len(image_stamps)  # none dropped
     assert stamps == sorted(stamps) and ids
     assert int(status["skipped_detections"]) >= 1  # the NaN box was counted and skipped
     assert int(status["frames_tracked"]) == len(stamps)

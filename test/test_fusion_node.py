@@ -87,10 +87,15 @@ def test_fusion_node_publishes_consistent_global_ids(tracklet_bag: Path, tmp_pat
     rec = background("record", "record", tmp_path / "out", "--topics", GLOBAL_IDS_TOPIC, "/diagnostics", "--quiet")
     launch.wait_for("graph up", timeout=60)
     rec.wait_for(f"recording {GLOBAL_IDS_TOPIC}", timeout=60)
-    play = run_cli("play", tracklet_bag, "--rate", "0.5", "--wait-for-subscribers", "60", "--quiet",
-                   "--topics", *[t for c in CAMERAS for t in (image_topic(c), tracklets_topic(c))], timeout=120)
+    # in lockstep: each tracklet array is answered by its global ids before the next bag time, but
+    # the late one, which the node drops (given up on after the timeout)
+    play = run_cli("play", tracklet_bag, "--wait-for-subscribers", "60", "--quiet",
+                   "--topics", *[t for c in CAMERAS for t in (image_topic(c), tracklets_topic(c))],
+                   "--lockstep", GLOBAL_IDS_TOPIC, "--lockstep-on", *[tracklets_topic(c) for c in CAMERAS],
+                   "--lockstep-timeout", "2", timeout=120)
     assert play.returncode == 0, play.stderr
-    time.sleep(2.5)
+    assert " answered, 1 unanswered" in play.stderr, play.stderr
+    time.sleep(1.5)  # the node's next /diagnostics
     assert launch.stop() == 0, launch.output()
     assert rec.stop() == 0
 
