@@ -145,13 +145,12 @@ def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pa
     import threading
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import CompressedImage
 
     from surround_reid_ros.io.messages import stamp_ns
     from surround_reid_ros.io.qos import reliable_qos
     from surround_reid_ros.io.topics import CAMERAS, image_topic
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.runtime.session import ros_context, spinning
 
     seen: list[tuple[str, int]] = []
     waiting: dict[int, int] = {}  # stamp -> answers not sent yet
@@ -189,24 +188,12 @@ def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pa
         for cam in CAMERAS:
             node.create_subscription(CompressedImage, image_topic(cam), lambda m, c=cam: on_image(c, m),
                                      reliable_qos(100))
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        done = threading.Event()
-
-        def spin() -> None:
-            while not done.is_set():
-                executor.spin_once(timeout_sec=0.01)
-
-        spinner = threading.Thread(target=spin)
-        spinner.start()
         try:
-            play = run_cli("play", pattern_bag, "--topics", *[image_topic(c) for c in CAMERAS],
-                           "--wait-for-subscribers", "30", "--lockstep", "/echo", "--lockstep-timeout", "1",
-                           "--quiet", timeout=60)
+            with spinning(node, 0.01):
+                play = run_cli("play", pattern_bag, "--topics", *[image_topic(c) for c in CAMERAS],
+                               "--wait-for-subscribers", "30", "--lockstep", "/echo", "--lockstep-timeout", "1",
+                               "--quiet", timeout=60)
         finally:
-            done.set()
-            spinner.join()
-            executor.remove_node(node)
             node.destroy_node()
     assert play.returncode == 0, play.stderr
     images = 3 * 60  # 2 s at 30 fps, three cameras

@@ -29,6 +29,7 @@ from surround_reid_ros.evaluation.report import format_table
 from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, detections_topic, image_topic
 from surround_reid_ros.runtime.graph import usable_cpus
 from surround_reid_ros.runtime.memory import mib, process_memory, process_name, process_tree
+from surround_reid_ros.runtime.session import spinning
 
 LAYOUTS = {"one": "one process", "processes": "one process per node"}
 
@@ -94,7 +95,6 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
     pipe: nodes that log into a pipe nobody reads block)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import CompressedImage
 
     from surround_reid_msgs.msg import GlobalTrackArray
@@ -142,47 +142,35 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
         node.create_subscription(CompressedImage, image_topic(cam), lambda m, c=cam: on_image(c, m), sensor_qos())
     global_ids = node.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC, on_global, reliable_qos(1000))
     node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics, reliable_qos(100))
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    done = threading.Event()
-
-    def spin() -> None:
-        while not done.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    spinner = threading.Thread(target=spin, daemon=True)
-    spinner.start()
     try:
-        # up: every node reports on /diagnostics (so it is built and spinning, its subscriptions
-        # made) and the global ids reach the probe; the replay then waits for each topic's readers
-        deadline = time.monotonic() + startup_s
-        while global_ids.get_publisher_count() == 0 or len(node_inputs) < len(nodes):
-            if graph.poll() is not None or time.monotonic() > deadline:
+        with spinning(node, 0.05):
+            # up: every node reports on /diagnostics (so it is built and spinning, its subscriptions
+            # made) and the global ids reach the probe; the replay then waits for each topic's readers
+            deadline = time.monotonic() + startup_s
+            while global_ids.get_publisher_count() == 0 or len(node_inputs) < len(nodes):
+                if graph.poll() is not None or time.monotonic() > deadline:
+                    log.seek(0)
+                    raise RuntimeError(f"the graph did not come up: {log.read()[-2000:]}")
+                time.sleep(0.2)
+            topics = [t for cam in CAMERAS for t in (image_topic(cam), detections_topic(cam))]
+            with lock:
+                readers = {t: sum(t in inputs for inputs in node_inputs.values()) for t in topics}
+            readers.update({image_topic(cam): readers[image_topic(cam)] + 1 for cam in CAMERAS})  # and the probe
+            player = BagPlayer(node, bag, PlayOptions(rate=rate, topics=topics, wait_for_subscribers_s=60.0,
+                                                      subscribers=readers, progress=False))
+            stats = player.play(lambda: False)
+            run.offered = stats.published.get(image_topic(CAMERAS[0]), 0) * len(CAMERAS)
+            run.play_s = stats.wall_s
+            _drain(run, lock, last_global, quiet_s, first_output_s)
+            if run.fused == 0:
                 log.seek(0)
-                raise RuntimeError(f"the graph did not come up: {log.read()[-2000:]}")
-            time.sleep(0.2)
-        topics = [t for cam in CAMERAS for t in (image_topic(cam), detections_topic(cam))]
-        with lock:
-            readers = {t: sum(t in inputs for inputs in node_inputs.values()) for t in topics}
-        readers.update({image_topic(cam): readers[image_topic(cam)] + 1 for cam in CAMERAS})  # and the probe
-        player = BagPlayer(node, bag, PlayOptions(rate=rate, topics=topics, wait_for_subscribers_s=60.0,
-                                                  subscribers=readers, progress=False))
-        stats = player.play(lambda: False)
-        run.offered = stats.published.get(image_topic(CAMERAS[0]), 0) * len(CAMERAS)
-        run.play_s = stats.wall_s
-        _drain(run, lock, last_global, quiet_s, first_output_s)
-        if run.fused == 0:
-            log.seek(0)
-            raise RuntimeError(f"the graph published no global ids in {first_output_s:g} s after the replay: "
-                               f"{log.read()[-2000:]}")
-        with lock:
-            first_image = min(seen_image.values(), default=0.0)
-            run.out_s = max(last_global[0] - first_image, 0.0)
-        run.memory = graph_memory(graph.pid, "launcher" if processes else "graph")
+                raise RuntimeError(f"the graph published no global ids in {first_output_s:g} s after the replay: "
+                                   f"{log.read()[-2000:]}")
+            with lock:
+                first_image = min(seen_image.values(), default=0.0)
+                run.out_s = max(last_global[0] - first_image, 0.0)
+            run.memory = graph_memory(graph.pid, "launcher" if processes else "graph")
     finally:
-        done.set()
-        spinner.join(timeout=2.0)
-        executor.remove_node(node)
         node.destroy_node()
         if graph.poll() is None:
             graph.send_signal(signal.SIGINT)

@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from types import FrameType
 
 import rclpy
+import rclpy.node
 from rclpy.signals import SignalHandlerOptions
 
 
@@ -54,3 +55,28 @@ def ros_context(args: Sequence[str] | None = None) -> Iterator[None]:
     finally:
         if rclpy.ok():
             rclpy.shutdown()
+
+
+@contextmanager
+def spinning(node: rclpy.node.Node, period_s: float = 0.02) -> Iterator[None]:
+    """Spin ``node`` on an executor of its own in a background thread for the with-block (a probe
+    whose callbacks must run while the calling thread replays or waits)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    done = threading.Event()
+
+    def spin() -> None:
+        while not done.is_set():
+            executor.spin_once(timeout_sec=period_s)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    try:
+        yield
+    finally:
+        done.set()
+        spinner.join(timeout=2.0)
+        executor.remove_node(node)
+        executor.shutdown()
