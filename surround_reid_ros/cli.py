@@ -647,7 +647,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         layouts = ("processes",) if args.processes else tuple(args.layouts or ["one"])
         if len(set(layouts)) != len(layouts):
             raise UserError(f"--layouts names a layout twice: {' '.join(layouts)}")
-        print(bench_graph(Path(bag), tuple(args.rates), args.params, layouts=layouts))
+        print(bench_graph(Path(bag), tuple(args.rates), args.params, layouts=layouts, lockstep=args.lockstep))
         return 0
     raise UserError(f"unknown benchmark {args.target!r}")
 
@@ -972,6 +972,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--layouts", nargs="+", choices=["one", "processes"],
                    help="graph: the layouts to run, rate by rate alternately: one (every node in one process, "
                         "the default) and/or processes (one per node); two print their ratios as well")
+    p.add_argument("--lockstep", action="store_true",
+                   help="graph: a last run per layout replayed in lockstep with the global ids (play --lockstep: "
+                        "as fast as the graph answers, nothing dropped): its capacity, and its latency when never "
+                        "behind")
     p.add_argument("--configs", nargs="+", default=["light", "resnet50"], choices=["light", "resnet50"],
                    help="tracker: network configurations")
     p.add_argument("--targets", nargs="+", type=int, default=[1, 4, 8, 16], help="tracker: targets per frame")

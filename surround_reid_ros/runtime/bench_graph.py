@@ -8,6 +8,9 @@ throughput is the global-id frames per second of wall time, beside the rate fram
 at. Frames the graph dropped to keep up are counted, not timed. Memory is the peak resident memory
 of the graph's processes at the end of the run (each process's own peak, summed). Each replay rate
 is one run per layout; with two layouts the runs alternate and a table of their ratios follows.
+With ``lockstep`` a last run per layout replays in lockstep with the global ids (``play
+--lockstep``: each time step once the graph has answered the last, as fast as it answers): the
+graph's capacity with nothing dropped, and its latency when it is never behind.
 """
 
 from __future__ import annotations
@@ -32,11 +35,13 @@ from surround_reid_ros.runtime.memory import mib, process_memory, process_name, 
 from surround_reid_ros.runtime.session import spinning
 
 LAYOUTS = {"one": "one process", "processes": "one process per node"}
+LOCKSTEP_RATE = 100.0  # the fastest a lockstep replay may go: in practice the graph's pace
 
 
 @dataclass
 class GraphRun:
     rate: float
+    lockstep: bool = False  # replayed in lockstep with the global ids (rate: only a cap)
     offered: int = 0  # camera frames replayed
     fused: int = 0  # GlobalTrackArray messages received
     play_s: float = 0.0  # wall time of the replay
@@ -52,11 +57,15 @@ class GraphRun:
         return float(np.percentile(self.latencies_ms, q)) if self.latencies_ms else float("nan")
 
     @property
+    def label(self) -> str:
+        return "lockstep" if self.lockstep else f"{self.rate:g}x"
+
+    @property
     def peak_memory(self) -> int | None:
         return sum(self.memory.values()) if self.memory else None
 
     def row(self) -> list[str]:
-        return [f"{self.rate:g}x", str(self.offered), str(self.fused), f"{self.fused / max(1, self.offered):.2f}",
+        return [self.label, str(self.offered), str(self.fused), f"{self.fused / max(1, self.offered):.2f}",
                 f"{self.offered / max(self.play_s, 1e-9):.1f}", f"{self.out_hz:.1f}",
                 f"{self.latency_ms(50):.0f}", f"{self.latency_ms(99):.0f}", mib(self.peak_memory)]
 
@@ -90,9 +99,10 @@ def _drain(run: GraphRun, lock: threading.Lock, last_global: list[float], quiet_
 
 
 def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, processes: bool,
-              log: IO[str], quiet_s: float = 5.0, first_output_s: float = 60.0) -> GraphRun:
+              log: IO[str], quiet_s: float = 5.0, first_output_s: float = 60.0, lockstep: bool = False) -> GraphRun:
     """One replay through a freshly launched graph; the graph's log goes to ``log`` (a file, not a
-    pipe: nodes that log into a pipe nobody reads block)."""
+    pipe: nodes that log into a pipe nobody reads block). In ``lockstep`` the replay is paced by
+    the global ids, on a node of its own (the lockstep spins its node; the probe's is spun here)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import CompressedImage
@@ -109,7 +119,7 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
     cmd = [sys.executable, "-m", "surround_reid_ros", "launch", *(["--params", str(params)] if params else []),
            *(["--processes"] if processes else [])]
     graph = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log, text=True)
-    run = GraphRun(rate)
+    run = GraphRun(LOCKSTEP_RATE if lockstep else rate, lockstep)
     seen_image: dict[tuple[str, int], float] = {}
     last_global = [0.0]
     node = rclpy.create_node("surround_reid_bench_probe")
@@ -156,9 +166,14 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
             with lock:
                 readers = {t: sum(t in inputs for inputs in node_inputs.values()) for t in topics}
             readers.update({image_topic(cam): readers[image_topic(cam)] + 1 for cam in CAMERAS})  # and the probe
-            player = BagPlayer(node, bag, PlayOptions(rate=rate, topics=topics, wait_for_subscribers_s=60.0,
-                                                      subscribers=readers, progress=False))
-            stats = player.play(lambda: False)
+            options = PlayOptions(rate=run.rate, topics=topics, wait_for_subscribers_s=60.0, subscribers=readers,
+                                  progress=False, lockstep=GLOBAL_IDS_TOPIC if lockstep else None)
+            player_node = rclpy.create_node("surround_reid_bench_player") if lockstep else node
+            try:
+                stats = BagPlayer(player_node, bag, options).play(lambda: False)
+            finally:
+                if player_node is not node:
+                    player_node.destroy_node()
             run.offered = stats.published.get(image_topic(CAMERAS[0]), 0) * len(CAMERAS)
             run.play_s = stats.wall_s
             _drain(run, lock, last_global, quiet_s, first_output_s)
@@ -189,10 +204,11 @@ def _ratio(a: float | None, b: float | None, digits: int = 2) -> str:
 
 
 def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None, startup_s: float = 120.0,
-                layouts: tuple[str, ...] = ("one",)) -> str:
+                layouts: tuple[str, ...] = ("one",), lockstep: bool = False) -> str:
     """One run per replay rate and layout: ``one``, all nodes on one executor in one process
     (``launch``'s default), ``processes``, one process per node (``launch --processes``). Two
-    layouts run alternately, rate by rate, and their ratios (the second over the first) follow."""
+    layouts run alternately, rate by rate, and their ratios (the second over the first) follow.
+    ``lockstep`` adds a last run per layout paced by the graph's global ids."""
     from surround_reid_ros.io.bag import open_reader
     from surround_reid_ros.runtime.session import ros_context
 
@@ -203,11 +219,13 @@ def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None,
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     runs: dict[str, list[GraphRun]] = {name: [] for name in layouts}
     with ros_context():
-        for rate in rates:
+        for rate in [*rates, *([None] if lockstep else [])]:
             for name in layouts:
-                print(f"bench graph: replaying {bag} at {rate:g}x, {LAYOUTS[name]} ...", file=sys.stderr, flush=True)
+                pace = f"at {rate:g}x" if rate is not None else "in lockstep with the global ids"
+                print(f"bench graph: replaying {bag} {pace}, {LAYOUTS[name]} ...", file=sys.stderr, flush=True)
                 with tempfile.TemporaryFile(mode="w+") as log:
-                    runs[name].append(_run_once(bag, rate, params, startup_s, name == "processes", log))
+                    runs[name].append(_run_once(bag, rate or LOCKSTEP_RATE, params, startup_s, name == "processes",
+                                                log, lockstep=rate is None))
     import torch
 
     where = "GPU available to the graph" if torch.cuda.is_available() else "CPU only"
@@ -218,11 +236,12 @@ def bench_graph(bag: Path, rates: tuple[float, ...], params: Path | None = None,
                                 f"whole graph, image -> global ids ({usable_cpus()} CPUs, {where}, {LAYOUTS[name]})"))
         last = runs[name][-1]
         if last.memory:
-            out.append(f"peak resident memory by process at {last.rate:g}x (MiB): "
+            pace = "in lockstep" if last.lockstep else f"at {last.label}"
+            out.append(f"peak resident memory by process {pace} (MiB): "
                        + ", ".join(f"{p} {mib(v)}" for p, v in last.memory.items()) + "\n")
     if len(layouts) == 2:
         first, second = (runs[name] for name in layouts)
-        rows = [[f"{a.rate:g}x", _ratio(b.fused / max(1, b.offered), a.fused / max(1, a.offered)),
+        rows = [[a.label, _ratio(b.fused / max(1, b.offered), a.fused / max(1, a.offered)),
                  _ratio(b.out_hz, a.out_hz), _ratio(b.latency_ms(50), a.latency_ms(50)),
                  _ratio(b.latency_ms(99), a.latency_ms(99)), _ratio(b.peak_memory, a.peak_memory)]
                 for a, b in zip(first, second, strict=True)]
