@@ -138,10 +138,12 @@ def test_loop_and_record_all(tmp_path: Path, background) -> None:
     assert len(recorded[images]) > 2 * len(source[images])  # several passes
 
 
-def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pattern_bag: Path) -> None:
-    """An answering node in this process echoes every image's header on /echo after a short
-    delay, except one: the replay never sends a newer image while one is unanswered, and the
-    missing answer costs one --lockstep-timeout and is counted."""
+def _play_against_an_echo(bag: Path, *play_args: str, skip_step: int | None = None,
+                          restamp_ns: int = 0) -> tuple[object, list[tuple[str, int]], list[tuple[str, int]]]:
+    """``play --lockstep /echo`` against a node in this process that answers every image with its
+    header on /echo 20 ms later (but the left image of time step ``skip_step``; stamps moved by
+    ``restamp_ns``): the play's result, the images seen, and those that came while an older one
+    was still unanswered."""
     import threading
 
     import rclpy
@@ -154,13 +156,12 @@ def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pa
 
     seen: list[tuple[str, int]] = []
     waiting: dict[int, int] = {}  # stamp -> answers not sent yet
-    early: list[tuple[str, int]] = []  # images sent while an older one was unanswered
-    skipped = (CAMERAS[1], None)  # the 10th stamp's left image is never answered
+    early: list[tuple[str, int]] = []
+    stamps: list[int] = []
     lock = threading.Lock()
     with ros_context():
         node = rclpy.create_node("lockstep_echo")
         echo = node.create_publisher(CompressedImage, "/echo", reliable_qos())
-        stamps: list[int] = []
 
         def on_image(cam: str, msg: CompressedImage) -> None:
             stamp = stamp_ns(msg.header)
@@ -170,10 +171,11 @@ def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pa
                 if any(s < stamp for s in waiting):
                     early.append((cam, stamp))
                 seen.append((cam, stamp))
-                if cam == skipped[0] and len(stamps) == 10:
+                if cam == "left" and len(stamps) == skip_step:
                     return
                 waiting[stamp] = waiting.get(stamp, 0) + 1
             answer = CompressedImage(header=msg.header)
+            answer.header.stamp.nanosec = (answer.header.stamp.nanosec + restamp_ns) % 1_000_000_000
 
             def send() -> None:
                 timer.cancel()
@@ -190,11 +192,18 @@ def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pa
                                      reliable_qos(100))
         try:
             with spinning(node, 0.01):
-                play = run_cli("play", pattern_bag, "--topics", *[image_topic(c) for c in CAMERAS],
-                               "--wait-for-subscribers", "30", "--lockstep", "/echo", "--lockstep-timeout", "1",
-                               "--quiet", timeout=60)
+                play = run_cli("play", bag, "--topics", *[image_topic(c) for c in CAMERAS],
+                               "--wait-for-subscribers", "30", "--lockstep", "/echo", *play_args, "--quiet",
+                               timeout=60)
         finally:
             node.destroy_node()
+    return play, seen, early
+
+
+def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pattern_bag: Path) -> None:
+    """The replay never sends a newer image while one is unanswered; the missing answer costs one
+    --lockstep-timeout and is counted."""
+    play, seen, early = _play_against_an_echo(pattern_bag, "--lockstep-timeout", "1", skip_step=10)
     assert play.returncode == 0, play.stderr
     images = 3 * 60  # 2 s at 30 fps, three cameras
     assert len(seen) == images and not early, early
@@ -204,6 +213,16 @@ def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pa
     wall = float(play.stderr.split(" topics in ")[1].split(" s ")[0])
     # the bag's pace stays the fastest (59 steps of 1/30 s), plus the one timeout
     assert waited >= 1.0 and wall >= 59 / 30 + 1.0 - 1 / 30, (waited, wall)
+
+
+def test_play_in_lockstep_says_when_the_answers_carry_other_stamps(pattern_bag: Path) -> None:
+    """Answers stamped otherwise than their source (here 1 ns later) never count: each step waits
+    out the timeout, and the warning names the likely cause."""
+    play, seen, _ = _play_against_an_echo(pattern_bag, "--start", "1.8", "--lockstep-timeout", "0.2",
+                                          restamp_ns=1)
+    assert play.returncode == 0, play.stderr
+    assert seen and f"0 answered, {len(seen)} unanswered" in play.stderr, play.stderr
+    assert "carried a stamp that no waiting message had: does /echo keep its source's header stamp?" in play.stderr
 
 
 def test_play_lockstep_refuses_what_it_cannot_pace(pattern_bag: Path) -> None:

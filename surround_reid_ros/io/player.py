@@ -103,6 +103,7 @@ class Lockstep:
         self.last_sent_ns: int | None = None  # bag time of the newest message waiting for its answer
         self.answered = 0
         self.unanswered = 0
+        self.stray = 0  # answers whose stamp no waiting message had (late, or stamped otherwise)
         self.subscription = None
         self.executor = None
 
@@ -135,7 +136,9 @@ class Lockstep:
     def _on_answer(self, msg: object) -> None:
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         left = self.outstanding.get(stamp)
-        if left is not None:
+        if left is None:
+            self.stray += 1
+        else:
             self.answered += 1
             if left > 1:
                 self.outstanding[stamp] = left - 1
@@ -161,8 +164,10 @@ class Lockstep:
             missed = sum(self.outstanding.values())
             self.unanswered += missed
             if not should_stop():
+                stray = (f" ({self.stray} answer(s) so far carried a stamp that no waiting message had: "
+                         f"does {self.topic} keep its source's header stamp?)" if self.stray else "")
                 self.node.get_logger().warning(f"play: {missed} message(s) unanswered on {self.topic} after "
-                                               f"{self.timeout_s:.1f} s; going on")
+                                               f"{self.timeout_s:.1f} s; going on{stray}")
             self.outstanding.clear()
         self.last_sent_ns = None
         return time.monotonic() - begin
