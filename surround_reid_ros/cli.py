@@ -120,6 +120,26 @@ def cmd_launch(args: argparse.Namespace) -> int:
     return run(graph, stop, use_sim_time=args.use_sim_time)
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from surround_reid_ros.runtime.replay import replay_bag
+    from surround_reid_ros.runtime.session import StopFlag
+
+    stop = StopFlag()
+    stop.install()
+    result = replay_bag(args.bag, args.out, params=args.params, processes=args.processes, rate=args.rate,
+                        lockstep=not args.no_lockstep, progress=not args.quiet, should_stop=stop.is_set)
+    stats = result.stats
+    print(f"replay: played {stats.total} messages on {len(result.played)} topics in {stats.wall_s:.1f} s"
+          + (f", {stats.answered} images answered, {stats.unanswered} unanswered" if not args.no_lockstep else ""),
+          file=sys.stderr)
+    if not result.ok:
+        print(f"replay: launch exited {result.launch_status}, record exited {result.record_status}", file=sys.stderr)
+        return 1
+    print(f"replay: the graph's outputs are in {result.out}; score them with: "
+          f"surround-reid eval {result.out} --gt {args.bag}", file=sys.stderr)
+    return 0
+
+
 def cmd_node(args: argparse.Namespace) -> int:
     from surround_reid_ros.runtime.launcher import run_single_node
 
@@ -738,6 +758,19 @@ def build_parser() -> argparse.ArgumentParser:
                                                "(default: the package's params/graph.yaml)")
     p.add_argument("--processes", action="store_true", help="one process per node instead of one executor")
     p.add_argument("--use-sim-time", action="store_true", help="every node follows /clock")
+
+    p = add("replay", cmd_replay, "Replay a bag through the node graph over DDS and record its outputs "
+                                  "(launch, record and play in one; in lockstep with the global ids by default).")
+    p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file with the camera topics")
+    p.add_argument("--out", type=Path, required=True, help="bag directory to create with the graph's outputs")
+    p.add_argument("--params", type=Path, help="params file of the graph (default: the package's params/graph.yaml)")
+    p.add_argument("--processes", action="store_true", help="one process per node instead of one executor")
+    p.add_argument("--rate", type=_positive, default=1.0,
+                   help="fastest replay speed (default 1.0); in lockstep the graph sets the pace below it")
+    p.add_argument("--no-lockstep", action="store_true",
+                   help="replay on the bag's clock at --rate without waiting for the global ids, as a vehicle's "
+                        "cameras would: the graph drops what it cannot keep up with")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
 
     p = add("node", cmd_node, "Run one node of the graph by type (what launch --processes starts).")
     p.add_argument("type", help="node type, e.g. sensor_monitor, or module:Class")

@@ -17,57 +17,19 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
-import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
+from surround_reid_ros.errors import UserError
 from surround_reid_ros.io.bag import summarize
 from surround_reid_ros.io.diagnostics import format_memory, last_statuses, memory_over_time, read_diagnostics
-from surround_reid_ros.io.topics import (
-    CAMERAS,
-    DIAGNOSTICS_TOPIC,
-    GLOBAL_IDS_TOPIC,
-    camera_info_topic,
-    detections_topic,
-    image_topic,
-    tracklets_topic,
-)
-
-
-def _cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "surround_reid_ros", *args]
+from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, image_topic
+from surround_reid_ros.runtime.replay import replay_bag
+from surround_reid_ros.runtime.session import StopFlag
 
 
 def _step(text: str) -> None:
     print(f"\n== {text}", flush=True)
-
-
-def _stop(proc: subprocess.Popen[bytes], name: str, timeout: float = 10.0) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        print(f"demo: {name} did not stop in {timeout:.0f} s; killing it", file=sys.stderr)
-        proc.kill()
-        return proc.wait()
-
-
-def _watch_for(proc: subprocess.Popen[str], text: str) -> threading.Event:
-    """Pass ``proc``'s stderr through, and set the event returned once a line holds ``text``."""
-    seen = threading.Event()
-
-    def pump() -> None:
-        for line in proc.stderr:
-            sys.stderr.write(line)
-            if text in line:
-                seen.set()
-
-    threading.Thread(target=pump, daemon=True).start()
-    return seen
 
 
 def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", seed: int = 1, rate: float = 1.0,
@@ -92,44 +54,24 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
     print(summarize(input_bag).format())
 
     _step("2/5 starting the node graph (surround-reid launch --use-sim-time: sensor monitor, three camera "
-          "trackers and the fusion node on one executor) and the recorder")
-    launch = subprocess.Popen(_cli("launch", "--use-sim-time"))
-    outputs = [DIAGNOSTICS_TOPIC, GLOBAL_IDS_TOPIC] + [tracklets_topic(cam) for cam in CAMERAS]
-    record = subprocess.Popen(_cli("record", str(recorded), "--topics", *outputs, "--quiet"),
-                              stderr=subprocess.PIPE, text=True)
-    recording = _watch_for(record, f"recording {GLOBAL_IDS_TOPIC}")  # the recorder has the fusion node
+          "trackers and the fusion node on one executor) and the recorder (surround-reid replay does 2-3)")
+    pace = (f"in lockstep with {GLOBAL_IDS_TOPIC} (each time step once the graph has answered the last), "
+            f"at most {rate}x" if lockstep else f"at {rate}x on the bag's clock")
+    stop = StopFlag()
+    stop.install()
     try:
-        sensor_topics = [t for cam in CAMERAS for t in (image_topic(cam), camera_info_topic(cam),
-                                                        detections_topic(cam))]
-        pace = (f"in lockstep with {GLOBAL_IDS_TOPIC} (each time step once the graph has answered the last), "
-                f"at most {rate}x" if lockstep else f"at {rate}x on the bag's clock")
-        _step(f"3/5 replaying the bag over DDS with /clock {pace}")
-        # images wait for the monitor, their camera's tracker and the fusion node; detections for the
-        # monitor and the tracker
-        both = [f"{image_topic(cam)}=3" for cam in CAMERAS] + [f"{detections_topic(cam)}=2" for cam in CAMERAS]
-        deadline = time.monotonic() + 120.0
-        while not recording.wait(0.5):
-            if record.poll() is not None or launch.poll() is not None or time.monotonic() > deadline:
-                print(f"demo: the recorder did not subscribe to {GLOBAL_IDS_TOPIC} (is the graph up?)",
-                      file=sys.stderr)
-                return 1
-        play = subprocess.run(_cli("play", str(input_bag), "--clock", "--rate", str(rate),
-                                   "--wait-for-subscribers", "90", "--subscribers", *both,
-                                   "--topics", *sensor_topics,
-                                   *(["--lockstep", GLOBAL_IDS_TOPIC] if lockstep else [])))
-        if play.returncode != 0:
-            print("demo: play failed", file=sys.stderr)
-            return 1
-        time.sleep(1.5 if lockstep else 3.0)  # the last frames (without lockstep), the nodes' last report
-        if launch.poll() is not None:
-            print(f"demo: the node graph died (status {launch.returncode})", file=sys.stderr)
-            return 1
-    finally:
-        launch_status = _stop(launch, "launch")
-        record_status = _stop(record, "record")
-    if launch_status != 0 or record_status != 0:
-        print(f"demo: launch exited {launch_status}, record exited {record_status}", file=sys.stderr)
+        result = replay_bag(input_bag, recorded, rate=rate, lockstep=lockstep, should_stop=stop.is_set,
+                            on_ready=lambda: _step(f"3/5 replaying the bag over DDS with /clock {pace}"))
+    except UserError as exc:
+        print(f"demo: {exc}", file=sys.stderr)
         return 1
+    if not result.ok:
+        print(f"demo: launch exited {result.launch_status}, record exited {result.record_status}", file=sys.stderr)
+        return 1
+    stats = result.stats
+    print(f"played {stats.total} messages on {len(result.played)} topics in {stats.wall_s:.1f} s"
+          + (f"; {stats.answered} images answered, {stats.unanswered} unanswered, {stats.waited_s:.1f} s of it "
+             f"waiting for the graph" if lockstep else f"; worst lag {1e3 * stats.max_lag_s:.0f} ms"))
 
     _step(f"4/5 what the graph reported (recorded in {recorded})")
     diagnostics = read_diagnostics(recorded)

@@ -32,6 +32,7 @@ from surround_reid_ros.evaluation.report import format_table
 from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, detections_topic, image_topic
 from surround_reid_ros.runtime.graph import usable_cpus
 from surround_reid_ros.runtime.memory import mib, process_memory, process_name, process_tree
+from surround_reid_ros.runtime.probe import GraphInputs
 from surround_reid_ros.runtime.session import spinning
 
 LAYOUTS = {"one": "one process", "processes": "one process per node"}
@@ -104,14 +105,12 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
     pipe: nodes that log into a pipe nobody reads block). In ``lockstep`` the replay is paced by
     the global ids, on a node of its own (the lockstep spins its node; the probe's is spun here)."""
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import CompressedImage
 
     from surround_reid_msgs.msg import GlobalTrackArray
     from surround_reid_ros.io.messages import stamp_ns
     from surround_reid_ros.io.player import BagPlayer, PlayOptions
     from surround_reid_ros.io.qos import reliable_qos, sensor_qos
-    from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
     from surround_reid_ros.paths import default_params_file
     from surround_reid_ros.runtime.graph import load_graph
 
@@ -124,16 +123,7 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
     last_global = [0.0]
     node = rclpy.create_node("surround_reid_bench_probe")
     lock = threading.Lock()
-    node_inputs: dict[str, set[str]] = {}  # graph node -> the topics it subscribes to, from /diagnostics
-
-    def on_diagnostics(msg: DiagnosticArray) -> None:
-        with lock:
-            for status in msg.status:
-                name, _, what = status.name.partition(": ")
-                if name in nodes:
-                    topics = node_inputs.setdefault(name, set())
-                    if what.startswith("input "):
-                        topics.add(what[len("input "):])
+    inputs = GraphInputs(node, nodes)  # what each graph node reads, from its /diagnostics
 
     def on_image(cam: str, msg: CompressedImage) -> None:
         with lock:
@@ -151,20 +141,18 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
     for cam in CAMERAS:
         node.create_subscription(CompressedImage, image_topic(cam), lambda m, c=cam: on_image(c, m), sensor_qos())
     global_ids = node.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC, on_global, reliable_qos(1000))
-    node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics, reliable_qos(100))
     try:
         with spinning(node, 0.05):
             # up: every node reports on /diagnostics (so it is built and spinning, its subscriptions
             # made) and the global ids reach the probe; the replay then waits for each topic's readers
             deadline = time.monotonic() + startup_s
-            while global_ids.get_publisher_count() == 0 or len(node_inputs) < len(nodes):
+            while global_ids.get_publisher_count() == 0 or not inputs.complete():
                 if graph.poll() is not None or time.monotonic() > deadline:
                     log.seek(0)
                     raise RuntimeError(f"the graph did not come up: {log.read()[-2000:]}")
                 time.sleep(0.2)
             topics = [t for cam in CAMERAS for t in (image_topic(cam), detections_topic(cam))]
-            with lock:
-                readers = {t: sum(t in inputs for inputs in node_inputs.values()) for t in topics}
+            readers = inputs.readers(topics)
             readers.update({image_topic(cam): readers[image_topic(cam)] + 1 for cam in CAMERAS})  # and the probe
             options = PlayOptions(rate=run.rate, topics=topics, wait_for_subscribers_s=60.0, subscribers=readers,
                                   progress=False, lockstep=GLOBAL_IDS_TOPIC if lockstep else None)

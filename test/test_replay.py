@@ -1,0 +1,71 @@
+"""`surround-reid replay`: a bag through a freshly launched graph over DDS, its outputs recorded,
+in lockstep with the global ids; then `eval` scores what it recorded."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import run_cli
+from surround_reid_ros.io.bag import open_reader
+from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, tracklets_topic
+
+GRAPH = """
+surround_reid_launch:
+  ros__parameters:
+    namespace: /surround_reid
+    nodes: [tracker_front, tracker_left, tracker_right, fusion]
+    tracker_front: {type: camera_tracker}
+    tracker_left: {type: camera_tracker}
+    tracker_right: {type: camera_tracker}
+    fusion: {type: fusion}
+/surround_reid/tracker_front: {ros__parameters: {camera: front, threads: 1}}
+/surround_reid/tracker_left: {ros__parameters: {camera: left, threads: 1}}
+/surround_reid/tracker_right: {ros__parameters: {camera: right, threads: 1}}
+/surround_reid/fusion: {ros__parameters: {threads: 1}}
+"""
+
+
+@pytest.fixture(scope="module")
+def short_bag(tmp_path_factory) -> Path:
+    from surround_reid_ros.simulation.sequence import simulate_sequence
+
+    out = tmp_path_factory.mktemp("replay") / "crossing"
+    simulate_sequence(out, "crossing", seed=1, duration=0.5, progress=False)
+    return out
+
+
+def test_replay_records_the_graphs_answer_to_every_image(short_bag: Path, tmp_path: Path) -> None:
+    params = tmp_path / "graph.yaml"
+    params.write_text(GRAPH)
+    out = tmp_path / "run"
+    replay = run_cli("replay", short_bag, "--out", out, "--params", params, "--quiet", timeout=300)
+    assert replay.returncode == 0, replay.stderr[-3000:]
+    # the graph reads the images and the detections (no sensor monitor here: no camera_info), not the ground truth
+    assert "on 6 topics" in replay.stderr and "45 images answered, 0 unanswered" in replay.stderr, replay.stderr
+    assert f"surround-reid eval {out} --gt {short_bag}" in replay.stderr
+    reader = open_reader(out)
+    try:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    finally:
+        reader.close()
+    assert counts[GLOBAL_IDS_TOPIC] == 45 and all(counts[tracklets_topic(c)] == 15 for c in CAMERAS), counts
+
+    scored = run_cli("eval", out, "--gt", short_bag, "--json", tmp_path / "scores.json")
+    assert scored.returncode == 0, scored.stderr
+    numbers = json.loads((tmp_path / "scores.json").read_text())
+    assert numbers["global"]["overall"]["recall"] > 0.5, numbers["global"]["overall"]
+
+
+def test_replay_refuses_bad_input_before_starting_a_graph(short_bag: Path, tmp_path: Path) -> None:
+    gone = run_cli("replay", tmp_path / "nothing", "--out", tmp_path / "run")
+    assert gone.returncode == 2 and "does not exist" in gone.stderr and "graph up" not in gone.stderr, gone.stderr
+    (tmp_path / "taken").mkdir()
+    taken = run_cli("replay", short_bag, "--out", tmp_path / "taken")
+    assert taken.returncode == 2 and "exists already" in taken.stderr and "graph up" not in taken.stderr
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("surround_reid_launch: [")
+    params = run_cli("replay", short_bag, "--out", tmp_path / "run", "--params", bad)
+    assert params.returncode == 2 and "not valid YAML" in params.stderr and "graph up" not in params.stderr
