@@ -21,6 +21,23 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(TEST_DIR), os.environ.get("PYTHONPATH")) if p)
 
 
+# The whole graph but the sensor monitor, one torch thread per node: the DDS tests' graph file.
+TRACKERS_AND_FUSION = """
+surround_reid_launch:
+  ros__parameters:
+    namespace: /surround_reid
+    nodes: [tracker_front, tracker_left, tracker_right, fusion]
+    tracker_front: {type: camera_tracker}
+    tracker_left: {type: camera_tracker}
+    tracker_right: {type: camera_tracker}
+    fusion: {type: fusion}
+/surround_reid/tracker_front: {ros__parameters: {camera: front, threads: 1}}
+/surround_reid/tracker_left: {ros__parameters: {camera: left, threads: 1}}
+/surround_reid/tracker_right: {ros__parameters: {camera: right, threads: 1}}
+/surround_reid/fusion: {ros__parameters: {threads: 1}}
+"""
+
+
 def cli_cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "surround_reid_ros", *map(str, args)]
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import TRACKERS_AND_FUSION, run_cli
 from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
 from surround_reid_ros.evaluation.metrics import evaluate
 from surround_reid_ros.io.topics import (
@@ -22,21 +22,6 @@ from surround_reid_ros.io.topics import (
     image_topic,
     tracklets_topic,
 )
-
-GRAPH = """
-surround_reid_launch:
-  ros__parameters:
-    namespace: /surround_reid
-    nodes: [tracker_front, tracker_left, tracker_right, fusion]
-    tracker_front: {type: camera_tracker}
-    tracker_left: {type: camera_tracker}
-    tracker_right: {type: camera_tracker}
-    fusion: {type: fusion}
-/surround_reid/tracker_front: {ros__parameters: {camera: front, threads: 1}}
-/surround_reid/tracker_left: {ros__parameters: {camera: left, threads: 1}}
-/surround_reid/tracker_right: {ros__parameters: {camera: right, threads: 1}}
-/surround_reid/fusion: {ros__parameters: {threads: 1}}
-"""
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +35,7 @@ def crossing_bag(tmp_path_factory) -> Path:
 
 def test_graph_gives_one_global_id_per_vehicle(crossing_bag: Path, tmp_path: Path, background) -> None:
     params = tmp_path / "graph.yaml"
-    params.write_text(GRAPH)
+    params.write_text(TRACKERS_AND_FUSION)
     launch = background("launch", "launch", "--params", params)
     rec = background("record", "record", tmp_path / "out", "--topics", GLOBAL_IDS_TOPIC, DIAGNOSTICS_TOPIC,
                      *[tracklets_topic(c) for c in CAMERAS], "--quiet")

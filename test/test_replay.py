@@ -8,24 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from conftest import run_cli
+from conftest import TRACKERS_AND_FUSION, run_cli
 from surround_reid_ros.io.bag import open_reader
 from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, tracklets_topic
-
-GRAPH = """
-surround_reid_launch:
-  ros__parameters:
-    namespace: /surround_reid
-    nodes: [tracker_front, tracker_left, tracker_right, fusion]
-    tracker_front: {type: camera_tracker}
-    tracker_left: {type: camera_tracker}
-    tracker_right: {type: camera_tracker}
-    fusion: {type: fusion}
-/surround_reid/tracker_front: {ros__parameters: {camera: front, threads: 1}}
-/surround_reid/tracker_left: {ros__parameters: {camera: left, threads: 1}}
-/surround_reid/tracker_right: {ros__parameters: {camera: right, threads: 1}}
-/surround_reid/fusion: {ros__parameters: {threads: 1}}
-"""
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +24,7 @@ def short_bag(tmp_path_factory) -> Path:
 
 def test_replay_records_the_graphs_answer_to_every_image(short_bag: Path, tmp_path: Path) -> None:
     params = tmp_path / "graph.yaml"
-    params.write_text(GRAPH)
+    params.write_text(TRACKERS_AND_FUSION)
     out = tmp_path / "run"
     replay = run_cli("replay", short_bag, "--out", out, "--params", params, "--quiet", timeout=300)
     assert replay.returncode == 0, replay.stderr[-3000:]
