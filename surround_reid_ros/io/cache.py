@@ -23,8 +23,8 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 # checks), so editing them leaves the caches valid; every other file, a new one too, is part of
 # ``source_digest``.
 FRONT_ENDS = ("cli.py", "demo.py", "__main__.py", "nodes/", "runtime/bench_graph.py", "runtime/graph.py",
-              "runtime/launcher.py", "runtime/memory.py", "runtime/session.py", "simulation/bench.py",
-              "tracking/bench.py")
+              "runtime/launcher.py", "runtime/memory.py", "runtime/probe.py", "runtime/replay.py",
+              "runtime/session.py", "simulation/bench.py", "tracking/bench.py")
 
 
 def file_digest(path: Path) -> str:
