@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 
 from surround_reid_ros.errors import BagError, UserError
 from surround_reid_ros.io.bag import check_topics, iter_raw, open_reader
+from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import message_class, reliable_qos
 from surround_reid_ros.io.topics import CLOCK_TOPIC
 
@@ -134,7 +135,7 @@ class Lockstep:
             self.executor.spin_once(timeout_sec=0.05)
 
     def _on_answer(self, msg: object) -> None:
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_ns(msg.header)
         left = self.outstanding.get(stamp)
         if left is None:
             self.stray += 1

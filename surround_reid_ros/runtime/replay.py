@@ -90,8 +90,7 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
     if out.exists():
         raise UserError(f"{out} exists already; replay records into a new bag directory")
     graph = load_graph(params or default_params_file())
-    if rate <= 0:
-        raise UserError(f"--rate must be > 0, got {rate}")
+    PlayOptions(rate=rate).validate()
     launch = subprocess.Popen(_cli("launch", "--use-sim-time", *(["--params", str(params)] if params else []),
                                    *(["--processes"] if processes else [])))
     record = subprocess.Popen(_cli("record", str(out), "--topics", *OUTPUTS, "--quiet"), stderr=subprocess.PIPE,
