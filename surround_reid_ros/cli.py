@@ -761,7 +761,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("replay", cmd_replay, "Replay a bag through the node graph over DDS and record its outputs "
                                   "(launch, record and play in one; in lockstep with the global ids by default).")
-    p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file with the camera topics")
+    p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file with the camera topics (of its "
+                   "topics, those the graph reads and does not publish itself are replayed)")
     p.add_argument("--out", type=Path, required=True, help="bag directory to create with the graph's outputs")
     p.add_argument("--params", type=Path, help="params file of the graph (default: the package's params/graph.yaml)")
     p.add_argument("--processes", action="store_true", help="one process per node instead of one executor")

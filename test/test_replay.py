@@ -9,8 +9,13 @@ from pathlib import Path
 import pytest
 
 from conftest import TRACKERS_AND_FUSION, run_cli
-from surround_reid_ros.io.bag import open_reader
-from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, tracklets_topic
+from surround_reid_ros.io import messages as msgs
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
+from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, image_topic, tracklets_topic
+
+TRACKLETS = "surround_reid_msgs/msg/TrackletArray"
+RECORDED_ID = 999  # the local id of the tracklets a bag recorded with everything already holds
 
 
 @pytest.fixture(scope="module")
@@ -22,23 +27,56 @@ def short_bag(tmp_path_factory) -> Path:
     return out
 
 
+def _with_recorded_tracklets(bag: Path, out: Path) -> Path:
+    """``bag`` as a bag recorded with everything on a vehicle would be: the front camera's
+    tracklets of an earlier run beside its images (one tracklet, local id RECORDED_ID, a frame)."""
+    reader = open_reader(bag)
+    try:
+        with BagWriter(out) as writer:
+            for conn in reader.connections:
+                writer.add_topic(conn.topic, conn.msgtype)
+            writer.add_topic(tracklets_topic("front"), TRACKLETS)
+            for raw in iter_raw(reader):
+                writer.write_raw(raw.topic, raw.timestamp_ns, raw.data)
+                if raw.topic == image_topic("front"):
+                    hdr = ts.deserialize(raw.data, raw.msgtype).header
+                    wheel = msgs.wheel(0.0, 0.0, 0.0, 0)
+                    array = msgs.tracklet_array(hdr, "front", [msgs.tracklet(RECORDED_ID, (10, 10, 90, 60), 1,
+                                                                             wheel, wheel)])
+                    writer.write_raw(tracklets_topic("front"), raw.timestamp_ns + 1, ts.serialize(array, TRACKLETS))
+    finally:
+        reader.close()
+    return out
+
+
 def test_replay_records_the_graphs_answer_to_every_image(short_bag: Path, tmp_path: Path) -> None:
     params = tmp_path / "graph.yaml"
     params.write_text(TRACKERS_AND_FUSION)
+    bag = _with_recorded_tracklets(short_bag, tmp_path / "recorded_all")
     out = tmp_path / "run"
-    replay = run_cli("replay", short_bag, "--out", out, "--params", params, "--quiet", timeout=300)
+    replay = run_cli("replay", bag, "--out", out, "--params", params, "--quiet", timeout=300)
     assert replay.returncode == 0, replay.stderr[-3000:]
-    # the graph reads the images and the detections (no sensor monitor here: no camera_info), not the ground truth
+    # the graph reads the images and the detections (no sensor monitor here: no camera_info), not the ground
+    # truth; and the bag's tracklets, which the fusion node reads too, are the front tracker's own output
     assert "on 6 topics" in replay.stderr and "45 images answered, 0 unanswered" in replay.stderr, replay.stderr
-    assert f"surround-reid eval {out} --gt {short_bag}" in replay.stderr
+    assert (f"not replaying the bag's {tracklets_topic('front')}: the graph publishes it (/surround_reid/"
+            "tracker_front)") in replay.stderr, replay.stderr
+    assert f"surround-reid eval {out} --gt {bag}" in replay.stderr
     reader = open_reader(out)
     try:
         counts = {c.topic: c.msgcount for c in reader.connections}
     finally:
         reader.close()
     assert counts[GLOBAL_IDS_TOPIC] == 45 and all(counts[tracklets_topic(c)] == 15 for c in CAMERAS), counts
+    reader = open_reader(out)
+    try:
+        local_ids = {t.local_id for raw in iter_raw(reader, [tracklets_topic("front")])
+                     for t in ts.deserialize(raw.data, raw.msgtype).tracklets}
+    finally:
+        reader.close()
+    assert RECORDED_ID not in local_ids, local_ids
 
-    scored = run_cli("eval", out, "--gt", short_bag, "--json", tmp_path / "scores.json")
+    scored = run_cli("eval", out, "--gt", bag, "--json", tmp_path / "scores.json")
     assert scored.returncode == 0, scored.stderr
     numbers = json.loads((tmp_path / "scores.json").read_text())
     assert numbers["global"]["overall"]["recall"] > 0.5, numbers["global"]["overall"]

@@ -3,10 +3,12 @@
 What takes three terminals by hand (``launch``, ``record``, ``play``) in one command: the graph
 starts in its own process on sim time, a recorder takes its outputs (tracklets, global ids,
 /diagnostics) into a new bag, and once every node of the graph has reported on /diagnostics and
-the recorder holds the global ids, the bag's topics that the graph reads are replayed with
-/clock. By default in lockstep with the global ids (``play --lockstep``): nothing is dropped,
-and the run gives the global ids that the offline path gives on the same bag. ``eval OUT --gt
-BAG`` scores what was recorded; ``make demo`` runs its graph this way.
+the recorder holds the global ids, the bag's topics that the graph reads, and does not itself
+publish, are replayed with /clock (a bag recorded with everything holds the trackers' tracklets
+too: fed back, the fusion node would read each frame twice). By default in lockstep with the
+global ids (``play --lockstep``): nothing is dropped, and the run gives the global ids that the
+offline path gives on the same bag. ``eval OUT --gt BAG`` scores what was recorded; ``make
+demo`` runs its graph this way.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ OUTPUTS = (DIAGNOSTICS_TOPIC, GLOBAL_IDS_TOPIC, *(tracklets_topic(cam) for cam i
 class ReplayResult:
     out: Path  # the recorded outputs
     played: list[str]  # the bag's topics that were replayed (those the graph reads)
+    echoes: dict[str, list[str]]  # the bag's topics not replayed because graph nodes publish them, by topic
     stats: PlayStats
     launch_status: int
     record_status: int
@@ -98,6 +101,7 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
     recording = _watch_for(record, f"recording {GLOBAL_IDS_TOPIC}")  # the recorder has the fusion node
     stats = PlayStats()
     played: list[str] = []
+    echoes: dict[str, list[str]] = {}
     try:
         with ros_context():
             probe = rclpy.create_node("surround_reid_replay_probe")
@@ -116,9 +120,14 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
                                             f"{', '.join(waiting)}")
                         time.sleep(0.1)
                     readers = inputs.readers(sorted(bag_topics))
-                played = [t for t, n in readers.items() if n > 0]
+                    echoes = inputs.writers(t for t, n in readers.items() if n > 0)
+                for topic, names in echoes.items():
+                    print(f"replay: not replaying the bag's {topic}: the graph publishes it ({', '.join(names)})",
+                          file=sys.stderr)
+                played = [t for t, n in readers.items() if n > 0 and t not in echoes]
                 if not played:
-                    raise UserError(f"the graph reads none of the bag's topics ({', '.join(sorted(bag_topics))})")
+                    raise UserError(f"the graph reads none of the bag's topics that it does not publish itself "
+                                    f"({', '.join(sorted(bag_topics))})")
             finally:
                 probe.destroy_node()
             if on_ready is not None:
@@ -137,4 +146,4 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
     finally:
         launch_status = _stop(launch, "launch")
         record_status = _stop(record, "record")
-    return ReplayResult(out, played, stats, launch_status, record_status)
+    return ReplayResult(out, played, echoes, stats, launch_status, record_status)
