@@ -20,10 +20,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import iter_raw, open_reader
-from surround_reid_ros.io.topics import CAMERAS, image_topic
-from surround_reid_ros.simulation.benchmark import labelled_boxes
+from surround_reid_ros.io.topics import CAMERAS
+from surround_reid_ros.simulation.benchmark import labelled_boxes, labelled_images
 
 CROP_SIZE = 64  # side of the square network input: at 64 px a step costs a quarter of 128 px (docs/reid.md)
 PAD_VALUE = 114  # grey of the letterbox padding (BGR, all channels)
@@ -103,20 +101,10 @@ def build_reid_crops(bags: Sequence[Path], out: Path, every: int = 5, min_visibl
     entries: list[tuple[str, int, int, int]] = []  # identity name, camera, frame, sequence
     begin = time.monotonic()
     for b, (bag, (boxes, frame_of)) in enumerate(zip(bags, picked, strict=True)):
-        reader = open_reader(bag)
-        try:
-            for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS]):
-                cam = raw.topic.split("/")[2]
-                objects = boxes.get((cam, raw.timestamp_ns))
-                if not objects:
-                    continue
-                data = np.frombuffer(ts.deserialize(raw.data, raw.msgtype).data, np.uint8)
-                image = cv2.imdecode(data, cv2.IMREAD_COLOR)
-                for oid, box in objects:
-                    images[len(entries)] = preprocess_crop(image, box, size)
-                    entries.append((f"{bag.name}/{oid}", CAMERAS.index(cam), frame_of[raw.timestamp_ns], b))
-        finally:
-            reader.close()
+        for cam, stamp, image, objects in labelled_images(bag, boxes):
+            for oid, box in objects:
+                images[len(entries)] = preprocess_crop(image, box, size)
+                entries.append((f"{bag.name}/{oid}", CAMERAS.index(cam), frame_of[stamp], b))
         if progress:
             print(f"reid crops: {b + 1}/{len(bags)} sequences, {len(entries)}/{total} crops "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)

@@ -7,12 +7,17 @@ import json
 import os
 import sys
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from surround_reid_ros.simulation.sequence import simulate_sequence
+
+if TYPE_CHECKING:
+    import numpy as np
 
 DURATION_S = 7.0
 FPS = 30.0
@@ -107,3 +112,25 @@ def labelled_boxes(bag: Path, every: int, min_visible: float, min_side: float) -
     finally:
         reader.close()
     return boxes, frame_of
+
+
+def labelled_images(bag: Path, boxes: dict) -> Iterator[tuple[str, int, np.ndarray, list]]:
+    """The second pass of the crop caches: each camera image that has boxes in ``boxes`` (from
+    ``labelled_boxes``), decoded once, as (camera, stamp, BGR image, its (object id, box) list)."""
+    import cv2
+    import numpy as np
+
+    from surround_reid_ros.io import typestore as ts
+    from surround_reid_ros.io.bag import iter_raw, open_reader
+    from surround_reid_ros.io.topics import CAMERAS, camera_of, image_topic
+
+    reader = open_reader(bag)
+    try:
+        for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS]):
+            cam = camera_of(raw.topic)
+            objects = boxes.get((cam, raw.timestamp_ns))
+            if objects:
+                data = np.frombuffer(ts.deserialize(raw.data, raw.msgtype).data, np.uint8)
+                yield cam, raw.timestamp_ns, cv2.imdecode(data, cv2.IMREAD_COLOR), objects
+    finally:
+        reader.close()

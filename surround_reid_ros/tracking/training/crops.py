@@ -17,10 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import iter_raw, open_reader
-from surround_reid_ros.io.topics import CAMERAS, image_topic
-from surround_reid_ros.simulation.benchmark import labelled_boxes
+from surround_reid_ros.simulation.benchmark import labelled_boxes, labelled_images
 from surround_reid_ros.tracking.anchors import EXEMPLAR_SIZE, INSTANCE_SIZE
 from surround_reid_ros.tracking.siamrpn_tracker import context_size
 
@@ -51,22 +48,12 @@ def build_crop_cache(bags: list[Path], out: Path, every: int = 3, min_visible: f
     entries = []
     begin = time.monotonic()
     for b, (bag, (boxes, frame_of)) in enumerate(zip(bags, labelled, strict=True)):
-        reader = open_reader(bag)
-        try:
-            for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS]):
-                cam = raw.topic.split("/")[2]
-                objects = boxes.get((cam, raw.timestamp_ns))
-                if not objects:
-                    continue
-                image = cv2.imdecode(np.frombuffer(ts.deserialize(raw.data, raw.msgtype).data, np.uint8),
-                                     cv2.IMREAD_COLOR)
-                mean = np.array(cv2.mean(image)[:3])  # the padding colour (cv2.mean: ~20x faster than numpy)
-                for oid, box in objects:
-                    crop, box_c = context_crop(image, box, mean)
-                    images[len(entries)] = crop
-                    entries.append((f"{bag.name}/{cam}/{oid}", frame_of[raw.timestamp_ns], box_c))
-        finally:
-            reader.close()
+        for cam, stamp, image, objects in labelled_images(bag, boxes):
+            mean = np.array(cv2.mean(image)[:3])  # the padding colour (cv2.mean: ~20x faster than numpy)
+            for oid, box in objects:
+                crop, box_c = context_crop(image, box, mean)
+                images[len(entries)] = crop
+                entries.append((f"{bag.name}/{cam}/{oid}", frame_of[stamp], box_c))
         if progress:
             print(f"crop cache: {b + 1}/{len(bags)} sequences, {len(entries)}/{total} crops "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
