@@ -139,11 +139,13 @@ def test_shipped_siamrpn_follows_simulated_vehicles(small_benchmark: Path):
 
 
 def test_eval_tracker_command(small_benchmark: Path):
+    # two vehicles of the bag (all 15 cost 45 s more, mostly MIL's)
     result = run_cli("eval-tracker", "--benchmark", small_benchmark, "--opencv", "mil", "--threads", "1",
-                     "--weights", SHIPPED, SHIPPED)
+                     "--weights", SHIPPED, SHIPPED, "--per-sequence", "2")
     assert result.returncode == 0, result.stderr
     rows = [line for line in result.stdout.splitlines() if line.startswith(("SiamRPN++", "OpenCV"))]
     assert len(rows) == 3 and rows[2].startswith("OpenCV MIL"), result.stdout
+    assert [row.split()[-7 if i else -3] for i, row in enumerate(rows)] == ["2"] * 3, rows  # the sequences column
     assert "first minus this (90 %)" in result.stdout
     assert "+0.000 (+0.000 to +0.000)" in rows[1]  # one model against itself, on the same draws
     assert " to " in rows[2]  # MIL's paired difference and its interval
