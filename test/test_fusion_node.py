@@ -95,7 +95,7 @@ def test_fusion_node_publishes_consistent_global_ids(tracklet_bag: Path, tmp_pat
                    "--lockstep-timeout", "2", timeout=120)
     assert play.returncode == 0, play.stderr
     assert " answered, 1 unanswered" in play.stderr, play.stderr
-    time.sleep(1.5)  # the node's next /diagnostics
+    time.sleep(3.0)  # the late frame goes back 2 s: a rewind until nothing follows it for stall_timeout (2 s)
     assert launch.stop() == 0, launch.output()
     assert rec.stop() == 0
 

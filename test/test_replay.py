@@ -92,3 +92,68 @@ def test_replay_refuses_bad_input_before_starting_a_graph(short_bag: Path, tmp_p
     bad.write_text("surround_reid_launch: [")
     params = run_cli("replay", short_bag, "--out", tmp_path / "run", "--params", bad)
     assert params.returncode == 2 and "not valid YAML" in params.stderr and "graph up" not in params.stderr
+
+
+def _played_twice(bag: Path, out: Path) -> Path:
+    """``bag`` and then ``bag`` again, as ``play --loop`` sends it: the second pass's header stamps
+    are the first's, its log times after them."""
+    reader = open_reader(bag)
+    try:
+        lap = reader.end_time - reader.start_time + 33_333_333
+        with BagWriter(out) as writer:
+            for conn in reader.connections:
+                writer.add_topic(conn.topic, conn.msgtype)
+            for offset in (0, lap):
+                for raw in iter_raw(reader):
+                    writer.write_raw(raw.topic, raw.timestamp_ns + offset, raw.data)
+    finally:
+        reader.close()
+    return out
+
+
+def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, tmp_path: Path) -> None:
+    # the bag is 0.5 s long: a rewind from its end to its start is 0.47 s, over the 0.3 s set here
+    params = tmp_path / "graph.yaml"
+    params.write_text(TRACKERS_AND_FUSION.replace("threads: 1}", "threads: 1, rewind_reset_s: 0.3}"))
+    bag = _played_twice(short_bag, tmp_path / "twice")
+    out = tmp_path / "run"
+    replay = run_cli("replay", bag, "--out", out, "--params", params, "--quiet", timeout=300)
+    assert replay.returncode == 0, replay.stderr[-3000:]
+    assert "90 images answered, 0 unanswered" in replay.stderr, replay.stderr
+    assert "tracking starts over, local ids go on from" in replay.stderr, replay.stderr
+    assert "fusion starts over, global ids go on from" in replay.stderr, replay.stderr
+
+    laps: dict[str, list[tuple]] = {}  # topic (and camera) -> each frame's (stamp, ids, boxes), as recorded
+    restarts: dict[str, int] = {}
+    reader = open_reader(out)
+    try:
+        for raw in iter_raw(reader):
+            msg = ts.deserialize(raw.data, raw.msgtype)
+            if raw.topic == "/diagnostics":
+                for st in msg.status:
+                    values = {kv.key: kv.value for kv in st.values}
+                    if "restarts" in values and st.name.startswith("/surround_reid/"):
+                        restarts[st.name] = int(values["restarts"])
+                continue
+            key = f"{raw.topic}:{msg.camera}"
+            items = msg.tracks if raw.topic == GLOBAL_IDS_TOPIC else msg.tracklets
+            ids = [t.global_id if raw.topic == GLOBAL_IDS_TOPIC else t.local_id for t in items]
+            boxes = [(t.box.x_min, t.box.y_min, t.box.x_max, t.box.y_max) for t in items]
+            laps.setdefault(key, []).append((msgs.stamp_ns(msg.header), ids, boxes))
+    finally:
+        reader.close()
+    assert sorted(restarts.values()) == [1] * 4, restarts  # three trackers and the fusion node, once each
+    assert len(laps) == 6
+    for key, frames in laps.items():
+        assert len(frames) == 30, (key, len(frames))
+        first, second = frames[:15], frames[15:]
+        assert [f[0] for f in first] == [f[0] for f in second]  # the same stamps again
+        # started over: the second pass gives what the first gave, frame by frame, under new ids
+        assert [f[2] for f in first] == [f[2] for f in second], key
+        old = {i for f in first for i in f[1]} - {0}  # global id 0: a tentative track, no id yet
+        new = {i for f in second for i in f[1]} - {0}
+        assert new and not old & new and min(new) > max(old, default=0), (key, old, new)
+        rename = {}
+        for a, b in zip(first, second, strict=True):
+            for i, j in zip(a[1], b[1], strict=True):
+                assert rename.setdefault(i, j) == j, key

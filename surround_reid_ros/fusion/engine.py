@@ -162,6 +162,7 @@ class FusionStats:
     new_ids: int = 0
     features: int = 0
     out_of_order: int = 0
+    restarts: int = 0  # times every id map was dropped because the source started over
     by_rule: dict[int, int] = field(default_factory=dict)
 
 
@@ -180,6 +181,21 @@ class FusionEngine:
         # (camera, local id, other camera, local id) -> (decayed sum of capped Mahalanobis d^2, decayed
         # count, stamps compared, last stamp compared)
         self._agreement: dict[tuple[str, int, str, int], tuple[float, float, int, int]] = {}
+
+    @property
+    def next_id(self) -> int:
+        """The global id the next new vehicle gets."""
+        return self._next_id
+
+    def restart(self) -> None:
+        """Forget every camera's ids, the gallery and the cameras' agreement: the source started
+        over (a bag played again), and the old pass's last positions and times mean nothing on the
+        new one. Global ids go on counting, so that none of the old pass comes back meaning another
+        vehicle."""
+        self.gallery = Gallery(self.params.gallery_size, self.params.gallery_ttl_s)
+        self.cameras = {name: _CameraState() for name in self.rig.names}
+        self._agreement = {}
+        self.stats.restarts += 1
 
     def _new_id(self) -> int:
         gid, self._next_id = self._next_id, self._next_id + 1

@@ -57,5 +57,13 @@ class ExactStampSync:
         self.matched += 1
         return [(stamp_ns, matched)]
 
+    def restart(self) -> None:
+        """Start a new timeline (the source started over): what waits for a partner is discarded,
+        counted unmatched, and no stamp is late until the next set."""
+        self.unmatched += self.pending()
+        for buffer in self._buffers.values():
+            buffer.clear()
+        self.last_emitted = None
+
     def pending(self) -> int:
         return sum(len(b) for b in self._buffers.values())

@@ -58,6 +58,13 @@ BASE_PARAMETERS: tuple[ParamSpec, ...] = (
 )
 
 
+# for the nodes that keep state along the stamps (io.rewind)
+REWIND_RESET = ParamSpec("rewind_reset_s", 1.0, "stamps going back by more than this (s) on every input that still "
+                         "sends mean that the source started over (a bag played again or looped): the node starts "
+                         "over on the new pass (tracks and ids dropped, new ids go on counting) instead of dropping "
+                         "it as late (0: off)", min=0.0, max=3600.0)
+
+
 def _kv(key: str, value: object) -> KeyValue:
     text = f"{value:.3f}" if isinstance(value, float) else str(value)
     return KeyValue(key=key, value=text)

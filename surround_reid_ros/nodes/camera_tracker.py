@@ -4,7 +4,8 @@ tracklets out (reliable), through the same CameraTracker the offline ablation ru
 When tracking falls behind, only the newest synchronised frame is kept: older ones are
 dropped and counted on /diagnostics, never queued without bound. An image that does not
 decode, or detections with NaN or inverted boxes, cost that frame or those boxes and a count,
-never the node.
+never the node. Stamps that go back on both inputs (a bag played again or looped) start the
+tracking over (``rewind_reset_s``, io.rewind) instead of dropping the new pass as late.
 """
 
 from __future__ import annotations
@@ -21,9 +22,9 @@ from sensor_msgs.msg import CompressedImage
 from surround_reid_msgs.msg import DetectionArray, Tracklet, TrackletArray, WheelKeypoint
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos
-from surround_reid_ros.io.stamp_sync import ExactStampSync
+from surround_reid_ros.io.rewind import RewindingSync
 from surround_reid_ros.io.topics import detections_topic, image_topic, optical_frame, tracklets_topic
-from surround_reid_ros.nodes.base import OK, WARN, SurroundNode
+from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 from surround_reid_ros.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
 from surround_reid_ros.tracking.siamrpn_params import RANGES, TrackerParams
@@ -45,6 +46,7 @@ class CameraTrackerNode(SurroundNode):
         ParamSpec("device", "auto", "where the network runs", choices=("auto", "cpu", "cuda")),
         ParamSpec("threads", 2, "CPU threads for the network", min=1, max=64),
         ParamSpec("sync_queue_size", 10, "frames kept per topic while waiting for a stamp partner", min=1, max=100),
+        REWIND_RESET,
         ParamSpec("context_amount", _SIAMRPN.context_amount, "SiamRPN++ exemplar context: the square's side is "
                   "sqrt((w + p)(h + p)), p = this x (w + h)", *RANGES["context_amount"]),
         ParamSpec("penalty_k", _SIAMRPN.penalty_k, "SiamRPN++ scale and ratio change penalty k", *RANGES["penalty_k"]),
@@ -111,7 +113,8 @@ class CameraTrackerNode(SurroundNode):
                                 window_influence=float(self.params["window_influence"]),
                                 lr=float(self.params["scale_lr"]))
         self.tracker = CameraTracker(SiamRPNTracker(model, siamrpn, device=device), params)
-        self.sync = ExactStampSync(("image", "detections"), int(self.params["sync_queue_size"]))
+        self.sync = RewindingSync(("image", "detections"), int(self.params["sync_queue_size"]),
+                                  int(float(self.params["rewind_reset_s"]) * 1e9), float(self.params["stall_timeout"]))
         self.pending: tuple[int, CompressedImage, DetectionArray] | None = None
         self.frames_dropped = 0
         self.frames_done = 0
@@ -126,10 +129,26 @@ class CameraTrackerNode(SurroundNode):
         self.get_logger().info(f"camera_tracker {self.camera}: {device}, torch threads {torch.get_num_threads()}")
 
     def _on_image(self, msg: CompressedImage) -> None:
-        self._offer(self.sync.add("image", stamp_ns(msg.header), msg))
+        self._take("image", msg)
 
     def _on_detections(self, msg: DetectionArray) -> None:
-        self._offer(self.sync.add("detections", stamp_ns(msg.header), msg))
+        self._take("detections", msg)
+
+    def _take(self, key: str, msg: Any) -> None:
+        restarted, ready = self.sync.add(key, stamp_ns(msg.header), msg, time.monotonic())
+        if restarted:
+            self._start_over()
+        self._offer(ready)
+
+    def _start_over(self) -> None:
+        """The source started over: the old pass's newest frame is tracked, then every track dropped."""
+        if self.pending is not None:
+            self._process()
+        self.tracker.restart()
+        back = self.sync.detector.last_jump_ns / 1e9
+        self.get_logger().warning(f"{self.camera}: stamps went back {back:.1f} s on the image and the detections (a "
+                                  f"bag played again or looped?): tracking starts over, local ids go on from "
+                                  f"{self.tracker.next_id}")
 
     def _offer(self, ready: list) -> None:
         for stamp, pair in ready:
@@ -138,6 +157,10 @@ class CameraTrackerNode(SurroundNode):
             self.pending = (stamp, pair["image"], pair["detections"])
 
     def _process(self) -> None:
+        restarted, ready = self.sync.due(time.monotonic())  # a rewind the silent input will not confirm
+        if restarted:
+            self._start_over()
+            self._offer(ready)
         if self.pending is None:
             return
         _stamp, image_msg, det_msg = self.pending
@@ -180,7 +203,8 @@ class CameraTrackerNode(SurroundNode):
                   "bad_images": self.bad_images, "skipped_detections": s.skipped_detections,
                   "active_tracks": len(self.tracker.tracks), "tracks_started": s.started, "tracks_lost": s.lost,
                   "removed_occluded": s.removed_occluded, "template_updates": s.template_updates,
-                  "step_ms": round(self.step_ms, 1), "unmatched_stamps": self.sync.unmatched}
+                  "step_ms": round(self.step_ms, 1), "unmatched_stamps": self.sync.sync.unmatched,
+                  "late_stamps": self.sync.sync.late, "restarts": s.restarts}
         level = WARN if self.frames_dropped or self.bad_images else OK
         message = (f"{self.frames_dropped} frames dropped to keep up" if self.frames_dropped else "ok")
         return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: tracker {self.camera}",

@@ -11,7 +11,10 @@ Ordering: frames wait in a short queue and are processed in (stamp, left, front,
 as the paper associates left<->front before front<->right; a frame is taken once every other
 camera that is not silent has reached its stamp, or after ``reorder_timeout_s`` — so a camera
 that goes silent delays the others by that much, is reported on /diagnostics, and the others
-go on. A frame older than what was already processed for its camera is counted and dropped.
+go on. A frame older than what was already processed for its camera is counted and dropped;
+but tracklet stamps that go back on every camera that still sends (a bag played again or looped)
+start the fusion over (``rewind_reset_s``, io.rewind): the old pass's queued frames are fused,
+every id map and the gallery dropped, and the new pass taken (global ids go on counting).
 One GlobalTrackArray is published per processed frame, stamped with the source image's stamp.
 """
 
@@ -34,11 +37,13 @@ from surround_reid_ros.fusion.regions import CameraRegions, regions_from_rig
 from surround_reid_ros.fusion.spatial import SpatialParams
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos
+from surround_reid_ros.io.rewind import RewindDetector, Verdict
 from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, image_topic, optical_frame, tracklets_topic
-from surround_reid_ros.nodes.base import OK, WARN, SurroundNode
+from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 
 GROUND_FRAME = "base_link"
+HELD_FRAMES = 300  # frames of a new pass held while the other cameras finish the old one (the oldest go)
 _FUSION = FusionParams()
 _SPATIAL = SpatialParams()
 
@@ -82,6 +87,7 @@ class FusionNode(SurroundNode):
         ParamSpec("reorder_timeout_s", 0.3, "longest wait for the other cameras before a frame is processed",
                   min=0.0, max=10.0),
         ParamSpec("image_buffer_s", 2.0, "seconds of images kept per camera for crops", min=0.1, max=30.0),
+        REWIND_RESET,
         _f("alpha", "weight of the appearance score s1", min=0.0),
         _f("beta", "weight of the spatial score s2", min=0.0),
         _f("threshold", "least fused score s that inherits a global id", min=0.0),
@@ -165,6 +171,10 @@ class FusionNode(SurroundNode):
         self.images: dict[str, OrderedDict[int, bytes]] = {c: OrderedDict() for c in self.cameras}
         self.queue: list[tuple[int, int, str, float, TrackletArray]] = []  # (stamp, order, camera, arrival, msg)
         self.latest: dict[str, int] = {}  # newest tracklet stamp received per camera
+        rewind_ns = int(float(self.params["rewind_reset_s"]) * 1e9)
+        self.rewind = (RewindDetector(self.cameras, rewind_ns, float(self.params["stall_timeout"]))
+                       if rewind_ns > 0 else None)
+        self.held: list[tuple[int, int, str, float, TrackletArray]] = []  # frames of a new pass, until it starts
         self.last_arrival: dict[str, float] = {}
         self.frames_done = 0
         self.late = 0
@@ -186,8 +196,9 @@ class FusionNode(SurroundNode):
         buf = self.images[camera]
         stamp = stamp_ns(msg.header)
         buf[stamp] = bytes(msg.data)
-        while buf and next(iter(buf)) < stamp - self.image_buffer_ns:
-            buf.popitem(last=False)
+        # by distance from the newest stamp either way: a bag that starts over leaves no old pass behind
+        for old in [s for s in buf if abs(s - stamp) > self.image_buffer_ns]:
+            del buf[old]
 
     def _on_tracklets(self, msg: TrackletArray) -> None:
         cam = msg.camera
@@ -196,9 +207,37 @@ class FusionNode(SurroundNode):
             return
         stamp = stamp_ns(msg.header)
         now = time.monotonic()
-        self.latest[cam] = max(self.latest.get(cam, stamp), stamp)
         self.last_arrival[cam] = now
-        self.queue.append((stamp, CAMERA_ORDER.get(cam, 9), cam, now, msg))
+        item = (stamp, CAMERA_ORDER.get(cam, 9), cam, now, msg)
+        verdict = self.rewind.classify(cam, stamp, now) if self.rewind is not None else Verdict.CURRENT
+        if verdict is Verdict.STRAY:  # one stray stamp held as a rewind: late after all
+            self.late += sum(h[2] == cam for h in self.held)
+            self.held = [h for h in self.held if h[2] != cam]
+        if verdict in (Verdict.CURRENT, Verdict.STRAY):
+            self.latest[cam] = max(self.latest.get(cam, stamp), stamp)
+            self.queue.append(item)
+            return
+        self.held.append(item)
+        if len(self.held) > HELD_FRAMES:
+            self.held.pop(0)
+            self.late += 1
+        if verdict is Verdict.RESTART:
+            self._start_over()
+
+    def _start_over(self) -> None:
+        """The source started over: the old pass's queued frames are fused, then the engine restarts
+        and the new pass's frames held so far are queued."""
+        self.queue.sort(key=lambda q: (q[0], q[1]))
+        for stamp, _, cam, _, msg in self.queue:
+            self._fuse(stamp, cam, msg)
+        self.engine.restart()
+        self.queue, self.held = self.held, []
+        self.latest = {}
+        for stamp, _, cam, _, _ in self.queue:
+            self.latest[cam] = max(self.latest.get(cam, stamp), stamp)
+        self.get_logger().warning(f"tracklet stamps went back {self.rewind.last_jump_ns / 1e9:.1f} s on "
+                                  f"{', '.join(sorted(self.latest)) or 'the cameras'} (a bag played again or "
+                                  f"looped?): fusion starts over, global ids go on from {self.engine.next_id}")
 
     def _ready(self, stamp: int, camera: str, arrival: float, now: float) -> bool:
         if now - arrival >= self.reorder_s:
@@ -212,6 +251,13 @@ class FusionNode(SurroundNode):
         return True
 
     def _process(self) -> None:
+        if self.rewind is not None:
+            now = time.monotonic()
+            for cam in self.rewind.expire(now):  # a stray stamp that nothing followed: late
+                self.late += sum(h[2] == cam for h in self.held)
+                self.held = [h for h in self.held if h[2] != cam]
+            if self.rewind.due(now):  # the cameras that did not rewind went silent
+                self._start_over()
         if not self.queue:
             return
         self.queue.sort(key=lambda q: (q[0], q[1]))
@@ -261,7 +307,7 @@ class FusionNode(SurroundNode):
                   "frames_without_image": self.no_image, "new_targets": s.new_targets, "ids_inherited": s.inherited,
                   "new_ids": s.new_ids, "ids_merged": s.merged, "tracks_relabelled": s.relabelled,
                   "features_extracted": s.features, "gallery_ids": len(self.engine.gallery),
-                  "step_ms": round(self.step_ms, 1)}
+                  "restarts": s.restarts, "step_ms": round(self.step_ms, 1)}
         now = time.monotonic()
         stall = float(self.params["stall_timeout"])
         silent = [c for c in self.cameras if now - self.last_arrival.get(c, -math.inf) > stall]

@@ -5,12 +5,15 @@ Per camera it subscribes the compressed image, camera_info and detections
 /diagnostics: input rates and drops (node base), stamp sync (matched / unmatched /
 late), stamps going backwards, stamp age against the node clock (sim time during
 replay), undecodable images and unusable detections (NaN boxes, boxes outside
-the image). It publishes nothing else: it is the graph's front-line health check.
+the image). It publishes nothing else: it is the graph's front-line health check. A camera
+whose image and detection stamps both go back (a bag played again or looped) is paired afresh
+(``rewind_reset_s``, io.rewind) and counted as a restart, not as late stamps from then on.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,9 +23,9 @@ from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray
 from surround_reid_ros.io.messages import stamp_ns
-from surround_reid_ros.io.stamp_sync import ExactStampSync
+from surround_reid_ros.io.rewind import RewindingSync
 from surround_reid_ros.io.topics import CAMERAS, camera_info_topic, detections_topic, image_topic
-from surround_reid_ros.nodes.base import OK, WARN, BadMessage, SurroundNode
+from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, BadMessage, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 
 _JPEG_MAGIC = b"\xff\xd8"
@@ -50,7 +53,7 @@ def check_image(msg: CompressedImage) -> None:
 
 @dataclass
 class CameraHealth:
-    sync: ExactStampSync
+    sync: RewindingSync
     width: int | None = None
     height: int | None = None
     last_stamp: dict[str, int] = field(default_factory=dict)
@@ -72,14 +75,16 @@ class SensorMonitor(SurroundNode):
         ParamSpec("cameras", list(CAMERAS), "cameras of the rig to watch"),
         ParamSpec("sync_queue_size", 30, "messages kept per topic while waiting for a stamp partner",
                   min=1, max=1000),
+        REWIND_RESET,
     )
 
     def __init__(self, node_name: str = "sensor_monitor", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         queue = int(self.params["sync_queue_size"])
+        rewind_ns, silent_s = int(float(self.params["rewind_reset_s"]) * 1e9), float(self.params["stall_timeout"])
         self.cameras: dict[str, CameraHealth] = {}
         for cam in self.params["cameras"]:  # type: ignore[union-attr]
-            self.cameras[cam] = CameraHealth(ExactStampSync(("image", "detections"), queue))
+            self.cameras[cam] = CameraHealth(RewindingSync(("image", "detections"), queue, rewind_ns, silent_s))
             self.subscribe_input(CompressedImage, image_topic(cam), self._on_image(cam))
             self.subscribe_input(DetectionArray, detections_topic(cam), self._on_detections(cam))
             self.subscribe_input(CameraInfo, camera_info_topic(cam), self._on_camera_info(cam))
@@ -96,7 +101,7 @@ class SensorMonitor(SurroundNode):
             health.observe_stamp("image", stamp)
             check_image(msg)
             self._age(health, stamp)
-            health.sync.add("image", stamp, None)
+            health.sync.add("image", stamp, None, time.monotonic())
 
         return callback
 
@@ -107,7 +112,7 @@ class SensorMonitor(SurroundNode):
             stamp = stamp_ns(msg.header)
             health.observe_stamp("detections", stamp)
             check_detections(msg, health.width, health.height)
-            health.sync.add("detections", stamp, None)
+            health.sync.add("detections", stamp, None, time.monotonic())
 
         return callback
 
@@ -124,17 +129,21 @@ class SensorMonitor(SurroundNode):
     def extra_statuses(self) -> list[DiagnosticStatus]:
         statuses = []
         for cam, h in self.cameras.items():
-            backwards = sum(h.backwards.values())
+            h.sync.due(time.monotonic())
+            sync, backwards = h.sync.sync, sum(h.backwards.values())
             problems = []
             if backwards:
                 problems.append(f"{backwards} stamps went backwards")
-            if h.sync.unmatched or h.sync.late:
-                problems.append(f"{h.sync.unmatched} unmatched, {h.sync.late} late image/detection stamps")
+            if h.sync.restarts:
+                problems.append(f"the source started over {h.sync.restarts} time(s)")
+            if sync.unmatched or sync.late:
+                problems.append(f"{sync.unmatched} unmatched, {sync.late} late image/detection stamps")
             values = [
-                KeyValue(key="synced_frames", value=str(h.sync.matched)),
-                KeyValue(key="unmatched", value=str(h.sync.unmatched)),
-                KeyValue(key="late", value=str(h.sync.late)),
-                KeyValue(key="pending", value=str(h.sync.pending())),
+                KeyValue(key="synced_frames", value=str(sync.matched)),
+                KeyValue(key="unmatched", value=str(sync.unmatched)),
+                KeyValue(key="late", value=str(sync.late)),
+                KeyValue(key="pending", value=str(sync.pending())),
+                KeyValue(key="restarts", value=str(h.sync.restarts)),
                 KeyValue(key="stamps_backwards", value=str(backwards)),
                 KeyValue(key="stamp_age_s", value="nan" if h.last_age_s is None else f"{h.last_age_s:.3f}"),
                 KeyValue(key="image_size", value=f"{h.width}x{h.height}" if h.width else "unknown"),

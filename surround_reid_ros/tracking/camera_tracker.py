@@ -160,6 +160,7 @@ class TrackerStats:
     removed_occluded: int = 0
     template_updates: int = 0
     skipped_detections: int = 0  # non-finite or empty boxes
+    restarts: int = 0  # times the tracks were dropped because the source started over
 
 
 @dataclass
@@ -169,6 +170,18 @@ class CameraTracker:
     tracks: list[Track] = field(default_factory=list)
     stats: TrackerStats = field(default_factory=TrackerStats)
     _next_id: int = 1
+
+    @property
+    def next_id(self) -> int:
+        """The local id the next new track gets."""
+        return self._next_id
+
+    def restart(self) -> None:
+        """Drop every track: the source started over (a bag played again), and a track of the old
+        pass would be searched for where the new pass has no vehicle. Local ids go on counting, so
+        that no id of the old pass comes back meaning another vehicle."""
+        self.tracks = []
+        self.stats.restarts += 1
 
     def step(self, image: np.ndarray, detections: list[DetectionInput]) -> list[Track]:
         """Advance one frame; returns the tracks to report (lost ones once, with state LOST)."""
