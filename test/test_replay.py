@@ -114,7 +114,10 @@ def _played_twice(bag: Path, out: Path) -> Path:
 def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, tmp_path: Path) -> None:
     # the bag is 0.5 s long: a rewind from its end to its start is 0.47 s, over the 0.3 s set here
     params = tmp_path / "graph.yaml"
-    params.write_text(TRACKERS_AND_FUSION.replace("threads: 1}", "threads: 1, rewind_reset_s: 0.3}"))
+    graph = TRACKERS_AND_FUSION.replace("threads: 1}", "threads: 1, rewind_reset_s: 0.3}")
+    graph = graph.replace("nodes: [", "nodes: [sensor_monitor, ").replace(
+        "    fusion: {type: fusion}\n", "    fusion: {type: fusion}\n    sensor_monitor: {type: sensor_monitor}\n")
+    params.write_text(graph + "/surround_reid/sensor_monitor: {ros__parameters: {rewind_reset_s: 0.3}}\n")
     bag = _played_twice(short_bag, tmp_path / "twice")
     out = tmp_path / "run"
     replay = run_cli("replay", bag, "--out", out, "--params", params, "--quiet", timeout=300)
@@ -142,7 +145,8 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
             laps.setdefault(key, []).append((msgs.stamp_ns(msg.header), ids, boxes))
     finally:
         reader.close()
-    assert sorted(restarts.values()) == [1] * 4, restarts  # three trackers and the fusion node, once each
+    # three trackers, the fusion node and the sensor monitor's three cameras, once each
+    assert len(restarts) == 7 and set(restarts.values()) == {1}, restarts
     assert len(laps) == 6
     for key, frames in laps.items():
         assert len(frames) == 30, (key, len(frames))
