@@ -726,7 +726,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
     p.add_argument("--clock", action="store_true", help="publish /clock from the bag's time (for use_sim_time)")
     p.add_argument("--clock-hz", type=float, default=100.0, help="/clock rate between messages (default 100)")
-    p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C (the graph's nodes "
+                   "see the stamps go back and start over on each pass: their parameter rewind_reset_s)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics")
     p.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S seconds of the bag")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SEC",

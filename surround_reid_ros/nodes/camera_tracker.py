@@ -142,8 +142,7 @@ class CameraTrackerNode(SurroundNode):
 
     def _start_over(self) -> None:
         """The source started over: the old pass's newest frame is tracked, then every track dropped."""
-        if self.pending is not None:
-            self._process()
+        self._track_pending()
         self.tracker.restart()
         back = self.sync.detector.last_jump_ns / 1e9
         self.get_logger().warning(f"{self.camera}: stamps went back {back:.1f} s on the image and the detections (a "
@@ -161,6 +160,9 @@ class CameraTrackerNode(SurroundNode):
         if restarted:
             self._start_over()
             self._offer(ready)
+        self._track_pending()
+
+    def _track_pending(self) -> None:
         if self.pending is None:
             return
         _stamp, image_msg, det_msg = self.pending

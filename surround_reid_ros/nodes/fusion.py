@@ -211,8 +211,7 @@ class FusionNode(SurroundNode):
         item = (stamp, CAMERA_ORDER.get(cam, 9), cam, now, msg)
         verdict = self.rewind.classify(cam, stamp, now) if self.rewind is not None else Verdict.CURRENT
         if verdict is Verdict.STRAY:  # one stray stamp held as a rewind: late after all
-            self.late += sum(h[2] == cam for h in self.held)
-            self.held = [h for h in self.held if h[2] != cam]
+            self._drop_held(cam)
         if verdict in (Verdict.CURRENT, Verdict.STRAY):
             self.latest[cam] = max(self.latest.get(cam, stamp), stamp)
             self.queue.append(item)
@@ -223,6 +222,10 @@ class FusionNode(SurroundNode):
             self.late += 1
         if verdict is Verdict.RESTART:
             self._start_over()
+
+    def _drop_held(self, camera: str) -> None:
+        self.late += sum(h[2] == camera for h in self.held)
+        self.held = [h for h in self.held if h[2] != camera]
 
     def _start_over(self) -> None:
         """The source started over: the old pass's queued frames are fused, then the engine restarts
@@ -254,8 +257,7 @@ class FusionNode(SurroundNode):
         if self.rewind is not None:
             now = time.monotonic()
             for cam in self.rewind.expire(now):  # a stray stamp that nothing followed: late
-                self.late += sum(h[2] == cam for h in self.held)
-                self.held = [h for h in self.held if h[2] != cam]
+                self._drop_held(cam)
             if self.rewind.due(now):  # the cameras that did not rewind went silent
                 self._start_over()
         if not self.queue:
