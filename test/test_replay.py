@@ -161,3 +161,9 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
         for a, b in zip(first, second, strict=True):
             for i, j in zip(a[1], b[1], strict=True):
                 assert rename.setdefault(i, j) == j, key
+    # scored, each frame counts once, from the first pass, and eval says so
+    scored = run_cli("eval", out, "--gt", bag, "--json", tmp_path / "scores.json")
+    assert scored.returncode == 0, scored.stderr
+    assert "came again (45 of tracklets, 45 of global ids, 45 of ground truth:" in scored.stderr, scored.stderr
+    numbers = json.loads((tmp_path / "scores.json").read_text())
+    assert numbers["global"]["overall"]["recall"] > 0.5 and numbers["global"]["overall"]["fp"] < 45, numbers

@@ -36,6 +36,10 @@ class BagOutputs:
     global_: Objects  # global ids
     ground_truth_wheels: Wheels = field(default_factory=dict)  # (front, rear) wheel points beside each box
     local_wheels: Wheels = field(default_factory=dict)
+    # messages of a camera frame that the bag held already (a bag played more than once, as by
+    # ``play --loop``), by kind ("ground truth", "tracklets", "global ids"): each frame is scored
+    # from its first message only, the first pass
+    repeated: dict[str, int] = field(default_factory=dict)
 
     @property
     def cameras(self) -> list[str]:
@@ -52,12 +56,23 @@ def _wheels(m) -> np.ndarray:
 
 def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_visibility: float = 0.0,
                      states: tuple[int, ...] = (STATE_TRACKED, STATE_OCCLUDED)) -> BagOutputs:
-    """Ground truth (from ``gt_bag`` or else ``run_bag``) and the system's output of ``run_bag``."""
+    """Ground truth (from ``gt_bag`` or else ``run_bag``) and the system's output of ``run_bag``;
+    a camera frame that comes again (a replay that looped) is taken from its first message."""
     gt: Objects = defaultdict(lambda: ([], []))
     local: Objects = defaultdict(lambda: ([], []))
     glob: Objects = defaultdict(lambda: ([], []))
     gt_wheels: Wheels = defaultdict(list)
     local_wheels: Wheels = defaultdict(list)
+    seen: dict[str, set[tuple[str, int]]] = defaultdict(set)
+    repeated: dict[str, int] = defaultdict(int)
+
+    def first(kind: str, key: tuple[str, int]) -> bool:
+        if key in seen[kind]:
+            repeated[kind] += 1
+            return False
+        seen[kind].add(key)
+        return True
+
     sources = [(Path(run_bag), True)]
     if gt_bag is not None:
         sources.append((Path(gt_bag), False))
@@ -71,6 +86,8 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
                 if raw.msgtype == GT_TYPE and (gt_bag is None or not is_run):
                     msg = ts.deserialize(raw.data, raw.msgtype)
                     key = (msg.camera or camera_of(raw.topic), stamp_ns(msg.header))
+                    if not first("ground truth", key):
+                        continue
                     ids, boxes = gt[key]
                     for o in msg.objects:
                         if o.visible_fraction >= min_visibility:
@@ -80,6 +97,8 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
                 elif raw.msgtype == TRACKLET_TYPE and is_run:
                     msg = ts.deserialize(raw.data, raw.msgtype)
                     key = (msg.camera or camera_of(raw.topic), stamp_ns(msg.header))
+                    if not first("tracklets", key):
+                        continue
                     ids, boxes = local[key]
                     for t in msg.tracklets:
                         if t.state in states:
@@ -88,7 +107,10 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
                             local_wheels[key].append(_wheels(t))
                 elif raw.msgtype == GLOBAL_TYPE and is_run and raw.topic == GLOBAL_IDS_TOPIC:
                     msg = ts.deserialize(raw.data, raw.msgtype)
-                    ids, boxes = glob[(msg.camera, stamp_ns(msg.header))]
+                    key = (msg.camera, stamp_ns(msg.header))
+                    if not first("global ids", key):
+                        continue
+                    ids, boxes = glob[key]
                     for t in msg.tracks:
                         if t.tracklet_state in states:
                             ids.append(int(t.global_id))
@@ -98,7 +120,7 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
     if not gt:
         where = gt_bag or run_bag
         raise BagError(f"bag {where} has no ground truth (/ground_truth/<camera>/objects); pass --gt GT_BAG")
-    return BagOutputs(dict(gt), dict(local), dict(glob), dict(gt_wheels), dict(local_wheels))
+    return BagOutputs(dict(gt), dict(local), dict(glob), dict(gt_wheels), dict(local_wheels), dict(repeated))
 
 
 def frames_for(outputs: BagOutputs, which: str) -> list[FrameData]:
