@@ -79,6 +79,7 @@ class SurroundNode(Node):
         super().__init__(node_name, **kwargs)
         self.params: dict[str, ParamValue] = self._declare(BASE_PARAMETERS + self.PARAMETERS)
         self._inputs: dict[str, InputStats] = {}
+        self._input_subscriptions: dict[str, Subscription] = {}
         self._started = time.monotonic()
         self._warned: dict[str, float] = {}
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos())
@@ -142,9 +143,11 @@ class SurroundNode(Node):
                 stats.on_processed(time.monotonic(), time.monotonic() - t0)
 
         events = SubscriptionEventCallbacks(message_lost=lambda info: stats.on_lost(info.total_count_change))
-        return self.create_subscription(
+        subscription = self.create_subscription(
             msg_type, topic, on_message, qos if qos is not None else sensor_qos(), event_callbacks=events
         )
+        self._input_subscriptions[topic] = subscription
+        return subscription
 
     def input_snapshot(self, topic: str) -> InputSnapshot:
         return self._inputs[topic].snapshot(time.monotonic())
@@ -191,6 +194,9 @@ class SurroundNode(Node):
             _kv("latency_ms_mean", snap.latency_ms_mean),
             _kv("latency_ms_max", snap.latency_ms_max),
             _kv("since_last_s", -1.0 if snap.since_last_s is None else snap.since_last_s),
+            # publishers this input has matched (its own side of discovery: what a replay waits for)
+            _kv("publishers", self._input_subscriptions[topic].get_publisher_count()
+                if topic in self._input_subscriptions else 0),
         ] + [_kv(f"dropped[{reason}]", n) for reason, n in sorted(snap.dropped_by_reason.items())]
         return DiagnosticStatus(
             level=level,

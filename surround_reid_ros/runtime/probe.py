@@ -6,12 +6,21 @@ subscriptions exist and how many readers each topic has: a replay then waits for
 (``PlayOptions.subscribers``), whatever the params file starts. Which of those topics the graph
 also publishes (a bag recorded with everything holds the trackers' tracklets too) the DDS graph
 tells: a replay must not feed those back.
+
+A publisher sees a subscription matched before the subscription has matched it: data sent in
+between is lost to a best-effort reader (the images, under sensor-data QoS), so a replay that
+starts as soon as its publishers count their readers can lose its first frames. Each input status
+also says how many publishers the input has matched (``publishers``, the reader's side), and
+``wait_for_publishers`` waits until every reader of the replayed topics has reported one more
+than before the replay's publishers were made.
 """
 
 from __future__ import annotations
 
+import sys
 import threading
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable
 
 from rclpy.node import Node
 
@@ -29,6 +38,7 @@ class GraphInputs:
         self.node = node
         self.nodes = set(nodes)
         self._inputs: dict[str, set[str]] = {}
+        self._publishers: dict[tuple[str, str], tuple[int, float]] = {}  # (node, topic) -> (matched, reported at)
         self._lock = threading.Lock()
         self.subscription = node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics,
                                                      reliable_qos(100))
@@ -40,7 +50,11 @@ class GraphInputs:
                 if name in self.nodes:
                     topics = self._inputs.setdefault(name, set())
                     if what.startswith("input "):
-                        topics.add(what[len("input "):])
+                        topic = what[len("input "):]
+                        topics.add(topic)
+                        matched = next((kv.value for kv in status.values if kv.key == "publishers"), None)
+                        if matched is not None:
+                            self._publishers[(name, topic)] = (int(matched), time.monotonic())
 
     def complete(self) -> bool:
         """Whether every node of the graph has reported (so it is built and spinning)."""
@@ -55,6 +69,37 @@ class GraphInputs:
         """How many of the graph's nodes read each of ``topics``."""
         with self._lock:
             return {t: sum(t in inputs for inputs in self._inputs.values()) for t in topics}
+
+    def publishers(self, topics: Iterable[str]) -> dict[tuple[str, str], int]:
+        """Per (node, topic) of the graph's readers of ``topics``: the publishers the input has
+        matched, as last reported (0 before any report)."""
+        wanted = set(topics)
+        with self._lock:
+            return {(n, t): self._publishers.get((n, t), (0, 0.0))[0]
+                    for n, inputs in self._inputs.items() for t in inputs if t in wanted}
+
+    def wait_for_publishers(self, before: dict[tuple[str, str], int], since: float, timeout_s: float,
+                            should_stop: Callable[[], bool] = lambda: False) -> list[str]:
+        """Wait until every (node, topic) of ``before`` has reported, after ``since`` (monotonic
+        seconds), more matched publishers than ``before`` says; the ones still short at the
+        timeout, as ``node: topic``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                short = [f"{n}: {t}" for (n, t), count in sorted(before.items())
+                         if not (self._publishers.get((n, t), (0, 0.0))[1] > since
+                                 and self._publishers[(n, t)][0] > count)]
+            if not short or time.monotonic() > deadline or should_stop():
+                return short
+            time.sleep(0.05)
+
+    def await_readers(self, before: dict[tuple[str, str], int], since: float, who: str,
+                      should_stop: Callable[[], bool] = lambda: False, timeout_s: float = 30.0) -> None:
+        """``wait_for_publishers``, and a line on stderr naming the inputs still short after it."""
+        short = self.wait_for_publishers(before, since, timeout_s, should_stop)
+        if short and not should_stop():
+            print(f"{who}: after {timeout_s:.0f} s these inputs still report no publisher of the replay: "
+                  f"{', '.join(short)}; replaying anyway", file=sys.stderr)
 
     def writers(self, topics: Iterable[str]) -> dict[str, list[str]]:
         """The graph's nodes that publish each of ``topics`` (only topics with one), from the DDS

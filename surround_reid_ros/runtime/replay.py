@@ -21,10 +21,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from surround_reid_ros.errors import UserError
 from surround_reid_ros.io.player import PlayStats
 from surround_reid_ros.io.topics import CAMERAS, DIAGNOSTICS_TOPIC, GLOBAL_IDS_TOPIC, tracklets_topic
+
+if TYPE_CHECKING:
+    from surround_reid_ros.runtime.probe import GraphInputs
 
 OUTPUTS = (DIAGNOSTICS_TOPIC, GLOBAL_IDS_TOPIC, *(tracklets_topic(cam) for cam in CAMERAS))
 
@@ -72,6 +76,27 @@ def _stop(proc: subprocess.Popen, name: str, timeout: float = 20.0) -> int:
         return proc.wait()
 
 
+def _play(bag: Path, played: list[str], readers: dict[str, int], inputs: GraphInputs, rate: float,
+          lockstep: bool, progress: bool, should_stop: Callable[[], bool]) -> PlayStats:
+    """Play ``played`` of ``bag`` from a node of its own, once every reader in the graph has matched
+    its publishers (``GraphInputs.wait_for_publishers``)."""
+    import rclpy
+
+    from surround_reid_ros.io.player import BagPlayer, PlayOptions
+
+    before, since = inputs.publishers(played), time.monotonic()
+    player_node = rclpy.create_node("surround_reid_player")
+    try:
+        options = PlayOptions(rate=rate, clock=True, topics=played, wait_for_subscribers_s=60.0,
+                              subscribers={t: readers[t] for t in played}, progress=progress,
+                              lockstep=GLOBAL_IDS_TOPIC if lockstep else None)
+        player = BagPlayer(player_node, bag, options)
+        return player.play(should_stop, before_start=lambda: inputs.await_readers(before, since, "replay",
+                                                                                   should_stop))
+    finally:
+        player_node.destroy_node()
+
+
 def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool = False, rate: float = 1.0,
                lockstep: bool = True, startup_s: float = 120.0, progress: bool = True,
                should_stop: Callable[[], bool] = lambda: False,
@@ -81,7 +106,7 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
     import rclpy
 
     from surround_reid_ros.io.bag import open_reader
-    from surround_reid_ros.io.player import BagPlayer, PlayOptions
+    from surround_reid_ros.io.player import PlayOptions
     from surround_reid_ros.paths import default_params_file
     from surround_reid_ros.runtime.graph import load_graph
     from surround_reid_ros.runtime.probe import GraphInputs
@@ -121,25 +146,19 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
                         time.sleep(0.1)
                     readers = inputs.readers(sorted(bag_topics))
                     echoes = inputs.writers(t for t, n in readers.items() if n > 0)
-                for topic, names in echoes.items():
-                    print(f"replay: not replaying the bag's {topic}: the graph publishes it ({', '.join(names)})",
-                          file=sys.stderr)
-                played = [t for t, n in readers.items() if n > 0 and t not in echoes]
-                if not played:
-                    raise UserError(f"the graph reads none of the bag's topics that it does not publish itself "
-                                    f"({', '.join(sorted(bag_topics))})")
+                    for topic, names in echoes.items():
+                        print(f"replay: not replaying the bag's {topic}: the graph publishes it "
+                              f"({', '.join(names)})", file=sys.stderr)
+                    played = [t for t, n in readers.items() if n > 0 and t not in echoes]
+                    if not played:
+                        raise UserError(f"the graph reads none of the bag's topics that it does not publish itself "
+                                        f"({', '.join(sorted(bag_topics))})")
+                    if on_ready is not None:
+                        on_ready()
+                    # the probe goes on hearing /diagnostics: the readers' side of the player's publishers
+                    stats = _play(bag, played, readers, inputs, rate, lockstep, progress, should_stop)
             finally:
                 probe.destroy_node()
-            if on_ready is not None:
-                on_ready()
-            player_node = rclpy.create_node("surround_reid_player")
-            try:
-                options = PlayOptions(rate=rate, clock=True, topics=played, wait_for_subscribers_s=60.0,
-                                      subscribers={t: readers[t] for t in played}, progress=progress,
-                                      lockstep=GLOBAL_IDS_TOPIC if lockstep else None)
-                stats = BagPlayer(player_node, bag, options).play(should_stop)
-            finally:
-                player_node.destroy_node()
         time.sleep(1.5 if lockstep else 3.0)  # the last frames (without lockstep), the nodes' last report
         if launch.poll() is not None:
             raise UserError(f"the node graph exited (status {launch.returncode}) during the replay")
