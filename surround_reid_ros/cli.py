@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from surround_reid_ros import __version__
 from surround_reid_ros.errors import UserError
@@ -66,8 +67,10 @@ def cmd_play(args: argparse.Namespace) -> int:
 
         node = rclpy.create_node("surround_reid_player")
         try:
-            player = BagPlayer(node, args.bag, options)
-            stats = player.play(stop.is_set)
+            if options.wait_for_subscribers_s > 0:
+                stats = _play_once_read(node, args.bag, options, stop)
+            else:
+                stats = BagPlayer(node, args.bag, options).play(stop.is_set)
         finally:
             node.destroy_node()
     print(f"play: published {stats.total} messages on {len(stats.published)} topics in {stats.wall_s:.2f} s "
@@ -76,6 +79,36 @@ def cmd_play(args: argparse.Namespace) -> int:
         print(f"play: lockstep on {args.lockstep}: {stats.answered} answered, {stats.unanswered} unanswered, "
               f"{stats.waited_s:.2f} s waiting for answers", file=sys.stderr)
     return 0
+
+
+READERS_HEARD_S = 1.2  # play --wait-for-subscribers listens this long for the readers' reports (nodes: 1 s)
+
+
+def _play_once_read(node: Any, bag: Path, options: Any, stop: Any) -> Any:
+    """--wait-for-subscribers: besides the publishers' side of the match, the readers' side where
+    the readers say it: this package's nodes report on /diagnostics the publishers each input has
+    matched, and the replay starts once every one that reported a played topic in the last
+    diagnostics period has matched one more (``GraphInputs.await_readers``)."""
+    import time
+
+    import rclpy
+
+    from surround_reid_ros.io.player import BagPlayer
+    from surround_reid_ros.runtime.probe import GraphInputs
+    from surround_reid_ros.runtime.session import spinning
+
+    probe = rclpy.create_node("surround_reid_player_probe")
+    try:
+        inputs = GraphInputs(probe, None)
+        with spinning(probe):
+            time.sleep(READERS_HEARD_S)  # a diagnostics period: the readers that report
+            known, since = inputs.publishers(), time.monotonic()
+            player = BagPlayer(node, bag, options)
+            before = {k: n for k, n in known.items() if k[1] in player.topics}
+            return player.play(stop.is_set, before_start=lambda: inputs.await_readers(
+                before, since, "play", stop.is_set, timeout_s=options.wait_for_subscribers_s))
+    finally:
+        probe.destroy_node()
 
 
 def cmd_record(args: argparse.Namespace) -> int:
@@ -735,7 +768,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics")
     p.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S seconds of the bag")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SEC",
-                   help="wait up to SEC for every topic to have a subscriber before starting")
+                   help="wait up to SEC for every topic to have a subscriber before starting (and for the "
+                        "subscribers of this package's nodes to have matched the player back, as their "
+                        "/diagnostics say)")
     p.add_argument("--subscribers", nargs="+", metavar="TOPIC=N",
                    help="with --wait-for-subscribers: topics that must have N subscribers")
     p.add_argument("--lockstep", metavar="TOPIC",

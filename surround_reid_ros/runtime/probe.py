@@ -30,13 +30,14 @@ from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
 
 class GraphInputs:
     """Subscribes ``node`` to /diagnostics and collects, per graph node (fully qualified names
-    ``nodes``), the topics it reads; the callbacks run wherever ``node`` is spun."""
+    ``nodes``; None: every node that reports), the topics it reads; the callbacks run wherever
+    ``node`` is spun."""
 
-    def __init__(self, node: Node, nodes: Iterable[str]) -> None:
+    def __init__(self, node: Node, nodes: Iterable[str] | None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.node = node
-        self.nodes = set(nodes)
+        self.nodes = set(nodes) if nodes is not None else None
         self._inputs: dict[str, set[str]] = {}
         self._publishers: dict[tuple[str, str], tuple[int, float]] = {}  # (node, topic) -> (matched, reported at)
         self._lock = threading.Lock()
@@ -47,7 +48,7 @@ class GraphInputs:
         with self._lock:
             for status in msg.status:
                 name, _, what = status.name.partition(": ")
-                if name in self.nodes:
+                if self.nodes is None or name in self.nodes:
                     topics = self._inputs.setdefault(name, set())
                     if what.startswith("input "):
                         topic = what[len("input "):]
@@ -59,24 +60,24 @@ class GraphInputs:
     def complete(self) -> bool:
         """Whether every node of the graph has reported (so it is built and spinning)."""
         with self._lock:
-            return len(self._inputs) == len(self.nodes)
+            return self.nodes is not None and len(self._inputs) == len(self.nodes)
 
     def missing(self) -> list[str]:
         with self._lock:
-            return sorted(self.nodes - set(self._inputs))
+            return sorted((self.nodes or set()) - set(self._inputs))
 
     def readers(self, topics: Iterable[str]) -> dict[str, int]:
         """How many of the graph's nodes read each of ``topics``."""
         with self._lock:
             return {t: sum(t in inputs for inputs in self._inputs.values()) for t in topics}
 
-    def publishers(self, topics: Iterable[str]) -> dict[tuple[str, str], int]:
-        """Per (node, topic) of the graph's readers of ``topics``: the publishers the input has
-        matched, as last reported (0 before any report)."""
-        wanted = set(topics)
+    def publishers(self, topics: Iterable[str] | None = None) -> dict[tuple[str, str], int]:
+        """Per (node, topic) of the graph's readers of ``topics`` (None: of every topic): the
+        publishers the input has matched, as last reported (0 before any report)."""
+        wanted = set(topics) if topics is not None else None
         with self._lock:
             return {(n, t): self._publishers.get((n, t), (0, 0.0))[0]
-                    for n, inputs in self._inputs.items() for t in inputs if t in wanted}
+                    for n, inputs in self._inputs.items() for t in inputs if wanted is None or t in wanted}
 
     def wait_for_publishers(self, before: dict[tuple[str, str], int], since: float, timeout_s: float,
                             should_stop: Callable[[], bool] = lambda: False) -> list[str]:
@@ -106,9 +107,11 @@ class GraphInputs:
         graph: a node's publishers are made before its first report, so once ``complete()`` they
         are known."""
         found: dict[str, list[str]] = {}
+        with self._lock:
+            graph = self.nodes if self.nodes is not None else set(self._inputs)
         for topic in topics:
             names = sorted({_fqn(info.node_namespace, info.node_name)
-                            for info in self.node.get_publishers_info_by_topic(topic)} & self.nodes)
+                            for info in self.node.get_publishers_info_by_topic(topic)} & graph)
             if names:
                 found[topic] = names
         return found
