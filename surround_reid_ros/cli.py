@@ -88,7 +88,7 @@ def _play_once_read(node: Any, bag: Path, options: Any, stop: Any) -> Any:
     """--wait-for-subscribers: besides the publishers' side of the match, the readers' side where
     the readers say it: this package's nodes report on /diagnostics the publishers each input has
     matched, and the replay starts once every one that reported a played topic in the last
-    diagnostics period has matched one more (``GraphInputs.await_readers``)."""
+    diagnostics period has matched one more (``GraphInputs.reader_side``)."""
     import time
 
     import rclpy
@@ -102,11 +102,8 @@ def _play_once_read(node: Any, bag: Path, options: Any, stop: Any) -> Any:
         inputs = GraphInputs(probe, None)
         with spinning(probe):
             time.sleep(READERS_HEARD_S)  # a diagnostics period: the readers that report
-            known, since = inputs.publishers(), time.monotonic()
-            player = BagPlayer(node, bag, options)
-            before = {k: n for k, n in known.items() if k[1] in player.topics}
-            return player.play(stop.is_set, before_start=lambda: inputs.await_readers(
-                before, since, "play", stop.is_set, timeout_s=options.wait_for_subscribers_s))
+            readers_matched = inputs.reader_side("play", stop.is_set, timeout_s=options.wait_for_subscribers_s)
+            return BagPlayer(node, bag, options).play(stop.is_set, before_start=readers_matched)
     finally:
         probe.destroy_node()
 

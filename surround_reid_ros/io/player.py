@@ -243,16 +243,17 @@ class BagPlayer:
             msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
             self.clock_pub.publish(msg)
 
-    def play(self, should_stop: Callable[[], bool], before_start: Callable[[], None] | None = None) -> PlayStats:
-        """Play the bag; ``before_start`` runs once the subscribers are matched, before the first
-        message (a caller that can hear the readers' side waits there for them to match too)."""
+    def play(self, should_stop: Callable[[], bool],
+             before_start: Callable[[list[str]], None] | None = None) -> PlayStats:
+        """Play the bag; ``before_start(topics played)`` runs once the subscribers are matched, before
+        the first message (a caller that can hear the readers' side waits there for them to match too)."""
         opts = self.options
         stats = PlayStats(published={t: 0 for t in self.topics})
         if opts.wait_for_subscribers_s > 0 and not self.wait_for_subscribers(should_stop):
             self.node.get_logger().warning(f"too few subscribers after {opts.wait_for_subscribers_s:.1f} s on: "
                                            f"{self._waiting_for()}")
         if before_start is not None:
-            before_start()
+            before_start(self.topics)
         lockstep = None
         if opts.lockstep:
             lockstep = Lockstep(self.node, opts.lockstep, opts.lockstep_timeout_s)

@@ -156,11 +156,11 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
             readers.update({image_topic(cam): readers[image_topic(cam)] + 1 for cam in CAMERAS})  # and the probe
             options = PlayOptions(rate=run.rate, topics=topics, wait_for_subscribers_s=60.0, subscribers=readers,
                                   progress=False, lockstep=GLOBAL_IDS_TOPIC if lockstep else None)
-            before, since = inputs.publishers(topics), time.monotonic()  # the readers' side, as replay
+            readers_matched = inputs.reader_side("bench")  # the readers' side, as replay
             player_node = rclpy.create_node("surround_reid_bench_player") if lockstep else node
             try:
                 player = BagPlayer(player_node, bag, options)
-                stats = player.play(lambda: False, before_start=lambda: inputs.await_readers(before, since, "bench"))
+                stats = player.play(lambda: False, before_start=readers_matched)
             finally:
                 if player_node is not node:
                     player_node.destroy_node()

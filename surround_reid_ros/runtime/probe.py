@@ -11,8 +11,8 @@ A publisher sees a subscription matched before the subscription has matched it: 
 between is lost to a best-effort reader (the images, under sensor-data QoS), so a replay that
 starts as soon as its publishers count their readers can lose its first frames. Each input status
 also says how many publishers the input has matched (``publishers``, the reader's side), and
-``wait_for_publishers`` waits until every reader of the replayed topics has reported one more
-than before the replay's publishers were made.
+``reader_side``, taken before the replay's publishers are made, gives the wait (the player's
+``before_start``) until every reader of the replayed topics has reported one more.
 """
 
 from __future__ import annotations
@@ -94,13 +94,22 @@ class GraphInputs:
                 return short
             time.sleep(0.05)
 
-    def await_readers(self, before: dict[tuple[str, str], int], since: float, who: str,
-                      should_stop: Callable[[], bool] = lambda: False, timeout_s: float = 30.0) -> None:
-        """``wait_for_publishers``, and a line on stderr naming the inputs still short after it."""
-        short = self.wait_for_publishers(before, since, timeout_s, should_stop)
-        if short and not should_stop():
-            print(f"{who}: after {timeout_s:.0f} s these inputs still report no publisher of the replay: "
-                  f"{', '.join(short)}; replaying anyway", file=sys.stderr)
+    def reader_side(self, who: str, should_stop: Callable[[], bool] = lambda: False,
+                    timeout_s: float = 30.0) -> Callable[[Iterable[str]], None]:
+        """Call before the replay's publishers are made: the counts now, and the wait for the
+        ``BagPlayer.play`` ``before_start`` hook, which gives it the topics played; a line on
+        stderr names the inputs still short after ``timeout_s``."""
+        known, since = self.publishers(), time.monotonic()
+
+        def wait(topics: Iterable[str]) -> None:
+            played = set(topics)
+            before = {key: n for key, n in known.items() if key[1] in played}
+            short = self.wait_for_publishers(before, since, timeout_s, should_stop)
+            if short and not should_stop():
+                print(f"{who}: after {timeout_s:.0f} s these inputs still report no publisher of the replay: "
+                      f"{', '.join(short)}; replaying anyway", file=sys.stderr)
+
+        return wait
 
     def writers(self, topics: Iterable[str]) -> dict[str, list[str]]:
         """The graph's nodes that publish each of ``topics`` (only topics with one), from the DDS

@@ -79,20 +79,19 @@ def _stop(proc: subprocess.Popen, name: str, timeout: float = 20.0) -> int:
 def _play(bag: Path, played: list[str], readers: dict[str, int], inputs: GraphInputs, rate: float,
           lockstep: bool, progress: bool, should_stop: Callable[[], bool]) -> PlayStats:
     """Play ``played`` of ``bag`` from a node of its own, once every reader in the graph has matched
-    its publishers (``GraphInputs.wait_for_publishers``)."""
+    its publishers (``GraphInputs.reader_side``)."""
     import rclpy
 
     from surround_reid_ros.io.player import BagPlayer, PlayOptions
 
-    before, since = inputs.publishers(played), time.monotonic()
+    readers_matched = inputs.reader_side("replay", should_stop)
     player_node = rclpy.create_node("surround_reid_player")
     try:
         options = PlayOptions(rate=rate, clock=True, topics=played, wait_for_subscribers_s=60.0,
                               subscribers={t: readers[t] for t in played}, progress=progress,
                               lockstep=GLOBAL_IDS_TOPIC if lockstep else None)
         player = BagPlayer(player_node, bag, options)
-        return player.play(should_stop, before_start=lambda: inputs.await_readers(before, since, "replay",
-                                                                                   should_stop))
+        return player.play(should_stop, before_start=readers_matched)
     finally:
         player_node.destroy_node()
 
