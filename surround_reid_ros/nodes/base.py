@@ -3,7 +3,8 @@
 It gives each node: parameters declared from a typed schema (a wrong type in a
 params file is one clear error), monitored subscriptions whose rate, processing
 latency, drops and middleware losses go to /diagnostics once per second (on the
-steady clock, so diagnostics keep coming while a replay is paused), and a rule
+steady clock, so diagnostics keep coming while a replay is paused), a ``drain``
+that the launcher calls on stopping (what was received is published first), and a rule
 for failures: a callback raising ``BadMessage`` costs one dropped message and a
 throttled warning; any other exception is a bug and ends the node (the
 launcher reports it and stops the graph with a non-zero status).
@@ -55,6 +56,9 @@ BASE_PARAMETERS: tuple[ParamSpec, ...] = (
               min=0.1, max=3600.0),
     ParamSpec("missing_warn_share", 0.1, "share of an input's messages missing between header stamps over the "
               "last 5 s (gaps of the stamps' own period) above which the input is a WARN", min=0.0, max=1.0),
+    ParamSpec("drain_timeout_s", 2.0, "seconds a stopping node spends on what it has received and not yet "
+              "published (a frame waiting to be tracked, tracklets queued for the fusion, a downstream node's last "
+              "inputs) and on its subscribers' acknowledgements, before it exits (0: at once)", min=0.0, max=60.0),
 )
 
 
@@ -148,6 +152,20 @@ class SurroundNode(Node):
         )
         self._input_subscriptions[topic] = subscription
         return subscription
+
+    def received(self) -> int:
+        """Messages received on all inputs so far (the launcher's stop waits for them to settle)."""
+        return sum(stats.received for stats in self._inputs.values())
+
+    def drain(self) -> int:
+        """Work off what was received and not yet published, at once (override): the launcher calls
+        it when the graph stops, so that stopping loses no frame a node already had. Returns the
+        frames worked off."""
+        return 0
+
+    def frames_out(self) -> int:
+        """Frames whose results this node has published (override; what the stop reports)."""
+        return 0
 
     def input_snapshot(self, topic: str) -> InputSnapshot:
         return self._inputs[topic].snapshot(time.monotonic())

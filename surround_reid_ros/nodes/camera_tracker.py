@@ -6,6 +6,7 @@ dropped and counted on /diagnostics, never queued without bound. An image that d
 decode, or detections with NaN or inverted boxes, cost that frame or those boxes and a count,
 never the node. Stamps that go back on both inputs (a bag played again or looped) start the
 tracking over (``rewind_reset_s``, io.rewind) instead of dropping the new pass as late.
+On stopping, the frame waiting to be tracked is tracked and published (``drain``).
 """
 
 from __future__ import annotations
@@ -161,6 +162,15 @@ class CameraTrackerNode(SurroundNode):
             self._start_over()
             self._offer(ready)
         self._track_pending()
+
+    def frames_out(self) -> int:
+        return self.frames_done
+
+    def drain(self) -> int:
+        """Stopping: the frame waiting to be tracked is tracked and published."""
+        waiting = int(self.pending is not None)
+        self._process()
+        return waiting
 
     def _track_pending(self) -> None:
         if self.pending is None:

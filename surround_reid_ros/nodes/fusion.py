@@ -16,6 +16,7 @@ but tracklet stamps that go back on every camera that still sends (a bag played 
 start the fusion over (``rewind_reset_s``, io.rewind): the old pass's queued frames are fused,
 every id map and the gallery dropped, and the new pass taken (global ids go on counting).
 One GlobalTrackArray is published per processed frame, stamped with the source image's stamp.
+On stopping, the queued frames are fused and published without the reorder wait (``drain``).
 """
 
 from __future__ import annotations
@@ -267,6 +268,25 @@ class FusionNode(SurroundNode):
         while self.queue and self._ready(self.queue[0][0], self.queue[0][2], self.queue[0][3], now):
             stamp, _, cam, _, msg = self.queue.pop(0)
             self._fuse(stamp, cam, msg)
+
+    def frames_out(self) -> int:
+        return self.frames_done
+
+    def drain(self) -> int:
+        """Stopping: every queued frame is fused now, in stamp and camera order, without waiting for
+        the other cameras (the launcher lets the trackers' last tracklets arrive first). Frames held
+        for a new pass that had not started are counted as dropped."""
+        self._process()
+        self.queue.sort(key=lambda q: (q[0], q[1]))
+        queued, self.queue = self.queue, []
+        for stamp, _, cam, _, msg in queued:
+            self._fuse(stamp, cam, msg)
+        if self.held:
+            self.late += len(self.held)
+            self.get_logger().warning(f"stopping: {len(self.held)} frame(s) of a new pass that had not started "
+                                      "(the other cameras had not rewound) are dropped")
+            self.held = []
+        return len(queued)
 
     def _decoder(self, camera: str, stamp: int):
         def decode() -> np.ndarray | None:

@@ -4,7 +4,8 @@ Two modes, as ``ros2 launch`` setups usually offer: all nodes in one process on
 one executor (cheapest, the default), or one process per node (isolation; a
 crash takes only its own process). Either way a node that dies is reported by
 name and ends the launch with a non-zero status; Ctrl-C / SIGTERM stops every
-node and returns 0.
+node and returns 0, after each node has worked off and published what it had received
+(``drain``, within the nodes' ``drain_timeout_s``).
 """
 
 from __future__ import annotations
@@ -15,14 +16,16 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from surround_reid_ros.errors import ParameterError, UserError
-from surround_reid_ros.nodes.base import NodeFailure
+from surround_reid_ros.nodes.base import NodeFailure, SurroundNode
 from surround_reid_ros.nodes.registry import resolve
 from surround_reid_ros.runtime.graph import GraphSpec, NodeEntry, network_threads, usable_cpus
 from surround_reid_ros.runtime.session import StopFlag, ros_context
@@ -49,6 +52,80 @@ def create_node(entry: NodeEntry) -> Node:
     return cls(entry.name, namespace=entry.namespace)
 
 
+QUIET_S = 0.25  # no input for this long: what the upstream nodes had to send has come
+ACK_S = 0.5  # least time given to the subscribers' acknowledgements of the last messages
+
+
+@dataclass
+class Drained:
+    """What stopping did: frames published per node meanwhile, seconds taken, whether inputs settled."""
+
+    frames: dict[str, int]
+    seconds: float
+    settled: bool
+
+    def line(self) -> str:
+        done = ", ".join(f"{name} {n}" for name, n in self.frames.items() if n)
+        text = (f"published {sum(self.frames.values())} more frame(s) of what the nodes had received ({done})"
+                if done else "nothing was left to publish")
+        if not self.settled:
+            text += "; inputs were still coming when drain_timeout_s ran out"
+        return f"stopping: {text}, in {self.seconds:.1f} s"
+
+
+def _spin_until_quiet(executor: SingleThreadedExecutor, nodes: Sequence[SurroundNode], deadline: float) -> bool:
+    """Spin (the nodes' timers do their usual work) until for QUIET_S no input came and no node
+    published a frame (what one node publishes is another's input); False at the deadline."""
+
+    def activity() -> int:
+        return sum(n.received() + n.frames_out() for n in nodes)
+
+    seen, quiet_since = activity(), time.monotonic()
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+        now, count = time.monotonic(), activity()
+        if count != seen:
+            seen, quiet_since = count, now
+        elif now - quiet_since >= QUIET_S:
+            return True
+    return False
+
+
+def drain(executor: SingleThreadedExecutor, nodes: Sequence[Node]) -> Drained:
+    """Stop without losing what the nodes received: spin until the inputs settle (upstream nodes,
+    in this process or another, send their last), have each node work off what it holds
+    (``SurroundNode.drain``), and again until a round has nothing to do; then publish a last
+    /diagnostics and wait for the subscribers to acknowledge the reliable outputs. All within the
+    nodes' ``drain_timeout_s``."""
+    start = time.monotonic()
+    ours = [n for n in nodes if isinstance(n, SurroundNode)]
+    timeout = max((float(n.params["drain_timeout_s"]) for n in ours), default=0.0)
+    before = {n: n.frames_out() for n in ours}
+    if timeout <= 0:
+        return Drained({n.get_fully_qualified_name(): 0 for n in ours}, 0.0, True)
+    deadline = start + timeout
+    while True:
+        settled = _spin_until_quiet(executor, ours, deadline)
+        worked = 0
+        for node in ours:
+            try:
+                worked += node.drain()
+            except Exception as exc:
+                raise NodeFailure(node.get_fully_qualified_name(), exc) from exc
+        if (settled and not worked) or time.monotonic() >= deadline:
+            break
+    for node in ours:
+        node.publish_diagnostics()
+    acked_by = max(deadline, time.monotonic() + ACK_S)  # the last /diagnostics has just gone out
+    for node in nodes:
+        for publisher in node.publishers:
+            if publisher.topic_name not in ("/parameter_events", "/rosout"):  # rclpy's own
+                left = max(acked_by - time.monotonic(), 0.0)
+                publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+    frames = {n.get_fully_qualified_name(): n.frames_out() - before[n] for n in ours}
+    return Drained(frames, time.monotonic() - start, settled)
+
+
 def _spin(nodes: Sequence[Node], stop: StopFlag) -> int:
     executor = SingleThreadedExecutor()
     for node in nodes:
@@ -56,6 +133,9 @@ def _spin(nodes: Sequence[Node], stop: StopFlag) -> int:
     try:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
+        drained = drain(executor, nodes)
+        if any(drained.frames.values()) or not drained.settled:
+            _log(drained.line())
     except NodeFailure as exc:
         _log(f"{exc}; stopping the graph")
         return 1

@@ -1,0 +1,129 @@
+"""Stopping the graph loses nothing the nodes had received (runtime.launcher.drain), over real
+DDS in this process: a camera tracker's frame that waits to be tracked is tracked and
+published, the fusion gets those last tracklets and fuses them, and a frame the fusion still
+queued for the other cameras is fused too; each one's global ids reach a subscriber."""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from surround_reid_ros.tracking.weights import SHIPPED
+
+S = 1_000_000_000
+
+
+def _header(stamp_ns: int, frame_id: str):
+    from std_msgs.msg import Header
+
+    h = Header(frame_id=frame_id)
+    h.stamp.sec, h.stamp.nanosec = divmod(stamp_ns, S)
+    return h
+
+
+def _tracklets(camera: str, stamp_ns: int):
+    from surround_reid_msgs.msg import TrackletArray
+
+    return TrackletArray(header=_header(stamp_ns, f"{camera}_optical"), camera=camera)
+
+
+def _left_frame(stamp_ns: int):
+    """A grey 1280x720 image with one dark car-sized block, and its detection."""
+    from sensor_msgs.msg import CompressedImage
+
+    from surround_reid_msgs.msg import Detection, DetectionArray
+
+    image = np.full((720, 1280, 3), 128, np.uint8)
+    cv2.rectangle(image, (500, 300), (700, 420), (40, 40, 160), -1)
+    jpeg = cv2.imencode(".jpg", image)[1].tobytes()
+    img = CompressedImage(header=_header(stamp_ns, "left_optical"), format="jpeg", data=jpeg)
+    det = Detection(score=0.9)
+    det.box.x_min, det.box.y_min, det.box.x_max, det.box.y_max = 500.0, 300.0, 700.0, 420.0
+    return img, DetectionArray(header=_header(stamp_ns, "left_optical"), camera="left", detections=[det])
+
+
+def _wait(executor, done, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        assert time.monotonic() < deadline, what
+        executor.spin_once(timeout_sec=0.05)
+
+
+def test_stopping_works_off_the_frames_the_nodes_hold(capsys: pytest.CaptureFixture[str]) -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from surround_reid_msgs.msg import GlobalTrackArray, TrackletArray
+    from surround_reid_ros.io.messages import stamp_ns
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, tracklets_topic
+    from surround_reid_ros.nodes.camera_tracker import CameraTrackerNode
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime import launcher
+    from surround_reid_ros.runtime.session import StopFlag, ros_context
+
+    if not SHIPPED.exists():
+        pytest.fail(f"the package must ship tracker weights at {SHIPPED}")
+    with ros_context():
+        tracker = CameraTrackerNode("tracker_left", namespace="/surround_reid", parameter_overrides=[
+            Parameter("camera", value="left"), Parameter("threads", value=1)])
+        # a reorder wait far longer than the drain: only the drain can fuse what waits for the left camera
+        fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[
+            Parameter("use_appearance", value=False), Parameter("reorder_timeout_s", value=10.0)])
+        listener = rclpy.create_node("listener")
+        got: list[tuple[str, int]] = []
+        left_tracklets: list[int] = []
+        listener.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC,
+                                     lambda m: got.append((m.camera, stamp_ns(m.header) // S)), reliable_qos())
+        listener.create_subscription(TrackletArray, tracklets_topic("left"),
+                                     lambda m: left_tracklets.append(stamp_ns(m.header) // S), reliable_qos())
+        nodes = [tracker, fusion, listener]
+        try:
+            setup = SingleThreadedExecutor()
+            for node in nodes:
+                setup.add_node(node)
+            fusion_reads_left = fusion._input_subscriptions[tracklets_topic("left")]
+            _wait(setup, lambda: fusion_reads_left.get_publisher_count() >= 1
+                  and fusion.publisher.get_subscription_count() >= 1
+                  and tracker.publisher.get_subscription_count() >= 2, 20.0, "discovery")
+            # frame 1 of every camera: fused as usual
+            for cam in ("left", "front", "right"):
+                fusion._on_tracklets(_tracklets(cam, 1 * S))
+            _wait(setup, lambda: len(got) == 3, 10.0, f"frame 1 fused: {got}")
+            for node in nodes:
+                setup.remove_node(node)
+            setup.shutdown()
+
+            # what the nodes hold when the stop comes: the tracker a left frame 2 it has not
+            # tracked; the fusion front and right frames 2 and a front frame 3, all waiting for left
+            for cam in ("front", "right"):
+                fusion._on_tracklets(_tracklets(cam, 2 * S))
+            fusion._on_tracklets(_tracklets("front", 3 * S))
+            image, detections = _left_frame(2 * S)
+            tracker._take("image", image)
+            tracker._take("detections", detections)
+            assert tracker.pending is not None and len(fusion.queue) == 3
+
+            stop = StopFlag()
+            stop.set()  # the graph is told to stop before it spins again
+            assert launcher._spin(nodes, stop) == 0
+            said = capsys.readouterr().err
+
+            after = SingleThreadedExecutor()
+            after.add_node(listener)
+            _wait(after, lambda: len(got) == 7, 5.0, f"global ids of every frame: {got}")
+            after.shutdown()
+        finally:
+            for node in nodes:
+                node.destroy_node()
+    assert left_tracklets == [2]  # the tracker's waiting frame was tracked and published
+    assert tracker.frames_done == 1 and tracker.pending is None
+    assert fusion.frames_done == 7 and not fusion.queue
+    # left 2 reached the fusion before the rest of stamp 2 was fused: the paper's order holds
+    assert ("stopping: published 5 more frame(s) of what the nodes had received (/surround_reid/tracker_left 1, "
+            "/surround_reid/fusion 4)") in said, said
+    assert got == [("left", 1), ("front", 1), ("right", 1), ("left", 2), ("front", 2), ("right", 2), ("front", 3)]
