@@ -36,6 +36,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
+    return value
+
+
 def _non_negative(text: str) -> float:
     value = float(text)
     if not value >= 0:
@@ -623,7 +630,7 @@ def cmd_tune_tracker(args: argparse.Namespace) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     from surround_reid_ros.evaluation.visualize import render_strip
 
-    path = render_strip(args.bag, args.out, source=args.source, moments=args.moments)
+    path = render_strip(args.bag, args.out, source=args.source, moments=args.moments, boxes_bag=args.boxes)
     print(f"view: wrote {path}")
     return 0
 
@@ -1015,10 +1022,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
     p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")
+    p.add_argument("--boxes", type=Path, metavar="RUN_BAG",
+                   help="read the boxes from this bag instead: a recorded run (replay's output) of BAG; a frame "
+                        "recorded more than once (a looped replay) is drawn from its first pass")
     p.add_argument("--out", type=Path, default=Path("strip.png"), help="PNG to write (default strip.png)")
     p.add_argument("--source", choices=["gt", "detections", "tracklets", "global"], default="gt",
                    help="which boxes to draw (default gt)")
-    p.add_argument("--moments", type=int, default=4, help="rows: moments spread over the bag (default 4)")
+    p.add_argument("--moments", type=_positive_int, default=4, help="rows: moments spread over the bag (default 4)")
 
     p = add("rig", cmd_rig, "Show a rig file, or write one from WoodScape calibration JSON files.")
     p.add_argument("rig", nargs="?", type=Path, help="rig YAML to show (default: params/rig_woodscape_1280x720.yaml)")

@@ -127,3 +127,49 @@ def test_eval_scores_the_wheel_points(pattern_bag: Path, tmp_path: Path) -> None
     assert result.returncode == 0, result.stderr
     assert all(s["median_px"] == pytest.approx(0.0, abs=1e-3) and s["beyond_gate"] == 0.0
                for s in json.loads(out_json.read_text())["wheels"].values())
+
+
+def test_the_strip_of_a_looped_run_draws_its_first_pass(pattern_bag: Path, tmp_path: Path) -> None:
+    """A run recorded while its bag played twice holds every frame twice, the second pass under new
+    ids; the strip draws each frame's first pass, as eval scores it."""
+    import cv2
+    import numpy as np
+
+    from surround_reid_ros.evaluation.visualize import render_strip
+
+    once, looped = tmp_path / "once", tmp_path / "looped"
+    write_run_bag(pattern_bag, once)
+    reader = open_reader(once)
+    raws = list(iter_raw(reader, [GLOBAL_IDS_TOPIC]))
+    reader.close()
+    pass_ns = raws[-1].timestamp_ns - raws[0].timestamp_ns + 1_000_000_000
+    with BagWriter(looped) as bag:
+        bag.add_topic(GLOBAL_IDS_TOPIC, "surround_reid_msgs/msg/GlobalTrackArray")
+        for raw in raws:
+            bag.write_raw(GLOBAL_IDS_TOPIC, raw.timestamp_ns, raw.data)
+        for raw in raws:  # the second pass: the same stamps, every global id a new one
+            msg = ts.deserialize(raw.data, raw.msgtype)
+            for t in msg.tracks:
+                t.global_id += 100
+            bag.write(GLOBAL_IDS_TOPIC, raw.timestamp_ns + pass_ns, msg)
+    strips = {}
+    for name, boxes in (("once", once), ("looped", looped)):
+        out = render_strip(pattern_bag, tmp_path / f"{name}.png", source="global", moments=3, boxes_bag=boxes)
+        strips[name] = cv2.imread(str(out))
+    plain = render_strip(pattern_bag, tmp_path / "plain.png", source="gt", moments=3)
+    assert strips["once"].shape == cv2.imread(str(plain)).shape
+    assert np.array_equal(strips["looped"], strips["once"])
+
+
+def test_view_draws_a_run_on_its_input_bag(pattern_bag: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    write_run_bag(pattern_bag, run)
+    out = tmp_path / "strip.png"
+    result = run_cli("view", pattern_bag, "--boxes", run, "--source", "global", "--moments", "2", "--out", out)
+    assert result.returncode == 0, result.stderr
+    assert out.stat().st_size > 1000
+    # the input bag holds no global ids: one line that says where they are, no empty picture
+    result = run_cli("view", pattern_bag, "--source", "global", "--out", tmp_path / "none.png")
+    assert result.returncode == 2
+    assert "has no global boxes" in result.stderr and "--boxes RUN_BAG" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "none.png").exists()

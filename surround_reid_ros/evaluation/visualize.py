@@ -46,10 +46,21 @@ def _boxes(msg, source: str) -> list[tuple[int, tuple[float, float, float, float
     return [(int(i), (b.x_min, b.y_min, b.x_max, b.y_max)) for i, b in items]
 
 
+def _first(seen: set[tuple[str, str, int]], topic: str, msg, stamp: int) -> bool:
+    """True for the first message of a (topic, camera, stamp): a run recorded while a bag played
+    more than once holds each frame once per pass, and the strip draws the first, as eval scores it."""
+    key = (topic, getattr(msg, "camera", ""), stamp)
+    if key in seen:
+        return False
+    seen.add(key)
+    return True
+
+
 def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: int = 4,
                  width: int = 640, boxes_bag: str | Path | None = None) -> Path:
     """Images of ``bag`` at ``moments`` stamps, three cameras a row, with the boxes of ``source``
-    (read from ``boxes_bag`` when given: a recorded output beside its input bag)."""
+    (read from ``boxes_bag`` when given: a recorded output beside its input bag); a frame recorded
+    more than once is drawn from its first message."""
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}")
     topics = {"gt": [ground_truth_topic(c) for c in CAMERAS], "detections": [detections_topic(c) for c in CAMERAS],
@@ -62,10 +73,13 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
         picked = {stamps[int(i)] for i in np.linspace(0, len(stamps) - 1, moments)}
         images: dict[tuple[str, int], np.ndarray] = {}
         boxes: dict[tuple[str, int], list] = {}
+        seen: set[tuple[str, str, int]] = set()  # a frame that comes again (a looped replay): its first pass
+        found = 0  # messages of the boxes' topics
         for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS] + ([] if boxes_bag else topics)):
+            found += raw.topic in topics
             msg = ts.deserialize(raw.data, raw.msgtype)
             stamp = stamp_ns(msg.header)
-            if stamp not in picked:
+            if stamp not in picked or not _first(seen, raw.topic, msg, stamp):
                 continue
             if raw.topic.endswith("/compressed"):
                 images[(raw.topic.split("/")[2], stamp)] = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8),
@@ -78,11 +92,15 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
         reader = open_reader(boxes_bag)
         try:
             for raw in iter_raw(reader, topics):
+                found += 1
                 msg = ts.deserialize(raw.data, raw.msgtype)
-                if stamp_ns(msg.header) in picked:
+                if stamp_ns(msg.header) in picked and _first(seen, raw.topic, msg, stamp_ns(msg.header)):
                     boxes.setdefault((msg.camera, stamp_ns(msg.header)), []).extend(_boxes(msg, source))
         finally:
             reader.close()
+    if not found:
+        raise BagError(f"bag {boxes_bag or bag} has no {source} boxes (none of {', '.join(topics)})"
+                       + ("" if boxes_bag else "; a recorded run's boxes are drawn with --boxes RUN_BAG"))
     rows = []
     for stamp in sorted(picked):
         row = []
