@@ -158,7 +158,8 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
                     stats = _play(bag, played, readers, inputs, rate, lockstep, progress, should_stop)
             finally:
                 probe.destroy_node()
-        time.sleep(1.5 if lockstep else 3.0)  # the last frames (without lockstep), the nodes' last report
+        # no wait for the last frames: stopping, the graph works off what it has received, publishes a
+        # last /diagnostics and waits for the recorder's acknowledgements (runtime.launcher.drain)
         if launch.poll() is not None:
             raise UserError(f"the node graph exited (status {launch.returncode}) during the replay")
     finally:
