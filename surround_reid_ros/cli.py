@@ -797,7 +797,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--use-sim-time", action="store_true", help="log times from /clock instead of the system clock")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
-    p = add("launch", cmd_launch, "Start the node graph named in a params file; Ctrl-C stops it.")
+    p = add("launch", cmd_launch, "Start the node graph named in a params file; Ctrl-C stops it (each node first "
+                                  "publishes what it has received, within its drain_timeout_s).")
     p.add_argument("--params", type=Path, help="ROS 2 params file with a surround_reid_launch section "
                                                "(default: the package's params/graph.yaml)")
     p.add_argument("--processes", action="store_true", help="one process per node instead of one executor")

@@ -315,6 +315,34 @@ def test_same_camera_rule_reidentifies_within_its_own_camera_only(rig) -> None:
     assert back.rule == RULE_SAME_CAMERA and back.global_id == gid
 
 
+def test_a_tracker_that_started_over_does_not_hand_its_old_ids_to_new_vehicles(rig) -> None:
+    """A restarted tracker node counts its local ids from 1 again: a local id whose track is younger
+    than in the camera's last frame is another vehicle, and the camera's old ids are forgotten."""
+    engine = FusionEngine(rig, None, FusionParams(use_appearance=False, threshold=0.3))
+    a, b = ((8.0, 3.0), (5.5, 3.0)), ((12.0, 7.5), (9.5, 7.5))
+    step = 33_333_333
+    for k in range(5):
+        out = engine.process("left", k * step, [replace(tracklet(rig, "left", 1, *a), age=k),
+                                                 replace(tracklet(rig, "left", 2, *b), age=k)])
+        engine.process("left", k * step, [replace(tracklet(rig, "left", 1, *a), age=k),
+                                          replace(tracklet(rig, "left", 2, *b), age=k)])  # a frame twice: no restart
+    gid_a = out[0].global_id
+    assert engine.stats.tracker_restarts == 0
+    # the tracker restarts: its first vehicle, b this time, is local id 1 again, age 0
+    again = engine.process("left", 5 * step, [replace(tracklet(rig, "left", 1, *b), age=0)])
+    assert engine.stats.tracker_restarts == 1 and engine.last_forgotten == (1, 2)
+    assert again[0].global_id not in (0, gid_a) and again[0].rule != RULE_KNOWN
+    assert engine.cameras["left"].local_to_global == {1: again[0].global_id}
+    # a local id reported lost and then reused is a new track, no restart
+    engine.process("left", 6 * step, [replace(tracklet(rig, "left", 1, *b, state=LOST), age=1)])
+    fresh = engine.process("left", 7 * step, [replace(tracklet(rig, "left", 1, *a), age=0)])
+    assert engine.stats.tracker_restarts == 1 and fresh[0].global_id not in (0, again[0].global_id)
+    # a source that leaves every age at 0 is never taken for a restart
+    for k in range(8, 12):
+        engine.process("left", k * step, [replace(tracklet(rig, "left", 1, *a), age=0)])
+    assert engine.stats.tracker_restarts == 1
+
+
 def replay(engine: FusionEngine, rig, frames: int, scene: dict[str, list[tuple[int, tuple]]],
            start_ns: int = 0) -> dict[str, dict[int, int]]:
     """``frames`` camera frames (30 Hz) of a static scene: camera -> [(local id, wheels)]; the last ids."""

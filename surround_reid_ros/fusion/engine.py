@@ -105,6 +105,7 @@ class TrackletInput:
     state: int
     reid_confidence: float = 1.0
     wheels: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))  # (front, rear) x (u, v, visibility)
+    age: int | None = None  # the tracker's frames since the track started (None: not known, not checked)
 
 
 @dataclass
@@ -141,6 +142,7 @@ class _CameraState:
     seen: dict[int, _Seen] = field(default_factory=dict)  # global id -> last observation in this camera
     gallery_age: dict[int, int] = field(default_factory=dict)  # local id -> frames since its last gallery feature
     provisional: dict[int, int] = field(default_factory=dict)  # local id with a new id -> frames since then
+    ages: dict[int, int] = field(default_factory=dict)  # local id -> its track's age in the last frame
     last_stamp_ns: int = -1
 
     def live(self) -> set[int]:
@@ -163,6 +165,7 @@ class FusionStats:
     features: int = 0
     out_of_order: int = 0
     restarts: int = 0  # times every id map was dropped because the source started over
+    tracker_restarts: int = 0  # times a camera's local ids were dropped because its tracker started over
     by_rule: dict[int, int] = field(default_factory=dict)
 
 
@@ -178,6 +181,7 @@ class FusionEngine:
         self.cameras = {name: _CameraState() for name in rig.names}
         self.stats = FusionStats()
         self._next_id = 1
+        self.last_forgotten: tuple[int, int] | None = None  # (the local id that came back, ids dropped)
         # (camera, local id, other camera, local id) -> (decayed sum of capped Mahalanobis d^2, decayed
         # count, stamps compared, last stamp compared)
         self._agreement: dict[tuple[str, int, str, int], tuple[float, float, int, int]] = {}
@@ -196,6 +200,30 @@ class FusionEngine:
         self.cameras = {name: _CameraState() for name in self.rig.names}
         self._agreement = {}
         self.stats.restarts += 1
+
+    def _ids_reused(self, state: _CameraState, stamp_ns: int, tracklets: list[TrackletInput]) -> int | None:
+        """A local id whose track is younger than in the camera's last frame: that is another track
+        under an old id, so the camera's tracker started over (a restarted node counts from 1 again).
+        Strictly younger: a source that leaves every age at 0 never trips it."""
+        if stamp_ns <= state.last_stamp_ns:  # the same frame again proves nothing
+            return None
+        for tr in tracklets:
+            last = state.ages.get(tr.local_id)
+            if tr.age is not None and last is not None and tr.age < last:
+                return tr.local_id
+        return None
+
+    def forget_tracks(self, camera: str) -> int:
+        """The camera's tracker started over with ids of its own: its local ids now name other
+        vehicles. Its id map and the cameras' agreement about its tracks go, as if every track had
+        been reported lost; the vehicles' last positions in the camera and the gallery stay, so that
+        they can be re-identified. Returns how many local ids were dropped."""
+        state = self.cameras[camera]
+        dropped = len(state.local_to_global)
+        self.cameras[camera] = _CameraState(seen=state.seen, last_stamp_ns=state.last_stamp_ns)
+        self._agreement = {k: v for k, v in self._agreement.items() if camera not in (k[0], k[2])}
+        self.stats.tracker_restarts += 1
+        return dropped
 
     def _new_id(self) -> int:
         gid, self._next_id = self._next_id, self._next_id + 1
@@ -216,7 +244,14 @@ class FusionEngine:
         if stamp_ns < state.last_stamp_ns:
             self.stats.out_of_order += 1
             raise OutOfOrder(f"{camera}: frame at {stamp_ns} ns is older than the last one ({state.last_stamp_ns} ns)")
+        reused = self._ids_reused(state, stamp_ns, tracklets)
+        if reused is not None:
+            self.last_forgotten = (reused, self.forget_tracks(camera))
+            state = self.cameras[camera]
         state.last_stamp_ns = stamp_ns
+        for tr in tracklets:
+            if tr.age is not None:
+                state.ages[tr.local_id] = tr.age
         self.stats.frames += 1
         cam = self.rig[camera]
         out: list[GlobalAssignment] = []
@@ -232,6 +267,7 @@ class FusionEngine:
             a = GlobalAssignment(0, tr.local_id, box, tr.state, tr.reid_confidence, position)
             out.append(a)
             if tr.state == LOST:
+                state.ages.pop(tr.local_id, None)
                 a.global_id = state.local_to_global.pop(tr.local_id, 0)
                 a.rule = RULE_KNOWN if a.global_id else RULE_NONE
                 state.gallery_age.pop(tr.local_id, None)

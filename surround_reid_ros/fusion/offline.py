@@ -61,7 +61,8 @@ def track_bag(bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[Trac
             image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
             tracks = tracker.step(image, dets)
             inputs = [TrackletInput(int(t.local_id), np.asarray(t.box, float), int(t.report_state),
-                                    float(t.reid_confidence), FusionEngine.wheels_of(t.keypoints)) for t in tracks]
+                                    float(t.reid_confidence), FusionEngine.wheels_of(t.keypoints), int(t.age))
+                      for t in tracks]
             frames.append(TrackedFrame(cam, stamp, jpeg, inputs, np.array(gt_ids, np.int64),
                                        np.array(gt_boxes, float).reshape(-1, 4)))
     frames.sort(key=lambda f: (f.stamp_ns, CAMERA_ORDER.get(f.camera, 9)))

@@ -15,6 +15,9 @@ go on. A frame older than what was already processed for its camera is counted a
 but tracklet stamps that go back on every camera that still sends (a bag played again or looped)
 start the fusion over (``rewind_reset_s``, io.rewind): the old pass's queued frames are fused,
 every id map and the gallery dropped, and the new pass taken (global ids go on counting).
+A camera whose tracker started over (a restarted node counts its local ids from 1 again: a
+local id whose track is younger than before) has its old local ids forgotten, so that no new
+vehicle inherits the global id of the one that had its local id.
 One GlobalTrackArray is published per processed frame, stamped with the source image's stamp.
 On stopping, the queued frames are fused and published without the reorder wait (``drain``).
 """
@@ -65,7 +68,7 @@ def tracklet_inputs(msg: TrackletArray) -> list[TrackletInput]:
         if not np.isfinite(box).all() or box[2] < box[0] or box[3] < box[1]:
             continue
         out.append(TrackletInput(int(t.local_id), box, int(t.state), float(t.reid_confidence),
-                                 FusionEngine.wheels_of((t.front_wheel, t.rear_wheel))))
+                                 FusionEngine.wheels_of((t.front_wheel, t.rear_wheel)), int(t.age)))
     return out
 
 
@@ -311,6 +314,12 @@ class FusionNode(SurroundNode):
             return
         self.step_ms = 1e3 * (time.monotonic() - t0)
         self.frames_done += 1
+        if self.engine.last_forgotten is not None:
+            local_id, dropped = self.engine.last_forgotten
+            self.engine.last_forgotten = None
+            self.get_logger().warning(f"{camera}: local id {local_id} came back as a new track: the {camera} tracker "
+                                      f"started over (a restarted node?); its {dropped} old local id(s) are "
+                                      "forgotten, their vehicles can be re-identified")
         out = GlobalTrackArray(camera=camera, ground_frame_id=GROUND_FRAME)
         out.header.stamp = msg.header.stamp  # the source image's stamp
         out.header.frame_id = msg.header.frame_id or optical_frame(camera)
@@ -329,7 +338,7 @@ class FusionNode(SurroundNode):
                   "frames_without_image": self.no_image, "new_targets": s.new_targets, "ids_inherited": s.inherited,
                   "new_ids": s.new_ids, "ids_merged": s.merged, "tracks_relabelled": s.relabelled,
                   "features_extracted": s.features, "gallery_ids": len(self.engine.gallery),
-                  "restarts": s.restarts, "step_ms": round(self.step_ms, 1)}
+                  "restarts": s.restarts, "tracker_restarts": s.tracker_restarts, "step_ms": round(self.step_ms, 1)}
         now = time.monotonic()
         stall = float(self.params["stall_timeout"])
         silent = [c for c in self.cameras if now - self.last_arrival.get(c, -math.inf) > stall]

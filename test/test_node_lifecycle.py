@@ -1,7 +1,11 @@
-"""Stopping the graph loses nothing the nodes had received (runtime.launcher.drain), over real
-DDS in this process: a camera tracker's frame that waits to be tracked is tracked and
-published, the fusion gets those last tracklets and fuses them, and a frame the fusion still
-queued for the other cameras is fused too; each one's global ids reach a subscriber."""
+"""Nodes stopping and starting again, over real DDS in this process.
+
+Stopping the graph loses nothing the nodes had received (runtime.launcher.drain): a camera
+tracker's frame that waits to be tracked is tracked and published, the fusion gets those last
+tracklets and fuses them, and a frame the fusion still queued for the other cameras is fused
+too; each one's global ids reach a subscriber. A camera tracker that is restarted while the
+fusion runs counts its local ids from 1 again: the fusion sees the ids come back on younger
+tracks and gives the new vehicles new global ids, not the old vehicles'."""
 
 from __future__ import annotations
 
@@ -30,18 +34,18 @@ def _tracklets(camera: str, stamp_ns: int):
     return TrackletArray(header=_header(stamp_ns, f"{camera}_optical"), camera=camera)
 
 
-def _left_frame(stamp_ns: int):
-    """A grey 1280x720 image with one dark car-sized block, and its detection."""
+def _left_frame(stamp_ns: int, box: tuple[int, int, int, int] = (500, 300, 700, 420)):
+    """A grey 1280x720 image with one dark car-sized block at ``box``, and its detection."""
     from sensor_msgs.msg import CompressedImage
 
     from surround_reid_msgs.msg import Detection, DetectionArray
 
     image = np.full((720, 1280, 3), 128, np.uint8)
-    cv2.rectangle(image, (500, 300), (700, 420), (40, 40, 160), -1)
+    cv2.rectangle(image, box[:2], box[2:], (40, 40, 160), -1)
     jpeg = cv2.imencode(".jpg", image)[1].tobytes()
     img = CompressedImage(header=_header(stamp_ns, "left_optical"), format="jpeg", data=jpeg)
     det = Detection(score=0.9)
-    det.box.x_min, det.box.y_min, det.box.x_max, det.box.y_max = 500.0, 300.0, 700.0, 420.0
+    det.box.x_min, det.box.y_min, det.box.x_max, det.box.y_max = (float(v) for v in box)
     return img, DetectionArray(header=_header(stamp_ns, "left_optical"), camera="left", detections=[det])
 
 
@@ -127,3 +131,66 @@ def test_stopping_works_off_the_frames_the_nodes_hold(capsys: pytest.CaptureFixt
     assert ("stopping: published 5 more frame(s) of what the nodes had received (/surround_reid/tracker_left 1, "
             "/surround_reid/fusion 4)") in said, said
     assert got == [("left", 1), ("front", 1), ("right", 1), ("left", 2), ("front", 2), ("right", 2), ("front", 3)]
+
+
+def test_a_restarted_tracker_does_not_pass_its_old_ids_to_new_vehicles() -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from surround_reid_msgs.msg import GlobalTrackArray
+    from surround_reid_ros.io.messages import stamp_ns
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, tracklets_topic
+    from surround_reid_ros.nodes.camera_tracker import CameraTrackerNode
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime.session import ros_context
+
+    if not SHIPPED.exists():
+        pytest.fail(f"the package must ship tracker weights at {SHIPPED}")
+
+    def tracker_node() -> CameraTrackerNode:
+        return CameraTrackerNode("tracker_left", namespace="/surround_reid", parameter_overrides=[
+            Parameter("camera", value="left"), Parameter("threads", value=1)])
+
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[
+            Parameter("use_appearance", value=False)])
+        listener = rclpy.create_node("listener")
+        ids: dict[int, dict[int, int]] = {}  # stamp (s) -> local id -> global id, of the left camera
+        listener.create_subscription(
+            GlobalTrackArray, GLOBAL_IDS_TOPIC,
+            lambda m: ids.__setitem__(stamp_ns(m.header) // S, {t.local_id: t.global_id for t in m.tracks}),
+            reliable_qos())
+        executor = SingleThreadedExecutor()
+        tracker = tracker_node()
+        for node in (fusion, listener, tracker):
+            executor.add_node(node)
+        left_in = fusion._input_subscriptions[tracklets_topic("left")]
+        try:
+            def run(first: int, frames: int, box: tuple[int, int, int, int]) -> None:
+                _wait(executor, lambda: left_in.get_publisher_count() == 1
+                      and fusion.publisher.get_subscription_count() >= 1, 20.0, "discovery")
+                for k in range(first, first + frames):
+                    image, detections = _left_frame(k * S, box)
+                    tracker._take("image", image)
+                    tracker._take("detections", detections)
+                    _wait(executor, lambda k=k: k in ids, 10.0, f"global ids of frame {k}")
+
+            run(1, 6, (500, 300, 700, 420))
+            old = ids[6]
+            assert list(old) == [1] and old[1] > 0  # one vehicle, local id 1, a global id
+            # the tracker node is restarted (a crash and a respawn): another vehicle, elsewhere,
+            # becomes its local id 1 again
+            executor.remove_node(tracker)
+            tracker.destroy_node()
+            tracker = tracker_node()
+            executor.add_node(tracker)
+            run(7, 6, (150, 350, 330, 460))
+            executor.shutdown()
+        finally:
+            for node in (fusion, listener, tracker):
+                node.destroy_node()
+    new = ids[12]
+    assert list(new) == [1] and new[1] > 0 and new[1] != old[1], (old, new)
+    assert fusion.engine.stats.tracker_restarts == 1
