@@ -13,6 +13,7 @@ demo`` runs its graph this way.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -118,6 +119,9 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
         raise UserError(f"{out} exists already; replay records into a new bag directory")
     graph = load_graph(params or default_params_file())
     PlayOptions(rate=rate).validate()
+    # the graph, the recorder and the player talk only to each other (as the demo's and bench graph's):
+    # another machine's graph on the same domain cannot answer for this one (the variable set wins)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     launch = subprocess.Popen(_cli("launch", "--use-sim-time", *(["--params", str(params)] if params else []),
                                    *(["--processes"] if processes else [])))
     record = subprocess.Popen(_cli("record", str(out), "--topics", *OUTPUTS, "--quiet"), stderr=subprocess.PIPE,
