@@ -5,7 +5,8 @@ tracker's frame that waits to be tracked is tracked and published, the fusion ge
 tracklets and fuses them, and a frame the fusion still queued for the other cameras is fused
 too; each one's global ids reach a subscriber. A camera tracker that is restarted while the
 fusion runs counts its local ids from 1 again: the fusion sees the ids come back on younger
-tracks and gives the new vehicles new global ids, not the old vehicles'."""
+tracks and gives the new vehicles new global ids, not the old vehicles'. A fusion node told to
+take its first global id from the clock starts above an earlier run's ids."""
 
 from __future__ import annotations
 
@@ -194,3 +195,33 @@ def test_a_restarted_tracker_does_not_pass_its_old_ids_to_new_vehicles() -> None
     new = ids[12]
     assert list(new) == [1] and new[1] > 0 and new[1] != old[1], (old, new)
     assert fusion.engine.stats.tracker_restarts == 1
+
+
+def test_a_restarted_fusion_node_can_start_its_global_ids_above_its_earlier_runs() -> None:
+    from rclpy.parameter import Parameter
+
+    from surround_reid_ros.errors import ParameterError
+    from surround_reid_ros.fusion.engine import TRACKED, TrackletInput
+    from surround_reid_ros.nodes.fusion import FusionNode, clock_first_id
+    from surround_reid_ros.runtime.session import ros_context
+
+    def fusion(name: str, first: int) -> FusionNode:
+        return FusionNode(name, namespace="/surround_reid", parameter_overrides=[
+            Parameter("use_appearance", value=False), Parameter("first_global_id", value=first)])
+
+    with ros_context():
+        nodes = []
+        try:
+            for k, first in enumerate((0, 0, 500, 1)):
+                nodes.append(fusion(f"fusion_{k}", first))
+                time.sleep(0.25)  # a restart, later
+            earlier, later, fixed, default = (n.engine.next_id for n in nodes)
+            assert abs(earlier - clock_first_id(time.time())) < 100  # the clock's, 10 a second
+            assert 1 < earlier < later and (fixed, default) == (500, 1)
+            vehicle = TrackletInput(1, np.array([500.0, 300.0, 700.0, 420.0]), TRACKED)
+            assert nodes[1].engine.process("left", 0, [vehicle])[0].global_id == later
+            with pytest.raises(ParameterError, match="first_global_id"):
+                fusion("fusion_bad", -1)
+        finally:
+            for node in nodes:
+                node.destroy_node()

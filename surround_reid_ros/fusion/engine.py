@@ -171,7 +171,8 @@ class FusionStats:
 
 class FusionEngine:
     def __init__(self, rig: Rig, features: FeatureSource | None, params: FusionParams | None = None,
-                 regions: CameraRegions | None = None, spatial: SpatialParams | None = None) -> None:
+                 regions: CameraRegions | None = None, spatial: SpatialParams | None = None,
+                 first_id: int = 1) -> None:
         self.rig = rig
         self.features = features
         self.params = params or FusionParams()
@@ -180,7 +181,9 @@ class FusionEngine:
         self.gallery = Gallery(self.params.gallery_size, self.params.gallery_ttl_s)
         self.cameras = {name: _CameraState() for name in rig.names}
         self.stats = FusionStats()
-        self._next_id = 1
+        if not 1 <= first_id < 2**32:
+            raise ValueError(f"first_id must be a uint32 above 0, got {first_id}")
+        self._next_id = first_id
         self.last_forgotten: tuple[int, int] | None = None  # (the local id that came back, ids dropped)
         # (camera, local id, other camera, local id) -> (decayed sum of capped Mahalanobis d^2, decayed
         # count, stamps compared, last stamp compared)

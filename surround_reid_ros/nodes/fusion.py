@@ -15,9 +15,11 @@ go on. A frame older than what was already processed for its camera is counted a
 but tracklet stamps that go back on every camera that still sends (a bag played again or looped)
 start the fusion over (``rewind_reset_s``, io.rewind): the old pass's queued frames are fused,
 every id map and the gallery dropped, and the new pass taken (global ids go on counting).
-A camera whose tracker started over (a restarted node counts its local ids from 1 again: a
-local id whose track is younger than before) has its old local ids forgotten, so that no new
-vehicle inherits the global id of the one that had its local id.
+Global ids count from ``first_global_id`` (0: from the wall clock, so that a restarted node never
+hands out an id of its earlier runs). A camera whose tracker started over (a restarted node
+counts its local ids from 1 again: a local id whose track is younger than before) has its old
+local ids forgotten, so that no new vehicle inherits the global id of the one that had its
+local id.
 One GlobalTrackArray is published per processed frame, stamped with the source image's stamp.
 On stopping, the queued frames are fused and published without the reorder wait (``drain``).
 """
@@ -47,6 +49,8 @@ from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 
 GROUND_FRAME = "base_link"
+ID_CLOCK_EPOCH_S = 1_767_225_600  # 2026-01-01T00:00:00Z: where the clock's first ids count from
+ID_CLOCK_RATE = 10  # new ids a second that the clock's first ids leave room for (uint32 lasts 13 years)
 HELD_FRAMES = 300  # frames of a new pass held while the other cameras finish the old one (the oldest go)
 _FUSION = FusionParams()
 _SPATIAL = SpatialParams()
@@ -58,6 +62,14 @@ def _f(name: str, description: str, **limits: Any) -> ParamSpec:
 
 def _s(name: str, description: str, **limits: Any) -> ParamSpec:
     return ParamSpec(name, getattr(_SPATIAL, name), description, **limits)
+
+
+def clock_first_id(now_s: float) -> int:
+    """The first global id of a fusion node started at ``now_s`` (Unix time) with
+    ``first_global_id: 0``: a node started later begins above every id of an earlier run that made
+    fewer than ID_CLOCK_RATE new ids a second on average, so a restarted node does not give a
+    planner an id it already knows for another vehicle."""
+    return 1 + int(max(0.0, now_s - ID_CLOCK_EPOCH_S) * ID_CLOCK_RATE)
 
 
 def tracklet_inputs(msg: TrackletArray) -> list[TrackletInput]:
@@ -92,6 +104,9 @@ class FusionNode(SurroundNode):
                   min=0.0, max=10.0),
         ParamSpec("image_buffer_s", 2.0, "seconds of images kept per camera for crops", min=0.1, max=30.0),
         REWIND_RESET,
+        ParamSpec("first_global_id", 1, "global id of the first vehicle; 0: from the wall clock (10 a second since "
+                  "2026), so that a restarted fusion node's ids start above its earlier runs' and a planner never "
+                  "gets an id it knows for another vehicle", min=0, max=2**32 - 1),
         _f("alpha", "weight of the appearance score s1", min=0.0),
         _f("beta", "weight of the spatial score s2", min=0.0),
         _f("threshold", "least fused score s that inherits a global id", min=0.0),
@@ -169,7 +184,8 @@ class FusionNode(SurroundNode):
             if device == "auto":
                 device = "cuda" if torch.cuda.is_available() else "cpu"
             features = FeatureExtractor(str(self.params["weights"]) or None, device=device)
-        self.engine = FusionEngine(rig, features, fusion, regions, spatial)
+        first_id = int(self.params["first_global_id"]) or clock_first_id(time.time())
+        self.engine = FusionEngine(rig, features, fusion, regions, spatial, first_id=first_id)
         self.reorder_s = float(self.params["reorder_timeout_s"])
         self.image_buffer_ns = int(float(self.params["image_buffer_s"]) * 1e9)
         self.images: dict[str, OrderedDict[int, bytes]] = {c: OrderedDict() for c in self.cameras}
@@ -193,7 +209,7 @@ class FusionNode(SurroundNode):
         self.get_logger().info(f"fusion: regions front split u={r.front_split_u:.0f}, "
                                f"left outer u<{r.left_outer_u:.0f}, right outer u>{r.right_outer_u:.0f}; "
                                f"appearance={'on' if features else 'off'}, "
-                               f"spatial={'on' if fusion.use_spatial else 'off'}"
+                               f"spatial={'on' if fusion.use_spatial else 'off'}; global ids from {first_id}"
                                + (f"; {device}, torch threads {torch.get_num_threads()}" if features else ""))
 
     def _on_image(self, camera: str, msg: CompressedImage) -> None:
