@@ -103,6 +103,30 @@ def test_one_process_per_node_shares_the_cpus_among_the_network_nodes(tmp_path: 
     assert network_threads(load_graph(params), cpus=2) == {}
 
 
+def test_the_registry_knows_which_nodes_run_a_network_without_loading_them() -> None:
+    """`launch --processes` only starts and watches the node processes: sharing out the threads
+    must not import the nodes (OpenCV, numpy: some 60 MiB in a process that needs none)."""
+    import subprocess
+    import sys
+
+    from surround_reid_ros.nodes.registry import NETWORK_NODE_TYPES, NODE_TYPES, resolve
+
+    for name in NODE_TYPES:
+        has_threads = any(spec.name == "threads" for spec in resolve(name).PARAMETERS)
+        assert (name in NETWORK_NODE_TYPES) == has_threads, name
+    script = ("import sys\n"
+              "from surround_reid_ros.paths import default_params_file\n"
+              "from surround_reid_ros.runtime.graph import executables, load_graph, network_threads\n"
+              "import surround_reid_ros.runtime.launcher\n"
+              "graph = load_graph(default_params_file())\n"
+              "executables(graph)\n"
+              "assert len(network_threads(graph, cpus=8)) == 4\n"
+              "print(sorted(m for m in ('cv2', 'torch', 'scipy') if m in sys.modules))\n")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
+
+
 def test_a_node_process_takes_its_share_over_the_params_files_default(background) -> None:
     from surround_reid_ros.runtime.graph import usable_cpus
 

@@ -10,6 +10,10 @@ NODE_TYPES: dict[str, str] = {
     "camera_tracker": "surround_reid_ros.nodes.camera_tracker:CameraTrackerNode",
     "fusion": "surround_reid_ros.nodes.fusion:FusionNode",
 }
+# the registry's node types that run a network (they have a ``threads`` parameter; test_launch checks):
+# known without importing them, so that ``launch --processes`` does not load OpenCV and numpy into a
+# process that only starts and watches the others
+NETWORK_NODE_TYPES = frozenset({"camera_tracker", "fusion"})
 
 
 def resolve(node_type: str) -> Any:

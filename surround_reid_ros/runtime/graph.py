@@ -86,9 +86,11 @@ def network_threads(graph: GraphSpec, cpus: int | None = None) -> dict[str, int]
     node's default of 2 threads would put 8 threads on a 2-CPU machine, and the graph then kept
     up with 41 % of the frames at 18 frames per second against 96 % with 1 each (README, "Speed
     of the whole graph")."""
-    from surround_reid_ros.nodes.registry import resolve
+    from surround_reid_ros.nodes.registry import NETWORK_NODE_TYPES, NODE_TYPES, resolve
 
     def runs_network(entry: NodeEntry) -> bool:
+        if entry.type in NODE_TYPES:
+            return entry.type in NETWORK_NODE_TYPES
         try:
             return any(spec.name == "threads" for spec in getattr(resolve(entry.type), "PARAMETERS", ()))
         except LookupError:
