@@ -43,6 +43,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
 def _non_negative(text: str) -> float:
     value = float(text)
     if not value >= 0:
@@ -153,8 +160,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
     graph = load_graph(args.params or default_params_file())
     stop = StopFlag()
     stop.install()
-    run = launch_processes if args.processes else launch_in_process
-    return run(graph, stop, use_sim_time=args.use_sim_time)
+    if args.respawn and not args.processes:
+        raise UserError("--respawn needs --processes: in one process a node's failure ends the process")
+    if args.processes:
+        return launch_processes(graph, stop, use_sim_time=args.use_sim_time, respawn=args.respawn)
+    return launch_in_process(graph, stop, use_sim_time=args.use_sim_time)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -802,6 +812,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--params", type=Path, help="ROS 2 params file with a surround_reid_launch section "
                                                "(default: the package's params/graph.yaml)")
     p.add_argument("--processes", action="store_true", help="one process per node instead of one executor")
+    p.add_argument("--respawn", type=_non_negative_int, default=0, metavar="N",
+                   help="with --processes: start a node process that dies again, up to N times a minute; one that "
+                        "dies more often ends the launch (default 0: any death ends it)")
     p.add_argument("--use-sim-time", action="store_true", help="every node follows /clock")
 
     p = add("replay", cmd_replay, "Replay a bag through the node graph over DDS and record its outputs "

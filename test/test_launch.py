@@ -59,6 +59,30 @@ def test_a_killed_node_process_is_reported(background) -> None:
     assert "was killed by SIGKILL; stopping the graph" in launch.output()
 
 
+def test_a_respawned_node_process_comes_back_and_a_crash_loop_ends_the_launch(tmp_path: Path, background) -> None:
+    launch = background("launch", "launch", "--processes", "--respawn", "2")
+    launch.wait_for("graph up")
+    pid = int(re.search(r"sensor_monitor \(pid (\d+)\)", launch.output()).group(1))
+    time.sleep(1.0)
+    os.kill(pid, signal.SIGKILL)
+    launch.wait_for("node /surround_reid/sensor_monitor respawned (pid", timeout=30)
+    assert "was killed by SIGKILL; respawning it in 1 s (1 of 2 within 60 s)" in launch.output()
+    new_pid = int(re.search(r"sensor_monitor respawned \(pid (\d+)\)", launch.output()).group(1))
+    assert new_pid != pid and launch.popen.poll() is None  # the graph goes on
+    assert launch.stop(signal.SIGINT) == 0, launch.output()
+    assert "launch: stopped" in launch.output()
+    # a node that fails each time it starts: respawned twice, then the launch ends, no crash loop
+    params = tmp_path / "graph.yaml"
+    params.write_text(FAILING_GRAPH)
+    result = run_cli("launch", "--params", params, "--processes", "--respawn", "2", timeout=90)
+    assert result.returncode == 1, result.stderr
+    assert result.stderr.count("node /test/failing respawned") == 2
+    assert "dead 3 times within 60 s (a crash loop); stopping the graph" in result.stderr
+    # respawning is for processes: in one process a failure ends the process
+    result = run_cli("launch", "--respawn", "1")
+    assert result.returncode == 2 and "--respawn needs --processes" in result.stderr
+
+
 def test_ros_launch_file_matches_the_launcher(tmp_path: Path) -> None:
     """launch/surround_reid.launch.py cannot run without launch_ros; check it compiles and
     that the processes it would start are the ones `launch --processes` starts."""

@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -126,7 +127,7 @@ def drain(executor: SingleThreadedExecutor, nodes: Sequence[Node]) -> Drained:
     return Drained(frames, time.monotonic() - start, settled)
 
 
-def _spin(nodes: Sequence[Node], stop: StopFlag) -> int:
+def _spin(nodes: Sequence[Node], stop: StopFlag, ending: str = "stopping the graph") -> int:
     executor = SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)
@@ -137,7 +138,7 @@ def _spin(nodes: Sequence[Node], stop: StopFlag) -> int:
         if any(drained.frames.values()) or not drained.settled:
             _log(drained.line())
     except NodeFailure as exc:
-        _log(f"{exc}; stopping the graph")
+        _log(f"{exc}; {ending}")
         return 1
     finally:
         executor.shutdown(timeout_sec=1.0)
@@ -193,20 +194,32 @@ def _node_process_setup(launcher_pid: int, prctl: Callable[..., int] | None) -> 
             os._exit(1)
 
 
-def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = False, grace_s: float = 15.0) -> int:
+RESPAWN_WINDOW_S = 60.0  # a node that dies more than ``respawn`` times within this is in a crash loop
+RESPAWN_DELAY_S = 1.0  # wait before a dead node is started again
+
+
+def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = False, grace_s: float = 15.0,
+                     respawn: int = 0) -> int:
+    """One process per node. ``respawn`` > 0: a node process that dies is started again, up to that
+    many times within RESPAWN_WINDOW_S; one that dies more often is a crash loop and ends the launch."""
     procs: dict[NodeEntry, subprocess.Popen[bytes]] = {}
+    deaths: dict[NodeEntry, deque[float]] = {entry: deque() for entry in graph.nodes}
     status = 0
     threads = network_threads(graph)
     setup = partial(_node_process_setup, os.getpid(), _prctl())
+
+    def start(entry: NodeEntry) -> subprocess.Popen[bytes]:
+        cmd = [sys.executable, "-m", "surround_reid_ros", "node", entry.type, "--name", entry.name,
+               "--namespace", entry.namespace, "--params", str(graph.params_file)]
+        if use_sim_time:
+            cmd.append("--use-sim-time")
+        if entry.fqn in threads:
+            cmd += ["--ros-args", "-p", f"threads:={threads[entry.fqn]}"]
+        return subprocess.Popen(cmd, env=dict(os.environ), preexec_fn=setup)
+
     try:
         for entry in graph.nodes:
-            cmd = [sys.executable, "-m", "surround_reid_ros", "node", entry.type, "--name", entry.name,
-                   "--namespace", entry.namespace, "--params", str(graph.params_file)]
-            if use_sim_time:
-                cmd.append("--use-sim-time")
-            if entry.fqn in threads:
-                cmd += ["--ros-args", "-p", f"threads:={threads[entry.fqn]}"]
-            procs[entry] = subprocess.Popen(cmd, env=dict(os.environ), preexec_fn=setup)
+            procs[entry] = start(entry)
         _log(f"graph up: {len(procs)} node process(es): "
              + ", ".join(f"{e.fqn} (pid {p.pid})" for e, p in procs.items())
              + (f"; torch threads {', '.join(f'{n}: {k}' for n, k in threads.items())} "
@@ -214,10 +227,27 @@ def launch_processes(graph: GraphSpec, stop: StopFlag, use_sim_time: bool = Fals
         while not stop.is_set():
             for entry, proc in procs.items():
                 code = proc.poll()
-                if code is not None:
-                    _log(f"node {entry.fqn} (pid {proc.pid}) {_describe_exit(code)}; stopping the graph")
-                    status = code if code > 0 else 1
-                    break
+                if code is None:
+                    continue
+                what = f"node {entry.fqn} (pid {proc.pid}) {_describe_exit(code)}"
+                now = time.monotonic()
+                recent = deaths[entry]
+                recent.append(now)
+                while now - recent[0] > RESPAWN_WINDOW_S:
+                    recent.popleft()
+                if len(recent) <= respawn:
+                    _log(f"{what}; respawning it in {RESPAWN_DELAY_S:.0f} s ({len(recent)} of {respawn} within "
+                         f"{RESPAWN_WINDOW_S:.0f} s)")
+                    if stop.wait(RESPAWN_DELAY_S):
+                        break
+                    procs[entry] = start(entry)
+                    _log(f"node {entry.fqn} respawned (pid {procs[entry].pid})")
+                    break  # procs changed: look again
+                if respawn:
+                    what += f", dead {len(recent)} times within {RESPAWN_WINDOW_S:.0f} s (a crash loop)"
+                _log(f"{what}; stopping the graph")
+                status = code if code > 0 else 1
+                break
             if status:
                 break
             stop.wait(0.1)
@@ -277,7 +307,7 @@ def run_single_node(node_type: str, argv: Sequence[str] | None = None) -> int:
         node = create_node(entry)
         node.get_logger().info("ready")
         try:
-            status = _spin([node], stop)
+            status = _spin([node], stop, ending="the node process exits")
         finally:
             node.destroy_node()
     return status
