@@ -3,7 +3,8 @@
 Stopping the graph loses nothing the nodes had received (runtime.launcher.drain): a camera
 tracker's frame that waits to be tracked is tracked and published, the fusion gets those last
 tracklets and fuses them, and a frame the fusion still queued for the other cameras is fused
-too; each one's global ids reach a subscriber. A camera tracker that is restarted while the
+too, and so are the frames of a new pass that one camera had begun (a bag played again) when
+the others stopped; each one's global ids reach a subscriber. A camera tracker that is restarted while the
 fusion runs counts its local ids from 1 again: the fusion sees the ids come back on younger
 tracks and gives the new vehicles new global ids, not the old vehicles'. A fusion node told to
 take its first global id from the clock starts above an earlier run's ids."""
@@ -225,3 +226,52 @@ def test_a_restarted_fusion_node_can_start_its_global_ids_above_its_earlier_runs
         finally:
             for node in nodes:
                 node.destroy_node()
+
+
+def test_stopping_fuses_a_new_pass_one_camera_had_begun_and_drops_a_stray_stamp() -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from surround_reid_msgs.msg import GlobalTrackArray
+    from surround_reid_ros.io.messages import stamp_ns
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime.session import ros_context
+
+    frame = S // 10
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid",
+                            parameter_overrides=[Parameter("use_appearance", value=False)])
+        sink = rclpy.create_node("sink")
+        got: list[tuple[str, int]] = []
+        reader = sink.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC,
+                                          lambda m: got.append((m.camera, stamp_ns(m.header))), reliable_qos(100))
+        executor = SingleThreadedExecutor()
+        for node in (fusion, sink):
+            executor.add_node(node)
+        try:
+            _wait(executor, lambda: fusion.publisher.get_subscription_count() > 0 and reader.get_publisher_count() > 0,
+                  20.0, "discovery")
+            for k in range(30):  # 3 s of both cameras
+                for cam in ("left", "front"):
+                    fusion._on_tracklets(_tracklets(cam, 10 * S + k * frame))
+            # the bag is played again: the left camera's first two frames come back, then all stops
+            fusion._on_tracklets(_tracklets("left", 10 * S))
+            fusion._on_tracklets(_tracklets("left", 10 * S + frame))
+            assert len(fusion.held) == 2
+            fusion.drain()
+            assert fusion.frames_done == 62 and fusion.late == 0 and fusion.held == []
+            _wait(executor, lambda: len(got) >= 62, 10.0, "the global ids of the 62 frames")
+            assert len(got) == 62 and got[-2:] == [("left", 10 * S), ("left", 10 * S + frame)]
+            # a stray stamp, well before the others, is no new pass: dropped as late at stop
+            for cam in ("left", "front"):
+                fusion._on_tracklets(_tracklets(cam, 10 * S + 2 * frame))
+            fusion._on_tracklets(_tracklets("front", 0))
+            fusion.drain()
+            assert fusion.frames_done == 64 and fusion.late == 1 and fusion.held == []
+        finally:
+            executor.shutdown()
+            sink.destroy_node()
+            fusion.destroy_node()

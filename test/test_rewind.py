@@ -76,6 +76,22 @@ def test_a_stray_stamp_that_nothing_follows_expires() -> None:
     assert not detector.due(10.0) and detector.restarts == 0
 
 
+def test_a_source_that_stopped_settles_a_rewind_or_a_stray() -> None:
+    # the left camera went back and its next frame agrees; the front, still sending, then stops
+    detector = RewindDetector(["left", "front"], threshold_ns=S, silent_s=2.0)
+    _pass(detector, ["left", "front"], range(60))
+    assert [detector.classify("left", k * FRAME, 2.0) for k in range(2)] == [Verdict.HOLD] * 2
+    assert detector.settle() and detector.restarts == 1 and detector.rewound == []
+    assert detector.classify("left", 2 * FRAME, 2.1) is Verdict.CURRENT  # the new pass is current
+    # one stamp back alone is a stray: settling forgets it and does not start over
+    detector = RewindDetector(["left", "front"], threshold_ns=S, silent_s=2.0)
+    _pass(detector, ["left", "front"], range(60))
+    assert detector.classify("left", 0, 2.0) is Verdict.HOLD
+    assert not detector.settle() and detector.restarts == 0 and detector.rewound == []
+    assert detector.classify("left", 60 * FRAME, 2.1) is Verdict.CURRENT
+    assert not detector.settle()  # nothing held
+
+
 def test_rewinding_sync_pairs_both_passes_of_a_looped_bag() -> None:
     from surround_reid_ros.io.rewind import RewindingSync
 

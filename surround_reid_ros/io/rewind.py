@@ -94,6 +94,21 @@ class RewindDetector:
             del self._rewound[s], self._count[s], self._jump_ns[s]
         return gone
 
+    def settle(self) -> bool:
+        """The source has stopped, so the streams that have not rewound will send no more: as
+        ``due`` once they fall silent, start over now when what has rewound is a rewind (two
+        streams, or one whose next message agreed; this call counts the restart); a lone stray
+        stamp is not one, and is forgotten (what was held for it is late)."""
+        if not self._rewound:
+            return False
+        if len(self._rewound) >= 2 or all(n >= self.CONFIRM for n in self._count.values()):
+            self._restart()
+            return True
+        self._rewound.clear()
+        self._count.clear()
+        self._jump_ns.clear()
+        return False
+
     def _complete(self, now: float) -> bool:
         for s in self.streams:
             arrived = self._arrival.get(s)

@@ -21,7 +21,8 @@ counts its local ids from 1 again: a local id whose track is younger than before
 local ids forgotten, so that no new vehicle inherits the global id of the one that had its
 local id.
 One GlobalTrackArray is published per processed frame, stamped with the source image's stamp.
-On stopping, the queued frames are fused and published without the reorder wait (``drain``).
+On stopping, the queued frames are fused and published without the reorder wait (``drain``),
+and so are the frames of a new pass that a camera had begun.
 """
 
 from __future__ import annotations
@@ -294,18 +295,28 @@ class FusionNode(SurroundNode):
     def drain(self) -> int:
         """Stopping: every queued frame is fused now, in stamp and camera order, without waiting for
         the other cameras (the launcher lets the trackers' last tracklets arrive first). Frames held
-        for a new pass that had not started are counted as dropped."""
+        for a new pass are fused too, after a start over, when they are one (two cameras went back,
+        or one camera's frames agree: the others have stopped, as if they went silent); a lone stray
+        stamp is counted late."""
         self._process()
         self.queue.sort(key=lambda q: (q[0], q[1]))
         queued, self.queue = self.queue, []
         for stamp, _, cam, _, msg in queued:
             self._fuse(stamp, cam, msg)
+        fused = len(queued)
+        if self.held and self.rewind is not None and self.rewind.settle():
+            self._start_over()  # the old pass is fused; the held frames are the queue now
+            self.queue.sort(key=lambda q: (q[0], q[1]))
+            queued, self.queue = self.queue, []
+            for stamp, _, cam, _, msg in queued:
+                self._fuse(stamp, cam, msg)
+            fused += len(queued)
         if self.held:
             self.late += len(self.held)
-            self.get_logger().warning(f"stopping: {len(self.held)} frame(s) of a new pass that had not started "
-                                      "(the other cameras had not rewound) are dropped")
+            self.get_logger().warning(f"stopping: {len(self.held)} frame(s) stamped well before the others "
+                                      "(a stray stamp, not a new pass) are dropped as late")
             self.held = []
-        return len(queued)
+        return fused
 
     def _decoder(self, camera: str, stamp: int):
         def decode() -> np.ndarray | None:
