@@ -8,7 +8,10 @@ held for the new timeline; once every stream that still sends has rewound, the n
 and takes the held messages. A single stray stamp is no rewind: a rewind that one stream alone
 carries (the others silent) needs a second message that goes on from the first; and when the
 stream's next message is back on the current timeline, or none follows it for ``silent_s``,
-what was held for it is late after all.
+what was held for it is late after all. Two streams that go back together are a rewind at once,
+even where they are the two halves of one frame (an image and its detections), which one stray
+frame sent again would also carry back: a player in lockstep sends a frame and waits for its
+answer, so waiting for the next frame to confirm would stall it at every new pass.
 
 Each stream's messages come in order from one publisher (DDS keeps a writer's order), so once a
 stream has rewound no message of its old pass follows; the old pass's last messages of the
