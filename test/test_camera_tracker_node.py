@@ -1,5 +1,5 @@
 """The camera_tracker node over DDS: a simulated bag in, tracklets out with the image's stamps;
-bad detections counted, never fatal."""
+bad detections and images (an empty one, garbage bytes) counted, never fatal."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import run_cli
@@ -14,6 +15,8 @@ from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
 from surround_reid_ros.io.topics import detections_topic, image_topic, tracklets_topic
 from surround_reid_ros.tracking.weights import SHIPPED
+
+BAD_IMAGES = (25, 27)  # the 26th and 28th of the 30 images
 
 GRAPH = """
 surround_reid_launch:
@@ -32,7 +35,8 @@ surround_reid_launch:
 
 @pytest.fixture(scope="module")
 def front_bag(tmp_path_factory) -> Path:
-    """1 s of the crossing scenario, front camera only, one detection made NaN."""
+    """1 s of the crossing scenario, front camera only, one detection made NaN, and near the end
+    one image emptied (zero bytes, which OpenCV refuses with an exception) and one garbled."""
     from surround_reid_ros.simulation.sequence import simulate_sequence
 
     root = tmp_path_factory.mktemp("tracker_node")
@@ -41,6 +45,7 @@ def front_bag(tmp_path_factory) -> Path:
     out = root / "front"
     reader = open_reader(full)
     topics = [image_topic("front"), detections_topic("front")]
+    images = 0
     with BagWriter(out) as bag:
         for t in topics:
             bag.add_topic(t, next(c.msgtype for c in reader.connections if c.topic == t))
@@ -51,6 +56,13 @@ def front_bag(tmp_path_factory) -> Path:
                 if msg.detections:
                     msg.detections[0].box.x_min = math.nan
                     data = ts.serialize(msg, raw.msgtype)
+            if raw.topic.endswith("compressed"):
+                if images in BAD_IMAGES:
+                    msg = ts.deserialize(data, raw.msgtype)
+                    msg.data = (np.zeros(0, np.uint8) if images == BAD_IMAGES[0]
+                                else np.frombuffer(b"\xff\xd8 no jpeg", np.uint8))
+                    data = ts.serialize(msg, raw.msgtype)
+                images += 1
             bag.write_raw(raw.topic, raw.timestamp_ns, data)
     reader.close()
     return out
@@ -71,10 +83,11 @@ def test_tracker_node_publishes_tracklets_per_frame(front_bag: Path, tmp_path: P
     launch.wait_for("graph up", timeout=60)
     rec.wait_for(f"recording {tracklets_topic('front')}", timeout=60)  # the recorder is ready before replay
     # in lockstep with the node's tracklets: every frame is tracked, whatever the test machine's speed
+    # (the two bad images get no tracklets: each is waited for 3 s, then the play goes on)
     play = run_cli("play", front_bag, "--wait-for-subscribers", "60", "--quiet",
-                   "--lockstep", tracklets_topic("front"), timeout=120)
+                   "--lockstep", tracklets_topic("front"), "--lockstep-timeout", "3", timeout=120)
     assert play.returncode == 0, play.stderr
-    assert " answered, 0 unanswered" in play.stderr, play.stderr
+    assert " answered, 2 unanswered" in play.stderr, play.stderr
     time.sleep(1.5)  # the node's next /diagnostics
     assert launch.stop() == 0, launch.output()
     assert rec.stop() == 0
@@ -99,7 +112,8 @@ def test_tracker_node_publishes_tracklets_per_frame(front_bag: Path, tmp_path: P
         wheels += [(w.u, w.v, w.visibility) for t in msg.tracklets for w in (t.front_wheel, t.rear_wheel)]
     reader.close()
     assert set(stamps) <= set(image_stamps)  # every tracklet array carries its image's stamp
-    assert len(stamps) == len(image_stamps)  # none dropped
+    assert len(stamps) == len(image_stamps) - 2  # none dropped but the two bad images
+    assert int(status["bad_images"]) == 2
     assert stamps == sorted(stamps) and ids
     assert int(status["skipped_detections"]) >= 1  # the NaN box was counted and skipped
     assert int(status["frames_tracked"]) == len(stamps)

@@ -173,3 +173,38 @@ def test_view_draws_a_run_on_its_input_bag(pattern_bag: Path, tmp_path: Path) ->
     assert result.returncode == 2
     assert "has no global boxes" in result.stderr and "--boxes RUN_BAG" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "none.png").exists()
+
+
+def test_the_strip_shows_an_image_that_does_not_decode_as_a_grey_tile(pattern_bag: Path, tmp_path: Path) -> None:
+    """A camera image of zero bytes (OpenCV raises on it) at a drawn moment: that camera's tile is
+    grey and says so; the other cameras and moments are drawn as before."""
+    import cv2
+    import numpy as np
+
+    from surround_reid_ros.evaluation.visualize import render_strip
+    from surround_reid_ros.io.topics import image_topic
+
+    plain = cv2.imread(str(render_strip(pattern_bag, tmp_path / "plain.png", source="gt", moments=1)))
+    reader = open_reader(pattern_bag)
+    raws = list(iter_raw(reader))
+    connections = {c.topic: c.msgtype for c in reader.connections}
+    reader.close()
+    first = min(r.timestamp_ns for r in raws if r.topic == image_topic("front"))  # moments=1 draws the first
+    broken = tmp_path / "broken"
+    with BagWriter(broken) as bag:
+        for topic, msgtype in connections.items():
+            bag.add_topic(topic, msgtype)
+        for raw in raws:
+            data = raw.data
+            if raw.topic == image_topic("front") and raw.timestamp_ns == first:
+                msg = ts.deserialize(data, raw.msgtype)
+                msg.data = np.zeros(0, np.uint8)
+                data = ts.serialize(msg, raw.msgtype)
+            bag.write_raw(raw.topic, raw.timestamp_ns, data)
+    strip = cv2.imread(str(render_strip(broken, tmp_path / "broken.png", source="gt", moments=1)))
+    assert strip.shape == plain.shape
+    third = plain.shape[1] // 3  # left, front, right
+    assert np.array_equal(strip[:, :third], plain[:, :third])
+    assert np.array_equal(strip[:, 2 * third:], plain[:, 2 * third:])
+    tile = strip[:, third:2 * third]
+    assert (tile == 64).mean() > 0.95 and not np.array_equal(tile, plain[:, third:2 * third])

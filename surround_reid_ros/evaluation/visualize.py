@@ -14,6 +14,7 @@ import numpy as np
 from surround_reid_ros.errors import BagError
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.images import decode_image
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.topics import (
     CAMERAS,
@@ -82,8 +83,7 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
             if stamp not in picked or not _first(seen, raw.topic, msg, stamp):
                 continue
             if raw.topic.endswith("/compressed"):
-                images[(raw.topic.split("/")[2], stamp)] = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8),
-                                                                        cv2.IMREAD_COLOR)
+                images[(raw.topic.split("/")[2], stamp)] = decode_image(bytes(msg.data))
             else:
                 boxes.setdefault((msg.camera, stamp), []).extend(_boxes(msg, source))
     finally:
@@ -101,12 +101,22 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
     if not found:
         raise BagError(f"bag {boxes_bag or bag} has no {source} boxes (none of {', '.join(topics)})"
                        + ("" if boxes_bag else "; a recorded run's boxes are drawn with --boxes RUN_BAG"))
+    decoded = [im for im in images.values() if im is not None]
+    tile_h = round(decoded[0].shape[0] * width / decoded[0].shape[1]) if decoded else 0
+    columns = [cam for cam in STRIP_ORDER if any(c == cam for c, _ in images)]  # the bag's cameras
     rows = []
     for stamp in sorted(picked):
         row = []
-        for cam in STRIP_ORDER:
+        if not any(images.get((cam, stamp)) is not None for cam in columns):
+            continue
+        for cam in columns:
             image = images.get((cam, stamp))
-            if image is None:
+            if image is None:  # no image of this camera here, or one that does not decode: a grey tile
+                tile = np.full((tile_h, width, 3), 64, np.uint8)
+                what = "no image" if (cam, stamp) not in images else "image does not decode"
+                cv2.putText(tile, f"{cam}: {what}", (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
+                            cv2.LINE_AA)
+                row.append(tile)
                 continue
             scale = width / image.shape[1]
             image = cv2.resize(image, (width, round(image.shape[0] * scale)), interpolation=cv2.INTER_AREA)
@@ -120,9 +130,9 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
             t = (stamp - min(stamps)) / 1e9
             cv2.putText(image, f"{cam}  t={t:.2f}s  [{source}]", (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
                         (255, 255, 255), 1, cv2.LINE_AA)
-            row.append(image)
-        if row:
-            rows.append(np.hstack(row))
+            row.append(image[:tile_h] if image.shape[0] >= tile_h else
+                       cv2.copyMakeBorder(image, 0, tile_h - image.shape[0], 0, 0, cv2.BORDER_CONSTANT))
+        rows.append(np.hstack(row))
     if not rows:
         raise BagError(f"bag {bag} has no images of the cameras {', '.join(STRIP_ORDER)}")
     out = Path(out)

@@ -13,13 +13,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.fusion.engine import CAMERA_ORDER, OCCLUDED, TRACKED, FusionEngine, TrackletInput
+from surround_reid_ros.io.images import decode_image
 from surround_reid_ros.io.topics import CAMERAS
-from surround_reid_ros.tracking.ablation import camera_frames
+from surround_reid_ros.tracking.ablation import benchmark_image, camera_frames
 from surround_reid_ros.tracking.camera_tracker import CameraTracker
 
 REPORTED = (TRACKED, OCCLUDED)
@@ -49,7 +49,7 @@ class FrameImage:
         return self.camera, self.stamp_ns
 
     def __call__(self) -> np.ndarray | None:
-        return cv2.imdecode(np.frombuffer(self.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        return decode_image(self.jpeg)
 
 
 def track_bag(bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[TrackedFrame]:
@@ -58,7 +58,7 @@ def track_bag(bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[Trac
     for cam in CAMERAS:
         tracker = make_tracker()
         for stamp, jpeg, dets, gt_ids, gt_boxes in camera_frames(bag, cam):
-            image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+            image = benchmark_image(bag, cam, stamp, jpeg)
             tracks = tracker.step(image, dets)
             inputs = [TrackletInput(int(t.local_id), np.asarray(t.box, float), int(t.report_state),
                                     float(t.reid_confidence), FusionEngine.wheels_of(t.keypoints), int(t.age))

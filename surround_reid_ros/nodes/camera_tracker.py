@@ -14,13 +14,13 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray, Tracklet, TrackletArray, WheelKeypoint
+from surround_reid_ros.io.images import decode_image
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos
 from surround_reid_ros.io.rewind import RewindingSync
@@ -177,7 +177,7 @@ class CameraTrackerNode(SurroundNode):
             return
         _stamp, image_msg, det_msg = self.pending
         self.pending = None
-        image = cv2.imdecode(np.frombuffer(bytes(image_msg.data), np.uint8), cv2.IMREAD_COLOR)
+        image = decode_image(bytes(image_msg.data))
         if image is None:
             self.bad_images += 1
             self.warn_throttled("image", f"{image_topic(self.camera)}: an image did not decode; frame skipped")

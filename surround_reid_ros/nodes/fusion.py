@@ -32,7 +32,6 @@ import time
 from collections import OrderedDict
 from typing import Any
 
-import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -42,6 +41,7 @@ from surround_reid_msgs.msg import GlobalTrack, GlobalTrackArray, TrackletArray
 from surround_reid_ros.fusion.engine import CAMERA_ORDER, FusionEngine, FusionParams, OutOfOrder, TrackletInput
 from surround_reid_ros.fusion.regions import CameraRegions, regions_from_rig
 from surround_reid_ros.fusion.spatial import SpatialParams
+from surround_reid_ros.io.images import decode_image
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos
 from surround_reid_ros.io.rewind import RewindDetector, Verdict
@@ -324,7 +324,7 @@ class FusionNode(SurroundNode):
             if data is None:
                 self.no_image += 1
                 return None
-            image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+            image = decode_image(data)
             if image is None:
                 self.no_image += 1
             return image

@@ -12,6 +12,7 @@ import cv2
 
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.images import decode_image
 from surround_reid_ros.simulation.sequence import STAGES, simulate_sequence
 
 
@@ -22,7 +23,7 @@ def bench_simulate(scenario: str = "stop_and_go", seconds: float = 3.0, size: tu
         info = simulate_sequence(bag, scenario, 0, seconds, 30.0, size, progress=False, threads=threads)
         # baseline: decode the bag's images and JPEG-encode them again, in this process
         reader = open_reader(bag)
-        images = [cv2.imdecode(ts.deserialize(r.data, r.msgtype).data, cv2.IMREAD_COLOR)
+        images = [decode_image(ts.deserialize(r.data, r.msgtype).data)
                   for r in iter_raw(reader) if r.topic.endswith("/compressed")][:60]
         reader.close()
     begin = time.perf_counter()

@@ -117,11 +117,11 @@ def labelled_boxes(bag: Path, every: int, min_visible: float, min_side: float) -
 def labelled_images(bag: Path, boxes: dict) -> Iterator[tuple[str, int, np.ndarray, list]]:
     """The second pass of the crop caches: each camera image that has boxes in ``boxes`` (from
     ``labelled_boxes``), decoded once, as (camera, stamp, BGR image, its (object id, box) list)."""
-    import cv2
     import numpy as np
 
     from surround_reid_ros.io import typestore as ts
     from surround_reid_ros.io.bag import iter_raw, open_reader
+    from surround_reid_ros.io.images import decode_image
     from surround_reid_ros.io.topics import CAMERAS, camera_of, image_topic
 
     reader = open_reader(bag)
@@ -131,6 +131,6 @@ def labelled_images(bag: Path, boxes: dict) -> Iterator[tuple[str, int, np.ndarr
             objects = boxes.get((cam, raw.timestamp_ns))
             if objects:
                 data = np.frombuffer(ts.deserialize(raw.data, raw.msgtype).data, np.uint8)
-                yield cam, raw.timestamp_ns, cv2.imdecode(data, cv2.IMREAD_COLOR), objects
+                yield cam, raw.timestamp_ns, decode_image(data), objects
     finally:
         reader.close()

@@ -26,9 +26,9 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
+from surround_reid_ros.errors import BagError
 from surround_reid_ros.evaluation import sweep
 from surround_reid_ros.evaluation.bootstrap import row_differences
 from surround_reid_ros.evaluation.metrics import Metrics, evaluate, summed_per_camera
@@ -37,6 +37,7 @@ from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.io.cache import bag_digest, file_digest, fingerprint, load, source_digest, store
+from surround_reid_ros.io.images import decode_image
 from surround_reid_ros.io.topics import CAMERAS, detections_topic, ground_truth_topic, image_topic
 from surround_reid_ros.tracking.bytetrack import ByteTracker
 from surround_reid_ros.tracking.camera_tracker import (
@@ -63,6 +64,15 @@ TABLE1_GATES: dict[str, dict] = {
 # (row, the row it should be above)
 TABLE1_ORDER = (("+IoU_T+C_T", "Default"), ("+IoU_R+C_R", "+IoU_T+C_T"), ("+IoU_R+C_R", "Default"),
                 ("+IoU_R+C_R", "ByteTrack (peer)"))
+
+
+def benchmark_image(bag: Path, camera: str, stamp_ns: int, jpeg: bytes) -> np.ndarray:
+    """A benchmark frame's image; a clear error when it does not decode (a corrupt bag)."""
+    image = decode_image(jpeg)
+    if image is None:
+        raise BagError(f"bag {bag}: the {camera} image at {stamp_ns} ns does not decode "
+                       "(a corrupt benchmark bag? simulate it again)")
+    return image
 
 
 def camera_frames(bag: Path, camera: str):
@@ -101,7 +111,7 @@ def run_variant_per_sequence(make: Callable[[], object], bags: list[Path],
         for cam in CAMERAS:
             tracker = make()
             for stamp, jpeg, dets, gt_ids, gt_boxes in camera_frames(bag, cam):
-                image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+                image = benchmark_image(bag, cam, stamp, jpeg)
                 stepped = tracker.step(image, dets)
                 if updates is not None:
                     updates[cam, "updates"] += sum(t.template_updated for t in stepped)

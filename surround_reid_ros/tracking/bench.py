@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import torch
 
+from surround_reid_ros.io.images import decode_image
 from surround_reid_ros.runtime.memory import PeakMemory, mib, resident_bytes
 from surround_reid_ros.tracking.model import ModelConfig, SiamRPNPP
 from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker
@@ -36,7 +37,7 @@ def _time_frame(tracker: SiamRPNTracker, jpeg: bytes, states, batched: bool) -> 
         return time.perf_counter()
 
     t0 = clock()
-    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    image = decode_image(jpeg)
     t["decode"] = clock() - t0
     groups = [states] if batched else [[s] for s in states]
     model = tracker.model
@@ -65,7 +66,7 @@ def bench_tracker(configs: tuple[str, ...] = ("light", "resnet50"), targets: tup
                   frames: int = 5, device: str = "cpu", threads: int = 2) -> str:
     torch.set_num_threads(threads)
     jpeg = _frame()
-    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    image = decode_image(jpeg)
     rng = np.random.default_rng(1)
     where = "GPU memory allocated by torch" if device.startswith("cuda") else "resident memory of the process"
     lines = [f"tracking cost per frame of one camera, 1280x720, device {device}, {threads} thread(s), "

@@ -17,12 +17,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from surround_reid_ros.evaluation.bootstrap import BOOTSTRAP_DRAWS, percentile_interval
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.images import decode_image
 from surround_reid_ros.io.topics import CAMERAS, ground_truth_topic, image_topic
 from surround_reid_ros.tracking.quality import box_iou
 from surround_reid_ros.tracking.siamrpn_params import TrackerParams
@@ -132,10 +132,10 @@ def score_tracker(name: str, make: Callable[[], tuple[Callable, Callable]], sequ
     for seq in sequences:
         ious: list[float] = []
         init, update = make()
-        first = cv2.imdecode(np.frombuffer(seq.images[0], np.uint8), cv2.IMREAD_COLOR)
+        first = decode_image(seq.images[0])
         init(first, seq.boxes[0])
         for jpeg, gt in zip(seq.images[1:], seq.boxes[1:], strict=True):
-            image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+            image = decode_image(jpeg)
             t0 = time.perf_counter()
             box = update(image)
             seconds += time.perf_counter() - t0

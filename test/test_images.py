@@ -1,0 +1,23 @@
+"""io.images.decode_image: the one image decoder of the nodes and the offline paths says "no
+image" for an empty or garbled buffer; OpenCV itself raises on an empty one."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from surround_reid_ros.io.images import decode_image
+
+
+def test_a_jpeg_decodes_and_bad_buffers_are_no_image() -> None:
+    image = np.zeros((8, 12, 3), np.uint8)
+    image[:, 6:] = 200
+    jpeg = cv2.imencode(".jpg", image)[1]
+    for data in (jpeg.tobytes(), bytearray(jpeg.tobytes()), memoryview(jpeg.tobytes()), jpeg):
+        out = decode_image(data)
+        assert out is not None and out.shape == (8, 12, 3) and abs(int(out[0, 10, 0]) - 200) < 8
+    with pytest.raises(cv2.error):
+        cv2.imdecode(np.zeros(0, np.uint8), cv2.IMREAD_COLOR)  # what a node must not pass on
+    for bad in (b"", np.zeros(0, np.uint8), b"\xff\xd8 no jpeg", jpeg.tobytes()[:20]):
+        assert decode_image(bad) is None
