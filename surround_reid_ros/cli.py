@@ -8,6 +8,8 @@ with status 1.
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -24,37 +26,53 @@ def _size(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
+    if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE):
+        raise argparse.ArgumentTypeError(f"each side must be 1 to {MAX_SIDE} px, got {text!r}")
     return w, h
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
+MAX_SIDE = 8192  # px: an image side past any camera's (and the memory of a frame of three)
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return value
+def _number(kind: type, *, above: float | None = None, least: float | None = None,
+            most: float | None = None) -> Callable[[str], Any]:
+    """An argparse type: a finite number of ``kind`` in the given bounds, with a message that
+    names what was expected (argparse's own would name this function)."""
+    what = "an integer" if kind is int else "a number"
+
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+        for ok, relation in ((above is None or value > above, f"> {above}"),
+                             (least is None or value >= least, f">= {least}"),
+                             (most is None or value <= most, f"<= {most}")):
+            if not ok:
+                raise argparse.ArgumentTypeError(f"must be {relation}, got {text}")
+        return value
+
+    return parse
 
 
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
+_positive = _number(float, above=0)
+_non_negative = _number(float, least=0)
+_positive_int = _number(int, least=1)
+_non_negative_int = _number(int, least=0)
+_fraction = _number(float, least=0, most=1)
+_seconds_of_scene = _number(float, above=0, most=3600)  # what a simulated or pattern bag may last
+_frame_rate = _number(float, above=0, most=1000)
 
 
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
+def _known_scenario(name: str) -> str:
+    """A scenario of the simulator, or a one-line error that lists them (before any work starts)."""
+    from surround_reid_ros.simulation.world import SCENARIOS
+
+    if name not in SCENARIOS:
+        raise UserError(f"unknown scenario {name!r} (known: {', '.join(SCENARIOS)})")
+    return name
 
 
 # -- subcommands ---------------------------------------------------------------
@@ -200,6 +218,14 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_repair(args: argparse.Namespace) -> int:
+    from surround_reid_ros.io.repair import repair_bag
+
+    out = args.out or Path(f"{Path(args.bag).with_suffix('')}_repaired")
+    print(f"repair: {repair_bag(args.bag, out).line()}", file=sys.stderr)
+    return 0
+
+
 def cmd_pattern_bag(args: argparse.Namespace) -> int:
     from surround_reid_ros.io.pattern_bag import write_pattern_bag
 
@@ -211,7 +237,6 @@ def cmd_pattern_bag(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from surround_reid_ros.simulation.world import SCENARIOS
 
     if args.benchmark is not None:
         from surround_reid_ros.simulation.benchmark import sequences, write_benchmark
@@ -227,8 +252,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return 0
     if args.scenario is None or args.out is None:
         raise UserError("give --scenario NAME --out BAG (or --benchmark DIR)")
-    if args.scenario not in SCENARIOS:
-        raise UserError(f"unknown scenario {args.scenario!r} (known: {', '.join(SCENARIOS)})")
+    _known_scenario(args.scenario)
     if Path(args.out).exists():
         raise UserError(f"{args.out} exists already")
     from surround_reid_ros.simulation.sequence import simulate_sequence
@@ -438,9 +462,9 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
     print(format_table(header, rows, title="cross-camera re-ID on the test split (same-camera matches excluded; "
                                            "interval: paired bootstrap over sequences)"))
     if args.attention_strip:
-        import cv2
         import numpy as np
 
+        from surround_reid_ros.io.images import write_image
         from surround_reid_ros.reid.evaluate import attention_strip
 
         if not strips:
@@ -450,7 +474,7 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
         width = max(p.shape[1] for p in pictures)
         picture = np.concatenate([np.pad(p, ((0, 4), (0, width - p.shape[1]), (0, 0))) for p in pictures], 0)
         args.attention_strip.parent.mkdir(parents=True, exist_ok=True)
-        cv2.imwrite(str(args.attention_strip), picture)
+        write_image(args.attention_strip, picture)
         names = ", ".join(name for models in strips.values() for name, _ in models)
         print(f"eval-reid: attention maps of {names} (one row each, under the crops"
               f"{' and their vehicle masks' if args.attention else ''}) in {args.attention_strip}", file=sys.stderr)
@@ -489,6 +513,9 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
         found = target_sequences(bag)
         step = max(1, len(found) // args.per_sequence) if args.per_sequence else 1
         sequences += found[::step][: args.per_sequence or None]
+    if not sequences:
+        raise UserError(f"no vehicle of the {len(bags)} {args.split} bags under {split_dir} is labelled long enough "
+                        "to start a tracker on")
     print(f"eval-tracker: {len(sequences)} vehicle sequences from {len(bags)} {args.split} bags", file=sys.stderr)
     step = TrackerParams(context_amount=args.context_amount, penalty_k=args.penalty_k,
                          window_influence=args.window_influence, lr=args.scale_lr)
@@ -536,8 +563,6 @@ def cmd_ablate(args: argparse.Namespace) -> int:
         raise UserError("--jobs is single-camera's (each row and sequence a process); multi-camera runs in one")
     if args.base and args.study != "single-camera":
         raise UserError("--base moves single-camera's tracker parameters; multi-camera's are tune-fusion's")
-    if args.jobs < 1 or args.threads < 1:
-        raise UserError("--jobs and --threads are at least 1")
     if not (args.benchmark / split).is_dir():
         raise UserError(f"no {split} split under {args.benchmark}; "
                         f"run: surround-reid simulate --benchmark {args.benchmark}")
@@ -625,8 +650,6 @@ def cmd_tune_tracker(args: argparse.Namespace) -> int:
     bags = select_sequences(args.benchmark, args.split, args.sequences)
     if args.weights is not None and not args.weights.is_file():
         raise UserError(f"weights {args.weights} not found")
-    if args.jobs < 1 or args.threads < 1:
-        raise UserError("--jobs and --threads are at least 1")
     print(f"tune-tracker: {len(variants)} variants x {len(bags)} {args.split} sequences, {args.jobs} processes",
           file=sys.stderr)
     print(tune_tracker(bags, variants, args.weights, jobs=args.jobs, threads=args.threads, json_path=args.json,
@@ -662,8 +685,10 @@ def cmd_rig(args: argparse.Namespace) -> int:
         try:
             write_rig_yaml_from_woodscape(dict(zip(names, args.woodscape, strict=True)), args.out,
                                           size=args.size, comment="Rig written by surround-reid rig --woodscape")
-        except (KeyError, ValueError) as exc:
-            raise UserError(f"cannot convert the calibration: {exc}") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            what = f"no entry {exc}" if isinstance(exc, KeyError) else str(exc)
+            raise UserError(f"cannot convert the calibration (WoodScape JSON with intrinsic and extrinsic): "
+                            f"{what}") from None
         path = args.out
     else:
         from surround_reid_ros.paths import params_dir
@@ -689,7 +714,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.target == "simulate":
         from surround_reid_ros.simulation.bench import bench_simulate
 
-        print(bench_simulate(args.scenario, args.seconds, args.size, 3 if args.threads is None else args.threads))
+        threads = 3 if args.threads is None else args.threads
+        print(bench_simulate(_known_scenario(args.scenario), args.seconds, args.size, threads))
         return 0
     if args.target == "tracker":
         import torch
@@ -726,8 +752,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from surround_reid_ros.demo import run_demo
 
-    return run_demo(Path(args.out), duration_s=args.duration, scenario=args.scenario, seed=args.seed, rate=args.rate,
-                    lockstep=not args.no_lockstep)
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UserError(f"--out {args.out} is a file; the demo writes a folder")
+    return run_demo(Path(args.out), duration_s=args.duration, scenario=_known_scenario(args.scenario), seed=args.seed,
+                    rate=args.rate, lockstep=not args.no_lockstep)
 
 
 def parse_sweep_arguments(args: argparse.Namespace, schema, what: str):
@@ -774,14 +802,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("play", cmd_play, "Publish a rosbag2 MCAP over DDS with its original timing, as raw CDR.")
     p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file")
-    p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
+    p.add_argument("--rate", type=_positive, default=1.0, help="playback speed factor (default 1.0)")
     p.add_argument("--clock", action="store_true", help="publish /clock from the bag's time (for use_sim_time)")
-    p.add_argument("--clock-hz", type=float, default=100.0, help="/clock rate between messages (default 100)")
+    p.add_argument("--clock-hz", type=_positive, default=100.0, help="/clock rate between messages (default 100)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C (the graph's nodes "
                    "see the stamps go back and start over on each pass: their parameter rewind_reset_s)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics")
-    p.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S seconds of the bag")
-    p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SEC",
+    p.add_argument("--start", type=_non_negative, default=0.0, metavar="S", help="skip the first S seconds of the bag")
+    p.add_argument("--wait-for-subscribers", type=_non_negative, default=0.0, metavar="SEC",
                    help="wait up to SEC for every topic to have a subscriber before starting (and for the "
                         "subscribers of this package's nodes to have matched the player back, as their "
                         "/diagnostics say)")
@@ -794,7 +822,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "speed; --rate stays the fastest pace")
     p.add_argument("--lockstep-on", nargs="+", metavar="TOPIC",
                    help="with --lockstep: the replayed topics whose messages are answered (default: the image topics)")
-    p.add_argument("--lockstep-timeout", type=float, default=10.0, metavar="SEC",
+    p.add_argument("--lockstep-timeout", type=_positive, default=10.0, metavar="SEC",
                    help="with --lockstep: go on after SEC without an answer, counting it unanswered (default 10)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -839,26 +867,31 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("info", cmd_info, "Print a bag's duration, topics, types and message counts.")
     p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file")
 
+    p = add("repair", cmd_repair, "Recover the messages of a bag that was never closed (a recorder killed, a "
+            "power cut): every whole message, into a new, complete bag.")
+    p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file that does not open")
+    p.add_argument("--out", type=Path, help="the new bag directory (default: BAG_repaired beside it)")
+
     p = add("pattern-bag", cmd_pattern_bag,
             "Write a small synthetic bag in the topic contract (flat boxes, not the fisheye simulator).")
     p.add_argument("out", type=Path, help="bag directory to create")
-    p.add_argument("--duration", type=_positive, default=3.0, help="seconds (default 3)")
-    p.add_argument("--fps", type=_positive, default=30.0, help="frames per second (default 30)")
+    p.add_argument("--duration", type=_seconds_of_scene, default=3.0, help="seconds (default 3)")
+    p.add_argument("--fps", type=_frame_rate, default=30.0, help="frames per second (default 30)")
     p.add_argument("--size", type=_size, default=(640, 480), help="image size WxH (default 640x480)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=_non_negative_int, default=0, help="random seed (default 0)")
 
     p = add("simulate", cmd_simulate,
             "Render a surround-view scenario through the fisheye rig into a rosbag2 MCAP (or the whole benchmark).")
     p.add_argument("--scenario", help="scenario name (see README: overtaken_left, crossing, ...)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0): same seed, same bag")
-    p.add_argument("--duration", type=_positive, default=7.0, metavar="SEC", help="seconds (default 7)")
-    p.add_argument("--fps", type=_positive, default=30.0, help="frames per second (default 30)")
+    p.add_argument("--seed", type=_non_negative_int, default=0, help="random seed (default 0): same seed, same bag")
+    p.add_argument("--duration", type=_seconds_of_scene, default=7.0, metavar="SEC", help="seconds (default 7)")
+    p.add_argument("--fps", type=_frame_rate, default=30.0, help="frames per second (default 30)")
     p.add_argument("--out", type=Path, help="bag directory to create")
     p.add_argument("--size", type=_size, default=(1280, 720), help="image size WxH (default 1280x720)")
     p.add_argument("--benchmark", type=Path, metavar="DIR",
                    help="write the standard benchmark (36 sequences, train/test) into DIR instead")
     p.add_argument("--only", nargs="+", metavar="NAME", help="with --benchmark: just these sequences")
-    p.add_argument("--jobs", type=int, help="with --benchmark: parallel processes (default: CPU count)")
+    p.add_argument("--jobs", type=_positive_int, help="with --benchmark: parallel processes (default: CPU count)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
     p = add("eval", cmd_eval, "Score recorded tracklets / global ids against the ground truth (IC, MOTA, IDF1, ...) "
@@ -867,11 +900,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gt", type=Path, metavar="GT_BAG", help="bag with the ground truth, if RUN_BAG has none")
     p.add_argument("--mot-gt", type=Path, metavar="GT_TXT", help="MOTChallenge ground-truth file instead of bags")
     p.add_argument("--mot-pred", type=Path, metavar="PRED_TXT", help="MOTChallenge result file")
-    p.add_argument("--iou", type=float, default=0.5, help="IoU needed for a match (default 0.5)")
+    p.add_argument("--iou", type=_number(float, above=0, most=1), default=0.5,
+                   help="IoU needed for a match (default 0.5)")
     p.add_argument("--carry", choices=["last_frame", "last_known"], default="last_frame",
                    help="pairs the CLEAR-MOT keep rule holds: last frame's (default) or last known "
                         "(py-motmetrics' choice; they differ only after a gap in a track)")
-    p.add_argument("--min-visibility", type=float, default=0.0,
+    p.add_argument("--min-visibility", type=_fraction, default=0.0,
                    help="ignore ground-truth objects less visible than this (default 0: score all)")
     p.add_argument("--wheels", action="store_true",
                    help="also score the tracklets' wheel-ground points against the true ones (pixels, box "
@@ -885,16 +919,17 @@ def build_parser() -> argparse.ArgumentParser:
             "Train the light SiamRPN++ on crop pairs of the benchmark's train split (resumes if stopped).")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
     p.add_argument("--out", type=Path, default=Path("runs/tracker"), help="run folder: cache, checkpoint, log")
-    p.add_argument("--iterations", type=int, default=3000, help="SGD steps (default 3000)")
+    p.add_argument("--iterations", type=_positive_int, default=3000, help="SGD steps (default 3000)")
     p.add_argument("--minutes", type=_positive, default=55.0, help="wall-clock budget (default 55)")
-    p.add_argument("--batch", type=int, default=32, help="pairs per step (default 32)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
+    p.add_argument("--batch", type=_positive_int, default=32, help="pairs per step (default 32)")
+    p.add_argument("--seed", type=_non_negative_int, default=0, help="random seed (default 0)")
+    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"), help="cpu, cuda or auto (default)")
     p.add_argument("--lr", type=_positive, default=0.01, help="peak learning rate (default 0.01)")
-    p.add_argument("--warmup", type=float, default=0.05, help="share of the run spent warming up (default 0.05)")
+    p.add_argument("--warmup", type=_number(float, least=0, most=0.9), default=0.05,
+                   help="share of the run spent warming up (default 0.05)")
     p.add_argument("--init", type=Path, metavar="WEIGHTS.pt",
                    help="start from these weights (fine-tuning) instead of random ones")
-    p.add_argument("--wide-scale-share", type=float, default=0.0,
+    p.add_argument("--wide-scale-share", type=_fraction, default=0.0,
                    help="share of search crops scaled over +-0.6 in log scale instead of +-0.18 (default 0)")
     p.add_argument("--best-anchor-positive", action="store_true",
                    help="a target no anchor overlaps by 0.6 takes its best anchors as positives")
@@ -916,10 +951,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=int, default=64, choices=(32, 48, 64, 96, 128, 192, 256),
                    help="crop side in pixels (default 64; crops of another size get their own cache, CROPS_<size>)")
     p.add_argument("--minutes", type=_positive, default=25.0, help="wall-clock budget (default 25)")
-    p.add_argument("--iterations", type=int, default=100_000, help="maximum steps (default 100000)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--device", default="auto", help="cpu, cuda or auto (default)")
-    p.add_argument("--threads", type=int, default=2,
+    p.add_argument("--iterations", type=_positive_int, default=100_000, help="maximum steps (default 100000)")
+    p.add_argument("--seed", type=_non_negative_int, default=0, help="random seed (default 0)")
+    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"), help="cpu, cuda or auto (default)")
+    p.add_argument("--threads", type=_positive_int, default=2,
                    help="torch threads (default 2; use 1 when another process holds a core: 2 threads on one "
                         "free core run several times slower)")
 
@@ -936,8 +971,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "crop's own vehicle (the test crops' vehicle masks are drawn on first use)")
     p.add_argument("--attention-strip", type=Path, metavar="OUT.png",
                    help="also draw twelve test crops with each attention network's map over them to this PNG")
-    p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
-    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="cpu (default) or cuda")
+    p.add_argument("--threads", type=_positive_int, default=2, help="torch threads (default 2)")
 
     p = add("eval-tracker", cmd_eval_tracker,
             "Single-target accuracy (success AUC, precision at 20 px) on the test split, beside OpenCV trackers.")
@@ -949,7 +984,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the shipped light model)")
     p.add_argument("--opencv", nargs="*", choices=("mil", "kcf", "csrt"), default=["mil", "kcf", "csrt"],
                    help="OpenCV trackers to run beside (default all three; a bare --opencv runs none)")
-    p.add_argument("--per-sequence", type=int, default=0, help="at most this many vehicles per bag (0: all)")
+    p.add_argument("--per-sequence", type=_non_negative_int, default=0,
+                   help="at most this many vehicles per bag (0: all)")
     step = TrackerParams()
     p.add_argument("--context-amount", type=float, default=step.context_amount,
                    help=f"SiamRPN++ exemplar context (default {step.context_amount}; node parameter context_amount)")
@@ -959,17 +995,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"cosine window weight (default {step.window_influence}; node parameter window_influence)")
     p.add_argument("--scale-lr", type=float, default=step.lr,
                    help=f"size smoothing learning rate (default {step.lr}; node parameter scale_lr)")
-    p.add_argument("--threads", type=int, default=2, help="CPU threads (default 2)")
+    p.add_argument("--threads", type=_positive_int, default=2, help="CPU threads (default 2)")
 
     p = add("ablate", cmd_ablate, "Reproduce the paper's ablation tables on the test split (single-camera: "
                                   "Tables 1 and 2; multi-camera: Table 3).")
     p.add_argument("study", choices=["single-camera", "multi-camera"], help="which tables")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
-    p.add_argument("--max-sequences", type=int, help="only the first N sequences of the split (quick look)")
+    p.add_argument("--max-sequences", type=_positive_int, help="only the first N sequences of the split (quick look)")
     p.add_argument("--json", type=Path, help="also write the tables' numbers to this JSON file")
     p.add_argument("--plot", type=Path, help="also draw the tables to this PNG")
-    p.add_argument("--threads", type=int, default=2,
+    p.add_argument("--threads", type=_positive_int, default=2,
                    help="torch threads (per process with --jobs; default 2, the README's numbers use 1)")
     p.add_argument("--reid-weights", type=Path, nargs="+", metavar="FILE",
                    help="multi-camera: attention-BDBnet weights (default: shipped); several (e.g. one per "
@@ -983,7 +1019,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tables", type=int, nargs="+", choices=[1, 2], default=[1, 2], metavar="N",
                    help="single-camera: which of Tables 1 and 2 to run (default both; Table 2's N=4 row is "
                         "Table 1's full method, run again when Table 1 is not)")
-    p.add_argument("--jobs", type=int, default=1,
+    p.add_argument("--jobs", type=_positive_int, default=1,
                    help="single-camera: processes, each scoring one (row, sequence) at a time with --threads "
                         "torch threads (default 1; the numbers do not depend on it)")
     p.add_argument("--base", action="append", metavar="NAME=VALUE",
@@ -1010,7 +1046,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, help="also write every variant's numbers and per-sequence IC here")
     p.add_argument("--plot", type=Path, metavar="OUT.png",
                    help="also draw each variant's IC and its conflicts by distance to this PNG")
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--threads", type=_positive_int, default=1,
                    help="torch threads (default 1, as the README's numbers; part of the cache key)")
     p.add_argument("--explain-conflicts", action="store_true",
                    help="also count each variant's conflict frames by what held the track-to-track merge back "
@@ -1022,9 +1058,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_arguments(p, "a CameraTrackerParams field (t1, t2, template_update, n_occluded, ...)",
                         "template_update=iou_t", "template_update=iou_t t1=0.9 t2=0.99")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
-    p.add_argument("--jobs", type=int, default=1,
+    p.add_argument("--jobs", type=_positive_int, default=1,
                    help="processes, each running one (variant, sequence) at a time (default 1)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads per process (default 1)")
+    p.add_argument("--threads", type=_positive_int, default=1, help="torch threads per process (default 1)")
     p.add_argument("--cache", type=Path, default=Path("runs/tracker_scores"),
                    help="folder where each (variant, sequence)'s scores are kept and read again, so a setting "
                         "measured before (the defaults' row of every sweep) is not tracked again; an entry made "
@@ -1073,20 +1109,20 @@ def build_parser() -> argparse.ArgumentParser:
                         "behind")
     p.add_argument("--configs", nargs="+", default=["light", "resnet50"], choices=["light", "resnet50"],
                    help="tracker: network configurations")
-    p.add_argument("--targets", nargs="+", type=int, default=[1, 4, 8, 16], help="tracker: targets per frame")
-    p.add_argument("--frames", type=int, default=5, help="tracker: frames averaged")
+    p.add_argument("--targets", nargs="+", type=_positive_int, default=[1, 4, 8, 16], help="tracker: targets per frame")
+    p.add_argument("--frames", type=_positive_int, default=5, help="tracker: frames averaged")
     p.add_argument("--scenario", default="stop_and_go", help="scenario to simulate (default stop_and_go)")
-    p.add_argument("--seconds", type=_positive, default=3.0, help="seconds of scenario (default 3)")
+    p.add_argument("--seconds", type=_seconds_of_scene, default=3.0, help="seconds of scenario (default 3)")
     p.add_argument("--size", type=_size, default=(1280, 720), help="image size WxH (default 1280x720)")
-    p.add_argument("--threads", type=int, help="simulate: render threads (default 3, one per camera); "
+    p.add_argument("--threads", type=_positive_int, help="simulate: render threads (default 3, one per camera); "
                                                "tracker: torch threads (default: the usable CPUs; more "
                                                "threads than cores slows torch down)")
 
     p = add("demo", cmd_demo, "The main job on the built-in default: simulate -> node graph over DDS -> record.")
     p.add_argument("--out", default="demo_output", help="folder for the demo's bags (default demo_output)")
-    p.add_argument("--duration", type=_positive, default=4.0, help="seconds of input (default 4)")
+    p.add_argument("--duration", type=_seconds_of_scene, default=4.0, help="seconds of input (default 4)")
     p.add_argument("--scenario", default="crossing", help="scenario to simulate (default crossing)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the scenario (default 1)")
+    p.add_argument("--seed", type=_non_negative_int, default=1, help="seed of the scenario (default 1)")
     p.add_argument("--rate", type=_positive, default=1.0,
                    help="fastest replay speed (default 1.0); in lockstep the graph sets the pace below it")
     p.add_argument("--no-lockstep", action="store_true",
@@ -1100,11 +1136,19 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = parser.parse_args(argv)
     try:
         status = args.func(args)
+        sys.stdout.flush()
     except UserError as exc:
         print(f"surround-reid {args.command}: error: {exc}", file=sys.stderr)
         sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         sys.exit(130)
+    except BrokenPipeError:  # the output went to a reader that left (`surround-reid info BAG | head`)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error as Python exits
+        sys.exit(141)
+    except OSError as exc:  # the file system's answer (a folder that is not there, no space, no permission)
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"surround-reid {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        sys.exit(1)
     sys.exit(status)
 
 

@@ -181,3 +181,76 @@ def test_eval_memory_plot_needs_process_statuses(pattern_bag: Path, tmp_path: Pa
     assert "the graph's processes over the recording" in result.stdout and (tmp_path / "m.png").is_file()
     memory = json.loads((tmp_path / "e.json").read_text())["memory"]["7"]
     assert memory["nodes"] == ["/g/tracker_front"] and memory["last_mib"] == 102.0 and memory["peak_mib"] == 103.0
+
+
+@pytest.mark.parametrize(("argv", "fragment"), [
+    (["play", "BAG", "--start", "nan"], "--start: must be a finite number, got nan"),
+    (["play", "BAG", "--rate", "1e-300"], "--rate must be a finite number >= 0.001"),  # would never end
+    (["play", "BAG", "--subscribers", "/a=2"], "--subscribers needs --wait-for-subscribers"),
+    (["pattern-bag", "OUT", "--duration", "inf"], "--duration: must be a finite number"),
+    (["pattern-bag", "OUT", "--duration", "abc"], "--duration: expected a number, got 'abc'"),
+    (["pattern-bag", "OUT", "--fps", "1e9"], "--fps: must be <= 1000"),  # wrote gigabytes before
+    (["pattern-bag", "OUT", "--size", "100000x100000"], "each side must be 1 to 8192 px"),
+    (["pattern-bag", "OUT", "--seed", "-1"], "--seed: must be >= 0"),
+    (["simulate", "--scenario", "crossing", "--duration", "1e12", "--out", "OUT"], "--duration: must be <= 3600"),
+    (["demo", "--out", "OUT", "--scenario", "nosuch"], "unknown scenario 'nosuch' (known: "),
+    (["bench", "simulate", "--scenario", "nosuch"], "unknown scenario 'nosuch'"),
+    (["bench", "tracker", "--targets", "0"], "--targets: must be >= 1, got 0"),
+    (["eval", "--mot-gt", "BAG", "--mot-pred", "BAG", "--iou", "0"], "--iou: must be > 0"),
+    (["view", "BAG", "--moments", "1.5"], "--moments: expected an integer, got '1.5'"),
+    (["view", "BAG", "--out", "OUT"], "name the picture .png or .jpg"),
+    (["ablate", "single-camera", "--max-sequences", "0"], "--max-sequences: must be >= 1"),
+    (["train-tracker", "--device", "tpu"], "invalid choice: 'tpu'"),
+    (["record", "/proc/no/such/folder/bag", "--topics", "/a"], "No such file or directory"),
+    (["node", "os:getcwd"], "os:getcwd is not a ROS 2 node class"),
+    (["node", "sensor_monitor", "--bogus"], "unrecognized arguments: --bogus (ROS arguments go after --ros-args)"),
+    (["node", "sensor_monitor", "--name", "bad!name"], "Invalid node name"),
+    (["rig", "RIG"], "is not valid YAML at line 2"),
+    (["replay", "EMPTY", "--out", "OUT"], "holds no messages: nothing to replay"),
+])
+def test_bad_arguments_are_one_line_errors(argv: list[str], fragment: str, pattern_bag: Path, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """In this process, through the command's own entry point: no traceback, a line that names the
+    problem, a non-zero status, and nothing written."""
+    from surround_reid_ros.cli import main
+    from surround_reid_ros.io.bag import BagWriter
+
+    (tmp_path / "rig.yaml").write_text("{not: yaml\n")
+    with BagWriter(tmp_path / "empty") as empty:
+        empty.add_topic("/cameras/front/detections", "surround_reid_msgs/msg/DetectionArray")
+    names = {"BAG": str(pattern_bag), "OUT": str(tmp_path / "out"), "RIG": str(tmp_path / "rig.yaml"),
+             "EMPTY": str(tmp_path / "empty")}
+    with pytest.raises(SystemExit) as stopped:
+        main([names.get(a, a) for a in argv])
+    err = capsys.readouterr().err
+    assert stopped.value.code not in (0, None), err
+    lines = [line for line in err.splitlines() if "error" in line]
+    assert len(lines) == 1 and fragment in lines[0], err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_bag_info_piped_into_head_ends_quietly(pattern_bag: Path) -> None:
+    import subprocess
+
+    from conftest import cli_cmd
+
+    piped = subprocess.run(" ".join([*cli_cmd("info", pattern_bag), "| head -n 1"]), shell=True,
+                           capture_output=True, text=True, timeout=60, executable="/bin/bash")
+    assert piped.stdout.startswith("bag:") and "Traceback" not in piped.stderr, piped.stderr
+
+
+def test_a_misspelt_parameter_is_named_with_the_one_meant(capfd: pytest.CaptureFixture[str]) -> None:
+    from rclpy.parameter import Parameter
+
+    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
+    from surround_reid_ros.runtime.session import ros_context
+
+    with ros_context():
+        node = SensorMonitor("sensor_monitor", parameter_overrides=[
+            Parameter("stall_timout", value=1.0), Parameter("stall_timeout", value=3.0)])
+        try:
+            assert node.ignored_parameters == ["stall_timout"] and node.params["stall_timeout"] == 3.0
+        finally:
+            node.destroy_node()
+    err = capfd.readouterr().err
+    assert "parameter 'stall_timout' is not one of this node's and is ignored (did you mean 'stall_timeout'?)" in err

@@ -7,6 +7,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+import pytest
 from mcap_ros2.reader import read_ros2_messages
 
 from conftest import run_cli
@@ -234,3 +235,63 @@ def test_play_lockstep_refuses_what_it_cannot_pace(pattern_bag: Path) -> None:
     assert play.returncode == 2 and "--lockstep-on needs --lockstep" in play.stderr, play.stderr
     play = run_cli("play", pattern_bag, "--lockstep", "/nobody", "--lockstep-timeout", "1", "--quiet")
     assert play.returncode == 2 and "nobody publishes it after 1 s" in play.stderr, play.stderr
+
+
+def test_a_recorder_killed_outright_leaves_a_bag_repair_recovers(pattern_bag: Path, tmp_path: Path,
+                                                                 background) -> None:
+    """SIGKILL gives the recorder no chance to close its bag (no summary, no metadata.yaml); what it
+    had received is on disk in whole chunks every second, and `repair` turns it into a bag."""
+    source = by_topic(pattern_bag)
+    out = tmp_path / "killed"
+    rec = background("record", "record", out, "--topics", *source, "--quiet")
+    rec.wait_for("record: writing")
+    play = run_cli("play", pattern_bag, "--wait-for-subscribers", "30", "--quiet")
+    assert play.returncode == 0, play.stderr
+    time.sleep(2.0)  # the recorder's next flush (every second)
+    assert rec.stop(signal.SIGKILL) == -signal.SIGKILL
+    assert not (out / "metadata.yaml").exists()
+    opened = run_cli("info", out)
+    assert opened.returncode == 2 and "surround-reid repair" in opened.stderr, opened.stderr
+    fixed = tmp_path / "fixed"
+    repaired = run_cli("repair", out, "--out", fixed)
+    assert repaired.returncode == 0, repaired.stderr
+    assert "never closed" in repaired.stderr and f"wrote {fixed}" in repaired.stderr, repaired.stderr
+    recorded = by_topic(fixed)
+    assert recorded.keys() == source.keys()
+    for topic, messages in source.items():  # every message the recorder had received, in order
+        source_data = [d for _, d in messages]
+        assert unpadded([d for _, d in recorded[topic]], source_data) == source_data, topic
+
+
+def test_repair_keeps_the_whole_messages_of_a_cut_bag(pattern_bag: Path, tmp_path: Path) -> None:
+    from surround_reid_ros.errors import BagError
+    from surround_reid_ros.io.bag import BagWriter
+    from surround_reid_ros.io.repair import repair_bag
+
+    # a bag written in chunks (as the recorder does), then cut in the middle of its data
+    whole = tmp_path / "whole"
+    reader = open_reader(pattern_bag)
+    raws = list(iter_raw(reader))
+    reader.close()
+    with BagWriter(whole) as bag:
+        for raw in raws:
+            bag.add_topic(raw.topic, raw.msgtype)
+            bag.write_raw(raw.topic, raw.timestamp_ns, raw.data)
+            if len(bag.counts) and sum(bag.counts.values()) % 20 == 0:
+                bag.flush()
+    (mcap,) = whole.glob("*.mcap")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    report = repair_bag(cut, tmp_path / "fixed")
+    assert 20 <= report.messages < len(raws) and report.messages % 20 == 0  # whole chunks, nothing made up
+    reader = open_reader(tmp_path / "fixed")
+    got = [(r.topic, r.timestamp_ns, r.data) for r in iter_raw(reader)]
+    reader.close()
+    assert sorted(got) == sorted((r.topic, r.timestamp_ns, r.data) for r in raws[: report.messages])
+    # a complete bag comes through whole; garbage is a one-line error, and nothing is left behind
+    assert repair_bag(whole, tmp_path / "again").messages == len(raws)
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"\x00" * 1000)
+    with pytest.raises(BagError, match="nothing to recover"):
+        repair_bag(junk, tmp_path / "none")
+    assert not (tmp_path / "none").exists()

@@ -14,7 +14,7 @@ import numpy as np
 from surround_reid_ros.errors import BagError
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
-from surround_reid_ros.io.images import decode_image
+from surround_reid_ros.io.images import decode_image, write_image
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.topics import (
     CAMERAS,
@@ -135,6 +135,4 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
         rows.append(np.hstack(row))
     if not rows:
         raise BagError(f"bag {bag} has no images of the cameras {', '.join(STRIP_ORDER)}")
-    out = Path(out)
-    cv2.imwrite(str(out), np.vstack(rows))
-    return out
+    return write_image(out, np.vstack(rows))

@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from surround_reid_ros.geometry.fisheye import FisheyeCamera, FisheyeIntrinsics, quaternion_xyzw_to_matrix
+from surround_reid_ros.io.yaml_file import read_yaml
 
 WOODSCAPE_NAMES = {"FV": "front", "MVL": "left", "MVR": "right", "RV": "rear"}
 
@@ -42,7 +43,8 @@ class Rig:
     @classmethod
     def from_yaml(cls, path: str | Path) -> Rig:
         path = Path(path)
-        data = yaml.safe_load(path.read_text())
+        data = read_yaml(path, "rig file")
+        cam = ""
         try:
             rig = data["/**"]["ros__parameters"]["rig"]
             cameras = {}
@@ -53,7 +55,10 @@ class Rig:
                 intrinsics = intrinsics.cropped(c.get("crop_left", 0), c.get("crop_top", 0), c["width"], c["height"])
                 cameras[cam] = FisheyeCamera(cam, intrinsics, _rotation(c["quaternion_xyzw"]), c["translation"])
         except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"rig file {path}: missing or bad entry {exc}") from None
+            where = f", camera {cam}" if cam else ""
+            what = f"no entry {exc}" if isinstance(exc, KeyError) else f"a bad entry ({exc})"
+            raise ValueError(f"rig file {path}{where}: {what}; expected /**: ros__parameters: rig: {{cameras: "
+                             "[...], <camera>: {calib_width, calib_height, k, ...}} as params/rig_*.yaml") from None
         return cls(rig.get("name", path.stem), cameras)
 
     @classmethod

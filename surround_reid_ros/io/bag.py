@@ -19,6 +19,7 @@ from surround_reid_ros.errors import BagError
 from surround_reid_ros.io import typestore as ts
 
 BAG_VERSION = 9  # rosbag2 metadata version written by Jazzy
+REPAIR_HINT = "`surround-reid repair BAG` recovers its whole messages"
 
 
 @dataclass(frozen=True)
@@ -53,10 +54,13 @@ def open_reader(path: str | Path) -> Reader:
     try:
         reader = Reader(path)
         reader.open()
-    except (ReaderError, FileNotFoundError) as exc:
+    except FileNotFoundError as exc:
         raise BagError(_explain(path, exc)) from None
+    except ReaderError as exc:
+        never_closed = f" (a recording never closed? {REPAIR_HINT})" if "magic" in str(exc).lower() else ""
+        raise BagError(_explain(path, exc) + never_closed) from None
     except Exception as exc:  # the MCAP/YAML parsers raise many kinds on damaged files
-        raise BagError(_explain(path, exc) + " (truncated or corrupt?)") from None
+        raise BagError(_explain(path, exc) + f" (truncated or corrupt? {REPAIR_HINT})") from None
     return reader
 
 
@@ -125,6 +129,18 @@ class BagWriter:
         """Serialize a rosbags message object of the topic's type and write it."""
         conn = self._connections[topic]
         self.write_raw(topic, timestamp_ns, ts.serialize(msg, conn.msgtype))
+
+    def flush(self) -> None:
+        """Put what was written so far on disk as complete MCAP chunks, so that a writer that dies
+        before ``close`` (SIGKILL, a crash) leaves a file ``repair_bag`` recovers up to here; the
+        summary and metadata.yaml still come with ``close``. rosbags' MCAP storage keeps up to 1 MiB
+        in memory otherwise."""
+        storage = getattr(self._writer, "storage", None)
+        pending = getattr(storage, "chunk", None)
+        if pending is None or not pending.msgs:  # nothing waiting (or a storage without chunks)
+            return
+        storage.close_chunk()
+        storage.bio.flush()
 
     def close(self) -> None:
         if self._writer is not None:

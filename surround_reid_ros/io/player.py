@@ -14,6 +14,7 @@ never falls behind and drops nothing, so what it outputs does not depend on the 
 
 from __future__ import annotations
 
+import math
 import struct
 import sys
 import time
@@ -30,6 +31,8 @@ from surround_reid_ros.io.bag import check_topics, iter_raw, open_reader
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import message_class, reliable_qos
 from surround_reid_ros.io.topics import CLOCK_TOPIC
+
+MIN_RATE = 1e-3  # playback speed factors below this would take years
 
 
 @dataclass
@@ -49,14 +52,16 @@ class PlayOptions:
     lockstep_timeout_s: float = 10.0
 
     def validate(self) -> None:
-        if not self.rate > 0:
-            raise UserError(f"--rate must be > 0, got {self.rate}")
-        if self.start_s < 0:
-            raise UserError(f"--start must be >= 0, got {self.start_s}")
-        if not self.clock_hz > 0:
-            raise UserError(f"--clock-hz must be > 0, got {self.clock_hz}")
-        if not self.lockstep_timeout_s > 0:
-            raise UserError(f"--lockstep-timeout must be > 0, got {self.lockstep_timeout_s}")
+        checks = (("--rate", self.rate, self.rate >= MIN_RATE, f">= {MIN_RATE}"),
+                  ("--start", self.start_s, self.start_s >= 0, ">= 0"),
+                  ("--clock-hz", self.clock_hz, self.clock_hz > 0, "> 0"),
+                  ("--lockstep-timeout", self.lockstep_timeout_s, self.lockstep_timeout_s > 0, "> 0"),
+                  ("--wait-for-subscribers", self.wait_for_subscribers_s, self.wait_for_subscribers_s >= 0, ">= 0"))
+        for flag, value, ok, relation in checks:
+            if not (ok and math.isfinite(value)):
+                raise UserError(f"{flag} must be a finite number {relation}, got {value}")
+        if self.subscribers and not self.wait_for_subscribers_s > 0:
+            raise UserError("--subscribers needs --wait-for-subscribers SEC (how long to wait for them)")
         if self.lockstep_on and not self.lockstep:
             raise UserError("--lockstep-on needs --lockstep TOPIC (the topic that answers them)")
 

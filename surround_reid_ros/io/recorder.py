@@ -3,7 +3,10 @@
 Topics are subscribed once a publisher appears, with a QoS adapted to the
 publishers (best effort if any publisher is), and their offered QoS goes into
 metadata.yaml. ``close`` writes the MCAP summary: call it on every exit path
-(the CLI does on Ctrl-C and SIGTERM) so the bag reads back completely.
+(the CLI does on Ctrl-C and SIGTERM) so the bag reads back completely. What was received is
+put on disk every ``FLUSH_S`` as complete chunks, so that a recorder killed outright (SIGKILL,
+a crash, the machine going down) leaves a bag that ``surround-reid repair`` recovers up to
+its last second.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from surround_reid_ros.io.qos import adapted_subscription_qos, message_class, to
 
 # Topics every node publishes; recorded only when named explicitly.
 _ALWAYS_SKIPPED = {"/rosout", "/parameter_events"}
+FLUSH_S = 1.0  # seconds between putting the received messages on disk
 
 
 class BagRecorder:
@@ -93,7 +97,7 @@ class BagRecorder:
         executor = executor or SingleThreadedExecutor(context=self.node.context)
         executor.add_node(self.node)
         next_discovery = 0.0
-        last_report = time.monotonic()
+        last_report = next_flush = time.monotonic()
         try:
             while not should_stop():
                 now = time.monotonic()
@@ -101,6 +105,9 @@ class BagRecorder:
                     self.discover()
                     next_discovery = now + 0.2
                 executor.spin_once(timeout_sec=0.05)
+                if now >= next_flush:
+                    self.writer.flush()
+                    next_flush = now + FLUSH_S
                 if self.progress and now - last_report >= 5.0:
                     last_report = now
                     print(f"record: {self.received} messages on {len(self._subscriptions)} topics",

@@ -12,6 +12,7 @@ launcher reports it and stops the graph with a non-zero status).
 
 from __future__ import annotations
 
+import difflib
 import os
 import time
 from collections.abc import Callable
@@ -82,6 +83,7 @@ class SurroundNode(Node):
     def __init__(self, node_name: str, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.params: dict[str, ParamValue] = self._declare(BASE_PARAMETERS + self.PARAMETERS)
+        self.ignored_parameters = self._warn_unknown_parameters()
         self._inputs: dict[str, InputStats] = {}
         self._input_subscriptions: dict[str, Subscription] = {}
         self._started = time.monotonic()
@@ -111,6 +113,18 @@ class SurroundNode(Node):
                 raise ParameterError(f"{where}: parameter '{spec.name}': {reason}")
             values[spec.name] = value
         return values
+
+    def _warn_unknown_parameters(self) -> list[str]:
+        """Parameters given to the node (params file, ``-p``) that it does not declare: rclpy drops
+        them without a word, so a misspelt name would leave its default in force unnoticed."""
+        given = getattr(self, "_parameter_overrides", {})  # rclpy keeps no public list of what it was given
+        known = set(self.params) | set(self._parameters)  # ours and rclpy's own (use_sim_time, ...)
+        unknown = sorted(n for n in given if n not in known and not n.startswith("qos_overrides."))
+        for name in unknown:
+            close = difflib.get_close_matches(name, sorted(self.params), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            self.get_logger().warning(f"parameter '{name}' is not one of this node's and is ignored{hint}")
+        return unknown
 
     # -- inputs -----------------------------------------------------------------
     def subscribe_input(

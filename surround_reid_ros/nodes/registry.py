@@ -25,6 +25,11 @@ def resolve(node_type: str) -> Any:
     module_name, _, class_name = target.partition(":")
     try:
         module = importlib.import_module(module_name)
-        return getattr(module, class_name)
+        cls = getattr(module, class_name)
     except (ImportError, AttributeError) as exc:
         raise LookupError(f"cannot load node type {node_type!r}: {exc}") from None
+    from rclpy.node import Node
+
+    if not (isinstance(cls, type) and issubclass(cls, Node)):
+        raise LookupError(f"node type {node_type!r}: {target} is not a ROS 2 node class")
+    return cls

@@ -23,11 +23,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from surround_reid_ros.errors import UserError
 from surround_reid_ros.reid.data import AugmentConfig, PKSampler, ReidCrops, augment, load_reid_crops, to_tensor_batch
 from surround_reid_ros.reid.losses import attention_mask_loss, reid_loss
 from surround_reid_ros.reid.model import BDBNet, ReidConfig
 from surround_reid_ros.runtime.provenance import provenance
-from surround_reid_ros.tracking.training.train import learning_rate, pick_device
+from surround_reid_ros.tracking.training.train import learning_rate, pick_device, read_weights_blob
 
 
 @dataclass
@@ -75,20 +76,20 @@ def train(crops_dir: Path, out: Path, config: TrainConfig, device: str = "auto",
     crops = load_reid_crops(crops_dir)
     images = crops.images
     if images.shape[1] != config.model.size:
-        from surround_reid_ros.errors import UserError
-
         raise UserError(f"crops in {crops_dir} are {images.shape[1]} px, the model takes {config.model.size} px")
     masks = None
     if config.mask_weight > 0:
-        from surround_reid_ros.errors import UserError
-
         if config.model.drop != "attention":
             raise UserError(f"mask_weight supervises the attention mask: it needs drop 'attention', not "
                             f"{config.model.drop!r}")
         masks = crops.masks
         if masks is None:
             raise UserError(f"no vehicle masks in {crops_dir} (reid.data.build_reid_masks draws them)")
-    sampler = PKSampler(crops.identities, config.p, config.k, rng)
+    try:
+        sampler = PKSampler(crops.identities, config.p, config.k, rng)
+    except ValueError as exc:  # too few identities for a P x K batch
+        raise UserError(f"the crops in {crops_dir} cannot fill a {config.p} x {config.k} identity batch: {exc}; "
+                        "train on the benchmark's full train split (surround-reid simulate --benchmark)") from None
     label_of = {ident: i for i, ident in enumerate(sorted(sampler.members))}
     config.model.num_classes = len(label_of)
     model = BDBNet(config.model).to(dev).train()
@@ -175,7 +176,7 @@ def save_weights(model: BDBNet, path: Path, meta: dict) -> None:
 
 
 def load_weights(path: Path, device: str = "cpu") -> BDBNet:
-    blob = torch.load(path, map_location=device, weights_only=False)
+    blob = read_weights_blob(path, device, "re-ID")
     model = BDBNet(ReidConfig(**blob["config"]))
     missing, unexpected = model.load_state_dict(
         {k: v.float() if v.is_floating_point() else v for k, v in blob["state_dict"].items()}, strict=False)

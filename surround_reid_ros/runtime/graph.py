@@ -19,9 +19,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
 from surround_reid_ros.errors import ParameterError
+from surround_reid_ros.io.yaml_file import read_yaml
 
 LAUNCH_SECTION = "surround_reid_launch"
 
@@ -112,13 +111,8 @@ def network_threads(graph: GraphSpec, cpus: int | None = None) -> dict[str, int]
 def load_params_yaml(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
-        raise ParameterError(f"params file {path} does not exist")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ParameterError(f"params file {path} is not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+        raise ParameterError(f"params file {path} " + ("is not a file" if path.exists() else "does not exist"))
+    data = read_yaml(path, "params file", ParameterError)
     if not isinstance(data, dict):
         raise ParameterError(f"params file {path}: expected a mapping of node names to ros__parameters")
     for key, section in data.items():

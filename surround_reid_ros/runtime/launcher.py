@@ -22,13 +22,16 @@ from functools import partial
 from pathlib import Path
 
 from rclpy.duration import Duration
+from rclpy.exceptions import NameValidationException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.validate_namespace import validate_namespace
+from rclpy.validate_node_name import validate_node_name
 
 from surround_reid_ros.errors import ParameterError, UserError
 from surround_reid_ros.nodes.base import NodeFailure, SurroundNode
 from surround_reid_ros.nodes.registry import resolve
-from surround_reid_ros.runtime.graph import GraphSpec, NodeEntry, network_threads, usable_cpus
+from surround_reid_ros.runtime.graph import GraphSpec, NodeEntry, load_params_yaml, network_threads, usable_cpus
 from surround_reid_ros.runtime.session import StopFlag, ros_context
 
 
@@ -50,6 +53,11 @@ def create_node(entry: NodeEntry) -> Node:
         cls = resolve(entry.type)
     except LookupError as exc:
         raise ParameterError(f"node {entry.fqn}: {exc}") from None
+    try:  # before the node exists: rcl warns about a half-made node otherwise
+        validate_node_name(entry.name)
+        validate_namespace(entry.namespace if entry.namespace.startswith("/") else f"/{entry.namespace}")
+    except NameValidationException as exc:  # rclpy's own messages run over several lines
+        raise UserError(f"node {entry.fqn}: {str(exc).strip().splitlines()[0].rstrip(':')}") from None
     return cls(entry.name, namespace=entry.namespace)
 
 
@@ -297,11 +305,14 @@ def run_single_node(node_type: str, argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--params", type=Path, help="ROS 2 params file")
     parser.add_argument("--use-sim-time", action="store_true", help="follow /clock")
     args, extra = parser.parse_known_args(argv)
+    before_ros = extra[:extra.index("--ros-args")] if "--ros-args" in extra else extra
+    if before_ros:
+        parser.error(f"unrecognized arguments: {' '.join(before_ros)} (ROS arguments go after --ros-args)")
     stop = StopFlag()
     stop.install()
     entry = NodeEntry(name=args.name, type=node_type, namespace=args.namespace)
-    if args.params is not None and not args.params.is_file():
-        raise UserError(f"params file {args.params} does not exist")
+    if args.params is not None:
+        load_params_yaml(args.params)  # a clear line for a missing, binary or invalid file, before rclpy's
     rargs = ros_args(args.params, args.use_sim_time) + [a for a in extra if a != "--ros-args"]
     with ros_context(rargs):
         node = create_node(entry)

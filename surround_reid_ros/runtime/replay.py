@@ -114,7 +114,10 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
 
     reader = open_reader(bag)  # a missing or corrupt bag, a params file error: one line, before anything starts
     bag_topics = {c.topic for c in reader.connections}
+    messages = reader.message_count
     reader.close()
+    if not messages:
+        raise UserError(f"bag {bag} holds no messages: nothing to replay")
     if out.exists():
         raise UserError(f"{out} exists already; replay records into a new bag directory")
     graph = load_graph(params or default_params_file())

@@ -15,7 +15,10 @@ from types import FrameType
 
 import rclpy
 import rclpy.node
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerOptions
+
+from surround_reid_ros.errors import UserError
 
 
 class StopFlag:
@@ -48,8 +51,15 @@ class StopFlag:
 
 @contextmanager
 def ros_context(args: Sequence[str] | None = None) -> Iterator[None]:
-    """rclpy.init without rclpy's signal handlers; always shuts down."""
-    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    """rclpy.init without rclpy's signal handlers; always shuts down. ROS arguments that rcl
+    refuses (an unknown one, a params file it cannot parse) are a one-line UserError."""
+    try:
+        rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    except (_rclpy.RCLError, _rclpy.UnknownROSArgsError) as exc:  # RCLInvalidROSArgsError is an RCLError
+        text = " ".join(str(exc).split())
+        if isinstance(exc, _rclpy.UnknownROSArgsError):
+            raise UserError(f"unknown ROS arguments {text} (in {' '.join(args or [])!r})") from None
+        raise UserError(f"ROS arguments {' '.join(args or [])!r} refused: {text[:300]}") from None
     try:
         yield
     finally:

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from surround_reid_ros.errors import UserError
 from surround_reid_ros.runtime.provenance import provenance
 from surround_reid_ros.tracking.anchors import AnchorTarget, anchor_grid
 from surround_reid_ros.tracking.model import ModelConfig, SiamRPNPP
@@ -82,9 +83,27 @@ def _batch(sampler: PairSampler, target: AnchorTarget, anchors: np.ndarray, size
 
 
 def pick_device(name: str) -> torch.device:
+    """``auto`` (a GPU when there is one), ``cpu`` or ``cuda``; a one-line error for anything else."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name not in ("cpu", "cuda"):
+        raise UserError(f"device {name!r}: expected auto, cpu or cuda")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise UserError("device cuda: torch sees no CUDA device here (use cpu or auto)")
     return torch.device(name)
+
+
+def read_weights_blob(path: Path, device: str, what: str) -> dict:
+    """A weights file's ``config`` and ``state_dict`` (and ``meta``); a one-line error for a file
+    that is not one (another file named by mistake, a cut download)."""
+    try:
+        blob = torch.load(path, map_location=device, weights_only=False)
+    except Exception as exc:  # torch.load raises many kinds (pickle, zip, EOF) on a file it cannot read
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UserError(f"{what} weights {path} do not load: {first}") from None
+    if not isinstance(blob, dict) or not {"config", "state_dict"} <= blob.keys():
+        raise UserError(f"{what} weights {path}: not a weights file of this package (no config and state_dict)")
+    return blob
 
 
 def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", progress: bool = True) -> Path:
@@ -175,7 +194,7 @@ def save_weights(model: SiamRPNPP, path: Path, meta: dict) -> None:
 
 
 def load_weights(path: Path, device: str = "cpu") -> SiamRPNPP:
-    blob = torch.load(path, map_location=device, weights_only=False)
+    blob = read_weights_blob(path, device, "tracker")
     config = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in blob["config"].items()})
     model = SiamRPNPP(config)
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in blob["state_dict"].items()})

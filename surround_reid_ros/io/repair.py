@@ -1,0 +1,113 @@
+"""Recover the messages of a bag whose writer never closed it (a recorder killed, a power cut,
+a disk that filled): the MCAP file has no summary, its last chunk may be cut, and metadata.yaml
+may be missing, so no indexed reader opens it. The records are read in file order, as far as
+they are whole, into a new, complete bag with the same topics, types and offered QoS.
+
+The recorder puts a complete chunk on disk every second (``BagWriter.flush``), so a killed
+recording loses at most its last second.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.exceptions import EndOfFile, McapError
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from rosbags.rosbag2.metadata import parse_qos
+
+from surround_reid_ros.errors import BagError
+from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.io.bag import BagWriter
+
+
+@dataclass
+class Repaired:
+    out: Path
+    files: list[Path]
+    messages: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+    start_ns: int | None = None
+    end_ns: int | None = None
+    stopped: str = ""  # why reading stopped before the end of a file ("" when every file read to its end)
+    skipped: dict[str, str] = field(default_factory=dict)  # topic -> why it was left out
+
+    def line(self) -> str:
+        span = ((self.end_ns - self.start_ns) / 1e9) if self.start_ns is not None and self.end_ns is not None else 0.0
+        where = f"read as far as it is whole: {self.stopped}" if self.stopped else "read to the end"
+        text = (f"{', '.join(str(f) for f in self.files)}: {where}; wrote {self.out}: {self.messages} messages "
+                f"on {len(self.counts)} topics, {span:.2f} s")
+        if self.skipped:
+            text += "; left out " + ", ".join(f"{t} ({why})" for t, why in sorted(self.skipped.items()))
+        return text
+
+
+def _mcap_files(src: Path) -> list[Path]:
+    if not src.exists():
+        raise BagError(f"bag {src} does not exist")
+    if src.is_file():
+        return [src]
+    files = sorted(src.glob("*.mcap"))
+    if not files:
+        raise BagError(f"{src} holds no .mcap file to repair")
+    return files
+
+
+def repair_bag(src: str | Path, out: str | Path) -> Repaired:
+    """Every whole message of the MCAP file(s) at ``src`` (a bag directory or a file), into the new
+    bag ``out``. Raises BagError when nothing at all can be read."""
+    src, out = Path(src), Path(out)
+    files = _mcap_files(src)
+    if out.exists():
+        raise BagError(f"{out} exists already; name a new directory for the repaired bag")
+    report = Repaired(out, files)
+    writer = BagWriter(out)
+    try:
+        for path in files:
+            schemas: dict[int, str] = {}
+            topics: dict[int, str] = {}
+            with path.open("rb") as stream:
+                try:
+                    for record in StreamReader(stream).records:
+                        if isinstance(record, Schema):
+                            schemas[record.id] = record.name
+                        elif isinstance(record, Channel):
+                            topics[record.id] = _add_channel(writer, report, record, schemas)
+                        elif isinstance(record, Message):
+                            topic = topics.get(record.channel_id, "")
+                            if not topic:
+                                continue
+                            writer.write_raw(topic, record.log_time, bytes(record.data))
+                            report.messages += 1
+                            report.counts[topic] = report.counts.get(topic, 0) + 1
+                            report.start_ns = min(record.log_time, report.start_ns or record.log_time)
+                            report.end_ns = max(record.log_time, report.end_ns or record.log_time)
+                except EndOfFile:
+                    report.stopped = f"{path.name} ends inside a record, with no summary: it was never closed"
+                except (McapError, EOFError, ValueError, OSError, KeyError) as exc:
+                    # the reader raises these on a garbled record; what came before is kept
+                    what = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                    report.stopped = f"{path.name}: a damaged record: {what}"
+    finally:
+        writer.close()
+    if report.messages == 0:
+        import shutil
+
+        shutil.rmtree(out, ignore_errors=True)
+        raise BagError(f"nothing to recover from {src}: no whole message"
+                       + (f" ({report.stopped})" if report.stopped else ""))
+    return report
+
+
+def _add_channel(writer: BagWriter, report: Repaired, channel: Channel, schemas: dict[int, str]) -> str:
+    msgtype = schemas.get(channel.schema_id, "")
+    if not ts.knows(msgtype):
+        report.skipped[channel.topic] = f"type {msgtype or '?'} unknown to the typestore"
+        return ""
+    try:
+        qos = parse_qos(channel.metadata.get("offered_qos_profiles", "") or [])
+    except Exception:  # a profile string that does not parse: the topic still plays with the contract's QoS
+        qos = []
+    writer.add_topic(channel.topic, msgtype, qos)
+    return channel.topic
