@@ -216,6 +216,28 @@ def test_play_in_lockstep_waits_for_each_answer_and_gives_up_on_a_missing_one(pa
     assert waited >= 1.0 and wall >= 59 / 30 + 1.0 - 1 / 30, (waited, wall)
 
 
+def test_play_in_lockstep_waits_for_a_dropped_frame_about_as_long_as_the_graph_takes(pattern_bag: Path) -> None:
+    """With the default --lockstep-timeout (10 s): once the graph has answered 10 images, a frame it
+    never answers costs ten times its recent answer time (at least 1 s), not the whole timeout."""
+    play, seen, early = _play_against_an_echo(pattern_bag, skip_step=30)
+    assert play.returncode == 0, play.stderr
+    assert len(seen) == 3 * 60 and not early and "179 answered, 1 unanswered" in play.stderr, play.stderr
+    (line,) = [x for x in play.stderr.splitlines() if "unanswered on /echo after" in x]
+    assert "(10 x the graph's recent answer time; --lockstep-timeout 10 s at most)" in line, line
+    assert 1.0 <= float(line.split(" after ")[1].split(" s ")[0]) < 10.0, line
+
+
+def test_the_lockstep_wait_follows_the_graphs_pace() -> None:
+    from surround_reid_ros.io.player import ADAPT_AFTER, answer_wait_s
+
+    assert answer_wait_s([0.05] * (ADAPT_AFTER - 1), 10.0) == 10.0  # too few answers to judge by
+    assert answer_wait_s([0.05] * ADAPT_AFTER, 10.0) == 1.0  # a fast graph: the 1 s floor
+    assert answer_wait_s([0.3] * 40, 10.0) == pytest.approx(3.0)  # ten times its pace
+    assert answer_wait_s([3.0] + [0.3] * 40, 10.0) == pytest.approx(3.0)  # one slow (warm-up) answer does not set it
+    assert answer_wait_s([2.0] * 40, 10.0) == 10.0  # never past --lockstep-timeout
+    assert answer_wait_s([0.01] * 40, 0.5) == 0.5  # nor a floor above it
+
+
 def test_play_in_lockstep_says_when_the_answers_carry_other_stamps(pattern_bag: Path) -> None:
     """Answers stamped otherwise than their source (here 1 ns later) never count: each step waits
     out the timeout, and the warning names the likely cause."""

@@ -18,6 +18,7 @@ import math
 import struct
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -97,9 +98,29 @@ def _starts_with_header(msgtype: str) -> bool:
     return next(iter(fields.items()), None) == ("header", "std_msgs/Header")
 
 
+ADAPT_AFTER = 10  # answers before the wait for one adapts to the graph's pace
+ADAPT_FACTOR = 10.0  # the wait: this many times the graph's recent 95th-percentile answer time
+ADAPT_FLOOR_S = 1.0
+
+
+def answer_wait_s(latencies: Sequence[float], timeout_s: float) -> float:
+    """How long the player waits for the graph's answers: ``timeout_s`` until the graph has answered
+    ``ADAPT_AFTER`` messages, then ten times its recent 95th-percentile answer time, at least 1 s and
+    at most ``timeout_s``. A message the graph drops (an image that does not decode, a late stamp)
+    then costs about a second instead of the whole timeout, and a graph that slows down (a loaded
+    machine) still gets ten times its pace; the first answers, slow while the networks warm up, do
+    not set it."""
+    if len(latencies) < ADAPT_AFTER:
+        return timeout_s
+    ordered = sorted(latencies)
+    p95 = ordered[int(0.95 * (len(ordered) - 1))]
+    return min(timeout_s, max(ADAPT_FLOOR_S, ADAPT_FACTOR * p95))
+
+
 class Lockstep:
     """Counts the graph's answers to the messages published on the lockstep topics, by header
-    stamp, and waits for them; spins ``node`` itself (so ``node`` must be in no other executor)."""
+    stamp, and waits for them (``answer_wait_s``); spins ``node`` itself (so ``node`` must be in no
+    other executor)."""
 
     def __init__(self, node: Node, topic: str, timeout_s: float) -> None:
         self.node = node
@@ -110,6 +131,8 @@ class Lockstep:
         self.answered = 0
         self.unanswered = 0
         self.stray = 0  # answers whose stamp no waiting message had (late, or stamped otherwise)
+        self._sent_at: dict[int, float] = {}  # header stamp -> when its first message went out
+        self.latencies: deque[float] = deque(maxlen=100)  # recent answer times (s), for answer_wait_s
         self.subscription = None
         self.executor = None
 
@@ -146,6 +169,7 @@ class Lockstep:
             self.stray += 1
         else:
             self.answered += 1
+            self.latencies.append(time.monotonic() - self._sent_at.get(stamp, time.monotonic()))
             if left > 1:
                 self.outstanding[stamp] = left - 1
             else:
@@ -154,6 +178,7 @@ class Lockstep:
     def sent(self, data: bytes | memoryview, bag_ns: int) -> None:
         stamp = header_stamp_ns(data)
         self.outstanding[stamp] = self.outstanding.get(stamp, 0) + 1
+        self._sent_at.setdefault(stamp, time.monotonic())
         self.last_sent_ns = bag_ns
 
     def due_before(self, bag_ns: int) -> bool:
@@ -163,7 +188,8 @@ class Lockstep:
     def wait(self, should_stop: Callable[[], bool]) -> float:
         """Spin until every message sent is answered, or the timeout; the seconds waited."""
         begin = time.monotonic()
-        deadline = begin + self.timeout_s
+        wait_s = answer_wait_s(self.latencies, self.timeout_s)
+        deadline = begin + wait_s
         while self.outstanding and time.monotonic() < deadline and not should_stop():
             self.executor.spin_once(timeout_sec=0.01)
         if self.outstanding:
@@ -172,9 +198,12 @@ class Lockstep:
             if not should_stop():
                 stray = (f" ({self.stray} answer(s) so far carried a stamp that no waiting message had: "
                          f"does {self.topic} keep its source's header stamp?)" if self.stray else "")
+                paced = (f" ({ADAPT_FACTOR:.0f} x the graph's recent answer time; --lockstep-timeout "
+                         f"{self.timeout_s:g} s at most)" if wait_s < self.timeout_s else "")
                 self.node.get_logger().warning(f"play: {missed} message(s) unanswered on {self.topic} after "
-                                               f"{self.timeout_s:.1f} s; going on{stray}")
+                                               f"{wait_s:.1f} s{paced}; going on{stray}")
             self.outstanding.clear()
+        self._sent_at.clear()
         self.last_sent_ns = None
         return time.monotonic() - begin
 
