@@ -59,27 +59,30 @@ def read_mot_file(path: str | Path, kind: Kind) -> Rows:
         raise ValueError(f"kind must be 'gt' or 'pred', got {kind!r}")
     path = Path(path)
     rows: Rows = {}
-    with path.open() as handle:
-        for number, line in enumerate(handle, start=1):
-            try:
-                parsed = _parse_line(line)
-                if parsed is None:
-                    continue
-                fields, values = parsed
-                if kind == "gt" and len(values) >= 7 and values[6] == 0:
-                    continue
-                frame = _integer(fields[0], values[0], "frame")
-                track = _integer(fields[1], values[1], "id")
-                left, top, width, height = values[2:6]
-                if width < 0 or height < 0:
-                    raise ValueError(f"negative box size {width} x {height}")
-                ids, boxes = rows.setdefault(frame, ([], []))
-                if track in ids:
-                    raise ValueError(f"id {track} appears twice in frame {frame}")
-                ids.append(track)
-                boxes.append([left, top, left + width, top + height])
-            except ValueError as exc:
-                raise ValueError(f"{path}:{number}: {exc}") from None
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a text file (a MOTChallenge file is comma-separated text)") from None
+    for number, line in enumerate(text.splitlines(keepends=True), start=1):
+        try:
+            parsed = _parse_line(line)
+            if parsed is None:
+                continue
+            fields, values = parsed
+            if kind == "gt" and len(values) >= 7 and values[6] == 0:
+                continue
+            frame = _integer(fields[0], values[0], "frame")
+            track = _integer(fields[1], values[1], "id")
+            left, top, width, height = values[2:6]
+            if width < 0 or height < 0:
+                raise ValueError(f"negative box size {width} x {height}")
+            ids, boxes = rows.setdefault(frame, ([], []))
+            if track in ids:
+                raise ValueError(f"id {track} appears twice in frame {frame}")
+            ids.append(track)
+            boxes.append([left, top, left + width, top + height])
+        except ValueError as exc:
+            raise ValueError(f"{path}:{number}: {exc}") from None
     return rows
 
 

@@ -146,7 +146,9 @@ class Lockstep:
             types = dict(self.node.get_topic_names_and_types()).get(self.topic)
             if types:
                 msgtype = types[0]
-            elif time.monotonic() > deadline or should_stop():
+            elif should_stop():
+                raise KeyboardInterrupt  # stopped while waiting (Ctrl-C): no error to report
+            elif time.monotonic() > deadline:
                 raise UserError(f"--lockstep {self.topic}: nobody publishes it after {timeout_s:.0f} s "
                                 f"(is the graph up?)")
             else:
@@ -158,7 +160,9 @@ class Lockstep:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         while self.subscription.get_publisher_count() == 0:
-            if time.monotonic() > deadline or should_stop():
+            if should_stop():
+                raise KeyboardInterrupt
+            if time.monotonic() > deadline:
                 raise UserError(f"--lockstep {self.topic}: no publisher matched after {timeout_s:.0f} s")
             self.executor.spin_once(timeout_sec=0.05)
 
@@ -284,6 +288,8 @@ class BagPlayer:
         opts = self.options
         stats = PlayStats(published={t: 0 for t in self.topics})
         if opts.wait_for_subscribers_s > 0 and not self.wait_for_subscribers(should_stop):
+            if should_stop():  # stopped while waiting: nothing was played, and no warning is due
+                return stats
             self.node.get_logger().warning(f"too few subscribers after {opts.wait_for_subscribers_s:.1f} s on: "
                                            f"{self._waiting_for()}")
         if before_start is not None:
