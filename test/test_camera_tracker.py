@@ -59,6 +59,23 @@ def test_detections_start_tracks_that_get_confirmed() -> None:
     assert tracker.stats.started == 2
 
 
+def test_a_flood_of_detections_starts_at_most_max_tracks_the_best_scored_first() -> None:
+    """A detector gone wrong (3000 boxes in a frame) used to start a tracker on each: minutes and
+    gigabytes a frame. Now the camera keeps max_tracks, the best-scoring ones, and counts the rest."""
+    rng = np.random.default_rng(0)
+    corners = rng.uniform([0, 0], [1200, 680], (3000, 2))
+    scores = rng.uniform(0.6, 1.0, 3000)
+    flood = [det(x, y, x + 40, y + 30, float(sc)) for (x, y), sc in zip(corners, scores, strict=True)]
+    single = ScriptedTargets()
+    tracker = CameraTracker(single, CameraTrackerParams(max_tracks=8, new_track_iou=1.1, contested_min_score=0.0))
+    tracker.step(IMAGE, flood)
+    assert len(tracker.tracks) == 8 and single.inits == 8 and tracker.stats.over_capacity == 2992
+    best = sorted(flood, key=lambda d: -d.score)[:8]
+    assert sorted(t.box[0] for t in tracker.tracks) == sorted(d.box[0] for d in best)
+    tracker.step(IMAGE, flood)  # full: nothing more starts
+    assert len(tracker.tracks) == 8 and single.inits == 8
+
+
 def test_a_detection_beside_a_track_needs_a_higher_score_to_start_another() -> None:
     params = CameraTrackerParams(min_score=0.6, contested_min_score=0.7, new_track_iou=0.1, confirm_hits=1)
     vehicle = det(100, 100, 200, 180)

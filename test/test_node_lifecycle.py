@@ -275,3 +275,97 @@ def test_stopping_fuses_a_new_pass_one_camera_had_begun_and_drops_a_stray_stamp(
             executor.shutdown()
             sink.destroy_node()
             fusion.destroy_node()
+
+
+def test_a_frame_stamped_far_ahead_or_unset_is_dropped_not_taken_for_a_restart() -> None:
+    """One left frame (image and detections) stamped a day ahead of the clock, and one stamped 0:
+    before, either made the tracker start over (every later frame looked like a new pass) and
+    drop its tracks; now they are counted as bad stamps and the vehicle keeps its local id."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import CompressedImage
+
+    from surround_reid_msgs.msg import DetectionArray, TrackletArray
+    from surround_reid_ros.io.messages import stamp_ns
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import detections_topic, image_topic, tracklets_topic
+    from surround_reid_ros.nodes.camera_tracker import CameraTrackerNode
+    from surround_reid_ros.runtime.session import ros_context
+
+    if not SHIPPED.exists():
+        pytest.fail(f"the package must ship tracker weights at {SHIPPED}")
+    base = time.time_ns() - 60 * S  # a minute ago: behind the node's clock, as a live camera's
+    frame = S // 10
+    with ros_context():
+        tracker = CameraTrackerNode("tracker_left", namespace="/surround_reid", parameter_overrides=[
+            Parameter("camera", value="left"), Parameter("threads", value=1)])
+        source = rclpy.create_node("camera_left")
+        images = source.create_publisher(CompressedImage, image_topic("left"), reliable_qos())
+        detections = source.create_publisher(DetectionArray, detections_topic("left"), reliable_qos())
+        got: list[tuple[int, list[int]]] = []
+        source.create_subscription(TrackletArray, tracklets_topic("left"),
+                                   lambda m: got.append((stamp_ns(m.header), [t.local_id for t in m.tracklets])),
+                                   reliable_qos())
+        executor = SingleThreadedExecutor()
+        for node in (tracker, source):
+            executor.add_node(node)
+        try:
+            _wait(executor, lambda: images.get_subscription_count() and detections.get_subscription_count()
+                  and tracker.publisher.get_subscription_count(), 20.0, "discovery")
+
+            def send(stamp: int, answered: bool) -> None:
+                image, dets = _left_frame(stamp)
+                images.publish(image)
+                detections.publish(dets)
+                if answered:
+                    _wait(executor, lambda: got and got[-1][0] == stamp, 10.0, f"tracklets of {stamp}")
+                else:
+                    end = time.monotonic() + 0.5
+                    while time.monotonic() < end:
+                        executor.spin_once(timeout_sec=0.05)
+
+            for k in range(4):
+                send(base + k * frame, True)
+            send(base + 86_400 * S, False)  # a day ahead
+            send(0, False)  # unset
+            for k in range(4, 8):
+                send(base + k * frame, True)
+            executor.shutdown()
+            snapshot = tracker.input_snapshot(image_topic("left"))
+        finally:
+            tracker.destroy_node()
+            source.destroy_node()
+    assert [s for s, _ in got] == [base + k * frame for k in range(8)]
+    assert {i for _, ids in got for i in ids} == {1}  # one vehicle, one local id throughout
+    assert tracker.tracker.stats.restarts == 0 and tracker.sync.restarts == 0
+    assert snapshot.dropped_by_reason.get("bad stamp") == 2, snapshot
+
+
+def test_the_fusion_trusts_the_topic_not_the_camera_field_and_bounds_its_images() -> None:
+    """Tracklets on the left topic that say camera front (a foreign publisher) are dropped: taken
+    for the front camera, they reset its id map. Images packed a microsecond apart (a faulty
+    source) are kept by count too, not only by the stamps' span."""
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import CompressedImage
+
+    from surround_reid_ros.nodes.base import BadMessage
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime.session import ros_context
+
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid",
+                            parameter_overrides=[Parameter("use_appearance", value=False)])
+        try:
+            with pytest.raises(BadMessage, match="camera mismatch: the message says camera 'front' on "
+                                                 "/surround_reid/left/tracklets"):
+                fusion._on_tracklets(_tracklets("front", 10 * S), "left")
+            fusion._on_tracklets(_tracklets("left", 10 * S), "left")
+            assert [q[2] for q in fusion.queue] == ["left"]
+            for k in range(5000):
+                fusion._on_image("front", CompressedImage(header=_header(10 * S + 1000 * k, "front_optical"),
+                                                          data=b"\xff\xd8" * 1000))
+            assert len(fusion.images["front"]) == fusion.images_kept == 120  # 2 s at 60 images a second
+            assert max(fusion.images["front"]) == 10 * S + 1000 * 4999  # the newest kept
+        finally:
+            fusion.destroy_node()

@@ -57,6 +57,9 @@ BASE_PARAMETERS: tuple[ParamSpec, ...] = (
               min=0.1, max=3600.0),
     ParamSpec("missing_warn_share", 0.1, "share of an input's messages missing between header stamps over the "
               "last 5 s (gaps of the stamps' own period) above which the input is a WARN", min=0.0, max=1.0),
+    ParamSpec("max_stamp_ahead_s", 10.0, "a message whose header stamp is zero (unset) or more than this (s) ahead of "
+              "the node's clock is dropped and counted: one such stamp would make the messages after it look late, "
+              "or the source look as if it had started over (0: no check ahead)", min=0.0, max=1e6),
     ParamSpec("drain_timeout_s", 2.0, "seconds a stopping node spends on what it has received and not yet "
               "published (a frame waiting to be tracked, tracklets queued for the fusion, a downstream node's last "
               "inputs) and on its subscribers' acknowledgements, before it exits (0: at once)", min=0.0, max=60.0),
@@ -144,9 +147,14 @@ class SurroundNode(Node):
         def on_message(msg: Any) -> None:
             t0 = time.monotonic()
             stats.on_receive(t0)
-            stamp = getattr(msg, "header", None)
-            if stamp is not None:
-                stats.on_stamp(t0, stamp_ns(stamp))
+            header = getattr(msg, "header", None)
+            if header is not None:
+                wrong = self._wrong_stamp(stamp_ns(header))
+                if wrong:
+                    stats.on_dropped("bad stamp")
+                    self.warn_throttled(f"stamp:{topic}", f"dropped a message on {topic}: {wrong}")
+                    return
+                stats.on_stamp(t0, stamp_ns(header))
             try:
                 kept = callback(msg)
             except BadMessage as exc:
@@ -166,6 +174,18 @@ class SurroundNode(Node):
         )
         self._input_subscriptions[topic] = subscription
         return subscription
+
+    def _wrong_stamp(self, stamp: int) -> str:
+        """Why a header stamp cannot be used ("" when it can): unset, or far ahead of the clock (a
+        clock at 0, use_sim_time before the first /clock, checks nothing ahead)."""
+        if stamp == 0:
+            return "its header stamp is zero (unset)"
+        ahead_s = float(self.params["max_stamp_ahead_s"])
+        now = self.get_clock().now().nanoseconds
+        if ahead_s > 0 and now > 0 and stamp - now > ahead_s * 1e9:
+            return (f"its header stamp is {(stamp - now) / 1e9:.1f} s ahead of the node's clock "
+                    f"(more than max_stamp_ahead_s {ahead_s:g})")
+        return ""
 
     def received(self) -> int:
         """Messages received on all inputs so far (the launcher's stop waits for them to settle)."""

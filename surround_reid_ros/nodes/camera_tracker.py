@@ -85,6 +85,8 @@ class CameraTrackerNode(SurroundNode):
            "is the occluded one (false: the lower C_R alone, as the paper)"),
         _p("wheel_filter", "smooth each track's wheel points over frames with a constant-velocity Kalman filter "
            "(false: the matched detection's points as they come, kept between detections)"),
+        _p("max_tracks", "most vehicles tracked at once in the camera; beyond them, the best-scoring new detections "
+           "start first and the rest are counted (over_capacity) and warned of", min=1, max=1024),
         _p("wheel_sigma_px", "the detector's wheel-point noise, pixels: base", min=0.0),
         _p("wheel_sigma_rel", "the detector's wheel-point noise: share of the box height added to the base",
            min=0.0, max=1.0),
@@ -185,7 +187,11 @@ class CameraTrackerNode(SurroundNode):
         detections = [DetectionInput(np.array([d.box.x_min, d.box.y_min, d.box.x_max, d.box.y_max], float),
                                      float(d.score), (d.front_wheel, d.rear_wheel)) for d in det_msg.detections]
         t0 = time.monotonic()
+        over = self.tracker.stats.over_capacity
         tracks = self.tracker.step(image, detections)
+        if self.tracker.stats.over_capacity > over:
+            self.warn_throttled("capacity", f"{self.tracker.stats.over_capacity - over} new detection(s) started no "
+                                f"track: max_tracks ({self.tracker.params.max_tracks}) are tracked already")
         self.step_ms = 1e3 * (time.monotonic() - t0)
         self.frames_done += 1
         self.publisher.publish(self._message(image_msg, tracks))
@@ -216,9 +222,11 @@ class CameraTrackerNode(SurroundNode):
                   "active_tracks": len(self.tracker.tracks), "tracks_started": s.started, "tracks_lost": s.lost,
                   "removed_occluded": s.removed_occluded, "template_updates": s.template_updates,
                   "step_ms": round(self.step_ms, 1), "unmatched_stamps": self.sync.sync.unmatched,
-                  "late_stamps": self.sync.sync.late, "restarts": s.restarts}
-        level = WARN if self.frames_dropped or self.bad_images else OK
-        message = (f"{self.frames_dropped} frames dropped to keep up" if self.frames_dropped else "ok")
+                  "late_stamps": self.sync.sync.late, "restarts": s.restarts, "over_capacity": s.over_capacity}
+        counts = (("frames dropped to keep up", self.frames_dropped), ("images that do not decode", self.bad_images),
+                  ("detections over max_tracks", s.over_capacity), ("late stamps", self.sync.sync.late))
+        message = ", ".join(f"{n} {text}" for text, n in counts if n) or "ok"
+        level = WARN if message != "ok" else OK
         return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: tracker {self.camera}",
                                  message=message, hardware_id=self.camera,
                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]

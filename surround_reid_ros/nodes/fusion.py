@@ -46,12 +46,13 @@ from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos
 from surround_reid_ros.io.rewind import RewindDetector, Verdict
 from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, image_topic, optical_frame, tracklets_topic
-from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, SurroundNode
+from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, BadMessage, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 
 GROUND_FRAME = "base_link"
 ID_CLOCK_EPOCH_S = 1_767_225_600  # 2026-01-01T00:00:00Z: where the clock's first ids count from
 ID_CLOCK_RATE = 10  # new ids a second that the clock's first ids leave room for (uint32 lasts 13 years)
+IMAGES_PER_S = 60  # images kept per camera at most: image_buffer_s of a 60 fps camera, whatever their stamps
 HELD_FRAMES = 300  # frames of a new pass held while the other cameras finish the old one (the oldest go)
 _FUSION = FusionParams()
 _SPATIAL = SpatialParams()
@@ -189,6 +190,7 @@ class FusionNode(SurroundNode):
         self.engine = FusionEngine(rig, features, fusion, regions, spatial, first_id=first_id)
         self.reorder_s = float(self.params["reorder_timeout_s"])
         self.image_buffer_ns = int(float(self.params["image_buffer_s"]) * 1e9)
+        self.images_kept = max(30, round(IMAGES_PER_S * float(self.params["image_buffer_s"])))
         self.images: dict[str, OrderedDict[int, bytes]] = {c: OrderedDict() for c in self.cameras}
         self.queue: list[tuple[int, int, str, float, TrackletArray]] = []  # (stamp, order, camera, arrival, msg)
         self.latest: dict[str, int] = {}  # newest tracklet stamp received per camera
@@ -203,7 +205,8 @@ class FusionNode(SurroundNode):
         self.step_ms = 0.0
         self.publisher = self.create_publisher(GlobalTrackArray, GLOBAL_IDS_TOPIC, reliable_qos())
         for cam in self.cameras:
-            self.subscribe_input(TrackletArray, tracklets_topic(cam), self._on_tracklets, qos=reliable_qos())
+            self.subscribe_input(TrackletArray, tracklets_topic(cam), lambda m, c=cam: self._on_tracklets(m, c),
+                                 qos=reliable_qos())
             self.subscribe_input(CompressedImage, image_topic(cam), lambda m, c=cam: self._on_image(c, m))
         self._work = self.create_timer(0.01, self._guard(self._process), clock=Clock(clock_type=ClockType.STEADY_TIME))
         r = regions
@@ -220,9 +223,15 @@ class FusionNode(SurroundNode):
         # by distance from the newest stamp either way: a bag that starts over leaves no old pass behind
         for old in [s for s in buf if abs(s - stamp) > self.image_buffer_ns]:
             del buf[old]
+        while len(buf) > self.images_kept:  # stamps packed closer than a camera's (a faulty source): by count too
+            buf.popitem(last=False)
 
-    def _on_tracklets(self, msg: TrackletArray) -> None:
+    def _on_tracklets(self, msg: TrackletArray, topic_camera: str | None = None) -> None:
+        """Tracklets of ``topic_camera`` (the topic they came on); a message that names another camera
+        (a foreign publisher) is dropped: taken for that camera it would reset its id map."""
         cam = msg.camera
+        if topic_camera is not None and cam != topic_camera:
+            raise BadMessage(f"camera mismatch: the message says camera {cam!r} on {tracklets_topic(topic_camera)}")
         if cam not in self.images:
             self.warn_throttled(f"camera:{cam}", f"tracklets of unknown camera {cam!r} ignored")
             return

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray
@@ -90,8 +89,8 @@ class SensorMonitor(SurroundNode):
             self.subscribe_input(CameraInfo, camera_info_topic(cam), self._on_camera_info(cam))
 
     def _age(self, health: CameraHealth, stamp: int) -> None:
-        now = self.get_clock().now()
-        health.last_age_s = (now - Time(nanoseconds=stamp, clock_type=now.clock_type)).nanoseconds / 1e9
+        # in integers: rclpy's Time refuses a negative stamp, which a bad source can send
+        health.last_age_s = (self.get_clock().now().nanoseconds - stamp) / 1e9
 
     def _on_image(self, cam: str):
         health = self.cameras[cam]

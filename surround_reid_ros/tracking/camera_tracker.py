@@ -107,6 +107,9 @@ class CameraTrackerParams:
     unsupported_motion_weight: float = 0.3  # weight of the motion prediction in the box of a track without a detection
     occlusion_by_detection: bool = True  # of an overlapping pair the one with no detection is occluded (False: C_R)
     wheel_filter: bool = True  # smooth each track's wheel points over frames (False: the detection's, as they come)
+    # most tracks one camera keeps: a detector gone wrong (thousands of boxes in a frame) would otherwise start a
+    # tracker on each, and one frame would take minutes and gigabytes; the best-scoring new detections go first
+    max_tracks: int = 64
     # the wheel filter's values (WheelFilterParams has what each means)
     wheel_sigma_px: float = WheelFilterParams.sigma_px
     wheel_sigma_rel: float = WheelFilterParams.sigma_rel
@@ -161,6 +164,7 @@ class TrackerStats:
     template_updates: int = 0
     skipped_detections: int = 0  # non-finite or empty boxes
     restarts: int = 0  # times the tracks were dropped because the source started over
+    over_capacity: int = 0  # new detections that started nothing because max_tracks were tracked
 
 
 @dataclass
@@ -274,6 +278,10 @@ class CameraTracker:
                 nearest = iou_matrix(np.stack([d.box for d in starters]), np.stack([t.box for t in self.tracks]))
                 fresh = [d for d, iou in zip(starters, nearest.max(axis=1), strict=True)
                          if iou < p.new_track_iou and (iou <= 0 or d.score >= p.contested_min_score)]
+            room = max(0, p.max_tracks - len(self.tracks))
+            if len(fresh) > room:
+                self.stats.over_capacity += len(fresh) - room
+                fresh = sorted(fresh, key=lambda d: -d.score)[:room]
             if fresh:
                 targets = self.single.init(image, np.stack([d.box for d in fresh]))
                 for d, target in zip(fresh, targets, strict=True):
