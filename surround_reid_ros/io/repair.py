@@ -9,6 +9,7 @@ recording loses at most its last second.
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -92,8 +93,6 @@ def repair_bag(src: str | Path, out: str | Path) -> Repaired:
     finally:
         writer.close()
     if report.messages == 0:
-        import shutil
-
         shutil.rmtree(out, ignore_errors=True)
         raise BagError(f"nothing to recover from {src}: no whole message"
                        + (f" ({report.stopped})" if report.stopped else ""))
