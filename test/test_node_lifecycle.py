@@ -369,3 +369,50 @@ def test_the_fusion_trusts_the_topic_not_the_camera_field_and_bounds_its_images(
             assert max(fusion.images["front"]) == 10 * S + 1000 * 4999  # the newest kept
         finally:
             fusion.destroy_node()
+
+
+def test_a_stopping_node_waits_for_its_upstream_graph_nodes_in_other_processes() -> None:
+    """launch --processes stops every node process at once, and a fusion that drained on its own
+    left before a busy tracker's last tracklets came (the second audit lost 2-3 frames a camera so).
+    With the graph's other nodes as peers, it waits until they have left (a tracker leaves once its
+    last tracklets are acknowledged), up to three times drain_timeout_s. The tracker here sends its last
+    frame 1 s into the stop, then leaves."""
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from surround_reid_msgs.msg import TrackletArray
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import tracklets_topic
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime import launcher
+    from surround_reid_ros.runtime.session import ros_context
+
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid",
+                            parameter_overrides=[Parameter("use_appearance", value=False)])
+        tracker = rclpy.create_node("tracker_left", namespace="/surround_reid")  # the other process's, as DDS shows it
+        out = tracker.create_publisher(TrackletArray, tracklets_topic("left"), reliable_qos())
+        executor = SingleThreadedExecutor()
+        executor.add_node(fusion)
+        try:
+            reader = fusion._input_subscriptions[tracklets_topic("left")]
+            _wait(executor, lambda: reader.get_publisher_count() == 1, 10.0, "discovery")
+
+            def last_frame_then_leave() -> None:
+                time.sleep(1.0)
+                out.publish(_tracklets("left", 5 * S))
+                time.sleep(0.3)
+                tracker.destroy_node()
+
+            worker = threading.Thread(target=last_frame_then_leave)
+            worker.start()
+            drained = launcher.drain(executor, [fusion], peers=["/surround_reid/tracker_left", "/surround_reid/x"])
+            worker.join()
+            executor.shutdown()
+        finally:
+            fusion.destroy_node()
+    assert fusion.frames_done == 1 and drained.frames == {"/surround_reid/fusion": 1}, drained
+    assert drained.settled, drained  # it left once the tracker had, before its deadline

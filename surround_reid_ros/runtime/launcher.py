@@ -16,7 +16,7 @@ import subprocess
 import sys
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -31,7 +31,14 @@ from rclpy.validate_node_name import validate_node_name
 from surround_reid_ros.errors import ParameterError, UserError
 from surround_reid_ros.nodes.base import NodeFailure, SurroundNode
 from surround_reid_ros.nodes.registry import resolve
-from surround_reid_ros.runtime.graph import GraphSpec, NodeEntry, load_params_yaml, network_threads, usable_cpus
+from surround_reid_ros.runtime.graph import (
+    GraphSpec,
+    NodeEntry,
+    load_graph,
+    load_params_yaml,
+    network_threads,
+    usable_cpus,
+)
 from surround_reid_ros.runtime.session import StopFlag, ros_context
 
 
@@ -62,6 +69,8 @@ def create_node(entry: NodeEntry) -> Node:
 
 
 QUIET_S = 0.25  # no input for this long: what the upstream nodes had to send has come
+UPSTREAM_WAIT = 3  # a node waiting for its upstream node processes to stop gives them this many drain_timeout_s
+# (an upstream node overruns its own by the frame it is working on; the launcher kills after 15 s)
 ACK_S = 0.5  # least time given to the subscribers' acknowledgements of the last messages
 
 
@@ -82,9 +91,25 @@ class Drained:
         return f"stopping: {text}, in {self.seconds:.1f} s"
 
 
-def _spin_until_quiet(executor: SingleThreadedExecutor, nodes: Sequence[SurroundNode], deadline: float) -> bool:
+def _upstream_alive(nodes: Sequence[SurroundNode], peers: Collection[str]) -> bool:
+    """Whether a node of the graph in another process (``peers``, fully qualified names) still
+    publishes one of these nodes' inputs: it is still stopping, and its last messages may come."""
+    if not peers:
+        return False
+    for node in nodes:
+        for topic in node._input_subscriptions:
+            for info in node.get_publishers_info_by_topic(topic):
+                namespace = info.node_namespace.rstrip("/")
+                if f"{namespace}/{info.node_name}" in peers:
+                    return True
+    return False
+
+
+def _spin_until_quiet(executor: SingleThreadedExecutor, nodes: Sequence[SurroundNode], deadline: float,
+                      peers: Collection[str] = ()) -> bool:
     """Spin (the nodes' timers do their usual work) until for QUIET_S no input came and no node
-    published a frame (what one node publishes is another's input); False at the deadline."""
+    published a frame (what one node publishes is another's input), and no upstream node of the
+    graph in another process is still there; False at the deadline."""
 
     def activity() -> int:
         return sum(n.received() + n.frames_out() for n in nodes)
@@ -95,26 +120,29 @@ def _spin_until_quiet(executor: SingleThreadedExecutor, nodes: Sequence[Surround
         now, count = time.monotonic(), activity()
         if count != seen:
             seen, quiet_since = count, now
-        elif now - quiet_since >= QUIET_S:
+        elif now - quiet_since >= QUIET_S and not _upstream_alive(nodes, peers):
             return True
     return False
 
 
-def drain(executor: SingleThreadedExecutor, nodes: Sequence[Node]) -> Drained:
+def drain(executor: SingleThreadedExecutor, nodes: Sequence[Node], peers: Collection[str] = ()) -> Drained:
     """Stop without losing what the nodes received: spin until the inputs settle (upstream nodes,
     in this process or another, send their last), have each node work off what it holds
     (``SurroundNode.drain``), and again until a round has nothing to do; then publish a last
     /diagnostics and wait for the subscribers to acknowledge the reliable outputs. All within the
-    nodes' ``drain_timeout_s``."""
+    nodes' ``drain_timeout_s``; nodes whose inputs come from ``peers`` (the graph's other node
+    processes, stopping at the same time) wait for those to leave first, up to three times as long: an
+    upstream node leaves once its subscribers have acknowledged its last messages, so when its
+    publishers are gone, all it had has arrived."""
     start = time.monotonic()
     ours = [n for n in nodes if isinstance(n, SurroundNode)]
     timeout = max((float(n.params["drain_timeout_s"]) for n in ours), default=0.0)
     before = {n: n.frames_out() for n in ours}
     if timeout <= 0:
         return Drained({n.get_fully_qualified_name(): 0 for n in ours}, 0.0, True)
-    deadline = start + timeout
+    deadline = start + timeout * (UPSTREAM_WAIT if peers else 1)
     while True:
-        settled = _spin_until_quiet(executor, ours, deadline)
+        settled = _spin_until_quiet(executor, ours, deadline, peers)
         worked = 0
         for node in ours:
             try:
@@ -135,14 +163,15 @@ def drain(executor: SingleThreadedExecutor, nodes: Sequence[Node]) -> Drained:
     return Drained(frames, time.monotonic() - start, settled)
 
 
-def _spin(nodes: Sequence[Node], stop: StopFlag, ending: str = "stopping the graph") -> int:
+def _spin(nodes: Sequence[Node], stop: StopFlag, ending: str = "stopping the graph",
+          peers: Collection[str] = ()) -> int:
     executor = SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)
     try:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
-        drained = drain(executor, nodes)
+        drained = drain(executor, nodes, peers)
         if any(drained.frames.values()) or not drained.settled:
             _log(drained.line())
     except NodeFailure as exc:
@@ -288,6 +317,18 @@ def parameter_help(cls: type) -> str:
     return "\n".join(lines)
 
 
+def _graph_peers(params: Path | None, entry: NodeEntry) -> list[str]:
+    """The other nodes of the graph in ``params`` (launch --processes passes the graph file), whose
+    last messages this node waits for when it stops; none for a params file that names no graph."""
+    if params is None:
+        return []
+    try:
+        graph = load_graph(params)
+    except UserError:
+        return []
+    return [e.fqn for e in graph.nodes if e.fqn != entry.fqn]
+
+
 def run_single_node(node_type: str, argv: Sequence[str] | None = None) -> int:
     """Run one node until Ctrl-C / SIGTERM (``surround-reid node`` and ``ros2 run``)."""
     import argparse
@@ -318,7 +359,7 @@ def run_single_node(node_type: str, argv: Sequence[str] | None = None) -> int:
         node = create_node(entry)
         node.get_logger().info("ready")
         try:
-            status = _spin([node], stop, ending="the node process exits")
+            status = _spin([node], stop, ending="the node process exits", peers=_graph_peers(args.params, entry))
         finally:
             node.destroy_node()
     return status
