@@ -21,3 +21,16 @@ def test_a_jpeg_decodes_and_bad_buffers_are_no_image() -> None:
         cv2.imdecode(np.zeros(0, np.uint8), cv2.IMREAD_COLOR)  # what a node must not pass on
     for bad in (b"", np.zeros(0, np.uint8), b"\xff\xd8 no jpeg", jpeg.tobytes()[:20]):
         assert decode_image(bad) is None
+
+
+def test_the_size_of_an_image_is_read_from_its_header() -> None:
+    from surround_reid_ros.io.images import image_size
+
+    for w, h in ((1280, 720), (320, 180), (1, 1), (3840, 2160)):
+        image = np.zeros((h, w, 3), np.uint8)
+        assert image_size(cv2.imencode(".jpg", image)[1].tobytes()) == (w, h)
+        assert image_size(cv2.imencode(".png", image)[1].tobytes()) == (w, h)
+        progressive = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_PROGRESSIVE, 1])[1].tobytes()
+        assert image_size(progressive) == (w, h)
+    for bad in (b"", b"\xff\xd8 no jpeg", b"\x89PNG", b"garbage"):
+        assert image_size(bad) is None

@@ -7,6 +7,8 @@ import math
 import time
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 
@@ -33,8 +35,8 @@ SENSOR_TOPICS = [t for cam in CAMERAS for t in (image_topic(cam), detections_top
 
 def faulty_bag(source: Path, out: Path) -> None:
     """The pattern bag with faults: left goes silent after 0.5 s, right has a NaN box
-    at frame 10, two images swapped (stamps go backwards once) at frames 20/21 and no
-    image at frames 40-45."""
+    at frame 10, two images swapped (stamps go backwards once) at frames 20/21, an image
+    of 160x120 (camera_info says 320x240) at frame 30 and no image at frames 40-45."""
     reader = open_reader(source)
     start = reader.start_time
     raws = list(iter_raw(reader, SENSOR_TOPICS))
@@ -43,6 +45,7 @@ def faulty_bag(source: Path, out: Path) -> None:
     swap = {right_images[20].timestamp_ns: right_images[21].data, right_images[21].timestamp_ns: right_images[20].data}
     right_dets = [r for r in raws if r.topic == detections_topic("right")]
     no_image = {r.timestamp_ns for r in right_images[40:46]}
+    small = right_images[30].timestamp_ns
     with BagWriter(out) as bag:
         for topic in SENSOR_TOPICS:
             bag.add_topic(topic, next(r.msgtype for r in raws if r.topic == topic))
@@ -54,6 +57,10 @@ def faulty_bag(source: Path, out: Path) -> None:
                 continue
             if raw.topic == image_topic("right") and raw.timestamp_ns in swap:
                 data = swap[raw.timestamp_ns]
+            if raw.topic == image_topic("right") and raw.timestamp_ns == small:
+                msg = ts.deserialize(data, raw.msgtype)
+                msg.data = np.frombuffer(cv2.imencode(".jpg", np.zeros((120, 160, 3), np.uint8))[1].tobytes(), np.uint8)
+                data = ts.serialize(msg, raw.msgtype)
             if raw.topic == detections_topic("right") and raw.timestamp_ns == right_dets[10].timestamp_ns:
                 msg = ts.deserialize(data, raw.msgtype)
                 msg.detections[0].box.x_min = math.nan
@@ -97,6 +104,7 @@ def test_monitor_reports_faults_and_follows_sim_time(pattern_bag: Path, tmp_path
     assert 6 <= int(values["missing"]) <= 10  # a busy machine may overwrite a few more
     level, values, message = last[prefix + "camera right"]
     assert level == 1 and values["stamps_backwards"] == "1" and "went backwards" in message
+    assert values["image_size_mismatch"] == "1" and "1 image(s) of 160x120, not camera_info's 320x240" in message
     level, values, message = last[prefix + "camera front"]
     # the front camera has no fault; sensor-data QoS (depth 5) lets a busy machine overwrite a
     # sample, and a lone lost image or detection is then rightly reported as unmatched

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from surround_reid_ros.errors import UserError
@@ -18,6 +17,8 @@ from surround_reid_ros.errors import UserError
 
 def decode_image(data: bytes | bytearray | memoryview | np.ndarray) -> np.ndarray | None:
     """The BGR image in ``data`` (JPEG or PNG bytes), or None when it is empty or does not decode."""
+    import cv2  # here: a node that only reads image sizes (the sensor monitor) does without OpenCV
+
     if isinstance(data, np.ndarray):
         buf = data.reshape(-1).astype(np.uint8, copy=False)
     else:
@@ -37,6 +38,8 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 def write_image(path: str | Path, image: np.ndarray) -> Path:
     """Write a picture (PNG or JPEG by the name), with a one-line error for a name OpenCV cannot
     write (a folder, another suffix, a folder that does not exist)."""
+    import cv2
+
     path = Path(path)
     if path.suffix.lower() not in IMAGE_SUFFIXES:
         folder = " (that is a folder)" if path.is_dir() else ""
@@ -46,3 +49,27 @@ def write_image(path: str | Path, image: np.ndarray) -> Path:
     if path.is_dir() or not cv2.imwrite(str(path), image):
         raise UserError(f"cannot write {path}")
     return path
+
+
+def image_size(data: bytes | bytearray | memoryview) -> tuple[int, int] | None:
+    """(width, height) from a JPEG's frame header or a PNG's IHDR, without decoding the pixels
+    (a monitor that checks every frame cannot afford a decode); None when neither is found."""
+    head = bytes(data[:33])
+    if head.startswith(b"\x89PNG\r\n\x1a\n") and head[12:16] == b"IHDR":
+        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    buf = bytes(data[:65536])  # the frame header comes before the scan, within the first kilobytes
+    if not buf.startswith(b"\xff\xd8"):
+        return None
+    at = 2
+    while at + 9 <= len(buf):
+        if buf[at] != 0xFF:
+            return None
+        marker = buf[at + 1]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # markers without a length
+            at += 2
+            continue
+        length = int.from_bytes(buf[at + 2:at + 4], "big")
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # SOFn: precision, height, width
+            return int.from_bytes(buf[at + 7:at + 9], "big"), int.from_bytes(buf[at + 5:at + 7], "big")
+        at += 2 + length
+    return None

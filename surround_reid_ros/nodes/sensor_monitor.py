@@ -21,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray
+from surround_reid_ros.io.images import image_size
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.rewind import RewindingSync
 from surround_reid_ros.io.topics import CAMERAS, camera_info_topic, detections_topic, image_topic
@@ -58,6 +59,8 @@ class CameraHealth:
     last_stamp: dict[str, int] = field(default_factory=dict)
     backwards: dict[str, int] = field(default_factory=dict)
     last_age_s: float | None = None
+    size_mismatch: int = 0  # images whose size is not camera_info's
+    last_size: tuple[int, int] | None = None  # of the last such image
 
     def observe_stamp(self, kind: str, stamp: int) -> None:
         previous = self.last_stamp.get(kind)
@@ -99,6 +102,13 @@ class SensorMonitor(SurroundNode):
             stamp = stamp_ns(msg.header)
             health.observe_stamp("image", stamp)
             check_image(msg)
+            size = image_size(msg.data)
+            if size is not None and health.width and size != (health.width, health.height):
+                health.size_mismatch += 1
+                health.last_size = size
+                self.warn_throttled(f"size:{cam}", f"{cam}: an image of {size[0]}x{size[1]}, but camera_info says "
+                                    f"{health.width}x{health.height} (boxes, wheel points and the rig's projection "
+                                    "assume camera_info's size)")
             self._age(health, stamp)
             health.sync.add("image", stamp, None, time.monotonic())
 
@@ -135,6 +145,9 @@ class SensorMonitor(SurroundNode):
                 problems.append(f"{backwards} stamps went backwards")
             if h.sync.restarts:
                 problems.append(f"the source started over {h.sync.restarts} time(s)")
+            if h.size_mismatch:
+                w, ht = h.last_size or (0, 0)
+                problems.append(f"{h.size_mismatch} image(s) of {w}x{ht}, not camera_info's {h.width}x{h.height}")
             if sync.unmatched or sync.late:
                 problems.append(f"{sync.unmatched} unmatched, {sync.late} late image/detection stamps")
             values = [
@@ -146,6 +159,7 @@ class SensorMonitor(SurroundNode):
                 KeyValue(key="stamps_backwards", value=str(backwards)),
                 KeyValue(key="stamp_age_s", value="nan" if h.last_age_s is None else f"{h.last_age_s:.3f}"),
                 KeyValue(key="image_size", value=f"{h.width}x{h.height}" if h.width else "unknown"),
+                KeyValue(key="image_size_mismatch", value=str(h.size_mismatch)),
             ]
             statuses.append(
                 DiagnosticStatus(
