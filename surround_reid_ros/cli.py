@@ -237,7 +237,6 @@ def cmd_pattern_bag(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-
     if args.benchmark is not None:
         from surround_reid_ros.simulation.benchmark import sequences, write_benchmark
 

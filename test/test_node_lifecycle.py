@@ -98,7 +98,7 @@ def test_stopping_works_off_the_frames_the_nodes_hold(capsys: pytest.CaptureFixt
                   and tracker.publisher.get_subscription_count() >= 2, 20.0, "discovery")
             # frame 1 of every camera: fused as usual
             for cam in ("left", "front", "right"):
-                fusion._on_tracklets(_tracklets(cam, 1 * S))
+                fusion._on_tracklets(cam, _tracklets(cam, 1 * S))
             _wait(setup, lambda: len(got) == 3, 10.0, f"frame 1 fused: {got}")
             for node in nodes:
                 setup.remove_node(node)
@@ -107,8 +107,8 @@ def test_stopping_works_off_the_frames_the_nodes_hold(capsys: pytest.CaptureFixt
             # what the nodes hold when the stop comes: the tracker a left frame 2 it has not
             # tracked; the fusion front and right frames 2 and a front frame 3, all waiting for left
             for cam in ("front", "right"):
-                fusion._on_tracklets(_tracklets(cam, 2 * S))
-            fusion._on_tracklets(_tracklets("front", 3 * S))
+                fusion._on_tracklets(cam, _tracklets(cam, 2 * S))
+            fusion._on_tracklets("front", _tracklets("front", 3 * S))
             image, detections = _left_frame(2 * S)
             tracker._take("image", image)
             tracker._take("detections", detections)
@@ -256,10 +256,10 @@ def test_stopping_fuses_a_new_pass_one_camera_had_begun_and_drops_a_stray_stamp(
                   20.0, "discovery")
             for k in range(30):  # 3 s of both cameras
                 for cam in ("left", "front"):
-                    fusion._on_tracklets(_tracklets(cam, 10 * S + k * frame))
+                    fusion._on_tracklets(cam, _tracklets(cam, 10 * S + k * frame))
             # the bag is played again: the left camera's first two frames come back, then all stops
-            fusion._on_tracklets(_tracklets("left", 10 * S))
-            fusion._on_tracklets(_tracklets("left", 10 * S + frame))
+            fusion._on_tracklets("left", _tracklets("left", 10 * S))
+            fusion._on_tracklets("left", _tracklets("left", 10 * S + frame))
             assert len(fusion.held) == 2
             fusion.drain()
             assert fusion.frames_done == 62 and fusion.late == 0 and fusion.held == []
@@ -267,8 +267,8 @@ def test_stopping_fuses_a_new_pass_one_camera_had_begun_and_drops_a_stray_stamp(
             assert len(got) == 62 and got[-2:] == [("left", 10 * S), ("left", 10 * S + frame)]
             # a stray stamp, well before the others, is no new pass: dropped as late at stop
             for cam in ("left", "front"):
-                fusion._on_tracklets(_tracklets(cam, 10 * S + 2 * frame))
-            fusion._on_tracklets(_tracklets("front", 0))
+                fusion._on_tracklets(cam, _tracklets(cam, 10 * S + 2 * frame))
+            fusion._on_tracklets("front", _tracklets("front", 0))
             fusion.drain()
             assert fusion.frames_done == 64 and fusion.late == 1 and fusion.held == []
         finally:
@@ -359,8 +359,8 @@ def test_the_fusion_trusts_the_topic_not_the_camera_field_and_bounds_its_images(
         try:
             with pytest.raises(BadMessage, match="camera mismatch: the message says camera 'front' on "
                                                  "/surround_reid/left/tracklets"):
-                fusion._on_tracklets(_tracklets("front", 10 * S), "left")
-            fusion._on_tracklets(_tracklets("left", 10 * S), "left")
+                fusion._on_tracklets("left", _tracklets("front", 10 * S))
+            fusion._on_tracklets("left", _tracklets("left", 10 * S))
             assert [q[2] for q in fusion.queue] == ["left"]
             for k in range(5000):
                 fusion._on_image("front", CompressedImage(header=_header(10 * S + 1000 * k, "front_optical"),

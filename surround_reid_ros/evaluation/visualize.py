@@ -101,8 +101,8 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
     if not found:
         raise BagError(f"bag {boxes_bag or bag} has no {source} boxes (none of {', '.join(topics)})"
                        + ("" if boxes_bag else "; a recorded run's boxes are drawn with --boxes RUN_BAG"))
-    decoded = [im for im in images.values() if im is not None]
-    tile_h = round(decoded[0].shape[0] * width / decoded[0].shape[1]) if decoded else 0
+    first = next((im for im in images.values() if im is not None), None)
+    tile_h = round(first.shape[0] * width / first.shape[1]) if first is not None else 0
     columns = [cam for cam in STRIP_ORDER if any(c == cam for c, _ in images)]  # the bag's cameras
     rows = []
     for stamp in sorted(picked):

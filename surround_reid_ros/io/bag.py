@@ -15,7 +15,7 @@ from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.errors import ReaderError, WriterError
 
-from surround_reid_ros.errors import BagError
+from surround_reid_ros.errors import BagError, first_line
 from surround_reid_ros.io import typestore as ts
 
 BAG_VERSION = 9  # rosbag2 metadata version written by Jazzy
@@ -32,8 +32,7 @@ class RawMessage:
 
 
 def _explain(path: Path, exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    return f"cannot read bag {path}: {text}"
+    return f"cannot read bag {path}: {first_line(exc)}"
 
 
 def open_reader(path: str | Path) -> Reader:

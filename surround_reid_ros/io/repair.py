@@ -18,7 +18,7 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from rosbags.rosbag2.metadata import parse_qos
 
-from surround_reid_ros.errors import BagError
+from surround_reid_ros.errors import BagError, first_line
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import BagWriter
 
@@ -88,8 +88,7 @@ def repair_bag(src: str | Path, out: str | Path) -> Repaired:
                     report.stopped = f"{path.name} ends inside a record, with no summary: it was never closed"
                 except (McapError, EOFError, ValueError, OSError, KeyError) as exc:
                     # the reader raises these on a garbled record; what came before is kept
-                    what = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-                    report.stopped = f"{path.name}: a damaged record: {what}"
+                    report.stopped = f"{path.name}: a damaged record: {first_line(exc)}"
     finally:
         writer.close()
     if report.messages == 0:

@@ -149,12 +149,13 @@ class SurroundNode(Node):
             stats.on_receive(t0)
             header = getattr(msg, "header", None)
             if header is not None:
-                wrong = self._wrong_stamp(stamp_ns(header))
+                stamp = stamp_ns(header)
+                wrong = self._wrong_stamp(stamp)
                 if wrong:
                     stats.on_dropped("bad stamp")
                     self.warn_throttled(f"stamp:{topic}", f"dropped a message on {topic}: {wrong}")
                     return
-                stats.on_stamp(t0, stamp_ns(header))
+                stats.on_stamp(t0, stamp)
             try:
                 kept = callback(msg)
             except BadMessage as exc:

@@ -205,7 +205,7 @@ class FusionNode(SurroundNode):
         self.step_ms = 0.0
         self.publisher = self.create_publisher(GlobalTrackArray, GLOBAL_IDS_TOPIC, reliable_qos())
         for cam in self.cameras:
-            self.subscribe_input(TrackletArray, tracklets_topic(cam), lambda m, c=cam: self._on_tracklets(m, c),
+            self.subscribe_input(TrackletArray, tracklets_topic(cam), lambda m, c=cam: self._on_tracklets(c, m),
                                  qos=reliable_qos())
             self.subscribe_input(CompressedImage, image_topic(cam), lambda m, c=cam: self._on_image(c, m))
         self._work = self.create_timer(0.01, self._guard(self._process), clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -226,15 +226,11 @@ class FusionNode(SurroundNode):
         while len(buf) > self.images_kept:  # stamps packed closer than a camera's (a faulty source): by count too
             buf.popitem(last=False)
 
-    def _on_tracklets(self, msg: TrackletArray, topic_camera: str | None = None) -> None:
-        """Tracklets of ``topic_camera`` (the topic they came on); a message that names another camera
-        (a foreign publisher) is dropped: taken for that camera it would reset its id map."""
-        cam = msg.camera
-        if topic_camera is not None and cam != topic_camera:
-            raise BadMessage(f"camera mismatch: the message says camera {cam!r} on {tracklets_topic(topic_camera)}")
-        if cam not in self.images:
-            self.warn_throttled(f"camera:{cam}", f"tracklets of unknown camera {cam!r} ignored")
-            return
+    def _on_tracklets(self, cam: str, msg: TrackletArray) -> None:
+        """Tracklets of ``cam``, the camera of the topic they came on; a message that names another
+        camera (a foreign publisher) is dropped: taken for that camera it would reset its id map."""
+        if msg.camera != cam:
+            raise BadMessage(f"camera mismatch: the message says camera {msg.camera!r} on {tracklets_topic(cam)}")
         stamp = stamp_ns(msg.header)
         now = time.monotonic()
         self.last_arrival[cam] = now
@@ -260,9 +256,7 @@ class FusionNode(SurroundNode):
     def _start_over(self) -> None:
         """The source started over: the old pass's queued frames are fused, then the engine restarts
         and the new pass's frames held so far are queued."""
-        self.queue.sort(key=lambda q: (q[0], q[1]))
-        for stamp, _, cam, _, msg in self.queue:
-            self._fuse(stamp, cam, msg)
+        self._fuse_queue()
         self.engine.restart()
         self.queue, self.held = self.held, []
         self.latest = {}
@@ -308,24 +302,24 @@ class FusionNode(SurroundNode):
         or one camera's frames agree: the others have stopped, as if they went silent); a lone stray
         stamp is counted late."""
         self._process()
-        self.queue.sort(key=lambda q: (q[0], q[1]))
-        queued, self.queue = self.queue, []
-        for stamp, _, cam, _, msg in queued:
-            self._fuse(stamp, cam, msg)
-        fused = len(queued)
+        fused = self._fuse_queue()
         if self.held and self.rewind is not None and self.rewind.settle():
             self._start_over()  # the old pass is fused; the held frames are the queue now
-            self.queue.sort(key=lambda q: (q[0], q[1]))
-            queued, self.queue = self.queue, []
-            for stamp, _, cam, _, msg in queued:
-                self._fuse(stamp, cam, msg)
-            fused += len(queued)
+            fused += self._fuse_queue()
         if self.held:
             self.late += len(self.held)
             self.get_logger().warning(f"stopping: {len(self.held)} frame(s) stamped well before the others "
                                       "(a stray stamp, not a new pass) are dropped as late")
             self.held = []
         return fused
+
+    def _fuse_queue(self) -> int:
+        """Fuse every queued frame now, in stamp and camera order, waiting for no camera; how many."""
+        self.queue.sort(key=lambda q: (q[0], q[1]))
+        queued, self.queue = self.queue, []
+        for stamp, _, cam, _, msg in queued:
+            self._fuse(stamp, cam, msg)
+        return len(queued)
 
     def _decoder(self, camera: str, stamp: int):
         def decode() -> np.ndarray | None:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from surround_reid_ros.errors import UserError
+from surround_reid_ros.errors import UserError, first_line
 from surround_reid_ros.reid.data import preprocess_crop, to_tensor_batch
 from surround_reid_ros.reid.weights import SHIPPED
 
@@ -28,8 +28,7 @@ def load_reid_model(path: str | Path | None = None, device: str = "cpu"):
     try:
         return load_weights(path, device)
     except Exception as exc:
-        raise UserError(f"cannot load re-ID weights {path}: {str(exc).splitlines()[0] if str(exc) else exc!r}"
-                        ) from None
+        raise UserError(f"cannot load re-ID weights {path}: {first_line(exc)}") from None
 
 
 class FeatureExtractor:

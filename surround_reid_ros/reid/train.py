@@ -28,7 +28,7 @@ from surround_reid_ros.reid.data import AugmentConfig, PKSampler, ReidCrops, aug
 from surround_reid_ros.reid.losses import attention_mask_loss, reid_loss
 from surround_reid_ros.reid.model import BDBNet, ReidConfig
 from surround_reid_ros.runtime.provenance import provenance
-from surround_reid_ros.tracking.training.train import learning_rate, pick_device, read_weights_blob
+from surround_reid_ros.tracking.training.train import learning_rate, pick_device
 
 
 @dataclass
@@ -176,7 +176,7 @@ def save_weights(model: BDBNet, path: Path, meta: dict) -> None:
 
 
 def load_weights(path: Path, device: str = "cpu") -> BDBNet:
-    blob = read_weights_blob(path, device, "re-ID")
+    blob = torch.load(path, map_location=device, weights_only=False)
     model = BDBNet(ReidConfig(**blob["config"]))
     missing, unexpected = model.load_state_dict(
         {k: v.float() if v.is_floating_point() else v for k, v in blob["state_dict"].items()}, strict=False)

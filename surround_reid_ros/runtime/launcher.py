@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
-from surround_reid_ros.errors import ParameterError, UserError
+from surround_reid_ros.errors import ParameterError, UserError, first_line
 from surround_reid_ros.nodes.base import NodeFailure, SurroundNode
 from surround_reid_ros.nodes.registry import resolve
 from surround_reid_ros.runtime.graph import (
@@ -64,7 +64,7 @@ def create_node(entry: NodeEntry) -> Node:
         validate_node_name(entry.name)
         validate_namespace(entry.namespace if entry.namespace.startswith("/") else f"/{entry.namespace}")
     except NameValidationException as exc:  # rclpy's own messages run over several lines
-        raise UserError(f"node {entry.fqn}: {str(exc).strip().splitlines()[0].rstrip(':')}") from None
+        raise UserError(f"node {entry.fqn}: {first_line(exc).rstrip(':')}") from None
     return cls(entry.name, namespace=entry.namespace)
 
 

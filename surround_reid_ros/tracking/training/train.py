@@ -93,19 +93,6 @@ def pick_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def read_weights_blob(path: Path, device: str, what: str) -> dict:
-    """A weights file's ``config`` and ``state_dict`` (and ``meta``); a one-line error for a file
-    that is not one (another file named by mistake, a cut download)."""
-    try:
-        blob = torch.load(path, map_location=device, weights_only=False)
-    except Exception as exc:  # torch.load raises many kinds (pickle, zip, EOF) on a file it cannot read
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise UserError(f"{what} weights {path} do not load: {first}") from None
-    if not isinstance(blob, dict) or not {"config", "state_dict"} <= blob.keys():
-        raise UserError(f"{what} weights {path}: not a weights file of this package (no config and state_dict)")
-    return blob
-
-
 def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", progress: bool = True) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.threads)
@@ -118,7 +105,9 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
     anchors = anchor_grid()
     model = SiamRPNPP(config.model).to(dev)
     if config.init is not None:
-        start = load_weights(Path(config.init), str(dev))
+        from surround_reid_ros.tracking.weights import load_tracker_model  # one line for a file that is not one
+
+        start = load_tracker_model(Path(config.init), str(dev))
         if start.config != config.model:
             raise ValueError(f"{config.init} holds a {start.config} model, not the configured {config.model}")
         model.load_state_dict(start.state_dict())
@@ -194,7 +183,7 @@ def save_weights(model: SiamRPNPP, path: Path, meta: dict) -> None:
 
 
 def load_weights(path: Path, device: str = "cpu") -> SiamRPNPP:
-    blob = read_weights_blob(path, device, "tracker")
+    blob = torch.load(path, map_location=device, weights_only=False)
     config = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in blob["config"].items()})
     model = SiamRPNPP(config)
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in blob["state_dict"].items()})

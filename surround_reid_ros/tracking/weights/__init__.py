@@ -15,7 +15,7 @@ SHIPPED = Path(__file__).with_name("siamrpn_light.pt")
 
 def load_tracker_model(path: str | Path | None = None, device: str = "cpu"):
     """The SiamRPN++ model of a weights file (default: the shipped light model)."""
-    from surround_reid_ros.errors import UserError
+    from surround_reid_ros.errors import UserError, first_line
     from surround_reid_ros.tracking.training.train import load_weights
 
     path = Path(path) if path else SHIPPED
@@ -25,4 +25,4 @@ def load_tracker_model(path: str | Path | None = None, device: str = "cpu"):
     try:
         return load_weights(path, device)
     except Exception as exc:
-        raise UserError(f"cannot load tracker weights {path}: {exc}") from None
+        raise UserError(f"cannot load tracker weights {path}: {first_line(exc)}") from None
