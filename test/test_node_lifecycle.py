@@ -11,6 +11,7 @@ take its first global id from the clock starts above an earlier run's ids."""
 
 from __future__ import annotations
 
+import math
 import time
 
 import cv2
@@ -416,3 +417,74 @@ def test_a_stopping_node_waits_for_its_upstream_graph_nodes_in_other_processes()
             fusion.destroy_node()
     assert fusion.frames_done == 1 and drained.frames == {"/surround_reid/fusion": 1}, drained
     assert drained.settled, drained  # it left once the tracker had, before its deadline
+
+
+def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_for_their_camera() -> None:
+    """The rig's calibration is for 1280x720: a front camera that sends 640x360 images (a resized
+    stream, the wrong rig file) has tracklets in pixels the camera model does not describe, so
+    its wheel points are not put on the ground (no ground position, no s2) and /diagnostics says
+    why; the left camera, at the rig's size, goes on as before. A message of more tracklets than
+    max_tracklets is cut to them, and counted."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import CompressedImage
+
+    from surround_reid_msgs.msg import GlobalTrackArray, Tracklet, WheelKeypoint
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.simulation.sequence import load_rig
+
+    rig = load_rig((1280, 720))
+
+    def frame(camera: str, stamp: int, size: tuple[int, int], count: int = 1):
+        cam = rig[camera]
+        centre = np.array([6.0, 0.0, 0.0] if camera == "front" else [0.0, 4.0, 0.0])  # metres, ahead / beside
+        (front, rear), _ = cam.project(np.array([[2.0, 0.0, 0.0], [-0.7, 0.0, 0.0]]) + centre)
+        jpeg = cv2.imencode(".jpg", np.full((size[1], size[0], 3), 128, np.uint8))[1].tobytes()
+        image = CompressedImage(header=_header(stamp, f"{camera}_optical"), format="jpeg", data=jpeg)
+        msg = _tracklets(camera, stamp)
+        for k in range(count):
+            t = Tracklet(local_id=k + 1, state=Tracklet.STATE_TRACKED, reid_confidence=0.9, age=stamp // S)
+            t.box.x_min, t.box.x_max = min(front[0], rear[0]) - 5, max(front[0], rear[0]) + 5
+            t.box.y_max = max(front[1], rear[1]) + 2
+            t.box.y_min = t.box.y_max - 80
+            t.front_wheel, t.rear_wheel = (WheelKeypoint(u=float(p[0]), v=float(p[1]), confidence=1.0, visibility=3)
+                                           for p in (front, rear))
+            msg.tracklets.append(t)
+        return image, msg
+
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[
+            Parameter("use_appearance", value=False), Parameter("max_tracklets", value=3)])
+        listener = rclpy.create_node("listener")
+        got: dict[str, list] = {"left": [], "front": []}
+        listener.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC,
+                                     lambda m: got[m.camera].append(list(m.tracks)), reliable_qos())
+        executor = SingleThreadedExecutor()
+        for node in (fusion, listener):
+            executor.add_node(node)
+        try:
+            _wait(executor, lambda: fusion.publisher.get_subscription_count() >= 1, 20.0, "discovery")
+            for k in (1, 2):
+                for camera, size, count in (("left", (1280, 720), 1), ("front", (640, 360), 5)):
+                    image, msg = frame(camera, k * S, size, count)
+                    fusion._on_image(camera, image)
+                    fusion._on_tracklets(camera, msg)
+            fusion.drain()
+            _wait(executor, lambda: len(got["left"]) == 2 and len(got["front"]) == 2, 10.0, "global ids")
+            status = fusion.extra_statuses()[0]
+            executor.shutdown()
+        finally:
+            fusion.destroy_node()
+            listener.destroy_node()
+    left, front = got["left"][-1], got["front"][-1]
+    assert len(left) == 1 and np.isfinite([left[0].ground_position.x, left[0].ground_position.y]).all()
+    assert len(front) == 3 and all(math.isnan(t.ground_position.x) and math.isnan(t.s2) for t in front)
+    values = {kv.key: kv.value for kv in status.values}
+    assert values["images_of_other_size"] == "2" and values["tracklets_over_capacity"] == "4"
+    assert int(status.level[0] if isinstance(status.level, bytes) else status.level) == 1  # WARN
+    assert "front images 640x360, not the rig's 1280x720: appearance only" in status.message
+    assert "4 tracklets over max_tracklets" in status.message

@@ -55,6 +55,7 @@ MERGE_BLOCKERS = (  # FusionEngine.merge_blocker's answers, in the order it chec
     "crossed; the other pair has a rival within merge_margin", "agrees; not acted on this frame")
 TENTATIVE, TRACKED, OCCLUDED, LOST, COASTING = 0, 1, 2, 3, 4  # surround_reid_msgs/Tracklet STATE_*
 CAMERA_ORDER = {"left": 0, "front": 1, "right": 2}  # within one stamp (paper: left<->front, then front<->right)
+_NO_WHEELS = np.zeros((2, 3))  # no usable wheel point (visibility 0)
 
 
 class FeatureSource(Protocol):
@@ -239,8 +240,11 @@ class FusionEngine:
         return bool(box[0] > b and box[1] > b and box[2] < cam.width - b and box[3] < cam.height - b)
 
     def process(self, camera: str, stamp_ns: int, tracklets: list[TrackletInput],
-                image: np.ndarray | Callable[[], np.ndarray | None] | None = None) -> list[GlobalAssignment]:
-        """One camera frame; ``image`` (or a function that decodes it) only serves crops when needed."""
+                image: np.ndarray | Callable[[], np.ndarray | None] | None = None,
+                geometry: bool = True) -> list[GlobalAssignment]:
+        """One camera frame; ``image`` (or a function that decodes it) only serves crops when needed.
+        ``geometry`` False: the frame's pixels are not the rig's (an image of another size), so no
+        point of it goes to the ground: its targets are matched by appearance alone."""
         if camera not in self.cameras:
             raise ValueError(f"unknown camera {camera!r} (rig has {', '.join(self.cameras)})")
         state = self.cameras[camera]
@@ -264,7 +268,8 @@ class FusionEngine:
         refresh: list[int] = []
         for tr in tracklets:
             box = np.asarray(tr.box, float)
-            g = lift_wheels(cam, tr.wheels, float(box[3] - box[1]), self.spatial, box)
+            g = (lift_wheels(cam, tr.wheels, float(box[3] - box[1]), self.spatial, box) if geometry
+                 else lift_wheels(cam, _NO_WHEELS, float(box[3] - box[1]), self.spatial))
             wheels.append(g)
             position = np.full(2, np.nan) if g.from_box else g.position()  # published: wheel points only
             a = GlobalAssignment(0, tr.local_id, box, tr.state, tr.reid_confidence, position)

@@ -20,6 +20,9 @@ hands out an id of its earlier runs). A camera whose tracker started over (a res
 counts its local ids from 1 again: a local id whose track is younger than before) has its old
 local ids forgotten, so that no new vehicle inherits the global id of the one that had its
 local id.
+A camera whose images are not of the size the rig's calibration is for (a resized stream, the
+wrong rig file) is matched by appearance alone, and said so on /diagnostics: its pixels cannot be
+put on the ground. A message of more than ``max_tracklets`` tracklets is cut to them.
 One GlobalTrackArray is published per processed frame, stamped with the source image's stamp.
 On stopping, the queued frames are fused and published without the reorder wait (``drain``),
 and so are the frames of a new pass that a camera had begun.
@@ -41,7 +44,7 @@ from surround_reid_msgs.msg import GlobalTrack, GlobalTrackArray, TrackletArray
 from surround_reid_ros.fusion.engine import CAMERA_ORDER, FusionEngine, FusionParams, OutOfOrder, TrackletInput
 from surround_reid_ros.fusion.regions import CameraRegions, regions_from_rig
 from surround_reid_ros.fusion.spatial import SpatialParams
-from surround_reid_ros.io.images import decode_image
+from surround_reid_ros.io.images import decode_image, image_size
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos
 from surround_reid_ros.io.rewind import RewindDetector, Verdict
@@ -74,10 +77,12 @@ def clock_first_id(now_s: float) -> int:
     return 1 + int(max(0.0, now_s - ID_CLOCK_EPOCH_S) * ID_CLOCK_RATE)
 
 
-def tracklet_inputs(msg: TrackletArray) -> list[TrackletInput]:
-    """Tracklets of one message as the engine takes them; non-finite boxes are left out."""
+def tracklet_inputs(msg: TrackletArray, limit: int | None = None) -> list[TrackletInput]:
+    """Tracklets of one message as the engine takes them; non-finite boxes are left out, and so is
+    every one beyond the first ``limit`` (a foreign flood: each new one costs a crop, a gallery
+    lookup and an id)."""
     out = []
-    for t in msg.tracklets:
+    for t in msg.tracklets[:limit]:
         box = np.array([t.box.x_min, t.box.y_min, t.box.x_max, t.box.y_max], float)
         if not np.isfinite(box).all() or box[2] < box[0] or box[3] < box[1]:
             continue
@@ -104,6 +109,8 @@ class FusionNode(SurroundNode):
                   "from the rig)"),
         ParamSpec("reorder_timeout_s", 0.3, "longest wait for the other cameras before a frame is processed",
                   min=0.0, max=10.0),
+        ParamSpec("max_tracklets", 256, "most tracklets of one message that are fused; beyond them (a faulty or "
+                  "foreign publisher) they are counted (tracklets_over_capacity) and warned of", min=1, max=4096),
         ParamSpec("image_buffer_s", 2.0, "seconds of images kept per camera for crops", min=0.1, max=30.0),
         REWIND_RESET,
         ParamSpec("first_global_id", 1, "global id of the first vehicle; 0: from the wall clock (10 a second since "
@@ -188,10 +195,16 @@ class FusionNode(SurroundNode):
             features = FeatureExtractor(str(self.params["weights"]) or None, device=device)
         first_id = int(self.params["first_global_id"]) or clock_first_id(time.time())
         self.engine = FusionEngine(rig, features, fusion, regions, spatial, first_id=first_id)
+        self.rig_size = {c: (rig[c].width, rig[c].height) for c in self.cameras}
+        self.other_size: dict[str, tuple[int, int]] = {}  # camera -> size of its latest image, where not the rig's
+        self.images_other_size = 0
         self.reorder_s = float(self.params["reorder_timeout_s"])
+        self.max_tracklets = int(self.params["max_tracklets"])
+        self.over_capacity = 0
         self.image_buffer_ns = int(float(self.params["image_buffer_s"]) * 1e9)
         self.images_kept = max(30, round(IMAGES_PER_S * float(self.params["image_buffer_s"])))
-        self.images: dict[str, OrderedDict[int, bytes]] = {c: OrderedDict() for c in self.cameras}
+        # camera -> stamp -> (JPEG/PNG bytes, whether the image has the rig's size)
+        self.images: dict[str, OrderedDict[int, tuple[bytes, bool]]] = {c: OrderedDict() for c in self.cameras}
         self.queue: list[tuple[int, int, str, float, TrackletArray]] = []  # (stamp, order, camera, arrival, msg)
         self.latest: dict[str, int] = {}  # newest tracklet stamp received per camera
         rewind_ns = int(float(self.params["rewind_reset_s"]) * 1e9)
@@ -219,12 +232,30 @@ class FusionNode(SurroundNode):
     def _on_image(self, camera: str, msg: CompressedImage) -> None:
         buf = self.images[camera]
         stamp = stamp_ns(msg.header)
-        buf[stamp] = bytes(msg.data)
+        data = bytes(msg.data)
+        buf[stamp] = (data, self._rig_sized(camera, data))
         # by distance from the newest stamp either way: a bag that starts over leaves no old pass behind
         for old in [s for s in buf if abs(s - stamp) > self.image_buffer_ns]:
             del buf[old]
         while len(buf) > self.images_kept:  # stamps packed closer than a camera's (a faulty source): by count too
             buf.popitem(last=False)
+
+    def _rig_sized(self, camera: str, data: bytes) -> bool:
+        """Whether an image has the size the rig's calibration of its camera is for (read from its
+        header; one that tells no size is taken as the rig's). The tracklets of an image of another
+        size (a resized or cropped stream, the wrong rig file) are in pixels the camera model does
+        not describe: lifted to the ground they would admit wrong candidates and reject true ones."""
+        size = image_size(data)
+        if size is None or size == self.rig_size[camera]:
+            self.other_size.pop(camera, None)
+            return True
+        self.other_size[camera] = size
+        self.images_other_size += 1
+        w, h = self.rig_size[camera]
+        self.warn_throttled(f"size:{camera}", f"{image_topic(camera)}: images are {size[0]}x{size[1]}, but the rig's "
+                            f"calibration of {camera} is for {w}x{h}: its targets are matched by appearance alone, "
+                            "no spatial constraint (rig_file names the rig; `surround-reid rig` writes one)")
+        return False
 
     def _on_tracklets(self, cam: str, msg: TrackletArray) -> None:
         """Tracklets of ``cam``, the camera of the topic they came on; a message that names another
@@ -323,11 +354,11 @@ class FusionNode(SurroundNode):
 
     def _decoder(self, camera: str, stamp: int):
         def decode() -> np.ndarray | None:
-            data = self.images[camera].get(stamp)
-            if data is None:
+            entry = self.images[camera].get(stamp)
+            if entry is None:
                 self.no_image += 1
                 return None
-            image = decode_image(data)
+            image = decode_image(entry[0])
             if image is None:
                 self.no_image += 1
             return image
@@ -336,8 +367,15 @@ class FusionNode(SurroundNode):
 
     def _fuse(self, stamp: int, camera: str, msg: TrackletArray) -> None:
         t0 = time.monotonic()
+        entry = self.images[camera].get(stamp)
+        geometry = entry[1] if entry is not None else camera not in self.other_size
+        if len(msg.tracklets) > self.max_tracklets:
+            self.over_capacity += len(msg.tracklets) - self.max_tracklets
+            self.warn_throttled(f"capacity:{camera}", f"{tracklets_topic(camera)}: a message of {len(msg.tracklets)} "
+                                f"tracklets; only the first max_tracklets ({self.max_tracklets}) are fused")
         try:
-            assigned = self.engine.process(camera, stamp, tracklet_inputs(msg), self._decoder(camera, stamp))
+            assigned = self.engine.process(camera, stamp, tracklet_inputs(msg, self.max_tracklets),
+                                           self._decoder(camera, stamp), geometry=geometry)
         except OutOfOrder as exc:
             self.late += 1
             self.warn_throttled(f"late:{camera}", f"dropped a late frame: {exc}")
@@ -368,16 +406,24 @@ class FusionNode(SurroundNode):
                   "frames_without_image": self.no_image, "new_targets": s.new_targets, "ids_inherited": s.inherited,
                   "new_ids": s.new_ids, "ids_merged": s.merged, "tracks_relabelled": s.relabelled,
                   "features_extracted": s.features, "gallery_ids": len(self.engine.gallery),
-                  "restarts": s.restarts, "tracker_restarts": s.tracker_restarts, "step_ms": round(self.step_ms, 1)}
+                  "restarts": s.restarts, "tracker_restarts": s.tracker_restarts,
+                  "images_of_other_size": self.images_other_size, "tracklets_over_capacity": self.over_capacity,
+                  "step_ms": round(self.step_ms, 1)}
         now = time.monotonic()
         stall = float(self.params["stall_timeout"])
         silent = [c for c in self.cameras if now - self.last_arrival.get(c, -math.inf) > stall]
-        level = WARN if silent or self.late else OK
+        level = WARN if silent or self.late or self.other_size or self.over_capacity else OK
         # as the input statuses say it: how long each camera has been quiet (a replay that ended reads so too)
         quiet = [f"{c} (silent for {now - self.last_arrival[c]:.1f} s)" if c in self.last_arrival
                  else f"{c} (none received yet)" for c in silent]
-        message = f"no tracklets from {', '.join(quiet)}" if silent else (f"{self.late} late frames dropped"
-                                                                         if self.late else "ok")
+        problems = [f"no tracklets from {', '.join(quiet)}"] if silent else []
+        problems += [f"{c} images {w}x{h}, not the rig's {self.rig_size[c][0]}x{self.rig_size[c][1]}: appearance "
+                     "only" for c, (w, h) in sorted(self.other_size.items())]
+        if self.over_capacity:
+            problems.append(f"{self.over_capacity} tracklets over max_tracklets")
+        if self.late:
+            problems.append(f"{self.late} late frames dropped")
+        message = "; ".join(problems) or "ok"
         return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: fusion", message=message,
                                  hardware_id="fusion",
                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
