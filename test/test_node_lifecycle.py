@@ -419,6 +419,41 @@ def test_a_stopping_node_waits_for_its_upstream_graph_nodes_in_other_processes()
     assert drained.settled, drained  # it left once the tracker had, before its deadline
 
 
+
+def test_a_stop_that_runs_out_of_time_names_the_upstream_node_it_waited_for() -> None:
+    """An upstream graph node that never leaves: the fusion stops at UPSTREAM_WAIT x its
+    drain_timeout_s, and the launcher's line names that node and that time (before, it said
+    "inputs were still coming when drain_timeout_s ran out", after three times that)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from surround_reid_msgs.msg import TrackletArray
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import tracklets_topic
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime import launcher
+    from surround_reid_ros.runtime.session import ros_context
+
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[
+            Parameter("use_appearance", value=False), Parameter("drain_timeout_s", value=0.3)])
+        tracker = rclpy.create_node("tracker_right", namespace="/surround_reid")
+        tracker.create_publisher(TrackletArray, tracklets_topic("right"), reliable_qos())
+        executor = SingleThreadedExecutor()
+        executor.add_node(fusion)
+        try:
+            reader = fusion._input_subscriptions[tracklets_topic("right")]
+            _wait(executor, lambda: reader.get_publisher_count() == 1, 10.0, "discovery")
+            drained = launcher.drain(executor, [fusion], peers=["/surround_reid/tracker_right"])
+            executor.shutdown()
+        finally:
+            fusion.destroy_node()
+            tracker.destroy_node()
+    assert not drained.settled and drained.upstream == ("/surround_reid/tracker_right",), drained
+    assert drained.seconds >= launcher.UPSTREAM_WAIT * 0.3
+    assert "; /surround_reid/tracker_right had not stopped yet when the 0.9 s for stopping ran out" in drained.line()
+
 def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_for_their_camera() -> None:
     """The rig's calibration is for 1280x720: a front camera that sends 640x360 images (a resized
     stream, the wrong rig file) has tracklets in pixels the camera model does not describe, so

@@ -81,28 +81,33 @@ class Drained:
     frames: dict[str, int]
     seconds: float
     settled: bool
+    limit_s: float = 0.0  # the time stopping had: drain_timeout_s, or UPSTREAM_WAIT times it with peers
+    upstream: tuple[str, ...] = ()  # the graph's nodes in other processes still there at the end
 
     def line(self) -> str:
         done = ", ".join(f"{name} {n}" for name, n in self.frames.items() if n)
         text = (f"published {sum(self.frames.values())} more frame(s) of what the nodes had received ({done})"
                 if done else "nothing was left to publish")
         if not self.settled:
-            text += "; inputs were still coming when drain_timeout_s ran out"
+            why = (f"{', '.join(self.upstream)} had not stopped yet" if self.upstream
+                   else "inputs were still coming")
+            text += f"; {why} when the {self.limit_s:.1f} s for stopping ran out"
         return f"stopping: {text}, in {self.seconds:.1f} s"
 
 
-def _upstream_alive(nodes: Sequence[SurroundNode], peers: Collection[str]) -> bool:
-    """Whether a node of the graph in another process (``peers``, fully qualified names) still
-    publishes one of these nodes' inputs: it is still stopping, and its last messages may come."""
+def _upstream_alive(nodes: Sequence[SurroundNode], peers: Collection[str]) -> tuple[str, ...]:
+    """The nodes of the graph in other processes (``peers``, fully qualified names) that still
+    publish one of these nodes' inputs: they are still stopping, and their last messages may come."""
+    alive: set[str] = set()
     if not peers:
-        return False
+        return ()
     for node in nodes:
         for topic in node._input_subscriptions:
             for info in node.get_publishers_info_by_topic(topic):
-                namespace = info.node_namespace.rstrip("/")
-                if f"{namespace}/{info.node_name}" in peers:
-                    return True
-    return False
+                name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                if name in peers:
+                    alive.add(name)
+    return tuple(sorted(alive))
 
 
 def _spin_until_quiet(executor: SingleThreadedExecutor, nodes: Sequence[SurroundNode], deadline: float,
@@ -140,7 +145,8 @@ def drain(executor: SingleThreadedExecutor, nodes: Sequence[Node], peers: Collec
     before = {n: n.frames_out() for n in ours}
     if timeout <= 0:
         return Drained({n.get_fully_qualified_name(): 0 for n in ours}, 0.0, True)
-    deadline = start + timeout * (UPSTREAM_WAIT if peers else 1)
+    limit = timeout * (UPSTREAM_WAIT if peers else 1)
+    deadline = start + limit
     while True:
         settled = _spin_until_quiet(executor, ours, deadline, peers)
         worked = 0
@@ -160,7 +166,7 @@ def drain(executor: SingleThreadedExecutor, nodes: Sequence[Node], peers: Collec
                 left = max(acked_by - time.monotonic(), 0.0)
                 publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
     frames = {n.get_fully_qualified_name(): n.frames_out() - before[n] for n in ours}
-    return Drained(frames, time.monotonic() - start, settled)
+    return Drained(frames, time.monotonic() - start, settled, limit, () if settled else _upstream_alive(ours, peers))
 
 
 def _spin(nodes: Sequence[Node], stop: StopFlag, ending: str = "stopping the graph",
