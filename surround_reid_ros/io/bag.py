@@ -6,6 +6,7 @@ functions; nothing here imports rclpy.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -106,6 +107,7 @@ class BagWriter:
             raise BagError(f"cannot write bag {self.path}: {exc}") from None
         self._connections: dict[str, Connection] = {}
         self.counts: dict[str, int] = {}
+        self._synced_folder = False
 
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[Qos] = ()) -> None:
         if topic in self._connections:
@@ -129,17 +131,30 @@ class BagWriter:
         conn = self._connections[topic]
         self.write_raw(topic, timestamp_ns, ts.serialize(msg, conn.msgtype))
 
-    def flush(self) -> None:
+    def flush(self, sync: bool = True) -> None:
         """Put what was written so far on disk as complete MCAP chunks, so that a writer that dies
         before ``close`` (SIGKILL, a crash) leaves a file ``repair_bag`` recovers up to here; the
         summary and metadata.yaml still come with ``close``. rosbags' MCAP storage keeps up to 1 MiB
-        in memory otherwise."""
+        in memory otherwise. ``sync``: also fsync the file (and, the first time, its folder), so
+        that a power cut, which loses what the OS has not written yet, loses no more."""
         storage = getattr(self._writer, "storage", None)
         pending = getattr(storage, "chunk", None)
         if pending is None or not pending.msgs:  # nothing waiting (or a storage without chunks)
             return
         storage.close_chunk()
         storage.bio.flush()
+        if sync:
+            try:
+                os.fsync(storage.bio.fileno())
+                if not self._synced_folder:  # the new file's entry in its folder
+                    folder = os.open(self.path, os.O_RDONLY)
+                    try:
+                        os.fsync(folder)
+                    finally:
+                        os.close(folder)
+                    self._synced_folder = True
+            except (OSError, AttributeError, ValueError):  # a file system or stream that cannot sync: flushed is all
+                pass
 
     def close(self) -> None:
         if self._writer is not None:
