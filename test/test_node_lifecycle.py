@@ -523,3 +523,56 @@ def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_fo
     assert int(status.level[0] if isinstance(status.level, bytes) else status.level) == 1  # WARN
     assert "front images 640x360, not the rig's 1280x720: appearance only" in status.message
     assert "4 tracklets over max_tracklets" in status.message
+
+
+def test_a_second_graph_on_the_same_domain_and_namespace_is_a_warning_that_names_it() -> None:
+    """Two graphs on one ROS_DOMAIN_ID and namespace: each one's trackers feed the other's fusion
+    and the local ids of two trackers of one camera mix. Nothing in DDS stops it, so each node
+    says it on /diagnostics: its input has more than one publisher (named), and its own name is
+    taken twice."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from surround_reid_msgs.msg import TrackletArray
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import tracklets_topic
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime.session import ros_context
+
+    topic = tracklets_topic("left")
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid",
+                            parameter_overrides=[Parameter("use_appearance", value=False)])
+        ours = rclpy.create_node("tracker_left", namespace="/surround_reid")
+        theirs = rclpy.create_node("tracker_left", namespace="/lab")  # another graph, remapped to our topics
+        pubs = [n.create_publisher(TrackletArray, topic, reliable_qos()) for n in (ours, theirs)]
+        executor = SingleThreadedExecutor()
+        executor.add_node(fusion)
+        try:
+            reader = fusion._input_subscriptions[topic]
+            _wait(executor, lambda: reader.get_publisher_count() == 2, 10.0, "discovery")
+            for k, pub in enumerate(pubs):
+                pub.publish(_tracklets("left", (5 + k) * S))
+            _wait(executor, lambda: fusion.received() == 2, 10.0, "tracklets")
+            alone = fusion.process_status()
+            twin = FusionNode("fusion", namespace="/surround_reid",
+                              parameter_overrides=[Parameter("use_appearance", value=False)])
+            try:
+                _wait(executor, lambda: fusion.namesakes() == 2, 10.0, "the second fusion node in the graph")
+                process = fusion.process_status()
+                inputs = fusion.input_status(topic, fusion.input_snapshot(topic))
+            finally:
+                twin.destroy_node()
+            executor.shutdown()
+        finally:
+            for node in (fusion, ours, theirs):
+                node.destroy_node()
+
+    def level(status) -> int:
+        return int(status.level[0] if isinstance(status.level, bytes) else status.level)
+
+    assert level(alone) == 0 and "nodes named" not in alone.message
+    assert level(process) == 1 and process.message.startswith("2 nodes named /surround_reid/fusion on ROS_DOMAIN_ID")
+    assert level(inputs) == 1, inputs.message
+    assert inputs.message.startswith("2 publishers (/lab/tracker_left, /surround_reid/tracker_left), one expected")

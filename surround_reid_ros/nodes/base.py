@@ -221,9 +221,14 @@ class SurroundNode(Node):
         return call
 
     # -- diagnostics ------------------------------------------------------------
+    def _input_publishers(self, topic: str) -> list[str]:
+        """The nodes publishing ``topic`` (fully qualified names; a player or another graph too)."""
+        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic))
+
     def input_status(self, topic: str, snap: InputSnapshot) -> DiagnosticStatus:
         stall = float(self.params["stall_timeout"])
         level, message = OK, "ok"
+        publishers = self._input_publishers(topic)
         if snap.since_last_s is None:
             if time.monotonic() - self._started > stall:
                 level, message = WARN, "no message received yet"
@@ -231,6 +236,10 @@ class SurroundNode(Node):
                 message = "waiting for first message"
         elif snap.since_last_s > stall:
             level, message = WARN, f"silent for {snap.since_last_s:.1f} s"
+        elif len(publishers) > 1:  # two graphs (or a graph and a player of its outputs) on one domain and namespace
+            level, message = WARN, (f"{len(publishers)} publishers ({', '.join(publishers)}), one expected: another "
+                                    f"graph or player on ROS_DOMAIN_ID {self._domain()}? Their messages mix")
+            self.warn_throttled(f"publishers:{topic}", f"{topic}: {message}", period_s=30.0)
         elif snap.missing_share_window > float(self.params["missing_warn_share"]):
             level, message = WARN, (f"{100 * snap.missing_share_window:.0f} % of the messages missing between "
                                     f"stamps over the last 5 s ({snap.missing} so far)")
@@ -250,6 +259,7 @@ class SurroundNode(Node):
             # publishers this input has matched (its own side of discovery: what a replay waits for)
             _kv("publishers", self._input_subscriptions[topic].get_publisher_count()
                 if topic in self._input_subscriptions else 0),
+            _kv("publisher_nodes", ", ".join(publishers)),
         ] + [_kv(f"dropped[{reason}]", n) for reason, n in sorted(snap.dropped_by_reason.items())]
         return DiagnosticStatus(
             level=level,
@@ -271,8 +281,28 @@ class SurroundNode(Node):
         if memory is not None:
             values += [_kv("rss_mib", memory.rss / MIB), _kv("peak_rss_mib", memory.peak / MIB)]
             message += f", {memory.rss / MIB:.0f} MiB resident (peak {memory.peak / MIB:.0f})"
-        return DiagnosticStatus(level=OK, name=f"{self.get_fully_qualified_name()}: process", message=message,
+        level = OK
+        twins = self.namesakes()
+        values.append(_kv("nodes_of_this_name", twins))
+        if twins > 1:
+            level = WARN
+            text = (f"{twins} nodes named {self.get_fully_qualified_name()} on ROS_DOMAIN_ID {self._domain()}: two "
+                    "graphs share these topics and each one's messages reach the other (give one another namespace, "
+                    "--ros-args -r __ns:=/other, or another ROS_DOMAIN_ID)")
+            message = f"{text}; {message}"
+            self.warn_throttled("namesake", text, period_s=30.0)
+        return DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: process", message=message,
                                 hardware_id=self.get_fully_qualified_name(), values=values)
+
+    def namesakes(self) -> int:
+        """Nodes in the ROS graph with this node's name and namespace, this one included (as
+        discovery has seen them so far): more than one means another graph runs beside this one."""
+        me = (self.get_name(), self.get_namespace())
+        return sum((name, namespace) == me for name, namespace in self.get_node_names_and_namespaces())
+
+    @staticmethod
+    def _domain() -> str:
+        return os.environ.get("ROS_DOMAIN_ID", "") or "0"
 
     def extra_statuses(self) -> list[DiagnosticStatus]:
         """Node-specific statuses added to each /diagnostics message (override)."""

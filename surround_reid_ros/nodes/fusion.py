@@ -385,8 +385,11 @@ class FusionNode(SurroundNode):
         if self.engine.last_forgotten is not None:
             local_id, dropped = self.engine.last_forgotten
             self.engine.last_forgotten = None
+            publishers = self._input_publishers(tracklets_topic(camera))
+            why = (f"{len(publishers)} nodes publish its tracklets ({', '.join(publishers)}): another graph on this "
+                   "domain?" if len(publishers) > 1 else "a restarted node?")
             self.get_logger().warning(f"{camera}: local id {local_id} came back as a new track: the {camera} tracker "
-                                      f"started over (a restarted node?); its {dropped} old local id(s) are "
+                                      f"started over ({why}); its {dropped} old local id(s) are "
                                       "forgotten, their vehicles can be re-identified")
         out = GlobalTrackArray(camera=camera, ground_frame_id=GROUND_FRAME)
         out.header.stamp = msg.header.stamp  # the source image's stamp
