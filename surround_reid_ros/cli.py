@@ -211,6 +211,42 @@ def cmd_node(args: argparse.Namespace) -> int:
     return run_single_node(args.type, args.node_args)
 
 
+def cmd_status(args: argparse.Namespace) -> int:
+    from surround_reid_ros.runtime.session import StopFlag, ros_context
+    from surround_reid_ros.runtime.status import (
+        DISCOVERY_S,
+        NOTHING_HEARD,
+        format_status,
+        listen,
+        write_status_json,
+    )
+
+    stop = StopFlag()
+    stop.install()
+    with ros_context():
+        import rclpy
+
+        node = rclpy.create_node(f"surround_reid_status_{os.getpid()}")
+        try:
+            while True:
+                status = listen(node, args.seconds, stop.is_set)
+                if stop.is_set() and not status.statuses:
+                    return 130
+                print(format_status(status, every=args.all), flush=True)
+                if not args.watch or stop.is_set():
+                    break
+        finally:
+            node.destroy_node()
+    if args.json:
+        write_status_json(status, args.json)
+    if not status.statuses:
+        print(f"status: no /diagnostics on ROS_DOMAIN_ID {status.domain} (none published in "
+              f"{max(args.seconds, DISCOVERY_S):g} s): no node of this package runs on this domain, or discovery is "
+              "blocked", file=sys.stderr)
+        return NOTHING_HEARD
+    return min(status.worst(), 2) if args.check else 0
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from surround_reid_ros.io.bag import summarize
 
@@ -862,6 +898,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("type", help="node type, e.g. sensor_monitor, or module:Class")
     p.add_argument("node_args", nargs=argparse.REMAINDER,
                    help="--name N --namespace NS --params FILE --use-sim-time [--ros-args ...]")
+
+    p = add("status", cmd_status, "Listen to the running graph's /diagnostics for a few seconds and print each "
+            "node's state: the statuses that are not OK, the inputs' rates and losses, the nodes without "
+            "diagnostics.")
+    p.add_argument("--seconds", type=_number(float, least=0.1, most=3600), default=2.5, metavar="SEC",
+                   help="how long to listen (default 2.5: the nodes report once a second)")
+    p.add_argument("--all", action="store_true", help="print every status, not only those that are not OK")
+    p.add_argument("--watch", action="store_true", help="print again every SEC seconds, until Ctrl-C")
+    p.add_argument("--check", action="store_true", help="exit status from the worst level: 0 OK, 1 WARN, 2 ERROR "
+                   "or STALE (3 when no node answered, with or without --check)")
+    p.add_argument("--json", type=Path, metavar="OUT", help="write the last statuses heard as JSON")
 
     p = add("info", cmd_info, "Print a bag's duration, topics, types and message counts.")
     p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file")

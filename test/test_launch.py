@@ -183,3 +183,43 @@ def test_no_node_process_outlives_a_killed_launcher(background) -> None:
     while time.monotonic() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.1)
     assert not [p for p in pids if _alive(p)]
+
+
+QUIET_MONITOR_GRAPH = """
+surround_reid_launch:
+  ros__parameters:
+    namespace: /test
+    nodes: [monitor]
+    monitor:
+      type: sensor_monitor
+/test/monitor:
+  ros__parameters:
+    stall_timeout: 0.5
+"""
+
+
+def test_status_prints_what_the_running_graph_says_and_checks_its_worst_level(background, tmp_path: Path) -> None:
+    """`status` with no graph on the domain: one line and exit 3. With a sensor monitor whose
+    cameras send nothing: its node with the WARN statuses, its inputs, exit 1 under --check."""
+    import json
+
+    alone = run_cli("status", "--seconds", "1.5", timeout=60)
+    assert alone.returncode == 3, alone.stdout + alone.stderr
+    assert "status: no /diagnostics on ROS_DOMAIN_ID" in alone.stderr and "(none published in 5 s)" in alone.stderr
+    params = tmp_path / "graph.yaml"
+    params.write_text(QUIET_MONITOR_GRAPH)
+    launch = background("launch", "launch", "--params", params)
+    launch.wait_for("graph up")
+    time.sleep(1.0)  # past the monitor's stall_timeout
+    out = tmp_path / "status.json"
+    result = run_cli("status", "--seconds", "2.5", "--check", "--json", out, timeout=60)
+    assert launch.stop(signal.SIGINT) == 0, launch.output()
+    assert result.returncode == 1, result.stdout + result.stderr  # WARN
+    text = result.stdout
+    assert "1 node(s) reporting, worst level WARN" in text, text
+    assert re.search(r"/test/monitor\s+WARN\s+\d+\s+\d+\s+WARN 9 inputs: no message received yet\n", text), text
+    assert re.search(r"monitor\s+/cameras/left/detections\s.*no message received yet", text), text
+    data = json.loads(out.read_text())
+    assert data["nodes"] == ["/test/monitor"] and data["worst_level"] == "WARN"
+    process = next(s for s in data["statuses"] if s["name"] == "/test/monitor: process")
+    assert process["level"] == "OK" and int(process["values"]["pid"]) > 0

@@ -35,12 +35,13 @@ def format_value(value: Value, digits: int = 3, percent: bool = False) -> str:
 
 
 def format_table(header: Sequence[str], rows: Sequence[Sequence[str]], title: str | None = None,
-                 rule_before: Sequence[int] = ()) -> str:
-    """Monospaced columns: the first left-aligned, the others right-aligned; a rule before rows in ``rule_before``."""
+                 rule_before: Sequence[int] = (), left: Sequence[int] = (0,)) -> str:
+    """Monospaced columns: those in ``left`` (the first) left-aligned, the others right-aligned; a
+    rule before rows in ``rule_before``."""
     widths = [max(len(str(cell)) for cell in column) for column in zip(header, *rows, strict=True)]
 
     def line(cells: Sequence[str]) -> str:
-        parts = [cells[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(cells[1:], widths[1:], strict=True)]
+        parts = [c.ljust(w) if k in left else c.rjust(w) for k, (c, w) in enumerate(zip(cells, widths, strict=True))]
         return "  ".join(parts).rstrip()
 
     rule = "-" * len(line(header))
