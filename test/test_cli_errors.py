@@ -22,9 +22,9 @@ def assert_one_line_error(result, *fragments: str, code: int = 2) -> None:
 def test_every_command_has_help() -> None:
     top = run_cli("--help")
     assert top.returncode == 0
-    commands = ["play", "record", "launch", "replay", "node", "info", "repair", "pattern-bag", "simulate", "eval",
-                "rig", "bench", "train-tracker", "eval-tracker", "train-reid", "eval-reid", "ablate", "tune-fusion",
-                "tune-tracker", "view", "demo"]
+    commands = ["play", "record", "launch", "replay", "node", "status", "info", "repair", "pattern-bag", "simulate",
+                "eval", "rig", "bench", "train-tracker", "eval-tracker", "train-reid", "eval-reid", "ablate",
+                "tune-fusion", "tune-tracker", "view", "demo"]
     for command in commands:
         assert command in top.stdout
         result = run_cli(command, "--help")

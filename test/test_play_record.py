@@ -317,3 +317,49 @@ def test_repair_keeps_the_whole_messages_of_a_cut_bag(pattern_bag: Path, tmp_pat
     with pytest.raises(BagError, match="nothing to recover"):
         repair_bag(junk, tmp_path / "none")
     assert not (tmp_path / "none").exists()
+
+
+def test_another_packages_type_is_repaired_whole_and_left_out_of_play(pattern_bag: Path, tmp_path: Path) -> None:
+    """A bag with a topic of a type this machine has no package for (a lab's own message): repair
+    keeps it byte for byte from the definition in the file's schema (before, it was left out), and
+    play plays the other topics and says which it leaves out, as ros2 bag play does (before, the
+    whole play was refused); named with --topics, it is a one-line error."""
+    import struct
+
+    from surround_reid_ros.io.bag import BagWriter
+    from surround_reid_ros.io.repair import repair_bag
+
+    reader = open_reader(pattern_bag)
+    raws = [r for r in iter_raw(reader) if r.topic.startswith("/cameras/front/")][:40]
+    reader.close()
+    tag = "lab_msgs/msg/Tag"
+    whole = tmp_path / "whole"
+    with BagWriter(whole) as bag:
+        bag.add_topic("/lab/tag", tag, msgdef="int32 id\nstring label\nlab_msgs/Corner[] corners\n"
+                      "================================================================================\n"
+                      "MSG: lab_msgs/Corner\nfloat32 u\nfloat32 v\n")
+        for k, raw in enumerate(raws):
+            bag.add_topic(raw.topic, raw.msgtype)
+            bag.write_raw(raw.topic, raw.timestamp_ns, raw.data)
+            bag.write_raw("/lab/tag", raw.timestamp_ns, bytes([0, 1, 0, 0]) + struct.pack("<iI", k, 3) + b"ab\x00"
+                          + b"\x00" + struct.pack("<I", 0))
+            if k % 10 == 9:
+                bag.flush()
+    (mcap,) = whole.glob("*.mcap")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap.read_bytes()[: int(mcap.stat().st_size * 0.7)])
+    report = repair_bag(cut, tmp_path / "fixed")
+    assert not report.skipped and report.counts.get("/lab/tag", 0) >= 10, report.line()
+    reader = open_reader(tmp_path / "fixed")
+    got = {(r.topic, r.timestamp_ns, r.data) for r in iter_raw(reader, ["/lab/tag"])}
+    reader.close()
+    reader = open_reader(whole)
+    sent = {(r.topic, r.timestamp_ns, r.data) for r in iter_raw(reader, ["/lab/tag"])}
+    reader.close()
+    assert got and got <= sent  # whole messages, as written
+    played = run_cli("play", tmp_path / "fixed", "--quiet", "--rate", "10")
+    assert played.returncode == 0, played.stderr
+    assert "play: not playing /lab/tag (lab_msgs/msg/Tag): the message type is not installed" in played.stderr
+    named = run_cli("play", tmp_path / "fixed", "--topics", "/lab/tag")
+    assert named.returncode == 2 and "cannot play /lab/tag: message type lab_msgs/msg/Tag is not installed" in (
+        named.stderr), named.stderr

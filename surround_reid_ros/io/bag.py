@@ -109,14 +109,25 @@ class BagWriter:
         self.counts: dict[str, int] = {}
         self._synced_folder = False
 
-    def add_topic(self, topic: str, msgtype: str, qos: Sequence[Qos] = ()) -> None:
+    def add_topic(self, topic: str, msgtype: str, qos: Sequence[Qos] = (), msgdef: str | None = None) -> None:
+        """A topic of a type the typestore knows, or of another package's type with its definition
+        ``msgdef`` (ros2msg, as a bag's schema carries it): its messages are kept as they are."""
         if topic in self._connections:
             return
-        if not ts.knows(msgtype):
+        if ts.knows(msgtype):
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=ts.typestore(), offered_qos_profiles=list(qos)
+            )
+        elif msgdef:
+            try:
+                rihs01 = ts.foreign_type_hash(msgtype, msgdef)
+            except ValueError as exc:
+                raise BagError(f"cannot write {topic}: {exc}") from None
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=list(qos)
+            )
+        else:
             raise BagError(f"cannot record {topic}: message type {msgtype} is unknown to the typestore")
-        self._connections[topic] = self._writer.add_connection(
-            topic, msgtype, typestore=ts.typestore(), offered_qos_profiles=list(qos)
-        )
         self.counts[topic] = 0
 
     def has_topic(self, topic: str) -> bool:

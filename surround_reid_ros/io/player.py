@@ -240,12 +240,22 @@ class BagPlayer:
         if options.start_s * 1e9 > self.duration_ns:
             raise UserError(f"--start {options.start_s} s is past the bag's end ({self.duration_ns / 1e9:.3f} s)")
         self.publishers = {}
+        self.not_installed: list[str] = []  # topics left out: their type's Python package is not here
         for topic in self.topics:
             try:
                 cls = message_class(self.types[topic])
             except (ImportError, AttributeError, ValueError):
-                raise BagError(f"cannot play {topic}: message type {self.types[topic]} is not installed") from None
+                if options.topics:  # asked for by name: an error, not a topic quietly left out
+                    raise BagError(f"cannot play {topic}: message type {self.types[topic]} is not installed") from None
+                self.not_installed.append(topic)  # as ros2 bag play, the other topics play
+                continue
             self.publishers[topic] = node.create_publisher(cls, topic, reliable_qos(options.depth))
+        if self.not_installed:
+            self.topics = [t for t in self.topics if t not in self.not_installed]
+            left = ", ".join(f"{t} ({self.types[t]})" for t in self.not_installed)
+            if not self.topics:
+                raise BagError(f"nothing to play in {self.bag}: no message type of its topics is installed ({left})")
+            print(f"play: not playing {left}: the message type is not installed", file=sys.stderr, flush=True)
         self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, reliable_qos()) if options.clock else None
         self.lockstep_on: set[str] = set()
         if options.lockstep:

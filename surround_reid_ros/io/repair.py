@@ -66,13 +66,13 @@ def repair_bag(src: str | Path, out: str | Path) -> Repaired:
     writer = BagWriter(out)
     try:
         for path in files:
-            schemas: dict[int, str] = {}
+            schemas: dict[int, Schema] = {}
             topics: dict[int, str] = {}
             with path.open("rb") as stream:
                 try:
                     for record in StreamReader(stream).records:
                         if isinstance(record, Schema):
-                            schemas[record.id] = record.name
+                            schemas[record.id] = record
                         elif isinstance(record, Channel):
                             topics[record.id] = _add_channel(writer, report, record, schemas)
                         elif isinstance(record, Message):
@@ -98,14 +98,24 @@ def repair_bag(src: str | Path, out: str | Path) -> Repaired:
     return report
 
 
-def _add_channel(writer: BagWriter, report: Repaired, channel: Channel, schemas: dict[int, str]) -> str:
-    msgtype = schemas.get(channel.schema_id, "")
+def _add_channel(writer: BagWriter, report: Repaired, channel: Channel, schemas: dict[int, Schema]) -> str:
+    """The channel's topic in the new bag ("" when it is left out): a type the typestore knows, or
+    another package's with the definition its schema carries (kept byte for byte either way)."""
+    schema = schemas.get(channel.schema_id)
+    msgtype = schema.name if schema is not None else ""
+    msgdef = None
     if not ts.knows(msgtype):
-        report.skipped[channel.topic] = f"type {msgtype or '?'} unknown to the typestore"
-        return ""
+        if schema is None or schema.encoding != "ros2msg" or not schema.data:
+            report.skipped[channel.topic] = f"type {msgtype or '?'} unknown to the typestore, and no ros2msg schema"
+            return ""
+        msgdef = bytes(schema.data).decode("utf-8", "replace")
     try:
         qos = parse_qos(channel.metadata.get("offered_qos_profiles", "") or [])
     except Exception:  # a profile string that does not parse: the topic still plays with the contract's QoS
         qos = []
-    writer.add_topic(channel.topic, msgtype, qos)
+    try:
+        writer.add_topic(channel.topic, msgtype, qos, msgdef)
+    except BagError as exc:  # a schema that does not parse
+        report.skipped[channel.topic] = first_line(exc)
+        return ""
     return channel.topic

@@ -40,6 +40,19 @@ def knows(msgtype: str) -> bool:
     return msgtype in typestore().fielddefs
 
 
+def foreign_type_hash(msgtype: str, msgdef: str) -> str:
+    """The RIHS01 type hash of a type this typestore does not know (another package's), from its
+    definition as a bag's schema carries it (ros2msg: the type's .msg text, then its dependencies'
+    after ``MSG: pkg/Name`` lines); what a bag writer needs to keep such a topic. Raises
+    ValueError when the definition does not parse."""
+    try:
+        store = get_typestore(Stores.EMPTY)
+        store.register(get_types_from_msg(msgdef, msgtype))
+        return store.hash_rihs01(msgtype)
+    except Exception as exc:  # rosbags' parser raises its own errors, and KeyError for a missing dependency
+        raise ValueError(f"the definition of {msgtype} does not parse: {' '.join(str(exc).split())[:200]}") from None
+
+
 def serialize(msg: Any, msgtype: str) -> bytes:
     """CDR bytes of a rosbags message object."""
     return bytes(typestore().serialize_cdr(msg, msgtype))
