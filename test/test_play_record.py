@@ -14,6 +14,8 @@ from conftest import run_cli
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader, summarize
 
+S0 = 1_700_000_000_000_000_000  # a bag's start, ns
+
 
 def by_topic(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
     reader = open_reader(bag)
@@ -363,3 +365,46 @@ def test_another_packages_type_is_repaired_whole_and_left_out_of_play(pattern_ba
     named = run_cli("play", tmp_path / "fixed", "--topics", "/lab/tag")
     assert named.returncode == 2 and "cannot play /lab/tag: message type lab_msgs/msg/Tag is not installed" in (
         named.stderr), named.stderr
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd", "lz4"])
+def test_repair_of_a_bag_cut_anywhere_keeps_what_is_whole_or_says_why_not(tmp_path: Path, compression: str) -> None:
+    """A bag as another writer makes it (the mcap library, chunks compressed as rosbag2 can
+    compress them), cut at every 53rd byte: each cut gives the messages of its whole chunks, in
+    order, or a one-line BagError when none is whole; never a traceback (a cut inside a message
+    index raised struct.error through repair)."""
+    import struct
+
+    from mcap.writer import CompressionType, Writer
+
+    from surround_reid_ros.errors import BagError
+    from surround_reid_ros.io.repair import repair_bag
+
+    whole = tmp_path / "whole.mcap"
+    with whole.open("wb") as f:
+        writer = Writer(f, compression=CompressionType[compression.upper()], chunk_size=600)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema("std_msgs/msg/Int32", "ros2msg", b"int32 data\n")
+        channel = writer.register_channel("/n", "cdr", schema)
+        for k in range(120):
+            writer.add_message(channel, log_time=S0 + k * 10**6, publish_time=S0 + k * 10**6,
+                               data=bytes([0, 1, 0, 0]) + struct.pack("<i", k))
+        writer.finish()
+    data = whole.read_bytes()
+    counts = []
+    for k, size in enumerate(range(0, len(data), 53)):
+        cut = tmp_path / f"cut{k}.mcap"
+        cut.write_bytes(data[:size])
+        try:
+            report = repair_bag(cut, tmp_path / f"fixed{k}")
+        except BagError as exc:
+            assert "\n" not in str(exc) and "nothing to recover" in str(exc), exc
+            counts.append(0)
+            continue
+        reader = open_reader(tmp_path / f"fixed{k}")
+        values = [struct.unpack("<i", bytes(r.data)[4:8])[0] for r in iter_raw(reader)]
+        reader.close()
+        assert values == list(range(len(values))) and report.messages == len(values)  # a prefix, nothing made up
+        counts.append(len(values))
+    assert counts == sorted(counts) and counts[-1] >= 100, counts  # more of the file, more messages
+    assert repair_bag(whole, tmp_path / "all").messages == 120

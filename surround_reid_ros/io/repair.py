@@ -10,6 +10,7 @@ recording loses at most its last second.
 from __future__ import annotations
 
 import shutil
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -86,9 +87,13 @@ def repair_bag(src: str | Path, out: str | Path) -> Repaired:
                             report.end_ns = max(record.log_time, report.end_ns or record.log_time)
                 except EndOfFile:
                     report.stopped = f"{path.name} ends inside a record, with no summary: it was never closed"
-                except (McapError, EOFError, ValueError, OSError, KeyError) as exc:
-                    # the reader raises these on a garbled record; what came before is kept
-                    report.stopped = f"{path.name}: a damaged record: {first_line(exc)}"
+                except (McapError, EOFError, ValueError, OSError, KeyError, struct.error) as exc:
+                    # the reader raises these on a garbled record, or on one cut short (struct.error:
+                    # a record's fields read past the end); what came before is kept
+                    if stream.tell() >= path.stat().st_size:
+                        report.stopped = f"{path.name} ends inside a record, with no summary: it was never closed"
+                    else:
+                        report.stopped = f"{path.name}: a damaged record: {first_line(exc)}"
     finally:
         writer.close()
     if report.messages == 0:
