@@ -12,6 +12,8 @@ take its first global id from the clock starts above an earlier run's ids."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import time
 
 import cv2
@@ -576,3 +578,49 @@ def test_a_second_graph_on_the_same_domain_and_namespace_is_a_warning_that_names
     assert level(process) == 1 and process.message.startswith("2 nodes named /surround_reid/fusion on ROS_DOMAIN_ID")
     assert level(inputs) == 1, inputs.message
     assert inputs.message.startswith("2 publishers (/lab/tracker_left, /surround_reid/tracker_left), one expected")
+
+
+def test_a_publisher_dds_cannot_match_with_an_input_is_a_warning_not_a_silent_camera() -> None:
+    """A tracker that publishes its tracklets best effort (the fusion's input is reliable: DDS
+    matches them never), and a source that publishes another type on a camera's image topic:
+    either looked like a camera that sends nothing. Each input says why on /diagnostics."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from surround_reid_msgs.msg import TrackletArray
+    from surround_reid_ros.io.qos import sensor_qos
+    from surround_reid_ros.io.topics import image_topic, tracklets_topic
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime.session import ros_context
+
+    tracklets, images = tracklets_topic("left"), image_topic("right")
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid",
+                            parameter_overrides=[Parameter("use_appearance", value=False)])
+        source = rclpy.create_node("foreign")
+        source.create_publisher(TrackletArray, tracklets, sensor_qos())
+        # another type on a topic this process subscribes: Fast DDS refuses it within one process
+        other = subprocess.Popen([sys.executable, "-c", "import rclpy, time; from std_msgs.msg import String; "
+                                  "rclpy.init(); n = rclpy.create_node('foreign_type'); "
+                                  f"n.create_publisher(String, '{images}', 10); time.sleep(30)"])
+        executor = SingleThreadedExecutor()
+        for node in (fusion, source):
+            executor.add_node(node)
+        try:
+            _wait(executor, lambda: tracklets in fusion._mismatched, 10.0, "the incompatible QoS event")
+            _wait(executor, lambda: fusion._other_type_publishers(images) == ["/foreign_type (std_msgs/msg/String)"],
+                  20.0, "the other type's publisher, named")
+            statuses = {t: fusion.input_status(t, fusion.input_snapshot(t)) for t in (tracklets, images)}
+            executor.shutdown()
+        finally:
+            other.kill()
+            other.wait()
+            fusion.destroy_node()
+            source.destroy_node()
+    qos, kind = statuses[tracklets], statuses[images]
+    assert int(qos.level[0] if isinstance(qos.level, bytes) else qos.level) == 1
+    assert qos.message == ("1 publisher(s) cannot be matched: its RELIABILITY is not what this input requests "
+                           "(reliable); their messages never arrive"), qos.message
+    assert kind.message == ("publishers of another type than this input's sensor_msgs/msg/CompressedImage: "
+                            "/foreign_type (std_msgs/msg/String); their messages never arrive"), kind.message

@@ -73,6 +73,33 @@ REWIND_RESET = ParamSpec("rewind_reset_s", 1.0, "stamps going back by more than 
                          "it as late (0: off)", min=0.0, max=3600.0)
 
 
+def _type_name(msg_type: Any) -> str:
+    """'pkg/msg/Name' of an rclpy message class, as the ROS graph names topic types."""
+    module = msg_type.__module__.split(".")
+    return f"{module[0]}/{module[1]}/{msg_type.__name__}" if len(module) >= 2 else msg_type.__name__
+
+
+def _node_of(info: Any) -> str:
+    """The fully qualified name of an endpoint's node ('?' while discovery has not named it)."""
+    if info.node_name.startswith("_NODE_NAME_UNKNOWN"):
+        return "?"
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+
+
+def _policy(kind: Any) -> str:
+    """A QoS policy's name from an incompatible-QoS event (rclpy hands over the rmw enum)."""
+    return str(getattr(kind, "name", kind)).removeprefix("RMW_QOS_POLICY_")
+
+
+def _requested(qos: QoSProfile, policy: str) -> str:
+    """What an input's QoS asks for under ``policy`` (as the incompatible-QoS event names it)."""
+    value = {"RELIABILITY": qos.reliability, "DURABILITY": qos.durability, "DEADLINE": qos.deadline,
+             "LIVELINESS": qos.liveliness, "HISTORY": qos.history}.get(policy)
+    if value is None:
+        return "see the topic contract"
+    return getattr(value, "name", str(value)).lower().replace("_", " ")
+
+
 def _kv(key: str, value: object) -> KeyValue:
     text = f"{value:.3f}" if isinstance(value, float) else str(value)
     return KeyValue(key=key, value=text)
@@ -89,6 +116,8 @@ class SurroundNode(Node):
         self.ignored_parameters = self._warn_unknown_parameters()
         self._inputs: dict[str, InputStats] = {}
         self._input_subscriptions: dict[str, Subscription] = {}
+        self._mismatched: dict[str, tuple[int, str, float]] = {}  # topic -> (publishers, why, when): never matched
+        self._input_types: dict[str, str] = {}  # topic -> its message type, as the ROS graph names types
         self._started = time.monotonic()
         self._warned: dict[str, float] = {}
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos())
@@ -169,12 +198,24 @@ class SurroundNode(Node):
             else:
                 stats.on_processed(time.monotonic(), time.monotonic() - t0)
 
-        events = SubscriptionEventCallbacks(message_lost=lambda info: stats.on_lost(info.total_count_change))
-        subscription = self.create_subscription(
-            msg_type, topic, on_message, qos if qos is not None else sensor_qos(), event_callbacks=events
+        qos = qos if qos is not None else sensor_qos()
+        events = SubscriptionEventCallbacks(
+            message_lost=lambda info: stats.on_lost(info.total_count_change),
+            incompatible_qos=lambda info: self._on_mismatch(
+                topic, info.total_count, f"its {_policy(info.last_policy_kind)} is not what this input requests "
+                f"({_requested(qos, _policy(info.last_policy_kind))})"),
         )
+        subscription = self.create_subscription(msg_type, topic, on_message, qos, event_callbacks=events)
+        self._input_types[topic] = _type_name(msg_type)
         self._input_subscriptions[topic] = subscription
         return subscription
+
+    def _on_mismatch(self, topic: str, total: int, why: str) -> None:
+        """A publisher on an input's topic that DDS will not match with it (an incompatible QoS, or
+        another type): its messages never arrive, which looks like a silent camera unless said."""
+        self._mismatched[topic] = (total, why, time.monotonic())
+        self.get_logger().warning(f"{topic}: a publisher that cannot be matched: {why}; its messages never reach "
+                                  "this node")
 
     def _wrong_stamp(self, stamp: int) -> str:
         """Why a header stamp cannot be used ("" when it can): unset, or far ahead of the clock (a
@@ -222,14 +263,34 @@ class SurroundNode(Node):
 
     # -- diagnostics ------------------------------------------------------------
     def _input_publishers(self, topic: str) -> list[str]:
-        """The nodes publishing ``topic`` (fully qualified names; a player or another graph too)."""
-        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic))
+        """The nodes publishing ``topic`` in this input's type (fully qualified names; a player or
+        another graph too)."""
+        want = self._input_types.get(topic)
+        return sorted(_node_of(i) for i in self.get_publishers_info_by_topic(topic)
+                      if want is None or i.topic_type == want)
+
+    def _other_type_publishers(self, topic: str) -> list[str]:
+        """Publishers on ``topic`` of another type than this input's ('node (type)'): DDS never
+        matches them, and Fast DDS reports no event for it."""
+        want = self._input_types.get(topic)
+        return sorted(f"{_node_of(i)} ({i.topic_type})"
+                      for i in self.get_publishers_info_by_topic(topic) if want is not None and i.topic_type != want)
 
     def input_status(self, topic: str, snap: InputSnapshot) -> DiagnosticStatus:
         stall = float(self.params["stall_timeout"])
         level, message = OK, "ok"
         publishers = self._input_publishers(topic)
-        if snap.since_last_s is None:
+        mismatch = self._mismatched.get(topic)
+        unmatched = (mismatch is not None and (snap.since_last_s is None
+                                               or time.monotonic() - snap.since_last_s < mismatch[2]))
+        other_type = self._other_type_publishers(topic)
+        if unmatched:  # nothing has come since a publisher that cannot be matched appeared
+            level, message = WARN, (f"{mismatch[0]} publisher(s) cannot be matched: {mismatch[1]}; their messages "
+                                    "never arrive")
+        elif other_type and not snap.received:
+            level, message = WARN, (f"publishers of another type than this input's {self._input_types[topic]}: "
+                                    f"{', '.join(other_type)}; their messages never arrive")
+        elif snap.since_last_s is None:
             if time.monotonic() - self._started > stall:
                 level, message = WARN, "no message received yet"
             else:
@@ -260,6 +321,8 @@ class SurroundNode(Node):
             _kv("publishers", self._input_subscriptions[topic].get_publisher_count()
                 if topic in self._input_subscriptions else 0),
             _kv("publisher_nodes", ", ".join(publishers)),
+            _kv("unmatched_publishers", mismatch[0] if mismatch else 0),
+            _kv("other_type_publishers", ", ".join(other_type)),
         ] + [_kv(f"dropped[{reason}]", n) for reason, n in sorted(snap.dropped_by_reason.items())]
         return DiagnosticStatus(
             level=level,
