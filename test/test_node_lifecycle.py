@@ -466,10 +466,11 @@ def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_fo
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import CompressedImage
+    from visualization_msgs.msg import Marker, MarkerArray
 
     from surround_reid_msgs.msg import GlobalTrackArray, Tracklet, WheelKeypoint
     from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC
+    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, MARKERS_TOPIC
     from surround_reid_ros.nodes.fusion import FusionNode
     from surround_reid_ros.runtime.session import ros_context
     from surround_reid_ros.simulation.sequence import load_rig
@@ -500,18 +501,23 @@ def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_fo
         got: dict[str, list] = {"left": [], "front": []}
         listener.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC,
                                      lambda m: got[m.camera].append(list(m.tracks)), reliable_qos())
+        markers: dict[str, list] = {"left": [], "front": []}  # camera (the namespace) -> marker arrays
+        listener.create_subscription(MarkerArray, MARKERS_TOPIC,
+                                     lambda m: markers[m.markers[0].ns].append(list(m.markers)), reliable_qos())
         executor = SingleThreadedExecutor()
         for node in (fusion, listener):
             executor.add_node(node)
         try:
-            _wait(executor, lambda: fusion.publisher.get_subscription_count() >= 1, 20.0, "discovery")
+            _wait(executor, lambda: fusion.publisher.get_subscription_count() >= 1
+                  and fusion.markers.get_subscription_count() >= 1, 20.0, "discovery")
             for k in (1, 2):
                 for camera, size, count in (("left", (1280, 720), 1), ("front", (640, 360), 5)):
                     image, msg = frame(camera, k * S, size, count)
                     fusion._on_image(camera, image)
                     fusion._on_tracklets(camera, msg)
             fusion.drain()
-            _wait(executor, lambda: len(got["left"]) == 2 and len(got["front"]) == 2, 10.0, "global ids")
+            _wait(executor, lambda: len(got["left"]) == 2 and len(got["front"]) == 2 and len(markers["left"]) == 2
+                  and len(markers["front"]) == 2, 10.0, "global ids and markers")
             status = fusion.extra_statuses()[0]
             executor.shutdown()
         finally:
@@ -525,6 +531,13 @@ def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_fo
     assert int(status.level[0] if isinstance(status.level, bytes) else status.level) == 1  # WARN
     assert "front images 640x360, not the rig's 1280x720: appearance only" in status.message
     assert "4 tracklets over max_tracklets" in status.message
+    # the markers: per frame the camera's namespace cleared, then a disc and the id where the wheels stand
+    clear, disc, label = markers["left"][-1]
+    assert clear.action == Marker.DELETEALL and (disc.type, label.type) == (Marker.CYLINDER, Marker.TEXT_VIEW_FACING)
+    assert label.text == str(left[0].global_id) and disc.header.frame_id == "base_link"
+    assert (disc.pose.position.x, disc.pose.position.y) == pytest.approx((left[0].ground_position.x,
+                                                                         left[0].ground_position.y))
+    assert [m.action for m in markers["front"][-1]] == [Marker.DELETEALL]  # no ground position: nothing to show
 
 
 def test_a_second_graph_on_the_same_domain_and_namespace_is_a_warning_that_names_it() -> None:

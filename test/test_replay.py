@@ -12,7 +12,7 @@ from conftest import TRACKERS_AND_FUSION, run_cli
 from surround_reid_ros.io import messages as msgs
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
-from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, image_topic, tracklets_topic
+from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, MARKERS_TOPIC, image_topic, tracklets_topic
 
 TRACKLETS = "surround_reid_msgs/msg/TrackletArray"
 RECORDED_ID = 999  # the local id of the tracklets a bag recorded with everything already holds
@@ -128,6 +128,7 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
 
     laps: dict[str, list[tuple]] = {}  # topic (and camera) -> each frame's (stamp, ids, boxes), as recorded
     restarts: dict[str, int] = {}
+    markers = 0
     reader = open_reader(out)
     try:
         for raw in iter_raw(reader):
@@ -138,6 +139,9 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
                     if "restarts" in values and st.name.startswith("/surround_reid/"):
                         restarts[st.name] = int(values["restarts"])
                 continue
+            if raw.topic == MARKERS_TOPIC:  # the global ids drawn: recorded beside them
+                markers += 1
+                continue
             key = f"{raw.topic}:{msg.camera}"
             items = msg.tracks if raw.topic == GLOBAL_IDS_TOPIC else msg.tracklets
             ids = [t.global_id if raw.topic == GLOBAL_IDS_TOPIC else t.local_id for t in items]
@@ -147,6 +151,7 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
         reader.close()
     # three trackers, the fusion node and the sensor monitor's three cameras, once each
     assert len(restarts) == 7 and set(restarts.values()) == {1}, restarts
+    assert markers == sum(len(v) for k, v in laps.items() if k.startswith(GLOBAL_IDS_TOPIC))  # one per frame
     assert len(laps) == 6
     for key, frames in laps.items():
         assert len(frames) == 30, (key, len(frames))

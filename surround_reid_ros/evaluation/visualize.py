@@ -5,7 +5,6 @@ Colours come from the id, so one vehicle keeps its colour across cameras and fra
 
 from __future__ import annotations
 
-import colorsys
 from pathlib import Path
 
 import cv2
@@ -15,6 +14,7 @@ from surround_reid_ros.errors import BagError
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.io.images import decode_image, write_image
+from surround_reid_ros.io.markers import id_rgb
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.topics import (
     CAMERAS,
@@ -30,8 +30,8 @@ STRIP_ORDER = ("left", "front", "right")  # as the cameras sit on the car, seen 
 
 
 def id_colour(object_id: int) -> tuple[int, int, int]:
-    hue = (object_id * 0.61803398875) % 1.0
-    r, g, b = colorsys.hsv_to_rgb(hue, 0.85, 1.0)
+    """The id's colour (``io.markers.id_rgb``, as the markers show it) as OpenCV's BGR."""
+    r, g, b = id_rgb(object_id)
     return int(255 * b), int(255 * g), int(255 * r)
 
 

@@ -68,6 +68,7 @@ def tracklets_topic(cam: str) -> str:
 
 
 GLOBAL_IDS_TOPIC = "/surround_reid/global_ids"
+MARKERS_TOPIC = "/surround_reid/markers"  # the global ids on the ground, for RViz / Foxglove
 DIAGNOSTICS_TOPIC = "/diagnostics"
 CLOCK_TOPIC = "/clock"
 

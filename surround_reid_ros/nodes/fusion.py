@@ -39,16 +39,25 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import CompressedImage
+from visualization_msgs.msg import MarkerArray
 
 from surround_reid_msgs.msg import GlobalTrack, GlobalTrackArray, TrackletArray
 from surround_reid_ros.fusion.engine import CAMERA_ORDER, FusionEngine, FusionParams, OutOfOrder, TrackletInput
 from surround_reid_ros.fusion.regions import CameraRegions, regions_from_rig
 from surround_reid_ros.fusion.spatial import SpatialParams
 from surround_reid_ros.io.images import decode_image, image_size
+from surround_reid_ros.io.markers import vehicle_markers
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos
 from surround_reid_ros.io.rewind import RewindDetector, Verdict
-from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, image_topic, optical_frame, tracklets_topic
+from surround_reid_ros.io.topics import (
+    CAMERAS,
+    GLOBAL_IDS_TOPIC,
+    MARKERS_TOPIC,
+    image_topic,
+    optical_frame,
+    tracklets_topic,
+)
 from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, BadMessage, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 
@@ -113,6 +122,10 @@ class FusionNode(SurroundNode):
                   "foreign publisher) they are counted (tracklets_over_capacity) and warned of", min=1, max=4096),
         ParamSpec("image_buffer_s", 2.0, "seconds of images kept per camera for crops", min=0.1, max=30.0),
         REWIND_RESET,
+        ParamSpec("publish_markers", True, "also publish each frame's vehicles as RViz / Foxglove markers (a disc "
+                  "and the global id, coloured by it) on /surround_reid/markers, in the ground frame"),
+        ParamSpec("marker_lifetime_s", 0.5, "seconds a camera's markers stay without a new frame from it",
+                  min=0.0, max=60.0),
         ParamSpec("first_global_id", 1, "global id of the first vehicle; 0: from the wall clock (10 a second since "
                   "2026), so that a restarted fusion node's ids start above its earlier runs' and a planner never "
                   "gets an id it knows for another vehicle", min=0, max=2**32 - 1),
@@ -217,6 +230,9 @@ class FusionNode(SurroundNode):
         self.no_image = 0
         self.step_ms = 0.0
         self.publisher = self.create_publisher(GlobalTrackArray, GLOBAL_IDS_TOPIC, reliable_qos())
+        self.markers = (self.create_publisher(MarkerArray, MARKERS_TOPIC, reliable_qos())
+                        if self.params["publish_markers"] else None)
+        self.marker_lifetime_s = float(self.params["marker_lifetime_s"])
         for cam in self.cameras:
             self.subscribe_input(TrackletArray, tracklets_topic(cam), lambda m, c=cam: self._on_tracklets(c, m),
                                  qos=reliable_qos())
@@ -402,6 +418,8 @@ class FusionNode(SurroundNode):
             t.ground_position.z = 0.0 if np.isfinite(a.ground_position).all() else float("nan")
             out.tracks.append(t)
         self.publisher.publish(out)
+        if self.markers is not None:
+            self.markers.publish(vehicle_markers(camera, out.header, out.tracks, GROUND_FRAME, self.marker_lifetime_s))
 
     def extra_statuses(self) -> list[DiagnosticStatus]:
         s = self.engine.stats
