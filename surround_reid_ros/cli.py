@@ -615,8 +615,8 @@ def cmd_ablate(args: argparse.Namespace) -> int:
     else:
         from surround_reid_ros.fusion.ablation import ablate_multi_camera
         from surround_reid_ros.fusion.tuning import track_cache
+        from surround_reid_ros.geometry.rig import load_rig
         from surround_reid_ros.reid.extractor import FeatureExtractor
-        from surround_reid_ros.simulation.sequence import load_rig
         from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 
         make = siamrpn_tracker_factory(args.weights)
@@ -654,8 +654,8 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
         track_cache,
         tune_fusion,
     )
+    from surround_reid_ros.geometry.rig import load_rig
     from surround_reid_ros.reid.extractor import FeatureExtractor
-    from surround_reid_ros.simulation.sequence import load_rig
     from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
     from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 

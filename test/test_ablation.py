@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from surround_reid_ros.simulation.sequence import load_rig, simulate_sequence
+from surround_reid_ros.geometry.rig import load_rig
+from surround_reid_ros.simulation.sequence import simulate_sequence
 from surround_reid_ros.tracking.ablation import (
     PAPER_TABLE2,
     ablate_single_camera,

@@ -30,7 +30,7 @@ from surround_reid_ros.fusion.regions import (
     regions_from_rig,
 )
 from surround_reid_ros.fusion.spatial import SpatialParams, compare, lift_wheels, mahalanobis_all, to_axle_centres
-from surround_reid_ros.simulation.sequence import load_rig
+from surround_reid_ros.geometry.rig import load_rig
 
 VISIBLE = 3
 

@@ -24,8 +24,9 @@ from surround_reid_ros.fusion.tuning import (
     parse_setting,
     tune_fusion,
 )
+from surround_reid_ros.geometry.rig import load_rig
 from surround_reid_ros.reid.extractor import FeatureExtractor
-from surround_reid_ros.simulation.sequence import load_rig, simulate_sequence
+from surround_reid_ros.simulation.sequence import simulate_sequence
 from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
 from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 

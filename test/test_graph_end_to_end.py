@@ -91,8 +91,8 @@ def _offline_global_ids(bag: Path) -> list:
 
     from surround_reid_ros.fusion.engine import FusionEngine, FusionParams
     from surround_reid_ros.fusion.offline import fuse, track_bag
+    from surround_reid_ros.geometry.rig import load_rig
     from surround_reid_ros.reid.extractor import FeatureExtractor
-    from surround_reid_ros.simulation.sequence import load_rig
     from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
     from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
 

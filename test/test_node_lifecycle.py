@@ -469,11 +469,11 @@ def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_fo
     from visualization_msgs.msg import Marker, MarkerArray
 
     from surround_reid_msgs.msg import GlobalTrackArray, Tracklet, WheelKeypoint
+    from surround_reid_ros.geometry.rig import load_rig
     from surround_reid_ros.io.qos import reliable_qos
     from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, MARKERS_TOPIC
     from surround_reid_ros.nodes.fusion import FusionNode
     from surround_reid_ros.runtime.session import ros_context
-    from surround_reid_ros.simulation.sequence import load_rig
 
     rig = load_rig((1280, 720))
 

@@ -29,6 +29,7 @@ surround_reid_launch:
   ros__parameters:
     stall_timeout: 0.5
     diagnostics_period: 0.25
+    calibration_tolerance_px: 0.0  # the pattern bag's flat cameras are not the rig's fisheyes
 """
 SENSOR_TOPICS = [t for cam in CAMERAS for t in (image_topic(cam), detections_topic(cam), camera_info_topic(cam))]
 
@@ -142,3 +143,38 @@ def test_wrong_parameter_type_is_a_parameter_error() -> None:
         node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_a_camera_info_that_disagrees_with_the_rig_is_a_warning() -> None:
+    """The fusion lifts wheel points with the rig file's calibration: a camera_info from the
+    camera that puts rays elsewhere (a focal length 2 % off, another image size, a pinhole
+    model) is said, with how many pixels; the rig's own calibration as camera_info is not."""
+    from rclpy.parameter import Parameter
+
+    from surround_reid_ros.geometry.rig import load_rig
+    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
+    from surround_reid_ros.runtime.session import ros_context
+
+    rig = load_rig((1280, 720))
+    with ros_context():
+        monitor = SensorMonitor("sensor_monitor", namespace="/surround_reid",
+                                parameter_overrides=[Parameter("cameras", value=["front", "left", "right"])])
+        try:
+            for cam in ("front", "left", "right"):
+                monitor._on_camera_info(cam)(rig[cam].to_camera_info(f"{cam}_optical"))
+            off = rig["left"].to_camera_info("left_optical")
+            off.k[0] *= 1.02
+            off.k[4] *= 1.02
+            monitor._on_camera_info("left")(off)
+            small = rig["right"].to_camera_info("right_optical")
+            small.width, small.height = 640, 360
+            monitor._on_camera_info("right")(small)
+            statuses = {st.hardware_id: st for st in monitor.extra_statuses()}
+        finally:
+            monitor.destroy_node()
+    front, left, right = (statuses[c] for c in ("front", "left", "right"))
+    values = {kv.key: kv.value for kv in front.values}
+    assert float(values["calibration_px"]) < 0.5 and "camera_info" not in front.message, front.message
+    assert int(left.level[0] if isinstance(left.level, bytes) else left.level) == 1
+    assert "camera_info puts rays up to 14.9 px from where the rig's calibration does" in left.message, left.message
+    assert "camera_info's lens (640x360) does not see what the rig's (1280x720) sees" in right.message, right.message

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surround_reid_ros.geometry.rig import Rig
+from surround_reid_ros.geometry.rig import Rig, load_rig
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.paths import params_dir, repo_root
@@ -18,7 +18,7 @@ from surround_reid_ros.simulation.detector import DetectorParams, SimulatedDetec
 from surround_reid_ros.simulation.ground_truth import VIS_VISIBLE, ObjectTruth, TruthExtractor, WheelPoint
 from surround_reid_ros.simulation.lighting import Lighting
 from surround_reid_ros.simulation.raster import FisheyeRasterizer, SceneObject
-from surround_reid_ros.simulation.sequence import load_rig, simulate_sequence
+from surround_reid_ros.simulation.sequence import simulate_sequence
 from surround_reid_ros.simulation.vehicles import BodyType, VehicleAppearance, VehicleStyle
 from surround_reid_ros.simulation.world import SCENARIOS, make_world, rot_z
 

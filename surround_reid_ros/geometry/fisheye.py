@@ -20,6 +20,7 @@ axle). Extrinsics map camera to vehicle: p_vehicle = R @ p_camera + t.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -297,3 +298,23 @@ class FisheyeCamera:
         steps = np.array([[0.5, 0.0], [0.0, 0.5]])
         moved = self.pixel_to_ground(np.stack([uv + steps[:, None], uv - steps[:, None]]))[..., :2]  # (2, 2, N, 2)
         return np.moveaxis(moved[0] - moved[1], 0, -1)  # (N, 2 ground, 2 pixel axes)
+
+
+def lens_disagreement_px(camera: FisheyeCamera, other: FisheyeIntrinsics, grid: tuple[int, int] = (32, 18)) -> float:
+    """How far apart two lens models put the same rays, in pixels: over a grid of ``camera``'s
+    pixels inside its lens, each pixel's ray projected through ``other``, the largest distance
+    from where it started (inf when the image sizes differ, or when the other lens does not see
+    a ray this one does). A camera_info that came with the images, against the rig's calibration:
+    the ground points come from the rig, so a disagreement of pixels is one of metres far out."""
+    if (other.width, other.height) != (camera.width, camera.height):
+        return math.inf
+    u, v = np.meshgrid(np.linspace(0.0, camera.width - 1.0, grid[0]), np.linspace(0.0, camera.height - 1.0, grid[1]))
+    uv = np.stack([u.ravel(), v.ravel()], axis=-1)
+    rays = camera.pixel_to_ray(uv)
+    inside = np.isfinite(rays).all(axis=1)
+    if not inside.any():
+        return math.inf
+    uv_other, in_lens = camera.with_intrinsics(other).project_camera(rays[inside])
+    if not in_lens.all():
+        return math.inf
+    return float(np.max(np.linalg.norm(uv_other - uv[inside], axis=1)))

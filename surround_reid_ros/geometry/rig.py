@@ -20,6 +20,7 @@ import yaml
 
 from surround_reid_ros.geometry.fisheye import FisheyeCamera, FisheyeIntrinsics, quaternion_xyzw_to_matrix
 from surround_reid_ros.io.yaml_file import read_yaml
+from surround_reid_ros.paths import params_dir
 
 WOODSCAPE_NAMES = {"FV": "front", "MVL": "left", "MVR": "right", "RV": "rear"}
 
@@ -119,3 +120,19 @@ def write_rig_yaml_from_woodscape(
     out = Path(out)
     out.write_text(header + text)
     return out
+
+
+def load_rig(size: tuple[int, int]) -> Rig:
+    """The WoodScape rig at ``size``: a shipped rig file, else a centred crop of the calibrated image."""
+    shipped = params_dir() / f"rig_woodscape_{size[0]}x{size[1]}.yaml"
+    if shipped.exists():
+        return Rig.from_yaml(shipped)
+    full = Rig.from_yaml(params_dir() / "rig_woodscape_1280x966.yaml")
+    w, h = size
+    cams = {}
+    for name, cam in full.cameras.items():
+        intr = cam.intrinsics
+        if w > intr.width or h > intr.height:
+            raise ValueError(f"image size {w}x{h} is larger than the calibrated {intr.width}x{intr.height}")
+        cams[name] = cam.with_intrinsics(intr.cropped((intr.width - w) // 2, (intr.height - h) // 2, w, h))
+    return Rig(full.name, cams)

@@ -183,8 +183,7 @@ class FusionNode(SurroundNode):
         super().__init__(node_name, **kwargs)
         import torch
 
-        from surround_reid_ros.geometry.rig import Rig
-        from surround_reid_ros.simulation.sequence import load_rig
+        from surround_reid_ros.geometry.rig import Rig, load_rig
 
         rig_file = str(self.params["rig_file"])
         rig = Rig.from_yaml(rig_file) if rig_file else load_rig((1280, 720))

@@ -5,7 +5,8 @@ Per camera it subscribes the compressed image, camera_info and detections
 /diagnostics: input rates and drops (node base), stamp sync (matched / unmatched /
 late), stamps going backwards, stamp age against the node clock (sim time during
 replay), undecodable images and unusable detections (NaN boxes, boxes outside
-the image). It publishes nothing else: it is the graph's front-line health check. A camera
+the image), each camera_info against the rig's calibration (``rig_file``: the one the fusion
+projects with). It publishes nothing else: it is the graph's front-line health check. A camera
 whose image and detection stamps both go back (a bag played again or looped) is paired afresh
 (``rewind_reset_s``, io.rewind) and counted as a restart, not as late stamps from then on.
 """
@@ -21,6 +22,8 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray
+from surround_reid_ros.geometry.fisheye import FisheyeCamera, lens_disagreement_px
+from surround_reid_ros.geometry.rig import Rig, load_rig
 from surround_reid_ros.io.images import image_size
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.rewind import RewindingSync
@@ -61,6 +64,9 @@ class CameraHealth:
     last_age_s: float | None = None
     size_mismatch: int = 0  # images whose size is not camera_info's
     last_size: tuple[int, int] | None = None  # of the last such image
+    calibration_key: tuple | None = None  # the camera_info last compared with the rig
+    calibration_px: float | None = None  # how far its lens and the rig's put the same rays apart
+    calibration_problem: str = ""  # why it does not match the rig ("" when it does)
 
     def observe_stamp(self, kind: str, stamp: int) -> None:
         previous = self.last_stamp.get(kind)
@@ -78,12 +84,20 @@ class SensorMonitor(SurroundNode):
         ParamSpec("sync_queue_size", 30, "messages kept per topic while waiting for a stamp partner",
                   min=1, max=1000),
         REWIND_RESET,
+        ParamSpec("rig_file", "", "the rig the fusion projects with (its rig_file): each camera_info is compared "
+                  "with its calibration; empty: the shipped WoodScape rig at 1280x720"),
+        ParamSpec("calibration_tolerance_px", 2.0, "camera_info whose lens puts rays more than this many pixels "
+                  "from where the rig's does is a WARN (the fit of the rig's lens to camera_info's model is within "
+                  "0.5 px; 0: no comparison)", min=0.0),
     )
 
     def __init__(self, node_name: str = "sensor_monitor", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         queue = int(self.params["sync_queue_size"])
         rewind_ns, silent_s = int(float(self.params["rewind_reset_s"]) * 1e9), float(self.params["stall_timeout"])
+        rig_file = str(self.params["rig_file"])
+        self.rig = Rig.from_yaml(rig_file) if rig_file else load_rig((1280, 720))
+        self.calibration_tolerance_px = float(self.params["calibration_tolerance_px"])
         self.cameras: dict[str, CameraHealth] = {}
         for cam in self.params["cameras"]:  # type: ignore[union-attr]
             self.cameras[cam] = CameraHealth(RewindingSync(("image", "detections"), queue, rewind_ns, silent_s))
@@ -132,8 +146,38 @@ class SensorMonitor(SurroundNode):
             if msg.width <= 0 or msg.height <= 0:
                 raise BadMessage(f"camera_info without image size: {msg.width}x{msg.height}")
             health.width, health.height = int(msg.width), int(msg.height)
+            key = (msg.width, msg.height, msg.distortion_model, tuple(msg.k), tuple(msg.d))
+            if (key != health.calibration_key and cam in self.rig.names
+                    and self.calibration_tolerance_px > 0):  # a new calibration: compare it once
+                health.calibration_key = key
+                self._compare_calibration(cam, health, msg)
 
         return callback
+
+    def _compare_calibration(self, cam: str, health: CameraHealth, msg: CameraInfo) -> None:
+        """camera_info against the rig's calibration of the camera: the fusion lifts the wheel
+        points with the rig's, so a camera whose calibration changed (or a rig file of another
+        car) puts every ground point off, by metres far out, without a word."""
+        rig_cam = self.rig[cam]
+        try:
+            lens = FisheyeCamera.from_camera_info(msg, (rig_cam.rotation, rig_cam.translation)).intrinsics
+        except ValueError as exc:  # not a fisheye model
+            health.calibration_px, health.calibration_problem = math.inf, str(exc)
+        else:
+            px = lens_disagreement_px(rig_cam, lens)
+            health.calibration_px = px
+            if not math.isfinite(px):
+                health.calibration_problem = (f"camera_info's lens ({msg.width}x{msg.height}) does not see what the "
+                                              f"rig's ({rig_cam.width}x{rig_cam.height}) sees")
+            elif px > self.calibration_tolerance_px:
+                tolerance = self.calibration_tolerance_px
+                health.calibration_problem = (f"camera_info puts rays up to {px:.1f} px from where the rig's "
+                                              f"calibration does (calibration_tolerance_px {tolerance:g})")
+            else:
+                health.calibration_problem = ""
+        if health.calibration_problem:
+            self.get_logger().warning(f"{cam}: {health.calibration_problem}: the fusion's ground points come from the "
+                                      "rig file (rig_file), so they are off by as much")
 
     def extra_statuses(self) -> list[DiagnosticStatus]:
         statuses = []
@@ -148,6 +192,8 @@ class SensorMonitor(SurroundNode):
             if h.size_mismatch:
                 w, ht = h.last_size or (0, 0)
                 problems.append(f"{h.size_mismatch} image(s) of {w}x{ht}, not camera_info's {h.width}x{h.height}")
+            if h.calibration_problem:
+                problems.append(h.calibration_problem)
             if sync.unmatched or sync.late:
                 problems.append(f"{sync.unmatched} unmatched, {sync.late} late image/detection stamps")
             values = [
@@ -160,6 +206,7 @@ class SensorMonitor(SurroundNode):
                 KeyValue(key="stamp_age_s", value="nan" if h.last_age_s is None else f"{h.last_age_s:.3f}"),
                 KeyValue(key="image_size", value=f"{h.width}x{h.height}" if h.width else "unknown"),
                 KeyValue(key="image_size_mismatch", value=str(h.size_mismatch)),
+                KeyValue(key="calibration_px", value="nan" if h.calibration_px is None else f"{h.calibration_px:.2f}"),
             ]
             statuses.append(
                 DiagnosticStatus(

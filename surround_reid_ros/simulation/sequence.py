@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from surround_reid_ros.geometry import FisheyeCamera
-from surround_reid_ros.geometry.rig import Rig
+from surround_reid_ros.geometry.rig import load_rig
 from surround_reid_ros.io import messages as msgs
 from surround_reid_ros.io.bag import BagWriter
 from surround_reid_ros.io.pattern_bag import BASE_STAMP_NS
@@ -29,7 +29,6 @@ from surround_reid_ros.io.topics import (
     lookup,
     optical_frame,
 )
-from surround_reid_ros.paths import params_dir
 from surround_reid_ros.simulation.detector import DetectorParams, SimulatedDetector
 from surround_reid_ros.simulation.ground_truth import ObjectTruth, TruthExtractor
 from surround_reid_ros.simulation.raster import FisheyeRasterizer
@@ -39,22 +38,6 @@ from surround_reid_ros.simulation.world import EGO_ID, World, ego_scene_object, 
 
 CAMERA_ORDER = ("front", "left", "right")
 STAGES = ("sky+road", "vehicles+scenery", "truth+detector", "sensor", "jpeg")
-
-
-def load_rig(size: tuple[int, int]) -> Rig:
-    """The WoodScape rig at ``size``: a shipped rig file, else a centred crop of the calibrated image."""
-    shipped = params_dir() / f"rig_woodscape_{size[0]}x{size[1]}.yaml"
-    if shipped.exists():
-        return Rig.from_yaml(shipped)
-    full = Rig.from_yaml(params_dir() / "rig_woodscape_1280x966.yaml")
-    w, h = size
-    cams = {}
-    for name, cam in full.cameras.items():
-        intr = cam.intrinsics
-        if w > intr.width or h > intr.height:
-            raise ValueError(f"image size {w}x{h} is larger than the calibrated {intr.width}x{intr.height}")
-        cams[name] = cam.with_intrinsics(intr.cropped((intr.width - w) // 2, (intr.height - h) // 2, w, h))
-    return Rig(full.name, cams)
 
 
 @dataclass
