@@ -171,11 +171,13 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     from surround_reid_ros.paths import default_params_file
-    from surround_reid_ros.runtime.graph import load_graph
+    from surround_reid_ros.runtime.graph import load_graph, shared_parameter_conflicts
     from surround_reid_ros.runtime.launcher import launch_in_process, launch_processes
     from surround_reid_ros.runtime.session import StopFlag
 
     graph = load_graph(args.params or default_params_file())
+    for line in shared_parameter_conflicts(graph):
+        print(f"launch: warning: {line}", file=sys.stderr, flush=True)
     stop = StopFlag()
     stop.install()
     if args.respawn and not args.processes:

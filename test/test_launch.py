@@ -223,3 +223,24 @@ def test_status_prints_what_the_running_graph_says_and_checks_its_worst_level(ba
     assert data["nodes"] == ["/test/monitor"] and data["worst_level"] == "WARN"
     process = next(s for s in data["statuses"] if s["name"] == "/test/monitor: process")
     assert process["level"] == "OK" and int(process["values"]["pid"]) > 0
+
+
+def test_nodes_that_must_share_the_rig_are_warned_of_when_they_do_not(tmp_path: Path) -> None:
+    """The fusion projects with its rig_file, the sensor monitor checks camera_info against its
+    own: given two different rigs, launch says so before it starts (one line naming both); a
+    wildcard section gives every node that does not set its own."""
+    from surround_reid_ros.paths import default_params_file
+    from surround_reid_ros.runtime.graph import load_graph, shared_parameter_conflicts
+
+    shipped = default_params_file().read_text()
+    assert shared_parameter_conflicts(load_graph(default_params_file())) == []
+    other = str((Path.cwd() / "other_car.yaml").resolve())
+    params = tmp_path / "graph.yaml"
+    params.write_text(shipped.replace("/surround_reid/fusion:\n  ros__parameters:\n",
+                                      "/surround_reid/fusion:\n  ros__parameters:\n    rig_file: other_car.yaml\n"))
+    (line,) = shared_parameter_conflicts(load_graph(params))
+    assert line == (f"params file {params.resolve()}: the nodes do not agree on rig_file: "
+                    f"/surround_reid/sensor_monitor '' (the shipped default), /surround_reid/fusion '{other}'"), line
+    params.write_text(shipped.replace('    rig_file: ""  ', "    rig_file: other_car.yaml  ")
+                      + "/**:\n  ros__parameters:\n    rig_file: other_car.yaml\n")
+    assert shared_parameter_conflicts(load_graph(params)) == []  # the monitor's own and the wildcard agree

@@ -142,3 +142,39 @@ def load_graph(path: str | Path) -> GraphSpec:
     if len({e.fqn for e in entries}) != len(entries):
         raise ParameterError(f"params file {path}: two nodes share one name")
     return GraphSpec(params_file=path.resolve(), nodes=tuple(entries))
+
+
+SHARED_PARAMETERS = ("rig_file",)  # what every node that takes them must be given alike
+
+
+def shared_parameter_conflicts(graph: GraphSpec) -> list[str]:
+    """Parameters that several nodes of the graph take and must agree on (the rig the fusion
+    projects with and the one the sensor monitor checks camera_info against), where the params
+    file gives them different values: one line each, naming every node's value."""
+    from surround_reid_ros.nodes.registry import resolve
+
+    data = load_params_yaml(graph.params_file)
+
+    def value_of(entry: NodeEntry, name: str, default: object) -> object:
+        for key in (entry.fqn, entry.fqn.lstrip("/"), entry.name, "/**"):  # the node's own section first
+            section = (data.get(key) or {}).get("ros__parameters") or {}
+            if name in section:
+                return section[name]
+        return default
+
+    lines = []
+    for name in SHARED_PARAMETERS:
+        values: dict[str, object] = {}
+        for entry in graph.nodes:
+            try:
+                spec = next((s for s in getattr(resolve(entry.type), "PARAMETERS", ()) if s.name == name), None)
+            except LookupError:
+                continue
+            if spec is not None:
+                value = value_of(entry, name, spec.default)
+                values[entry.fqn] = str(Path(value).resolve()) if isinstance(value, str) and value else value
+        if len(set(map(repr, values.values()))) > 1:
+            said = ", ".join(f"{node} {value!r}" if value != "" else f"{node} '' (the shipped default)"
+                             for node, value in values.items())
+            lines.append(f"params file {graph.params_file}: the nodes do not agree on {name}: {said}")
+    return lines
