@@ -265,25 +265,32 @@ class SurroundNode(Node):
     def _input_publishers(self, topic: str) -> list[str]:
         """The nodes publishing ``topic`` in this input's type (fully qualified names; a player or
         another graph too)."""
-        want = self._input_types.get(topic)
-        return sorted(_node_of(i) for i in self.get_publishers_info_by_topic(topic)
-                      if want is None or i.topic_type == want)
+        return self._publishers_by_type(topic)[0]
 
     def _other_type_publishers(self, topic: str) -> list[str]:
         """Publishers on ``topic`` of another type than this input's ('node (type)'): DDS never
         matches them, and Fast DDS reports no event for it."""
+        return self._publishers_by_type(topic)[1]
+
+    def _publishers_by_type(self, topic: str) -> tuple[list[str], list[str]]:
+        """(publishers of the input's type, 'node (type)' of those of another), from one look at
+        the ROS graph."""
         want = self._input_types.get(topic)
-        return sorted(f"{_node_of(i)} ({i.topic_type})"
-                      for i in self.get_publishers_info_by_topic(topic) if want is not None and i.topic_type != want)
+        same, other = [], []
+        for info in self.get_publishers_info_by_topic(topic):
+            if want is None or info.topic_type == want:
+                same.append(_node_of(info))
+            else:
+                other.append(f"{_node_of(info)} ({info.topic_type})")
+        return sorted(same), sorted(other)
 
     def input_status(self, topic: str, snap: InputSnapshot) -> DiagnosticStatus:
         stall = float(self.params["stall_timeout"])
         level, message = OK, "ok"
-        publishers = self._input_publishers(topic)
+        publishers, other_type = self._publishers_by_type(topic)
         mismatch = self._mismatched.get(topic)
         unmatched = (mismatch is not None and (snap.since_last_s is None
                                                or time.monotonic() - snap.since_last_s < mismatch[2]))
-        other_type = self._other_type_publishers(topic)
         if unmatched:  # nothing has come since a publisher that cannot be matched appeared
             level, message = WARN, (f"{mismatch[0]} publisher(s) cannot be matched: {mismatch[1]}; their messages "
                                     "never arrive")
