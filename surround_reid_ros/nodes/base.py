@@ -306,7 +306,8 @@ class SurroundNode(Node):
             level, message = WARN, f"silent for {snap.since_last_s:.1f} s"
         elif len(publishers) > 1:  # two graphs (or a graph and a player of its outputs) on one domain and namespace
             level, message = WARN, (f"{len(publishers)} publishers ({', '.join(publishers)}), one expected: another "
-                                    f"graph or player on ROS_DOMAIN_ID {self._domain()}? Their messages mix")
+                                    f"graph or player on ROS_DOMAIN_ID {self._domain()}? Their messages mix (a "
+                                    "killed node's stay in discovery until its lease ends)")
             self.warn_throttled(f"publishers:{topic}", f"{topic}: {message}", period_s=30.0)
         elif snap.missing_share_window > float(self.params["missing_warn_share"]):
             level, message = WARN, (f"{100 * snap.missing_share_window:.0f} % of the messages missing between "
