@@ -218,11 +218,14 @@ def cmd_status(args: argparse.Namespace) -> int:
     from surround_reid_ros.runtime.status import (
         DISCOVERY_S,
         NOTHING_HEARD,
+        check_json_path,
         format_status,
         listen,
         write_status_json,
     )
 
+    if args.json:
+        check_json_path(args.json)  # before listening, not after a --watch
     stop = StopFlag()
     stop.install()
     with ros_context():
@@ -232,19 +235,21 @@ def cmd_status(args: argparse.Namespace) -> int:
         try:
             while True:
                 status = listen(node, args.seconds, stop.is_set)
-                if stop.is_set() and not status.statuses:
-                    return 130
-                print(format_status(status, every=args.all), flush=True)
+                if status.statuses or not stop.is_set():
+                    print(format_status(status, every=args.all), flush=True)
                 if not args.watch or stop.is_set():
                     break
         finally:
             node.destroy_node()
     if args.json:
         write_status_json(status, args.json)
+    if stop.is_set() and not args.watch:
+        return 130  # interrupted: what was heard so far is printed
     if not status.statuses:
-        print(f"status: no /diagnostics on ROS_DOMAIN_ID {status.domain} (none published in "
-              f"{max(args.seconds, DISCOVERY_S):g} s): no node of this package runs on this domain, or discovery is "
-              "blocked", file=sys.stderr)
+        if not stop.is_set():
+            print(f"status: no /diagnostics on ROS_DOMAIN_ID {status.domain} (none published in "
+                  f"{max(args.seconds, DISCOVERY_S):g} s): no node of this package runs on this domain, or "
+                  "discovery is blocked", file=sys.stderr)
         return NOTHING_HEARD
     return min(status.worst(), 2) if args.check else 0
 

@@ -244,3 +244,10 @@ def test_nodes_that_must_share_the_rig_are_warned_of_when_they_do_not(tmp_path: 
     params.write_text(shipped.replace('    rig_file: ""  ', "    rig_file: other_car.yaml  ")
                       + "/**:\n  ros__parameters:\n    rig_file: other_car.yaml\n")
     assert shared_parameter_conflicts(load_graph(params)) == []  # the monitor's own and the wildcard agree
+    # as rcl reads a params file: wildcard keys apply, a later section overrides, a bare name is /name
+    for extra, conflict in (("/**/fusion", True), ("/surround_reid/f*", True), ("fusion", False), ("/*", False)):
+        params.write_text(shipped + f"{extra}:\n  ros__parameters:\n    rig_file: other_car.yaml\n")
+        assert bool(shared_parameter_conflicts(load_graph(params))) == conflict, extra
+    params.write_text(shipped.replace("    nodes: [", "    nodes: [odd, ").replace(
+        "    fusion:\n      type: fusion\n", "    fusion:\n      type: fusion\n    odd:\n      type: ':Foo'\n"))
+    assert shared_parameter_conflicts(load_graph(params)) == []  # a node type that does not load: the launch says so

@@ -96,7 +96,11 @@ def from_bag_qos(qos: Qos) -> QoSProfile:
 def message_class(msgtype: str) -> Any:
     """The rclpy message class of ``pkg/msg/Name`` (imports ``pkg.msg``)."""
     parts = msgtype.split("/")
-    if len(parts) != 3 or parts[1] != "msg":
+    if (len(parts) != 3 or parts[1] != "msg" or not all(p.isidentifier() for p in parts)
+            or parts[2].startswith("_")):
         raise ValueError(f"not a message type name: {msgtype!r}")
     module = importlib.import_module(f"{parts[0]}.msg")
-    return getattr(module, parts[2])
+    cls = getattr(module, parts[2])
+    if not (isinstance(cls, type) and hasattr(cls, "_TYPE_SUPPORT")):
+        raise ValueError(f"{msgtype} is not a message class")
+    return cls

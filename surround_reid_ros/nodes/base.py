@@ -26,7 +26,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
-from surround_reid_ros.errors import ParameterError
+from surround_reid_ros.errors import ParameterError, first_line
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos, sensor_qos
 from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
@@ -145,6 +145,17 @@ class SurroundNode(Node):
                 raise ParameterError(f"{where}: parameter '{spec.name}': {reason}")
             values[spec.name] = value
         return values
+
+    def rig_parameter(self, name: str = "rig_file") -> Any:
+        """The rig a ``rig_file`` parameter names (empty: the shipped WoodScape rig at 1280x720);
+        a file that is missing or is not a rig file is one clear ParameterError, not a traceback."""
+        from surround_reid_ros.geometry.rig import Rig, load_rig
+
+        path = str(self.params[name])
+        try:
+            return Rig.from_yaml(path) if path else load_rig((1280, 720))
+        except (ValueError, OSError) as exc:
+            raise ParameterError(f"{self.get_fully_qualified_name()}: parameter '{name}': {first_line(exc)}") from None
 
     def _warn_unknown_parameters(self) -> list[str]:
         """Parameters given to the node (params file, ``-p``) that it does not declare: rclpy drops

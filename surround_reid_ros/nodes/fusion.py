@@ -183,10 +183,7 @@ class FusionNode(SurroundNode):
         super().__init__(node_name, **kwargs)
         import torch
 
-        from surround_reid_ros.geometry.rig import Rig, load_rig
-
-        rig_file = str(self.params["rig_file"])
-        rig = Rig.from_yaml(rig_file) if rig_file else load_rig((1280, 720))
+        rig = self.rig_parameter()
         self.cameras = [str(c) for c in self.params["cameras"]]
         for c in self.cameras:
             if c not in rig.names:

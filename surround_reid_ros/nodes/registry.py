@@ -23,10 +23,12 @@ def resolve(node_type: str) -> Any:
         known = ", ".join(sorted(NODE_TYPES))
         raise LookupError(f"unknown node type {node_type!r} (known: {known}, or give module:Class)")
     module_name, _, class_name = target.partition(":")
+    if not module_name or module_name.startswith(".") or not class_name:
+        raise LookupError(f"node type {node_type!r}: give an absolute module:Class path")
     try:
         module = importlib.import_module(module_name)
         cls = getattr(module, class_name)
-    except (ImportError, AttributeError) as exc:
+    except (ImportError, AttributeError, ValueError, TypeError) as exc:
         raise LookupError(f"cannot load node type {node_type!r}: {exc}") from None
     from rclpy.node import Node
 

@@ -23,7 +23,6 @@ from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray
 from surround_reid_ros.geometry.fisheye import FisheyeCamera, lens_disagreement_px
-from surround_reid_ros.geometry.rig import Rig, load_rig
 from surround_reid_ros.io.images import image_size
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.rewind import RewindingSync
@@ -95,8 +94,7 @@ class SensorMonitor(SurroundNode):
         super().__init__(node_name, **kwargs)
         queue = int(self.params["sync_queue_size"])
         rewind_ns, silent_s = int(float(self.params["rewind_reset_s"]) * 1e9), float(self.params["stall_timeout"])
-        rig_file = str(self.params["rig_file"])
-        self.rig = Rig.from_yaml(rig_file) if rig_file else load_rig((1280, 720))
+        self.rig = self.rig_parameter()
         self.calibration_tolerance_px = float(self.params["calibration_tolerance_px"])
         self.cameras: dict[str, CameraHealth] = {}
         for cam in self.params["cameras"]:  # type: ignore[union-attr]

@@ -16,6 +16,7 @@ A params file is an ordinary ROS 2 parameter file. Besides each node's own
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -101,11 +102,34 @@ def network_threads(graph: GraphSpec, cpus: int | None = None) -> dict[str, int]
     data = load_params_yaml(graph.params_file)
 
     def sets_threads(entry: NodeEntry) -> bool:
-        return any("threads" in ((data.get(key) or {}).get("ros__parameters") or {})
-                   for key in (entry.fqn, entry.name, "/**"))
+        return "threads" in node_parameters(data, entry.fqn)
 
     share = max(1, (cpus or usable_cpus()) // len(networks))
     return {e.fqn: share for e in networks if not sets_threads(e)}
+
+
+def section_applies(key: str, fqn: str) -> bool:
+    """Whether the params file section ``key`` sets the parameters of the node ``fqn``, as rcl
+    reads a params file: a key is a fully qualified node name ('/' put in front of a relative
+    one), '*' matches one name token or part of one, '**' any number of tokens."""
+    tokens = (key if key.startswith("/") else "/" + key).strip("/").split("/")
+    pattern = ""
+    for token in tokens:
+        if token == "**":
+            pattern += "(?:/[^/]+)*"
+        else:
+            pattern += "/" + "[^/]*".join(re.escape(part) for part in token.split("*"))
+    return re.fullmatch(pattern, fqn) is not None
+
+
+def node_parameters(data: dict, fqn: str) -> dict:
+    """The parameters a params file gives the node ``fqn``: every section that applies, in file
+    order, a later one overriding an earlier (as rcl applies them)."""
+    merged: dict = {}
+    for key, section in data.items():
+        if key != LAUNCH_SECTION and isinstance(key, str) and section_applies(key, fqn):
+            merged.update((section or {}).get("ros__parameters") or {})
+    return merged
 
 
 def load_params_yaml(path: str | Path) -> dict:
@@ -155,13 +179,6 @@ def shared_parameter_conflicts(graph: GraphSpec) -> list[str]:
 
     data = load_params_yaml(graph.params_file)
 
-    def value_of(entry: NodeEntry, name: str, default: object) -> object:
-        for key in (entry.fqn, entry.fqn.lstrip("/"), entry.name, "/**"):  # the node's own section first
-            section = (data.get(key) or {}).get("ros__parameters") or {}
-            if name in section:
-                return section[name]
-        return default
-
     lines = []
     for name in SHARED_PARAMETERS:
         values: dict[str, object] = {}
@@ -170,9 +187,13 @@ def shared_parameter_conflicts(graph: GraphSpec) -> list[str]:
                 spec = next((s for s in getattr(resolve(entry.type), "PARAMETERS", ()) if s.name == name), None)
             except LookupError:
                 continue
-            if spec is not None:
-                value = value_of(entry, name, spec.default)
-                values[entry.fqn] = str(Path(value).resolve()) if isinstance(value, str) and value else value
+            value = node_parameters(data, entry.fqn).get(name, spec.default if spec is not None else None)
+            if spec is None or not isinstance(value, str):  # a value of the wrong type: the node itself says so
+                continue
+            try:
+                values[entry.fqn] = str(Path(value).resolve()) if value else value
+            except (ValueError, OSError):  # a path that cannot be (a NUL byte): compared as written
+                values[entry.fqn] = value
         if len(set(map(repr, values.values()))) > 1:
             said = ", ".join(f"{node} {value!r}" if value != "" else f"{node} '' (the shipped default)"
                              for node, value in values.items())

@@ -6,6 +6,10 @@ rqt_robot_monitor to read them, so this listens for a few seconds and prints a n
 summary (the worst level and every status that is not OK), the inputs' rates and losses, and
 the nodes that discovery shows but that publish no diagnostics; ``--check`` turns the worst
 level into the exit status, for scripts and health checks.
+
+Two graphs on one domain have nodes of the same names: each of this package's diagnostics
+messages carries its node's process status (its pid), so statuses are kept apart by the
+process that sent them, and the nodes that report from more than one process are said.
 """
 
 from __future__ import annotations
@@ -17,17 +21,28 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from surround_reid_ros.errors import UserError
 from surround_reid_ros.io.diagnostics import INPUT_INFIX, PROCESS_SUFFIX
 from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
 
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 DISCOVERY_S = 5.0  # how long a listener waits to discover a first /diagnostics publisher (a loaded machine)
 NOTHING_HEARD = 3  # exit status when no node answered (as monitoring plugins say "unknown")
+TEXT_MAX = 300  # characters of a status message shown in a table
+
+
+def level_name(level: int) -> str:
+    return LEVELS.get(level, f"level {level}")
+
+
+def _one_line(text: str) -> str:
+    text = " / ".join(part.strip() for part in str(text).splitlines() if part.strip())
+    return text if len(text) <= TEXT_MAX else text[: TEXT_MAX - 3] + "..."
 
 
 @dataclass(frozen=True)
 class LiveStatus:
-    """One status as last received: its level, message and values."""
+    """One status as last received: its level, message and values, and the process that sent it."""
 
     name: str
     level: int
@@ -35,6 +50,7 @@ class LiveStatus:
     hardware_id: str
     values: dict[str, str]
     age_s: float  # seconds since it was received, when the listening ended
+    source: str = ""  # pid of the sending node's process (its process status), "" when it sent none
 
     @property
     def node(self) -> str:
@@ -51,56 +67,84 @@ class GraphStatus:
     """The statuses heard in a listening window, and what discovery showed meanwhile."""
 
     domain: str
-    seconds: float
-    statuses: dict[str, LiveStatus] = field(default_factory=dict)
+    seconds: float  # how long it listened
+    statuses: dict[tuple[str, str], LiveStatus] = field(default_factory=dict)  # (source, name) -> status
     graph_nodes: list[str] = field(default_factory=list)  # every node discovery shows, this listener left out
+    diagnostics_publishers: list[str] = field(default_factory=list)  # the nodes that publish /diagnostics
+    interrupted: bool = False  # Ctrl-C ended the listening early
+
+    def reporters(self) -> list[tuple[str, str]]:
+        """(node, source) of every node heard, sorted."""
+        return sorted({(s.node, s.source) for s in self.statuses.values()})
 
     def nodes(self) -> list[str]:
-        """The nodes that published /diagnostics, sorted."""
-        return sorted({s.node for s in self.statuses.values()})
+        """The names of the nodes that published /diagnostics, sorted."""
+        return sorted({node for node, _ in self.reporters()})
+
+    def namesakes(self) -> dict[str, list[str]]:
+        """Node names heard from more than one process -> those processes' pids: two graphs."""
+        sources: dict[str, list[str]] = {}
+        for node, source in self.reporters():
+            sources.setdefault(node, []).append(source)
+        return {node: pids for node, pids in sources.items() if len(pids) > 1}
 
     def silent_nodes(self) -> list[str]:
-        """Nodes in the graph that published no /diagnostics (players, recorders, other packages)."""
-        reporting = set(self.nodes())
-        return [n for n in self.graph_nodes if n not in reporting]
+        """Nodes in the graph that publish no /diagnostics (players, recorders, other packages)."""
+        publishing = set(self.diagnostics_publishers) | set(self.nodes())
+        return [n for n in self.graph_nodes if n not in publishing]
 
-    def worst(self, node: str | None = None) -> int:
-        levels = [s.level for s in self.statuses.values() if node is None or s.node == node]
+    def worst(self, node: str | None = None, source: str | None = None) -> int:
+        levels = [s.level for s in self.statuses.values()
+                  if (node is None or s.node == node) and (source is None or s.source == source)]
         return max(levels, default=0)
 
     def to_json(self) -> dict:
-        return {"domain": self.domain, "seconds": self.seconds, "nodes": self.nodes(),
-                "nodes_without_diagnostics": self.silent_nodes(), "worst_level": LEVELS.get(self.worst(), "?"),
-                "statuses": [{"name": s.name, "level": LEVELS.get(s.level, str(s.level)), "message": s.message,
-                              "hardware_id": s.hardware_id, "age_s": round(s.age_s, 3), "values": s.values}
-                             for s in sorted(self.statuses.values(), key=lambda s: s.name)]}
+        return {"domain": self.domain, "seconds": round(self.seconds, 3), "nodes": self.nodes(),
+                "reported_from_several_processes": self.namesakes(),
+                "nodes_without_diagnostics": self.silent_nodes(),
+                "worst_level": level_name(self.worst()) if self.statuses else None,
+                "statuses": [{"name": s.name, "level": level_name(s.level), "message": s.message,
+                              "hardware_id": s.hardware_id, "pid": s.source, "age_s": round(s.age_s, 3),
+                              "values": s.values}
+                             for s in sorted(self.statuses.values(), key=lambda s: (s.name, s.source))]}
 
 
 def _level(raw: object) -> int:
     return int(raw[0]) if isinstance(raw, bytes | bytearray) else int(raw)  # rclpy gives byte-typed fields as bytes
 
 
+def _source_of(array) -> str:
+    """The pid in the array's process status (this package's nodes send one in every array)."""
+    for st in array.status:
+        if st.name.endswith(PROCESS_SUFFIX):
+            for kv in st.values:
+                if kv.key == "pid":
+                    return kv.value
+    return ""
+
+
 def listen(node, seconds: float, stop: Callable[[], bool] = lambda: False) -> GraphStatus:
     """Spin ``node`` (in no other executor) for ``seconds`` from the moment a first /diagnostics
     publisher is discovered (up to DISCOVERY_S, or ``seconds`` if longer, when none is), keeping
-    the last of every status, and the graph's nodes as discovery shows them at the end."""
+    the last of every status per sending process, and the graph's nodes as discovery shows them
+    at the end."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
 
     from surround_reid_ros.io.qos import reliable_qos
 
-    heard: dict[str, tuple[float, object]] = {}
+    heard: dict[tuple[str, str], tuple[float, object]] = {}
 
     def on_array(msg: DiagnosticArray) -> None:
-        now = time.monotonic()
+        now, source = time.monotonic(), _source_of(msg)
         for st in msg.status:
-            heard[st.name] = (now, st)
+            heard[(source, st.name)] = (now, st)
 
     subscription = node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_array, reliable_qos())
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    start = time.monotonic()
     try:
-        start = time.monotonic()
         matched: float | None = None
         while not stop():
             executor.spin_once(timeout_sec=0.05)
@@ -112,15 +156,25 @@ def listen(node, seconds: float, stop: Callable[[], bool] = lambda: False) -> Gr
         me = (node.get_name(), node.get_namespace())
         graph = sorted(f"{ns.rstrip('/')}/{name}" for name, ns in node.get_node_names_and_namespaces()
                        if (name, ns) != me)
+        publishers = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                             for i in node.get_publishers_info_by_topic(DIAGNOSTICS_TOPIC)})
     finally:
         executor.remove_node(node)
         node.destroy_subscription(subscription)
     now = time.monotonic()
-    out = GraphStatus(os.environ.get("ROS_DOMAIN_ID", "") or "0", seconds, graph_nodes=graph)
-    for name, (at, st) in heard.items():
-        out.statuses[name] = LiveStatus(name, _level(st.level), st.message, st.hardware_id,
-                                        {kv.key: kv.value for kv in st.values}, now - at)
+    out = GraphStatus(os.environ.get("ROS_DOMAIN_ID", "") or "0", now - start, graph_nodes=graph,
+                      diagnostics_publishers=publishers, interrupted=stop())
+    for (source, name), (at, st) in heard.items():
+        out.statuses[(source, name)] = LiveStatus(name, _level(st.level), st.message, st.hardware_id,
+                                                  {kv.key: kv.value for kv in st.values}, now - at, source)
     return out
+
+
+def _mib(text: str) -> str:
+    try:
+        return f"{float(text):.0f}"
+    except ValueError:  # another package's process status: as it came
+        return _one_line(text)[:12]
 
 
 def format_status(status: GraphStatus, every: bool = False) -> str:
@@ -128,42 +182,58 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
     ``every``), the inputs table, and the nodes without diagnostics."""
     from surround_reid_ros.evaluation.report import format_table
 
-    nodes = status.nodes()
-    head = (f"status: ROS_DOMAIN_ID {status.domain}, {status.seconds:g} s of {DIAGNOSTICS_TOPIC}: "
-            f"{len(nodes)} node(s) reporting, worst level {LEVELS.get(status.worst(), '?')}")
-    if not nodes:
-        return head + "\n"
+    reporters = status.reporters()
+    twins = status.namesakes()
+    if not reporters:
+        return (f"status: ROS_DOMAIN_ID {status.domain}, {status.seconds:.1f} s of {DIAGNOSTICS_TOPIC}: "
+                "no node reporting\n")
+    head = (f"status: ROS_DOMAIN_ID {status.domain}, {status.seconds:.1f} s of {DIAGNOSTICS_TOPIC}"
+            f"{' (interrupted)' if status.interrupted else ''}: {len(reporters)} node(s) reporting, worst level "
+            f"{level_name(status.worst())}")
+    out = [head]
+    if twins:
+        out.append("several processes report nodes of one name (two graphs on this domain and namespace?): "
+                   + "; ".join(f"{node} (pids {', '.join(p or '?' for p in pids)})" for node, pids in twins.items()))
+
+    def shown_name(node: str, source: str) -> str:
+        return f"{node} [{source or '?'}]" if node in twins else node
+
     rows = []
-    for node in nodes:
-        own = sorted((s for s in status.statuses.values() if s.node == node), key=lambda s: s.name)
+    for node, source in reporters:
+        own = sorted((s for s in status.statuses.values() if s.node == node and s.source == source),
+                     key=lambda s: s.name)
         process = next((s for s in own if s.name.endswith(PROCESS_SUFFIX)), None)
         memory = process.values.get("rss_mib", "") if process else ""
-        detail = [f"{LEVELS.get(s.level, s.level)} {s.what}: {s.message}" for s in own
+        detail = [f"{level_name(s.level)} {_one_line(s.what)}: {_one_line(s.message)}" for s in own
                   if every or (s.level > 0 and INPUT_INFIX not in s.name)]
         if not every:  # inputs that are not OK, by what they say (the inputs table names each)
             grouped: dict[tuple[int, str], int] = {}
             for s in own:
                 if s.level > 0 and INPUT_INFIX in s.name:
-                    grouped[(s.level, s.message)] = grouped.get((s.level, s.message), 0) + 1
-            detail += [f"{LEVELS.get(level, level)} {n} input{'s' if n > 1 else ''}: {message}"
+                    key = (s.level, _one_line(s.message))
+                    grouped[key] = grouped.get(key, 0) + 1
+            detail += [f"{level_name(level)} {n} input{'s' if n > 1 else ''}: {message}"
                        for (level, message), n in sorted(grouped.items(), key=lambda g: (-g[0][0], g[0][1]))]
         detail = detail or ["ok"]
         for k, text in enumerate(detail):
             first = k == 0
-            rows.append([node if first else "", LEVELS.get(status.worst(node), "?") if first else "",
+            rows.append([shown_name(node, source) if first else "",
+                         level_name(status.worst(node, source)) if first else "",
                          (process.values.get("pid", "") if process else "") if first else "",
-                         (f"{float(memory):.0f}" if memory else "") if first else "", text])
-    out = [head, "", format_table(["node", "level", "pid", "MiB", "statuses" + ("" if every else " not OK")],
-                                  rows, left=(0, 1, 4)).rstrip()]
+                         (_mib(memory) if memory else "") if first else "", text])
+    out += ["", format_table(["node", "level", "pid", "MiB", "statuses" + ("" if every else " not OK")],
+                             rows, left=(0, 1, 4)).rstrip()]
     inputs = []
-    for s in sorted(status.statuses.values(), key=lambda s: s.name):
+    for s in sorted(status.statuses.values(), key=lambda s: (s.name, s.source)):
         if INPUT_INFIX not in s.name:
             continue
         node, topic = s.name.split(INPUT_INFIX, 1)
         v = s.values
-        inputs.append([node.rsplit("/", 1)[-1], topic, v.get("rate_hz", "?"), v.get("latency_ms_mean", "?"),
-                       v.get("received", "?"), v.get("dropped", "?"), v.get("lost", "?"), v.get("missing", "?"),
-                       v.get("publishers", "?"), s.message])
+        short = node.rsplit("/", 1)[-1]
+        inputs.append([f"{short} [{s.source or '?'}]" if node in twins else short, _one_line(topic),
+                       *(_one_line(v.get(k, "?"))[:12] for k in ("rate_hz", "latency_ms_mean", "received", "dropped",
+                                                               "lost", "missing", "publishers")),
+                       _one_line(s.message)])
     if inputs:
         out += ["", format_table(["node", "input", "Hz", "ms", "received", "dropped", "lost", "missing", "publishers",
                                   "status"], inputs, "inputs", left=(0, 1, 9)).rstrip()]
@@ -173,7 +243,17 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_status_json(status: GraphStatus, path: str | Path) -> Path:
+def check_json_path(path: str | Path) -> Path:
+    """Where ``--json`` will write, refused before any listening when it cannot be written."""
     path = Path(path)
+    if path.is_dir():
+        raise UserError(f"--json {path}: that is a folder; name a file")
+    if not path.parent.is_dir():
+        raise UserError(f"--json {path}: the folder {path.parent} does not exist")
+    return path
+
+
+def write_status_json(status: GraphStatus, path: str | Path) -> Path:
+    path = check_json_path(path)
     path.write_text(json.dumps(status.to_json(), indent=1) + "\n")
     return path
