@@ -621,19 +621,22 @@ def test_a_publisher_dds_cannot_match_with_an_input_is_a_warning_not_a_silent_ca
         for node in (fusion, source):
             executor.add_node(node)
         try:
-            _wait(executor, lambda: tracklets in fusion._mismatched, 10.0, "the incompatible QoS event")
+            _wait(executor, lambda: fusion._publishers_of(tracklets).incompatible, 10.0, "the best-effort publisher")
             _wait(executor, lambda: fusion._other_type_publishers(images) == ["/foreign_type (std_msgs/msg/String)"],
                   20.0, "the other type's publisher, named")
             statuses = {t: fusion.input_status(t, fusion.input_snapshot(t)) for t in (tracklets, images)}
+            source.destroy_node()  # the best-effort publisher leaves: its warning goes with it
+            _wait(executor, lambda: not fusion._publishers_of(tracklets).incompatible, 10.0, "it to leave the graph")
+            after = fusion.input_status(tracklets, fusion.input_snapshot(tracklets))
             executor.shutdown()
         finally:
             other.kill()
             other.wait()
             fusion.destroy_node()
-            source.destroy_node()
     qos, kind = statuses[tracklets], statuses[images]
     assert int(qos.level[0] if isinstance(qos.level, bytes) else qos.level) == 1
-    assert qos.message == ("1 publisher(s) cannot be matched: its RELIABILITY is not what this input requests "
-                           "(reliable); their messages never arrive"), qos.message
+    assert qos.message == ("1 publisher(s) with a QoS this input cannot take: /foreign (best effort publisher and "
+                           "reliable subscription); their messages never arrive"), qos.message
+    assert "cannot take" not in after.message, after.message
     assert kind.message == ("publishers of another type than this input's sensor_msgs/msg/CompressedImage: "
                             "/foreign_type (std_msgs/msg/String); their messages never arrive"), kind.message

@@ -16,6 +16,7 @@ import difflib
 import os
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -23,7 +24,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import QoSCompatibility, QoSProfile, qos_check_compatible
 from rclpy.subscription import Subscription
 
 from surround_reid_ros.errors import ParameterError, first_line
@@ -73,6 +74,13 @@ REWIND_RESET = ParamSpec("rewind_reset_s", 1.0, "stamps going back by more than 
                          "it as late (0: off)", min=0.0, max=3600.0)
 
 
+@dataclass
+class _Publishers:
+    same: list[str]  # of the input's type
+    other_type: list[str]  # 'node (type)' of another type
+    incompatible: list[str]  # 'node (why)' of the input's type, with a QoS it cannot take
+
+
 def _type_name(msg_type: Any) -> str:
     """'pkg/msg/Name' of an rclpy message class, as the ROS graph names topic types."""
     module = msg_type.__module__.split(".")
@@ -116,7 +124,7 @@ class SurroundNode(Node):
         self.ignored_parameters = self._warn_unknown_parameters()
         self._inputs: dict[str, InputStats] = {}
         self._input_subscriptions: dict[str, Subscription] = {}
-        self._mismatched: dict[str, tuple[int, str, float]] = {}  # topic -> (publishers, why, when): never matched
+        self._input_qos: dict[str, QoSProfile] = {}
         self._input_types: dict[str, str] = {}  # topic -> its message type, as the ROS graph names types
         self._started = time.monotonic()
         self._warned: dict[str, float] = {}
@@ -212,21 +220,16 @@ class SurroundNode(Node):
         qos = qos if qos is not None else sensor_qos()
         events = SubscriptionEventCallbacks(
             message_lost=lambda info: stats.on_lost(info.total_count_change),
-            incompatible_qos=lambda info: self._on_mismatch(
-                topic, info.total_count, f"its {_policy(info.last_policy_kind)} is not what this input requests "
-                f"({_requested(qos, _policy(info.last_policy_kind))})"),
+            incompatible_qos=lambda info: self.get_logger().warning(
+                f"{topic}: a publisher that cannot be matched: its {_policy(info.last_policy_kind)} is not what this "
+                f"input requests ({_requested(qos, _policy(info.last_policy_kind))}); its messages never reach this "
+                "node"),
         )
         subscription = self.create_subscription(msg_type, topic, on_message, qos, event_callbacks=events)
         self._input_types[topic] = _type_name(msg_type)
+        self._input_qos[topic] = qos
         self._input_subscriptions[topic] = subscription
         return subscription
-
-    def _on_mismatch(self, topic: str, total: int, why: str) -> None:
-        """A publisher on an input's topic that DDS will not match with it (an incompatible QoS, or
-        another type): its messages never arrive, which looks like a silent camera unless said."""
-        self._mismatched[topic] = (total, why, time.monotonic())
-        self.get_logger().warning(f"{topic}: a publisher that cannot be matched: {why}; its messages never reach "
-                                  "this node")
 
     def _wrong_stamp(self, stamp: int) -> str:
         """Why a header stamp cannot be used ("" when it can): unset, or far ahead of the clock (a
@@ -276,35 +279,41 @@ class SurroundNode(Node):
     def _input_publishers(self, topic: str) -> list[str]:
         """The nodes publishing ``topic`` in this input's type (fully qualified names; a player or
         another graph too)."""
-        return self._publishers_by_type(topic)[0]
+        return self._publishers_of(topic).same
 
     def _other_type_publishers(self, topic: str) -> list[str]:
         """Publishers on ``topic`` of another type than this input's ('node (type)'): DDS never
         matches them, and Fast DDS reports no event for it."""
-        return self._publishers_by_type(topic)[1]
+        return self._publishers_of(topic).other_type
 
-    def _publishers_by_type(self, topic: str) -> tuple[list[str], list[str]]:
-        """(publishers of the input's type, 'node (type)' of those of another), from one look at
-        the ROS graph."""
-        want = self._input_types.get(topic)
-        same, other = [], []
+    def _publishers_of(self, topic: str) -> _Publishers:
+        """The publishers of an input's topic, from one look at the ROS graph: those of its type,
+        those of another type, and those whose offered QoS this input cannot take (as the graph
+        shows them now: one that has left is no longer said)."""
+        want, qos = self._input_types.get(topic), self._input_qos.get(topic)
+        out = _Publishers([], [], [])
         for info in self.get_publishers_info_by_topic(topic):
-            if want is None or info.topic_type == want:
-                same.append(_node_of(info))
-            else:
-                other.append(f"{_node_of(info)} ({info.topic_type})")
-        return sorted(same), sorted(other)
+            if want is not None and info.topic_type != want:
+                out.other_type.append(f"{_node_of(info)} ({info.topic_type})")
+                continue
+            out.same.append(_node_of(info))
+            if qos is not None:
+                compatible, reason = qos_check_compatible(info.qos_profile, qos)
+                if compatible == QoSCompatibility.ERROR:
+                    why = reason.removeprefix("ERROR:").strip().rstrip(";")
+                    out.incompatible.append(f"{_node_of(info)} ({why[:1].lower() + why[1:]})")
+        for names in (out.same, out.other_type, out.incompatible):
+            names.sort()
+        return out
 
     def input_status(self, topic: str, snap: InputSnapshot) -> DiagnosticStatus:
         stall = float(self.params["stall_timeout"])
         level, message = OK, "ok"
-        publishers, other_type = self._publishers_by_type(topic)
-        mismatch = self._mismatched.get(topic)
-        unmatched = (mismatch is not None and (snap.since_last_s is None
-                                               or time.monotonic() - snap.since_last_s < mismatch[2]))
-        if unmatched:  # nothing has come since a publisher that cannot be matched appeared
-            level, message = WARN, (f"{mismatch[0]} publisher(s) cannot be matched: {mismatch[1]}; their messages "
-                                    "never arrive")
+        found = self._publishers_of(topic)
+        publishers, other_type = found.same, found.other_type
+        if found.incompatible:  # DDS matches them never: their messages are not among those counted
+            level, message = WARN, (f"{len(found.incompatible)} publisher(s) with a QoS this input cannot take: "
+                                    f"{', '.join(found.incompatible)}; their messages never arrive")
         elif other_type and not snap.received:
             level, message = WARN, (f"publishers of another type than this input's {self._input_types[topic]}: "
                                     f"{', '.join(other_type)}; their messages never arrive")
@@ -340,7 +349,7 @@ class SurroundNode(Node):
             _kv("publishers", self._input_subscriptions[topic].get_publisher_count()
                 if topic in self._input_subscriptions else 0),
             _kv("publisher_nodes", ", ".join(publishers)),
-            _kv("unmatched_publishers", mismatch[0] if mismatch else 0),
+            _kv("incompatible_qos_publishers", ", ".join(found.incompatible)),
             _kv("other_type_publishers", ", ".join(other_type)),
         ] + [_kv(f"dropped[{reason}]", n) for reason, n in sorted(snap.dropped_by_reason.items())]
         return DiagnosticStatus(
