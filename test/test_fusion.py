@@ -483,3 +483,33 @@ def test_merge_blocker_and_conflict_blockers_say_what_keeps_two_ids_of_one_vehic
     assert sum(counts.values()) >= 2 * 10  # both vehicles, every frame once the ids first differ
     apart = blockers(replace(never, threshold=0.3))
     assert sum(apart.values()) == 0  # handed over at the first association: no conflict at all
+
+
+def test_global_ids_past_uint32_start_again_at_one_not_at_zero() -> None:
+    """GlobalTrack.global_id is a uint32 and 0 means "no id": an id past it wrapped to 0 on the wire."""
+    from dataclasses import replace
+
+    engine = FusionEngine(load_rig((1280, 720)), None, first_id=2**32 - 2)
+    engine.params = replace(engine.params, use_appearance=False)
+    box = np.array([500.0, 300.0, 700.0, 420.0])
+    ids = [engine.process("left", k * 10**8, [TrackletInput(k + 1, box, TRACKED)])[0].global_id for k in range(4)]
+    assert ids == [2**32 - 2, 2**32 - 1, 1, 2] and engine.stats.id_wraps == 1
+
+
+def test_markers_keep_their_ids_and_lifetimes_in_the_message_ranges() -> None:
+    """Marker.id is an int32 and a Duration's nanosec below 1e9: a large local id or a lifetime
+    a hair under a second came out of range before."""
+    from types import SimpleNamespace
+
+    from builtin_interfaces.msg import Time
+
+    from surround_reid_ros.io.markers import vehicle_markers
+
+    track = SimpleNamespace(global_id=7, local_id=2**31, ground_position=SimpleNamespace(x=3.0, y=4.0))
+    header = SimpleNamespace(stamp=Time(sec=5))
+    _clear, disc, label = vehicle_markers("left", header, [track], "base_link", lifetime_s=0.9999999999).markers
+    assert 0 <= disc.id < 2**31 and label.id == disc.id + 1 and label.text == "7"
+    assert (disc.lifetime.sec, disc.lifetime.nanosec) == (1, 0)
+    assert [m.id for m in vehicle_markers("left", header, [track], "base_link", 0.0).markers[1:]] == [0, 1]
+    nowhere = SimpleNamespace(global_id=8, local_id=3, ground_position=SimpleNamespace(x=float("nan"), y=0.0))
+    assert len(vehicle_markers("left", header, [nowhere], "base_link").markers) == 1  # only the clear

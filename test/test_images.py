@@ -32,5 +32,14 @@ def test_the_size_of_an_image_is_read_from_its_header() -> None:
         assert image_size(cv2.imencode(".png", image)[1].tobytes()) == (w, h)
         progressive = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_PROGRESSIVE, 1])[1].tobytes()
         assert image_size(progressive) == (w, h)
-    for bad in (b"", b"\xff\xd8 no jpeg", b"\x89PNG", b"garbage"):
+    for bad in (b"", b"\xff\xd8 no jpeg", b"\x89PNG", b"garbage", b"\xff\xd8\xff", b"\xff\xd8\xff\xe0\x00"):
         assert image_size(bad) is None
+    # legal JPEGs the first reader missed (the audit): a fill byte before a marker, and EXIF / ICC
+    # segments that put the frame header beyond the first 64 KiB; OpenCV decodes both
+    jpeg = cv2.imencode(".jpg", np.zeros((360, 640, 3), np.uint8))[1].tobytes()
+    filled = jpeg[:2] + b"\xff\xff" + jpeg[2:]
+    icc = jpeg[:2] + (b"\xff\xe2" + (65535).to_bytes(2, "big") + bytes(65533)) * 3 + jpeg[2:]
+    for data in (filled, icc):
+        assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).shape == (360, 640, 3)
+        assert image_size(data) == (640, 360)
+        assert image_size(np.frombuffer(data, np.uint8)) == (640, 360)  # a message's data array, as it comes

@@ -105,7 +105,8 @@ def test_monitor_reports_faults_and_follows_sim_time(pattern_bag: Path, tmp_path
     assert 6 <= int(values["missing"]) <= 10  # a busy machine may overwrite a few more
     level, values, message = last[prefix + "camera right"]
     assert level == 1 and values["stamps_backwards"] == "1" and "went backwards" in message
-    assert values["image_size_mismatch"] == "1" and "1 image(s) of 160x120, not camera_info's 320x240" in message
+    # one small image among good ones: counted, and no longer a WARN once the images are right again
+    assert values["image_size_mismatch"] == "1" and "not camera_info's" not in message
     level, values, message = last[prefix + "camera front"]
     # the front camera has no fault; sensor-data QoS (depth 5) lets a busy machine overwrite a
     # sample, and a lone lost image or detection is then rightly reported as unmatched
@@ -170,6 +171,14 @@ def test_a_camera_info_that_disagrees_with_the_rig_is_a_warning() -> None:
             small.width, small.height = 640, 360
             monitor._on_camera_info("right")(small)
             statuses = {st.hardware_id: st for st in monitor.extra_statuses()}
+            broken = rig["front"].to_camera_info("front_optical")
+            broken.k[0] = math.nan
+            monitor._on_camera_info("front")(broken)
+            nan_front = next(st for st in monitor.extra_statuses() if st.hardware_id == "front")
+            compared = []
+            monitor._compare_calibration = lambda *a: compared.append(a)  # count the comparisons, not their result
+            for _ in range(5):  # a NaN never equals itself: before, each message was compared and logged again
+                monitor._on_camera_info("front")(broken)
         finally:
             monitor.destroy_node()
     front, left, right = (statuses[c] for c in ("front", "left", "right"))
@@ -177,4 +186,6 @@ def test_a_camera_info_that_disagrees_with_the_rig_is_a_warning() -> None:
     assert float(values["calibration_px"]) < 0.5 and "camera_info" not in front.message, front.message
     assert int(left.level[0] if isinstance(left.level, bytes) else left.level) == 1
     assert "camera_info puts rays up to 14.9 px from where the rig's calibration does" in left.message, left.message
-    assert "camera_info's lens (640x360) does not see what the rig's (1280x720) sees" in right.message, right.message
+    assert "camera_info is for 640x360 images, the rig's calibration for 1280x720" in right.message, right.message
+    assert "camera_info's k or d hold a NaN, an inf or a focal length that is not positive" in nan_front.message
+    assert compared == []

@@ -167,6 +167,7 @@ class FusionStats:
     out_of_order: int = 0
     restarts: int = 0  # times every id map was dropped because the source started over
     tracker_restarts: int = 0  # times a camera's local ids were dropped because its tracker started over
+    id_wraps: int = 0  # times the global ids ran past uint32 and started again at 1
     by_rule: dict[int, int] = field(default_factory=dict)
 
 
@@ -230,7 +231,12 @@ class FusionEngine:
         return dropped
 
     def _new_id(self) -> int:
+        """The next global id; past the uint32 of GlobalTrack.global_id they start again at 1 (0
+        means "none"), counted in ``stats.id_wraps``."""
         gid, self._next_id = self._next_id, self._next_id + 1
+        if self._next_id >= 2**32:
+            self._next_id = 1
+            self.stats.id_wraps += 1
         self.stats.new_ids += 1
         return gid
 

@@ -51,25 +51,39 @@ def write_image(path: str | Path, image: np.ndarray) -> Path:
     return path
 
 
-def image_size(data: bytes | bytearray | memoryview) -> tuple[int, int] | None:
+def image_size(data: bytes | bytearray | memoryview | np.ndarray) -> tuple[int, int] | None:
     """(width, height) from a JPEG's frame header or a PNG's IHDR, without decoding the pixels
-    (a monitor that checks every frame cannot afford a decode); None when neither is found."""
-    head = bytes(data[:33])
-    if head.startswith(b"\x89PNG\r\n\x1a\n") and head[12:16] == b"IHDR":
-        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
-    buf = bytes(data[:65536])  # the frame header comes before the scan, within the first kilobytes
-    if not buf.startswith(b"\xff\xd8"):
+    (a monitor that checks every frame cannot afford a decode); None when neither is found. The
+    JPEG's segments are stepped over by their lengths, however long (EXIF and ICC segments run to
+    64 KiB each), and fill bytes before a marker are skipped."""
+    buf = memoryview(data).cast("B") if not isinstance(data, np.ndarray) else memoryview(data.reshape(-1))
+    if bytes(buf[:8]) == b"\x89PNG\r\n\x1a\n":
+        return (int.from_bytes(buf[16:20], "big"), int.from_bytes(buf[20:24], "big")) if bytes(buf[12:16]) == b"IHDR" \
+            else None
+    if bytes(buf[:2]) != b"\xff\xd8":
         return None
-    at = 2
-    while at + 9 <= len(buf):
+    at, end = 2, len(buf)
+    while at + 1 < end:
         if buf[at] != 0xFF:
+            return None
+        while at + 1 < end and buf[at + 1] == 0xFF:  # fill bytes (T.81 B.1.1.2)
+            at += 1
+        if at + 1 >= end:
             return None
         marker = buf[at + 1]
         if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # markers without a length
             at += 2
             continue
+        if marker in (0xD9, 0xDA):  # the end, or the scan: no frame header before it
+            return None
+        if at + 4 > end:
+            return None
         length = int.from_bytes(buf[at + 2:at + 4], "big")
         if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # SOFn: precision, height, width
+            if at + 9 > end:
+                return None
             return int.from_bytes(buf[at + 7:at + 9], "big"), int.from_bytes(buf[at + 5:at + 7], "big")
+        if length < 2:
+            return None
         at += 2 + length
     return None

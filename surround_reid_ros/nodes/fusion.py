@@ -124,8 +124,8 @@ class FusionNode(SurroundNode):
         REWIND_RESET,
         ParamSpec("publish_markers", True, "also publish each frame's vehicles as RViz / Foxglove markers (a disc "
                   "and the global id, coloured by it) on /surround_reid/markers, in the ground frame"),
-        ParamSpec("marker_lifetime_s", 0.5, "seconds a camera's markers stay without a new frame from it",
-                  min=0.0, max=60.0),
+        ParamSpec("marker_lifetime_s", 0.5, "seconds a camera's markers stay without a new frame from it (0: until "
+                  "its next frame replaces them, as RViz reads a zero lifetime)", min=0.0, max=60.0),
         ParamSpec("first_global_id", 1, "global id of the first vehicle; 0: from the wall clock (10 a second since "
                   "2026), so that a restarted fusion node's ids start above its earlier runs' and a planner never "
                   "gets an id it knows for another vehicle", min=0, max=2**32 - 1),
@@ -254,11 +254,14 @@ class FusionNode(SurroundNode):
 
     def _rig_sized(self, camera: str, data: bytes) -> bool:
         """Whether an image has the size the rig's calibration of its camera is for (read from its
-        header; one that tells no size is taken as the rig's). The tracklets of an image of another
-        size (a resized or cropped stream, the wrong rig file) are in pixels the camera model does
-        not describe: lifted to the ground they would admit wrong candidates and reject true ones."""
+        header; one that tells no size, which does not decode either, is taken as the camera's
+        last). The tracklets of an image of another size (a resized or cropped stream, the wrong
+        rig file) are in pixels the camera model does not describe: lifted to the ground they
+        would admit wrong candidates and reject true ones."""
         size = image_size(data)
-        if size is None or size == self.rig_size[camera]:
+        if size is None:
+            return camera not in self.other_size
+        if size == self.rig_size[camera]:
             self.other_size.pop(camera, None)
             return True
         self.other_size[camera] = size
@@ -423,7 +426,7 @@ class FusionNode(SurroundNode):
                   "frames_without_image": self.no_image, "new_targets": s.new_targets, "ids_inherited": s.inherited,
                   "new_ids": s.new_ids, "ids_merged": s.merged, "tracks_relabelled": s.relabelled,
                   "features_extracted": s.features, "gallery_ids": len(self.engine.gallery),
-                  "restarts": s.restarts, "tracker_restarts": s.tracker_restarts,
+                  "restarts": s.restarts, "tracker_restarts": s.tracker_restarts, "id_wraps": s.id_wraps,
                   "images_of_other_size": self.images_other_size, "tracklets_over_capacity": self.over_capacity,
                   "step_ms": round(self.step_ms, 1)}
         now = time.monotonic()

@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, CompressedImage
 
@@ -62,7 +63,8 @@ class CameraHealth:
     backwards: dict[str, int] = field(default_factory=dict)
     last_age_s: float | None = None
     size_mismatch: int = 0  # images whose size is not camera_info's
-    last_size: tuple[int, int] | None = None  # of the last such image
+    last_size: tuple[tuple[int, int], tuple[int, int]] | None = None  # the last such image's, and camera_info's then
+    size_ok: bool = True  # whether the latest image (that tells its size) has camera_info's size
     calibration_key: tuple | None = None  # the camera_info last compared with the rig
     calibration_px: float | None = None  # how far its lens and the rig's put the same rays apart
     calibration_problem: str = ""  # why it does not match the rig ("" when it does)
@@ -115,12 +117,14 @@ class SensorMonitor(SurroundNode):
             health.observe_stamp("image", stamp)
             check_image(msg)
             size = image_size(msg.data)
-            if size is not None and health.width and size != (health.width, health.height):
-                health.size_mismatch += 1
-                health.last_size = size
-                self.warn_throttled(f"size:{cam}", f"{cam}: an image of {size[0]}x{size[1]}, but camera_info says "
-                                    f"{health.width}x{health.height} (boxes, wheel points and the rig's projection "
-                                    "assume camera_info's size)")
+            if size is not None and health.width:
+                health.size_ok = size == (health.width, health.height)
+                if not health.size_ok:
+                    health.size_mismatch += 1
+                    health.last_size = (size, (health.width, health.height))
+                    self.warn_throttled(f"size:{cam}", f"{cam}: an image of {size[0]}x{size[1]}, but camera_info says "
+                                        f"{health.width}x{health.height} (boxes, wheel points and the rig's "
+                                        "projection assume camera_info's size)")
             self._age(health, stamp)
             health.sync.add("image", stamp, None, time.monotonic())
 
@@ -144,7 +148,9 @@ class SensorMonitor(SurroundNode):
             if msg.width <= 0 or msg.height <= 0:
                 raise BadMessage(f"camera_info without image size: {msg.width}x{msg.height}")
             health.width, health.height = int(msg.width), int(msg.height)
-            key = (msg.width, msg.height, msg.distortion_model, tuple(msg.k), tuple(msg.d))
+            # by the bytes: a NaN in k or d equals itself there, so it is compared once, not on every message
+            key = (msg.width, msg.height, msg.distortion_model, np.asarray(msg.k, float).tobytes(),
+                   np.asarray(msg.d, float).tobytes())
             if (key != health.calibration_key and cam in self.rig.names
                     and self.calibration_tolerance_px > 0):  # a new calibration: compare it once
                 health.calibration_key = key
@@ -157,22 +163,26 @@ class SensorMonitor(SurroundNode):
         points with the rig's, so a camera whose calibration changed (or a rig file of another
         car) puts every ground point off, by metres far out, without a word."""
         rig_cam = self.rig[cam]
-        try:
-            lens = FisheyeCamera.from_camera_info(msg, (rig_cam.rotation, rig_cam.translation)).intrinsics
-        except ValueError as exc:  # not a fisheye model
-            health.calibration_px, health.calibration_problem = math.inf, str(exc)
+        k, d = np.asarray(msg.k, float), np.asarray(msg.d, float)
+        px, problem = math.inf, ""
+        if (msg.width, msg.height) != (rig_cam.width, rig_cam.height):
+            problem = (f"camera_info is for {msg.width}x{msg.height} images, the rig's calibration for "
+                       f"{rig_cam.width}x{rig_cam.height}")
+        elif k.size != 9 or not (np.isfinite(k).all() and np.isfinite(d).all()) or k[0] <= 0 or k[4] <= 0:
+            problem = "camera_info's k or d hold a NaN, an inf or a focal length that is not positive"
         else:
-            px = lens_disagreement_px(rig_cam, lens)
-            health.calibration_px = px
-            if not math.isfinite(px):
-                health.calibration_problem = (f"camera_info's lens ({msg.width}x{msg.height}) does not see what the "
-                                              f"rig's ({rig_cam.width}x{rig_cam.height}) sees")
-            elif px > self.calibration_tolerance_px:
-                tolerance = self.calibration_tolerance_px
-                health.calibration_problem = (f"camera_info puts rays up to {px:.1f} px from where the rig's "
-                                              f"calibration does (calibration_tolerance_px {tolerance:g})")
+            try:
+                lens = FisheyeCamera.from_camera_info(msg, (rig_cam.rotation, rig_cam.translation)).intrinsics
+                px = lens_disagreement_px(rig_cam, lens)
+            except ValueError as exc:  # not a fisheye model, or numbers that make no lens
+                problem = f"camera_info does not make a fisheye lens: {exc}"
             else:
-                health.calibration_problem = ""
+                if not math.isfinite(px):
+                    problem = "camera_info's lens does not see everything the rig's sees"
+                elif px > self.calibration_tolerance_px:
+                    problem = (f"camera_info puts rays up to {px:.1f} px from where the rig's calibration does "
+                               f"(calibration_tolerance_px {self.calibration_tolerance_px:g})")
+        health.calibration_px, health.calibration_problem = px, problem
         if health.calibration_problem:
             self.get_logger().warning(f"{cam}: {health.calibration_problem}: the fusion's ground points come from the "
                                       "rig file (rig_file), so they are off by as much")
@@ -187,9 +197,9 @@ class SensorMonitor(SurroundNode):
                 problems.append(f"{backwards} stamps went backwards")
             if h.sync.restarts:
                 problems.append(f"the source started over {h.sync.restarts} time(s)")
-            if h.size_mismatch:
-                w, ht = h.last_size or (0, 0)
-                problems.append(f"{h.size_mismatch} image(s) of {w}x{ht}, not camera_info's {h.width}x{h.height}")
+            if not h.size_ok and h.last_size is not None:  # the latest image: a WARN while it lasts, counted always
+                (w, ht), (cw, ch) = h.last_size
+                problems.append(f"images of {w}x{ht}, not camera_info's {cw}x{ch} ({h.size_mismatch} so far)")
             if h.calibration_problem:
                 problems.append(h.calibration_problem)
             if sync.unmatched or sync.late:
