@@ -408,3 +408,40 @@ def test_repair_of_a_bag_cut_anywhere_keeps_what_is_whole_or_says_why_not(tmp_pa
         counts.append(len(values))
     assert counts == sorted(counts) and counts[-1] >= 100, counts  # more of the file, more messages
     assert repair_bag(whole, tmp_path / "all").messages == 120
+
+
+def test_bags_of_other_tools_and_schemas_that_do_not_parse_are_said_so(tmp_path: Path) -> None:
+    """A whole MCAP file with a jsonschema channel is not a damaged rosbag2 bag (before: "truncated
+    or corrupt? repair it"); repair leaves out, each with its reason, a topic whose ros2msg schema
+    is empty or needs a type it does not define, and keeps the rest."""
+    import struct
+
+    from mcap.writer import Writer
+
+    from surround_reid_ros.io.repair import repair_bag
+
+    def bag(path: Path, schemas: list[tuple[str, str, bytes]]) -> Path:
+        with path.open("wb") as f:
+            writer = Writer(f)
+            writer.start(profile="ros2", library="test")
+            for k, (name, encoding, text) in enumerate(schemas):
+                channel = writer.register_channel(f"/t{k}", "cdr", writer.register_schema(name, encoding, text))
+                for n in range(3):
+                    writer.add_message(channel, log_time=S0 + n, publish_time=S0 + n,
+                                       data=bytes([0, 1, 0, 0]) + struct.pack("<i", n))
+            writer.finish()
+        return path
+
+    other = bag(tmp_path / "json.mcap", [("foo/Bar", "jsonschema", b"{}")])
+    result = run_cli("info", other)
+    assert result.returncode == 2 and "a channel's schema is jsonschema" in result.stderr, result.stderr
+    assert "corrupt" not in result.stderr
+    mixed = bag(tmp_path / "mixed.mcap", [("std_msgs/msg/Int32", "ros2msg", b"int32 data\n"),
+                                          ("lab_msgs/msg/Empty", "ros2msg", b""),
+                                          ("lab_msgs/msg/Pair", "ros2msg", b"lab_msgs/Other a\n")])
+    report = repair_bag(mixed, tmp_path / "fixed")
+    assert report.counts == {"/t0": 3}
+    assert report.skipped == {
+        "/t1": "cannot write /t1: the schema of lab_msgs/msg/Empty is empty",
+        "/t2": "cannot write /t2: the definition of lab_msgs/msg/Pair needs lab_msgs/msg/Other, which its schema "
+               "does not define"}, report.skipped

@@ -36,6 +36,9 @@ def _explain(path: Path, exc: BaseException) -> str:
     return f"cannot read bag {path}: {first_line(exc)}"
 
 
+OTHER_SCHEMA_ENCODINGS = ("jsonschema", "protobuf", "flatbuffer", "ros1msg", "omgidl")  # MCAP's, not ROS 2's
+
+
 def open_reader(path: str | Path) -> Reader:
     """An open rosbags Reader on a rosbag2 directory or a bare .mcap file.
 
@@ -59,6 +62,12 @@ def open_reader(path: str | Path) -> Reader:
     except ReaderError as exc:
         never_closed = f" (a recording never closed? {REPAIR_HINT})" if "magic" in str(exc).lower() else ""
         raise BagError(_explain(path, exc) + never_closed) from None
+    except KeyError as exc:
+        encoding = str(exc.args[0]) if exc.args else ""
+        if encoding in OTHER_SCHEMA_ENCODINGS:  # rosbags knows ROS 2's schemas only: a whole file, of another kind
+            raise BagError(f"cannot read bag {path}: a channel's schema is {encoding}, which a rosbag2 reader does "
+                           "not read (ros2msg and ros2idl only): a bag of another tool, not a damaged one") from None
+        raise BagError(_explain(path, exc) + f" (truncated or corrupt? {REPAIR_HINT})") from None
     except Exception as exc:  # the MCAP/YAML parsers raise many kinds on damaged files
         raise BagError(_explain(path, exc) + f" (truncated or corrupt? {REPAIR_HINT})") from None
     return reader
@@ -118,7 +127,7 @@ class BagWriter:
             self._connections[topic] = self._writer.add_connection(
                 topic, msgtype, typestore=ts.typestore(), offered_qos_profiles=list(qos)
             )
-        elif msgdef:
+        elif msgdef is not None:
             try:
                 rihs01 = ts.foreign_type_hash(msgtype, msgdef)
             except ValueError as exc:

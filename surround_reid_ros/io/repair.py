@@ -110,8 +110,9 @@ def _add_channel(writer: BagWriter, report: Repaired, channel: Channel, schemas:
     msgtype = schema.name if schema is not None else ""
     msgdef = None
     if not ts.knows(msgtype):
-        if schema is None or schema.encoding != "ros2msg" or not schema.data:
-            report.skipped[channel.topic] = f"type {msgtype or '?'} unknown to the typestore, and no ros2msg schema"
+        if schema is None or schema.encoding != "ros2msg":
+            encoding = f"a {schema.encoding} schema" if schema is not None and schema.encoding else "no schema"
+            report.skipped[channel.topic] = f"type {msgtype or '?'} unknown to the typestore, and {encoding}"
             return ""
         msgdef = bytes(schema.data).decode("utf-8", "replace")
     try:

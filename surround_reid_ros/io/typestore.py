@@ -45,12 +45,18 @@ def foreign_type_hash(msgtype: str, msgdef: str) -> str:
     definition as a bag's schema carries it (ros2msg: the type's .msg text, then its dependencies'
     after ``MSG: pkg/Name`` lines); what a bag writer needs to keep such a topic. Raises
     ValueError when the definition does not parse."""
+    if not msgdef.strip():
+        raise ValueError(f"the schema of {msgtype} is empty")
     try:
         store = get_typestore(Stores.EMPTY)
         store.register(get_types_from_msg(msgdef, msgtype))
         return store.hash_rihs01(msgtype)
-    except Exception as exc:  # rosbags' parser raises its own errors, and KeyError for a missing dependency
-        raise ValueError(f"the definition of {msgtype} does not parse: {' '.join(str(exc).split())[:200]}") from None
+    except KeyError as exc:  # a field of a type the definition does not include
+        missing = exc.args[0] if exc.args else "?"
+        raise ValueError(f"the definition of {msgtype} needs {missing}, which its schema does not define") from None
+    except Exception as exc:  # rosbags' parser raises its own errors
+        text = " ".join(str(exc).encode("ascii", "replace").decode().split())[:200]
+        raise ValueError(f"the definition of {msgtype} does not parse: {text}") from None
 
 
 def serialize(msg: Any, msgtype: str) -> bytes:
