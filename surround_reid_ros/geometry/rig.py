@@ -122,10 +122,16 @@ def write_rig_yaml_from_woodscape(
     return out
 
 
+def shipped_rig_file(size: tuple[int, int]) -> Path | None:
+    """The package's WoodScape rig file at ``size`` (params/rig_woodscape_WxH.yaml), if it ships one."""
+    path = params_dir() / f"rig_woodscape_{size[0]}x{size[1]}.yaml"
+    return path if path.exists() else None
+
+
 def load_rig(size: tuple[int, int]) -> Rig:
     """The WoodScape rig at ``size``: a shipped rig file, else a centred crop of the calibrated image."""
-    shipped = params_dir() / f"rig_woodscape_{size[0]}x{size[1]}.yaml"
-    if shipped.exists():
+    shipped = shipped_rig_file(size)
+    if shipped is not None:
         return Rig.from_yaml(shipped)
     full = Rig.from_yaml(params_dir() / "rig_woodscape_1280x966.yaml")
     w, h = size

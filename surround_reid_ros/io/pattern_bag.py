@@ -4,7 +4,9 @@ It is NOT the surround-view simulator (that renders vehicles through the real
 fisheye rig): here each camera sees flat coloured boxes sliding across a grey
 image, with detections and ground truth taken from the same boxes, so every
 topic, type, stamp and header of the contract is exercised with real JPEGs.
-Camera info describes an ideal equidistant fisheye (D = 0) of the image size.
+Camera info describes an ideal equidistant fisheye (D = 0) of the image size, or, at a size the
+package ships a rig for (1280x720, 1280x966), that rig's calibration, which the graph's sensor
+monitor checks camera_info against.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from surround_reid_ros.geometry.rig import Rig, shipped_rig_file
 from surround_reid_ros.io import messages as msgs
 from surround_reid_ros.io.bag import BagWriter
 from surround_reid_ros.io.topics import (
@@ -65,9 +68,15 @@ def write_pattern_bag(
     colours = {cam: [tuple(int(c) for c in rng.integers(30, 255, 3)) for _ in range(vehicles_per_camera)]
                for cam in cameras}
     f = width / math.pi  # equidistant: r = f * theta, 180 degrees across the image width
-    info_fields = {"width": width, "height": height, "distortion_model": "equidistant", "d": [0.0] * 4,
-                   "k": [f, 0, width / 2, 0, f, height / 2, 0, 0, 1], "r": [1, 0, 0, 0, 1, 0, 0, 0, 1],
-                   "p": [f, 0, width / 2, 0, 0, f, height / 2, 0, 0, 0, 1, 0]}
+    synthetic = {"width": width, "height": height, "distortion_model": "equidistant", "d": [0.0] * 4,
+                 "k": [f, 0, width / 2, 0, f, height / 2, 0, 0, 1], "r": [1, 0, 0, 0, 1, 0, 0, 0, 1],
+                 "p": [f, 0, width / 2, 0, 0, f, height / 2, 0, 0, 0, 1, 0]}
+    # at a size the package ships a rig for, that rig's calibration: the graph's sensor monitor
+    # checks camera_info against it, and a plumbing bag should not make it warn
+    shipped = shipped_rig_file((width, height))
+    rig = Rig.from_yaml(shipped) if shipped is not None else None
+    fields = {cam: rig[cam].camera_info_fields() if rig is not None and cam in rig.names else synthetic
+              for cam in cameras}
     messages = 0
     with BagWriter(out) as bag:
         for cam in cameras:
@@ -104,6 +113,7 @@ def write_pattern_bag(
                 bag.write(ground_truth_topic(cam), stamp, msgs.ground_truth_array(hdr, cam, objects))
                 messages += 3
                 if k % max(1, round(fps)) == 0:  # camera_info at 1 Hz
-                    bag.write(camera_info_topic(cam), stamp, msgs.camera_info(hdr, info_fields))
+                    bag.write(camera_info_topic(cam), stamp, msgs.camera_info(hdr, fields[cam]))
                     messages += 1
     return PatternBagInfo(Path(out), frames, tuple(cameras), messages)
+
