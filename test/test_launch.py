@@ -133,17 +133,21 @@ def test_the_registry_knows_which_nodes_run_a_network_without_loading_them() -> 
     import subprocess
     import sys
 
-    from surround_reid_ros.nodes.registry import NETWORK_NODE_TYPES, NODE_TYPES, resolve
+    from surround_reid_ros.nodes.registry import NETWORK_NODE_TYPES, NODE_TYPES, RIG_NODE_TYPES, resolve
 
     for name in NODE_TYPES:
         has_threads = any(spec.name == "threads" for spec in resolve(name).PARAMETERS)
         assert (name in NETWORK_NODE_TYPES) == has_threads, name
+        rig = [spec for spec in resolve(name).PARAMETERS if spec.name == "rig_file"]
+        assert (name in RIG_NODE_TYPES) == bool(rig) and all(spec.default == "" for spec in rig), name
     script = ("import sys\n"
               "from surround_reid_ros.paths import default_params_file\n"
-              "from surround_reid_ros.runtime.graph import executables, load_graph, network_threads\n"
+              "from surround_reid_ros.runtime.graph import executables, load_graph, network_threads, "
+              "shared_parameter_conflicts\n"
               "import surround_reid_ros.runtime.launcher\n"
               "graph = load_graph(default_params_file())\n"
               "executables(graph)\n"
+              "assert shared_parameter_conflicts(graph) == []\n"
               "assert len(network_threads(graph, cpus=8)) == 4\n"
               "print(sorted(m for m in ('cv2', 'torch', 'scipy') if m in sys.modules))\n")
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)

@@ -14,6 +14,8 @@ NODE_TYPES: dict[str, str] = {
 # known without importing them, so that ``launch --processes`` does not load OpenCV and numpy into a
 # process that only starts and watches the others
 NETWORK_NODE_TYPES = frozenset({"camera_tracker", "fusion"})
+# likewise those that take a rig_file (default "": the shipped rig), for the launcher's check that they agree
+RIG_NODE_TYPES = frozenset({"fusion", "sensor_monitor"})
 
 
 def resolve(node_type: str) -> Any:

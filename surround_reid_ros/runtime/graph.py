@@ -175,20 +175,28 @@ def shared_parameter_conflicts(graph: GraphSpec) -> list[str]:
     """Parameters that several nodes of the graph take and must agree on (the rig the fusion
     projects with and the one the sensor monitor checks camera_info against), where the params
     file gives them different values: one line each, naming every node's value."""
-    from surround_reid_ros.nodes.registry import resolve
+    from surround_reid_ros.nodes.registry import NODE_TYPES, RIG_NODE_TYPES, resolve
 
     data = load_params_yaml(graph.params_file)
+    known = {"rig_file": RIG_NODE_TYPES}  # the registry's, without importing them (launch --processes stays light)
+
+    def default_of(node_type: str, name: str) -> tuple[bool, object]:
+        """(whether the node type takes the parameter, its default)."""
+        if node_type in NODE_TYPES and name in known:
+            return node_type in known[name], ""
+        try:
+            spec = next((s for s in getattr(resolve(node_type), "PARAMETERS", ()) if s.name == name), None)
+        except LookupError:
+            return False, None
+        return spec is not None, spec.default if spec is not None else None
 
     lines = []
     for name in SHARED_PARAMETERS:
         values: dict[str, object] = {}
         for entry in graph.nodes:
-            try:
-                spec = next((s for s in getattr(resolve(entry.type), "PARAMETERS", ()) if s.name == name), None)
-            except LookupError:
-                continue
-            value = node_parameters(data, entry.fqn).get(name, spec.default if spec is not None else None)
-            if spec is None or not isinstance(value, str):  # a value of the wrong type: the node itself says so
+            takes, default = default_of(entry.type, name)
+            value = node_parameters(data, entry.fqn).get(name, default)
+            if not takes or not isinstance(value, str):  # a value of the wrong type: the node itself says so
                 continue
             try:
                 values[entry.fqn] = str(Path(value).resolve()) if value else value
