@@ -170,12 +170,19 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
+    from surround_reid_ros.nodes.registry import NODE_TYPES, resolve
     from surround_reid_ros.paths import default_params_file
     from surround_reid_ros.runtime.graph import load_graph, shared_parameter_conflicts
     from surround_reid_ros.runtime.launcher import launch_in_process, launch_processes
     from surround_reid_ros.runtime.session import StopFlag
 
     graph = load_graph(args.params or default_params_file())
+    for entry in graph.nodes:  # a node type that does not load is said before any node starts
+        if entry.type not in NODE_TYPES:
+            try:
+                resolve(entry.type)
+            except LookupError as exc:
+                raise UserError(f"node {entry.fqn}: {exc}") from None
     for line in shared_parameter_conflicts(graph):
         print(f"launch: warning: {line}", file=sys.stderr, flush=True)
     stop = StopFlag()
