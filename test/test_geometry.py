@@ -149,3 +149,24 @@ def test_ground_jacobian_grows_with_distance() -> None:
 def test_intrinsics_reject_a_non_increasing_lens() -> None:
     with pytest.raises(ValueError):
         FisheyeIntrinsics(100, 100, 50, 50, 1.0, (0.0, -1.0), "radial_poly")
+
+
+def test_a_lens_scaled_with_its_image_projects_the_full_size_pixels_scaled() -> None:
+    """A stream resized on the way: the rig's lens scaled to the image puts every point at the
+    full-size pixel scaled (pixel centres: (x + 0.5) s - 0.5), and back; a crop is no scaling."""
+    from surround_reid_ros.geometry.fisheye import image_scale
+    from surround_reid_ros.geometry.rig import load_rig
+
+    rig = load_rig((1280, 720))
+    points = np.array([[8.0, 1.0, 0.0], [3.0, 4.0, 0.5], [-2.0, 5.0, 0.0], [1.0, -4.0, 0.2]])
+    for name in rig.names:
+        cam = rig[name]
+        half = cam.with_intrinsics(cam.intrinsics.scaled(640, 360))
+        uv, ok = cam.project(points)
+        uv_half, ok_half = half.project(points)
+        assert (ok == ok_half).all()
+        assert np.allclose((uv[ok] + 0.5) * 0.5 - 0.5, uv_half[ok], atol=1e-9)
+        assert np.allclose(half.pixel_to_ground(uv_half[ok]), cam.pixel_to_ground(uv[ok]), atol=1e-6)
+    assert image_scale((640, 360), (1280, 720)) == (0.5, 0.5)
+    assert image_scale((1920, 1080), (1280, 720)) == (1.5, 1.5)
+    assert image_scale((640, 480), (1280, 720)) is None and image_scale((1280, 600), (1280, 720)) is None

@@ -456,12 +456,14 @@ def test_a_stop_that_runs_out_of_time_names_the_upstream_node_it_waited_for() ->
     assert drained.seconds >= launcher.UPSTREAM_WAIT * 0.3
     assert "; /surround_reid/tracker_right had not stopped yet when the 0.9 s for stopping ran out" in drained.line()
 
-def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_for_their_camera() -> None:
-    """The rig's calibration is for 1280x720: a front camera that sends 640x360 images (a resized
-    stream, the wrong rig file) has tracklets in pixels the camera model does not describe, so
-    its wheel points are not put on the ground (no ground position, no s2) and /diagnostics says
-    why; the left camera, at the rig's size, goes on as before. A message of more tracklets than
-    max_tracklets is cut to them, and counted."""
+def test_images_resized_from_the_rigs_are_scaled_to_it_and_other_sizes_turn_the_spatial_constraint_off() -> None:
+    """The rig's calibration is for 1280x720. A front camera that sends the same picture at 640x360
+    (a stream scaled down on the way) has its tracklets scaled to the rig's pixels: its vehicles
+    land where they would at full size, and its boxes come back in the image's pixels. A right
+    camera at 640x480 (not a scaling of 16:9: a crop, the wrong rig) has tracklets in pixels the
+    camera model does not describe, so its wheel points are not put on the ground (no ground
+    position, no s2) and /diagnostics says why. A message of more tracklets than max_tracklets is
+    cut to them, and counted. Each frame's vehicles are drawn as markers where they stand."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
@@ -476,32 +478,35 @@ def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_fo
     from surround_reid_ros.runtime.session import ros_context
 
     rig = load_rig((1280, 720))
+    where = {"front": [6.0, 0.0, 0.0], "left": [0.0, 4.0, 0.0], "right": [0.0, -4.0, 0.0]}  # metres from the ego
 
     def frame(camera: str, stamp: int, size: tuple[int, int], count: int = 1):
         cam = rig[camera]
-        centre = np.array([6.0, 0.0, 0.0] if camera == "front" else [0.0, 4.0, 0.0])  # metres, ahead / beside
-        (front, rear), _ = cam.project(np.array([[2.0, 0.0, 0.0], [-0.7, 0.0, 0.0]]) + centre)
+        (front, rear), _ = cam.project(np.array([[2.0, 0.0, 0.0], [-0.7, 0.0, 0.0]]) + np.array(where[camera]))
+        s = np.array(size) / (1280, 720)  # the picture resized (or, for 640x480, squeezed: no lens fits it)
+        front, rear = front * s, rear * s
         jpeg = cv2.imencode(".jpg", np.full((size[1], size[0], 3), 128, np.uint8))[1].tobytes()
         image = CompressedImage(header=_header(stamp, f"{camera}_optical"), format="jpeg", data=jpeg)
         msg = _tracklets(camera, stamp)
         for k in range(count):
             t = Tracklet(local_id=k + 1, state=Tracklet.STATE_TRACKED, reid_confidence=0.9, age=stamp // S)
-            t.box.x_min, t.box.x_max = min(front[0], rear[0]) - 5, max(front[0], rear[0]) + 5
-            t.box.y_max = max(front[1], rear[1]) + 2
-            t.box.y_min = t.box.y_max - 80
+            t.box.x_min, t.box.x_max = min(front[0], rear[0]) - 5 * s[0], max(front[0], rear[0]) + 5 * s[0]
+            t.box.y_max = max(front[1], rear[1]) + 2 * s[1]
+            t.box.y_min = t.box.y_max - 80 * s[1]
             t.front_wheel, t.rear_wheel = (WheelKeypoint(u=float(p[0]), v=float(p[1]), confidence=1.0, visibility=3)
                                            for p in (front, rear))
             msg.tracklets.append(t)
         return image, msg
 
+    sizes = {"left": ((1280, 720), 1), "front": ((640, 360), 5), "right": ((640, 480), 1)}
     with ros_context():
         fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[
             Parameter("use_appearance", value=False), Parameter("max_tracklets", value=3)])
         listener = rclpy.create_node("listener")
-        got: dict[str, list] = {"left": [], "front": []}
+        got: dict[str, list] = {c: [] for c in sizes}
         listener.create_subscription(GlobalTrackArray, GLOBAL_IDS_TOPIC,
                                      lambda m: got[m.camera].append(list(m.tracks)), reliable_qos())
-        markers: dict[str, list] = {"left": [], "front": []}  # camera (the namespace) -> marker arrays
+        markers: dict[str, list] = {c: [] for c in sizes}  # camera (the namespace) -> marker arrays
         listener.create_subscription(MarkerArray, MARKERS_TOPIC,
                                      lambda m: markers[m.markers[0].ns].append(list(m.markers)), reliable_qos())
         executor = SingleThreadedExecutor()
@@ -510,26 +515,36 @@ def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_fo
         try:
             _wait(executor, lambda: fusion.publisher.get_subscription_count() >= 1
                   and fusion.markers.get_subscription_count() >= 1, 20.0, "discovery")
+            sent = {}
             for k in (1, 2):
-                for camera, size, count in (("left", (1280, 720), 1), ("front", (640, 360), 5)):
+                for camera, (size, count) in sizes.items():
                     image, msg = frame(camera, k * S, size, count)
+                    sent[camera] = msg
                     fusion._on_image(camera, image)
                     fusion._on_tracklets(camera, msg)
             fusion.drain()
-            _wait(executor, lambda: len(got["left"]) == 2 and len(got["front"]) == 2 and len(markers["left"]) == 2
-                  and len(markers["front"]) == 2, 10.0, "global ids and markers")
+            _wait(executor, lambda: all(len(got[c]) == 2 and len(markers[c]) == 2 for c in sizes), 10.0,
+                  "global ids and markers")
             status = fusion.extra_statuses()[0]
             executor.shutdown()
         finally:
             fusion.destroy_node()
             listener.destroy_node()
-    left, front = got["left"][-1], got["front"][-1]
+    left, front, right = (got[c][-1] for c in ("left", "front", "right"))
     assert len(left) == 1 and np.isfinite([left[0].ground_position.x, left[0].ground_position.y]).all()
-    assert len(front) == 3 and all(math.isnan(t.ground_position.x) and math.isnan(t.s2) for t in front)
+    # the resized camera: the ground where the wheels stand (their midpoint, 0.65 m ahead of the vehicle's
+    # centre), within the half-pixel rounding of its points; its boxes as sent, in its own pixels
+    assert len(front) == 3
+    for t in front:
+        assert (t.ground_position.x, t.ground_position.y) == pytest.approx((6.65, 0.0), abs=0.15), t.ground_position
+    box = sent["front"].tracklets[0].box
+    assert (front[0].box.x_min, front[0].box.y_max) == pytest.approx((box.x_min, box.y_max))
+    assert len(right) == 1 and math.isnan(right[0].ground_position.x) and math.isnan(right[0].s2)
     values = {kv.key: kv.value for kv in status.values}
-    assert values["images_of_other_size"] == "2" and values["tracklets_over_capacity"] == "4"
+    assert values["images_of_other_size"] == "4" and values["tracklets_over_capacity"] == "4"
     assert int(status.level[0] if isinstance(status.level, bytes) else status.level) == 1  # WARN
-    assert "front images 640x360, not the rig's 1280x720: appearance only" in status.message
+    assert "right images 640x480, not the rig's 1280x720 nor resized from it: appearance only" in status.message
+    assert "front images 640x360, scaled to the rig's 1280x720" in status.message
     assert "4 tracklets over max_tracklets" in status.message
     # the markers: per frame the camera's namespace cleared, then a disc and the id where the wheels stand
     clear, disc, label = markers["left"][-1]
@@ -537,7 +552,7 @@ def test_images_of_another_size_than_the_rigs_turn_the_spatial_constraint_off_fo
     assert label.text == str(left[0].global_id) and disc.header.frame_id == "base_link"
     assert (disc.pose.position.x, disc.pose.position.y) == pytest.approx((left[0].ground_position.x,
                                                                          left[0].ground_position.y))
-    assert [m.action for m in markers["front"][-1]] == [Marker.DELETEALL]  # no ground position: nothing to show
+    assert [m.action for m in markers["right"][-1]] == [Marker.DELETEALL]  # no ground position: nothing to show
 
 
 def test_a_second_graph_on_the_same_domain_and_namespace_is_a_warning_that_names_it() -> None:

@@ -167,8 +167,11 @@ def test_a_camera_info_that_disagrees_with_the_rig_is_a_warning() -> None:
             off.k[0] *= 1.02
             off.k[4] *= 1.02
             monitor._on_camera_info("left")(off)
+            half = rig["front"].with_intrinsics(rig["front"].intrinsics.scaled(640, 360))
+            monitor._on_camera_info("front")(half.to_camera_info("front_optical"))  # a resized stream's, right
+            resized = next(st for st in monitor.extra_statuses() if st.hardware_id == "front")
             small = rig["right"].to_camera_info("right_optical")
-            small.width, small.height = 640, 360
+            small.width, small.height = 640, 480
             monitor._on_camera_info("right")(small)
             statuses = {st.hardware_id: st for st in monitor.extra_statuses()}
             broken = rig["front"].to_camera_info("front_optical")
@@ -186,6 +189,9 @@ def test_a_camera_info_that_disagrees_with_the_rig_is_a_warning() -> None:
     assert float(values["calibration_px"]) < 0.5 and "camera_info" not in front.message, front.message
     assert int(left.level[0] if isinstance(left.level, bytes) else left.level) == 1
     assert "camera_info puts rays up to 14.9 px from where the rig's calibration does" in left.message, left.message
-    assert "camera_info is for 640x360 images, the rig's calibration for 1280x720" in right.message, right.message
+    assert "camera_info is for 640x480 images, the rig's calibration for 1280x720 (and not resized from it)" in (
+        right.message), right.message
+    values = {kv.key: kv.value for kv in resized.values}
+    assert float(values["calibration_px"]) < 0.5 and "camera_info" not in resized.message, resized.message
     assert "camera_info's k or d hold a NaN, an inf or a focal length that is not positive" in nan_front.message
     assert compared == []

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Container
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -107,6 +107,20 @@ class TrackletInput:
     reid_confidence: float = 1.0
     wheels: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))  # (front, rear) x (u, v, visibility)
     age: int | None = None  # the tracker's frames since the track started (None: not known, not checked)
+
+
+def to_rig_pixels(tracklets: list[TrackletInput], scale: tuple[float, float]) -> list[TrackletInput]:
+    """Tracklets of an image resized by ``scale`` (sx, sy), in the rig's pixels: boxes and wheel
+    points divided by it, so that the engine's regions, borders and lens all apply as calibrated."""
+    sx, sy = scale
+    box_scale = np.array([sx, sy, sx, sy])
+    out = []
+    for tr in tracklets:
+        wheels = np.array(tr.wheels, float).reshape(2, 3)
+        wheels[:, 0] /= sx
+        wheels[:, 1] /= sy
+        out.append(replace(tr, box=np.asarray(tr.box, float) / box_scale, wheels=wheels))
+    return out
 
 
 @dataclass

@@ -135,6 +135,15 @@ class FisheyeIntrinsics:
             raise ValueError(f"crop {width}x{height}+{left}+{top} is outside the {self.width}x{self.height} image")
         return replace(self, width=int(width), height=int(height), cx=self.cx - left, cy=self.cy - top)
 
+    def scaled(self, width: int, height: int) -> FisheyeIntrinsics:
+        """The same lens in the image resized to ``width`` x ``height``: every pixel length scales
+        with the image (rho by the width's factor, the aspect by the ratio of the two), and pixel
+        centres move as (x + 0.5) s - 0.5."""
+        sx, sy = width / self.width, height / self.height
+        return replace(self, width=int(width), height=int(height), cx=(self.cx + 0.5) * sx - 0.5,
+                       cy=(self.cy + 0.5) * sy - 0.5, aspect=self.aspect * sy / sx,
+                       rho_coeffs=tuple(c * sx for c in self.rho_coeffs))
+
     def fit_kannala_brandt(self) -> tuple[float, np.ndarray, float]:
         """Least-squares Kannala-Brandt (f, k1..k4) of this lens over the angles the image sees.
 
@@ -298,6 +307,15 @@ class FisheyeCamera:
         steps = np.array([[0.5, 0.0], [0.0, 0.5]])
         moved = self.pixel_to_ground(np.stack([uv + steps[:, None], uv - steps[:, None]]))[..., :2]  # (2, 2, N, 2)
         return np.moveaxis(moved[0] - moved[1], 0, -1)  # (N, 2 ground, 2 pixel axes)
+
+
+def image_scale(size: tuple[int, int], rig_size: tuple[int, int],
+                tolerance: float = 0.01) -> tuple[float, float] | None:
+    """(sx, sy) of an image of ``size`` against the rig's calibration at ``rig_size`` when it is the
+    same picture resized (both sides in one ratio, within ``tolerance``); None when it is not (a
+    crop, another camera): its pixels then fit no scaling of the lens."""
+    sx, sy = size[0] / rig_size[0], size[1] / rig_size[1]
+    return (sx, sy) if abs(sx - sy) <= tolerance * max(sx, sy) else None
 
 
 def lens_disagreement_px(camera: FisheyeCamera, other: FisheyeIntrinsics, grid: tuple[int, int] = (32, 18)) -> float:

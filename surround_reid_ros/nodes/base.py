@@ -260,6 +260,12 @@ class SurroundNode(Node):
     def input_snapshot(self, topic: str) -> InputSnapshot:
         return self._inputs[topic].snapshot(time.monotonic())
 
+    def info_throttled(self, key: str, text: str, period_s: float = 60.0) -> None:
+        now = time.monotonic()
+        if now - self._warned.get(key, -1e9) >= period_s:
+            self._warned[key] = now
+            self.get_logger().info(text)
+
     def warn_throttled(self, key: str, text: str, period_s: float = 5.0) -> None:
         now = time.monotonic()
         if now - self._warned.get(key, -1e9) >= period_s:

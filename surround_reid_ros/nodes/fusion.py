@@ -20,9 +20,10 @@ hands out an id of its earlier runs). A camera whose tracker started over (a res
 counts its local ids from 1 again: a local id whose track is younger than before) has its old
 local ids forgotten, so that no new vehicle inherits the global id of the one that had its
 local id.
-A camera whose images are not of the size the rig's calibration is for (a resized stream, the
-wrong rig file) is matched by appearance alone, and said so on /diagnostics: its pixels cannot be
-put on the ground. A message of more than ``max_tracklets`` tracklets is cut to them.
+A camera whose images are the rig's picture resized (a stream scaled down on the way) has its
+tracklets scaled to the rig's pixels, and back for publishing; one whose images are some other
+picture (a crop, the wrong rig file) is matched by appearance alone, and said so on
+/diagnostics: its pixels cannot be put on the ground. A message of more than ``max_tracklets`` tracklets is cut to them.
 One GlobalTrackArray is published per processed frame, stamped with the source image's stamp.
 On stopping, the queued frames are fused and published without the reorder wait (``drain``),
 and so are the frames of a new pass that a camera had begun.
@@ -42,9 +43,17 @@ from sensor_msgs.msg import CompressedImage
 from visualization_msgs.msg import MarkerArray
 
 from surround_reid_msgs.msg import GlobalTrack, GlobalTrackArray, TrackletArray
-from surround_reid_ros.fusion.engine import CAMERA_ORDER, FusionEngine, FusionParams, OutOfOrder, TrackletInput
+from surround_reid_ros.fusion.engine import (
+    CAMERA_ORDER,
+    FusionEngine,
+    FusionParams,
+    OutOfOrder,
+    TrackletInput,
+    to_rig_pixels,
+)
 from surround_reid_ros.fusion.regions import CameraRegions, regions_from_rig
 from surround_reid_ros.fusion.spatial import SpatialParams
+from surround_reid_ros.geometry.fisheye import image_scale
 from surround_reid_ros.io.images import decode_image, image_size
 from surround_reid_ros.io.markers import vehicle_markers
 from surround_reid_ros.io.messages import stamp_ns
@@ -205,15 +214,18 @@ class FusionNode(SurroundNode):
         first_id = int(self.params["first_global_id"]) or clock_first_id(time.time())
         self.engine = FusionEngine(rig, features, fusion, regions, spatial, first_id=first_id)
         self.rig_size = {c: (rig[c].width, rig[c].height) for c in self.cameras}
-        self.other_size: dict[str, tuple[int, int]] = {}  # camera -> size of its latest image, where not the rig's
+        # camera -> (size of its latest image, its scale to the rig's pixels or None), where not the rig's size
+        self.other_size: dict[str, tuple[tuple[int, int], tuple[float, float] | None]] = {}
         self.images_other_size = 0
         self.reorder_s = float(self.params["reorder_timeout_s"])
         self.max_tracklets = int(self.params["max_tracklets"])
         self.over_capacity = 0
         self.image_buffer_ns = int(float(self.params["image_buffer_s"]) * 1e9)
         self.images_kept = max(30, round(IMAGES_PER_S * float(self.params["image_buffer_s"])))
-        # camera -> stamp -> (JPEG/PNG bytes, whether the image has the rig's size)
-        self.images: dict[str, OrderedDict[int, tuple[bytes, bool]]] = {c: OrderedDict() for c in self.cameras}
+        # camera -> stamp -> (JPEG/PNG bytes, its scale to the rig's pixels: (1, 1) at the rig's size, None
+        # when no scaling of the lens fits it)
+        self.images: dict[str, OrderedDict[int, tuple[bytes, tuple[float, float] | None]]] = {
+            c: OrderedDict() for c in self.cameras}
         self.queue: list[tuple[int, int, str, float, TrackletArray]] = []  # (stamp, order, camera, arrival, msg)
         self.latest: dict[str, int] = {}  # newest tracklet stamp received per camera
         rewind_ns = int(float(self.params["rewind_reset_s"]) * 1e9)
@@ -245,32 +257,42 @@ class FusionNode(SurroundNode):
         buf = self.images[camera]
         stamp = stamp_ns(msg.header)
         data = bytes(msg.data)
-        buf[stamp] = (data, self._rig_sized(camera, data))
+        buf[stamp] = (data, self._fit(camera, data))
         # by distance from the newest stamp either way: a bag that starts over leaves no old pass behind
         for old in [s for s in buf if abs(s - stamp) > self.image_buffer_ns]:
             del buf[old]
         while len(buf) > self.images_kept:  # stamps packed closer than a camera's (a faulty source): by count too
             buf.popitem(last=False)
 
-    def _rig_sized(self, camera: str, data: bytes) -> bool:
-        """Whether an image has the size the rig's calibration of its camera is for (read from its
-        header; one that tells no size, which does not decode either, is taken as the camera's
-        last). The tracklets of an image of another size (a resized or cropped stream, the wrong
-        rig file) are in pixels the camera model does not describe: lifted to the ground they
-        would admit wrong candidates and reject true ones."""
+    def _fit(self, camera: str, data: bytes) -> tuple[float, float] | None:
+        """How an image's pixels map to those the rig's calibration of its camera is for (its size
+        read from its header): (1, 1) at the rig's size; (sx, sy) for the same picture resized (a
+        stream scaled down on the way), whose tracklets are then scaled to the rig's pixels; None
+        for another picture (a crop, the wrong rig file), in pixels the camera model does not
+        describe: lifted to the ground they would admit wrong candidates and reject true ones, so
+        its targets are matched by appearance alone. An image that tells no size (it does not
+        decode either) is taken as its camera's last."""
         size = image_size(data)
         if size is None:
-            return camera not in self.other_size
+            known = self.other_size.get(camera)
+            return known[1] if known is not None else (1.0, 1.0)
         if size == self.rig_size[camera]:
             self.other_size.pop(camera, None)
-            return True
-        self.other_size[camera] = size
+            return (1.0, 1.0)
+        scale = image_scale(size, self.rig_size[camera])
+        self.other_size[camera] = (size, scale)
         self.images_other_size += 1
         w, h = self.rig_size[camera]
-        self.warn_throttled(f"size:{camera}", f"{image_topic(camera)}: images are {size[0]}x{size[1]}, but the rig's "
-                            f"calibration of {camera} is for {w}x{h}: its targets are matched by appearance alone, "
-                            "no spatial constraint (rig_file names the rig; `surround-reid rig` writes one)")
-        return False
+        if scale is not None:
+            self.info_throttled(f"size:{camera}", f"{image_topic(camera)}: images are {size[0]}x{size[1]}, the rig's "
+                                f"calibration of {camera} is for {w}x{h}: their pixels are scaled to the rig's "
+                                f"(x{1 / scale[0]:.3g})")
+        else:
+            self.warn_throttled(f"size:{camera}", f"{image_topic(camera)}: images are {size[0]}x{size[1]}, but the "
+                                f"rig's calibration of {camera} is for {w}x{h}, and not resized from it: its targets "
+                                "are matched by appearance alone, no spatial constraint (rig_file names the rig; "
+                                "`surround-reid rig` writes one)")
+        return scale
 
     def _on_tracklets(self, cam: str, msg: TrackletArray) -> None:
         """Tracklets of ``cam``, the camera of the topic they came on; a message that names another
@@ -376,6 +398,10 @@ class FusionNode(SurroundNode):
             image = decode_image(entry[0])
             if image is None:
                 self.no_image += 1
+            elif entry[1] is not None and entry[1] != (1.0, 1.0):  # a resized stream: crops in the rig's pixels
+                import cv2
+
+                image = cv2.resize(image, self.rig_size[camera], interpolation=cv2.INTER_LINEAR)
             return image
 
         return decode
@@ -383,14 +409,19 @@ class FusionNode(SurroundNode):
     def _fuse(self, stamp: int, camera: str, msg: TrackletArray) -> None:
         t0 = time.monotonic()
         entry = self.images[camera].get(stamp)
-        geometry = entry[1] if entry is not None else camera not in self.other_size
+        known = self.other_size.get(camera)
+        fit = entry[1] if entry is not None else (known[1] if known is not None else (1.0, 1.0))
+        inputs = tracklet_inputs(msg, self.max_tracklets)
+        scaled = fit is not None and fit != (1.0, 1.0)
+        if scaled:
+            inputs = to_rig_pixels(inputs, fit)
         if len(msg.tracklets) > self.max_tracklets:
             self.over_capacity += len(msg.tracklets) - self.max_tracklets
             self.warn_throttled(f"capacity:{camera}", f"{tracklets_topic(camera)}: a message of {len(msg.tracklets)} "
                                 f"tracklets; only the first max_tracklets ({self.max_tracklets}) are fused")
         try:
-            assigned = self.engine.process(camera, stamp, tracklet_inputs(msg, self.max_tracklets),
-                                           self._decoder(camera, stamp), geometry=geometry)
+            assigned = self.engine.process(camera, stamp, inputs, self._decoder(camera, stamp),
+                                           geometry=fit is not None)
         except OutOfOrder as exc:
             self.late += 1
             self.warn_throttled(f"late:{camera}", f"dropped a late frame: {exc}")
@@ -409,10 +440,11 @@ class FusionNode(SurroundNode):
         out = GlobalTrackArray(camera=camera, ground_frame_id=GROUND_FRAME)
         out.header.stamp = msg.header.stamp  # the source image's stamp
         out.header.frame_id = msg.header.frame_id or optical_frame(camera)
+        back = np.array([fit[0], fit[1], fit[0], fit[1]]) if scaled else np.ones(4)  # boxes in the image's pixels
         for a in assigned:
             t = GlobalTrack(global_id=int(a.global_id), camera=camera, local_id=int(a.local_id), s1=a.s1, s2=a.s2,
                             s=a.s, rule=int(a.rule), tracklet_state=int(a.state), reid_confidence=a.reid_confidence)
-            t.box.x_min, t.box.y_min, t.box.x_max, t.box.y_max = (float(v) for v in a.box)
+            t.box.x_min, t.box.y_min, t.box.x_max, t.box.y_max = (float(v) for v in np.asarray(a.box) * back)
             t.ground_position.x, t.ground_position.y = float(a.ground_position[0]), float(a.ground_position[1])
             t.ground_position.z = 0.0 if np.isfinite(a.ground_position).all() else float("nan")
             out.tracks.append(t)
@@ -432,13 +464,16 @@ class FusionNode(SurroundNode):
         now = time.monotonic()
         stall = float(self.params["stall_timeout"])
         silent = [c for c in self.cameras if now - self.last_arrival.get(c, -math.inf) > stall]
-        level = WARN if silent or self.late or self.other_size or self.over_capacity else OK
+        unfit = {c: size for c, (size, scale) in self.other_size.items() if scale is None}
+        level = WARN if silent or self.late or unfit or self.over_capacity else OK
         # as the input statuses say it: how long each camera has been quiet (a replay that ended reads so too)
         quiet = [f"{c} (silent for {now - self.last_arrival[c]:.1f} s)" if c in self.last_arrival
                  else f"{c} (none received yet)" for c in silent]
         problems = [f"no tracklets from {', '.join(quiet)}"] if silent else []
-        problems += [f"{c} images {w}x{h}, not the rig's {self.rig_size[c][0]}x{self.rig_size[c][1]}: appearance "
-                     "only" for c, (w, h) in sorted(self.other_size.items())]
+        problems += [f"{c} images {w}x{h}, not the rig's {self.rig_size[c][0]}x{self.rig_size[c][1]} nor resized "
+                     "from it: appearance only" for c, (w, h) in sorted(unfit.items())]
+        problems += [f"{c} images {w}x{h}, scaled to the rig's {self.rig_size[c][0]}x{self.rig_size[c][1]}"
+                     for c, ((w, h), scale) in sorted(self.other_size.items()) if scale is not None]
         if self.over_capacity:
             problems.append(f"{self.over_capacity} tracklets over max_tracklets")
         if self.late:

@@ -23,7 +23,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray
-from surround_reid_ros.geometry.fisheye import FisheyeCamera, lens_disagreement_px
+from surround_reid_ros.geometry.fisheye import FisheyeCamera, image_scale, lens_disagreement_px
 from surround_reid_ros.io.images import image_size
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.rewind import RewindingSync
@@ -165,9 +165,12 @@ class SensorMonitor(SurroundNode):
         rig_cam = self.rig[cam]
         k, d = np.asarray(msg.k, float), np.asarray(msg.d, float)
         px, problem = math.inf, ""
-        if (msg.width, msg.height) != (rig_cam.width, rig_cam.height):
+        size = (int(msg.width), int(msg.height))
+        if size != (rig_cam.width, rig_cam.height) and image_scale(size, (rig_cam.width, rig_cam.height)):
+            rig_cam = rig_cam.with_intrinsics(rig_cam.intrinsics.scaled(*size))  # a resized stream: its lens so
+        if size != (rig_cam.width, rig_cam.height):
             problem = (f"camera_info is for {msg.width}x{msg.height} images, the rig's calibration for "
-                       f"{rig_cam.width}x{rig_cam.height}")
+                       f"{rig_cam.width}x{rig_cam.height} (and not resized from it)")
         elif k.size != 9 or not (np.isfinite(k).all() and np.isfinite(d).all()) or k[0] <= 0 or k[4] <= 0:
             problem = "camera_info's k or d hold a NaN, an inf or a focal length that is not positive"
         else:
