@@ -513,3 +513,18 @@ def test_markers_keep_their_ids_and_lifetimes_in_the_message_ranges() -> None:
     assert [m.id for m in vehicle_markers("left", header, [track], "base_link", 0.0).markers[1:]] == [0, 1]
     nowhere = SimpleNamespace(global_id=8, local_id=3, ground_position=SimpleNamespace(x=float("nan"), y=0.0))
     assert len(vehicle_markers("left", header, [nowhere], "base_link").markers) == 1  # only the clear
+
+
+def test_a_resized_frames_keypoint_noise_grows_in_the_rigs_pixels(rig) -> None:
+    """A half-size stream's wheel points, scaled to the rig's pixels, carry twice its pixels' base
+    noise: the ground uncertainty of the same points is larger than at full size."""
+    from dataclasses import replace
+
+    def spread(pixel_scale: float) -> float:
+        engine = FusionEngine(rig, None)
+        engine.params = replace(engine.params, use_appearance=False)
+        a = engine.process("left", 0, [tracklet(rig, "left", 1, (4.5, 4.0), (1.8, 4.0))],
+                           pixel_scale=pixel_scale)[0]
+        return float(np.trace(engine.cameras["left"].seen[a.global_id].wheels.cov[0]))
+
+    assert spread(0.5) > spread(1.0) > 0

@@ -261,10 +261,13 @@ class FusionEngine:
 
     def process(self, camera: str, stamp_ns: int, tracklets: list[TrackletInput],
                 image: np.ndarray | Callable[[], np.ndarray | None] | None = None,
-                geometry: bool = True) -> list[GlobalAssignment]:
+                geometry: bool = True, pixel_scale: float = 1.0) -> list[GlobalAssignment]:
         """One camera frame; ``image`` (or a function that decodes it) only serves crops when needed.
         ``geometry`` False: the frame's pixels are not the rig's (an image of another size), so no
-        point of it goes to the ground: its targets are matched by appearance alone."""
+        point of it goes to the ground: its targets are matched by appearance alone.
+        ``pixel_scale``: the frame's image is the rig's resized by this (its tracklets already in
+        the rig's pixels, ``to_rig_pixels``), so a pixel of its keypoint noise is 1 / scale of the
+        rig's: the base noise terms grow by as much."""
         if camera not in self.cameras:
             raise ValueError(f"unknown camera {camera!r} (rig has {', '.join(self.cameras)})")
         state = self.cameras[camera]
@@ -281,6 +284,9 @@ class FusionEngine:
                 state.ages[tr.local_id] = tr.age
         self.stats.frames += 1
         cam = self.rig[camera]
+        spatial = self.spatial if pixel_scale == 1.0 else replace(
+            self.spatial, pixel_sigma_px=self.spatial.pixel_sigma_px / pixel_scale,
+            bearing_sigma_px=self.spatial.bearing_sigma_px / pixel_scale)
         out: list[GlobalAssignment] = []
         wheels: list[GroundWheels] = []
         new: list[int] = []
@@ -288,8 +294,8 @@ class FusionEngine:
         refresh: list[int] = []
         for tr in tracklets:
             box = np.asarray(tr.box, float)
-            g = (lift_wheels(cam, tr.wheels, float(box[3] - box[1]), self.spatial, box) if geometry
-                 else lift_wheels(cam, _NO_WHEELS, float(box[3] - box[1]), self.spatial))
+            g = (lift_wheels(cam, tr.wheels, float(box[3] - box[1]), spatial, box) if geometry
+                 else lift_wheels(cam, _NO_WHEELS, float(box[3] - box[1]), spatial))
             wheels.append(g)
             position = np.full(2, np.nan) if g.from_box else g.position()  # published: wheel points only
             a = GlobalAssignment(0, tr.local_id, box, tr.state, tr.reid_confidence, position)

@@ -421,7 +421,7 @@ class FusionNode(SurroundNode):
                                 f"tracklets; only the first max_tracklets ({self.max_tracklets}) are fused")
         try:
             assigned = self.engine.process(camera, stamp, inputs, self._decoder(camera, stamp),
-                                           geometry=fit is not None)
+                                           geometry=fit is not None, pixel_scale=min(fit) if scaled else 1.0)
         except OutOfOrder as exc:
             self.late += 1
             self.warn_throttled(f"late:{camera}", f"dropped a late frame: {exc}")
