@@ -170,3 +170,24 @@ def test_a_lens_scaled_with_its_image_projects_the_full_size_pixels_scaled() -> 
     assert image_scale((640, 360), (1280, 720)) == (0.5, 0.5)
     assert image_scale((1920, 1080), (1280, 720)) == (1.5, 1.5)
     assert image_scale((640, 480), (1280, 720)) is None and image_scale((1280, 600), (1280, 720)) is None
+    # crops of a few pixels are no resize (a 1 % tolerance took them for one), nor is a size of 0
+    assert image_scale((1270, 720), (1280, 720)) is None and image_scale((1280, 960), (1280, 966)) is None
+    assert image_scale((427, 240), (1280, 720)) is not None and image_scale((0, 0), (1280, 720)) is None
+
+
+def test_a_rig_file_whose_numbers_make_no_camera_is_refused(tmp_path) -> None:
+    """A zero quaternion or an aspect of 0 made every ground point NaN, without a word."""
+    import yaml
+
+    from surround_reid_ros.geometry.rig import Rig
+    from surround_reid_ros.paths import params_dir
+
+    shipped = yaml.safe_load((params_dir() / "rig_woodscape_1280x720.yaml").read_text())
+    for key, value, said in (("quaternion_xyzw", [0, 0, 0, 0], "is no rotation"), ("aspect_ratio", 0.0, "not positive"),
+                             ("width", 0, "not positive"), ("cx_offset", float("nan"), "not finite")):
+        data = yaml.safe_load(yaml.safe_dump(shipped))
+        data["/**"]["ros__parameters"]["rig"]["left"][key] = value
+        path = tmp_path / f"{key}.yaml"
+        path.write_text(yaml.safe_dump(data))
+        with pytest.raises(ValueError, match=f"camera left: a bad entry .*{said}"):
+            Rig.from_yaml(path)

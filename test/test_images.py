@@ -43,3 +43,27 @@ def test_the_size_of_an_image_is_read_from_its_header() -> None:
         assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).shape == (360, 640, 3)
         assert image_size(data) == (640, 360)
         assert image_size(np.frombuffer(data, np.uint8)) == (640, 360)  # a message's data array, as it comes
+
+
+def test_cut_or_zero_sized_headers_give_no_size_and_exif_orientation_does_not_turn_the_pixels() -> None:
+    """A PNG cut inside its header gave (0, 0) or (1280, 2), and the fusion divided by it (the node
+    died); an EXIF orientation made OpenCV turn the pixels to 720x1280 while the header, and the
+    boxes of the same frame, say 1280x720."""
+    import struct
+
+    from surround_reid_ros.io.images import decode_image, image_size
+
+    image = np.zeros((720, 1280, 3), np.uint8)
+    image[:10, :20] = 255  # a mark in the top-left corner, to see which way the pixels lie
+    png = cv2.imencode(".png", image)[1].tobytes()
+    for cut in range(8, 24):
+        assert image_size(png[:cut]) is None, cut
+    zero = png[:16] + struct.pack(">II", 0, 0) + png[24:]
+    assert image_size(zero) is None
+    jpeg = cv2.imencode(".jpg", image)[1].tobytes()
+    tiff = b"II*\x00" + struct.pack("<I", 8) + struct.pack("<H", 1) + struct.pack("<HHII", 0x0112, 3, 1, 6) \
+        + struct.pack("<I", 0)
+    exif = jpeg[:2] + b"\xff\xe1" + struct.pack(">H", 2 + 6 + len(tiff)) + b"Exif\x00\x00" + tiff + jpeg[2:]
+    assert image_size(exif) == (1280, 720)
+    decoded = decode_image(exif)
+    assert decoded.shape == (720, 1280, 3) and decoded[:10, :20].mean() > 200  # as the camera took it

@@ -255,3 +255,23 @@ def test_nodes_that_must_share_the_rig_are_warned_of_when_they_do_not(tmp_path: 
     params.write_text(shipped.replace("    nodes: [", "    nodes: [odd, ").replace(
         "    fusion:\n      type: fusion\n", "    fusion:\n      type: fusion\n    odd:\n      type: ':Foo'\n"))
     assert shared_parameter_conflicts(load_graph(params)) == []  # a node type that does not load: the launch says so
+
+
+def test_params_files_of_the_wrong_shape_are_one_error(tmp_path: Path) -> None:
+    """A list where a mapping of parameters belongs, a namespace that is a number: before, a
+    traceback out of the launcher."""
+    from surround_reid_ros.errors import ParameterError
+    from surround_reid_ros.paths import default_params_file
+    from surround_reid_ros.runtime.graph import load_graph
+
+    shipped = default_params_file().read_text()
+    cases = ((shipped + "/**:\n  ros__parameters: [a, b]\n", "section '/**': 'ros__parameters' must be a mapping"),
+             ("surround_reid_launch:\n  ros__parameters: [a, b]\n", "must be a mapping"),
+             (shipped.replace("    sensor_monitor:\n      type: sensor_monitor\n",
+                              "    sensor_monitor:\n      type: sensor_monitor\n      namespace: 5\n"),
+              "surround_reid_launch.sensor_monitor.namespace must be an absolute namespace string"))
+    for k, (text, said) in enumerate(cases):
+        path = tmp_path / f"p{k}.yaml"
+        path.write_text(text)
+        with pytest.raises(ParameterError, match=re.escape(said)):
+            load_graph(path)

@@ -370,6 +370,13 @@ def test_the_fusion_trusts_the_topic_not_the_camera_field_and_bounds_its_images(
                                                           data=b"\xff\xd8" * 1000))
             assert len(fusion.images["front"]) == fusion.images_kept == 120  # 2 s at 60 images a second
             assert max(fusion.images["front"]) == 10 * S + 1000 * 4999  # the newest kept
+            # a PNG cut inside its header (a driver's or a recording's): its size was read as 0x0, and
+            # taken for a stream resized by 0 the node divided by it and died
+            png = cv2.imencode(".png", np.zeros((720, 1280, 3), np.uint8))[1].tobytes()
+            for cut in (17, 22, 23):
+                fusion._on_image("left", CompressedImage(header=_header(11 * S + cut, "left_optical"),
+                                                         data=png[:cut]))
+            assert "left" not in fusion.other_size and fusion.images["left"][11 * S + 17][1] == (1.0, 1.0)
         finally:
             fusion.destroy_node()
 

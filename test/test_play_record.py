@@ -445,3 +445,35 @@ def test_bags_of_other_tools_and_schemas_that_do_not_parse_are_said_so(tmp_path:
         "/t1": "cannot write /t1: the schema of lab_msgs/msg/Empty is empty",
         "/t2": "cannot write /t2: the definition of lab_msgs/msg/Pair needs lab_msgs/msg/Other, which its schema "
                "does not define"}, report.skipped
+
+
+def test_topics_no_publisher_can_have_are_left_out_of_play_and_repair(tmp_path: Path) -> None:
+    """Another tool's bag with a channel named '' or 'not a topic', and one topic of two types:
+    play went down with rclpy's exceptions, and repair kept them (the two types merged under one)."""
+    import struct
+
+    from mcap.writer import Writer
+
+    from surround_reid_ros.io.repair import repair_bag
+
+    path = tmp_path / "odd.mcap"
+    with path.open("wb") as f:
+        writer = Writer(f)
+        writer.start(profile="ros2", library="test")
+        int32 = writer.register_schema("std_msgs/msg/Int32", "ros2msg", b"int32 data\n")
+        text = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data\n")
+        channels = [writer.register_channel(t, "cdr", schema) for t, schema in
+                    (("/fine", int32), ("", int32), ("not a topic", int32), ("/two", int32), ("/two", text))]
+        for n in range(3):
+            for k, channel in enumerate(channels):
+                data = bytes([0, 1, 0, 0]) + (struct.pack("<I", 2) + b"a\x00" if k == 4 else struct.pack("<i", n))
+                writer.add_message(channel, log_time=S0 + n * 10**6, publish_time=S0, data=data)
+        writer.finish()
+    played = run_cli("play", path, "--quiet", "--rate", "10")
+    assert played.returncode == 0, played.stderr
+    assert ("play: not playing '': not a valid ROS topic name; '/two': messages of 2 types under one topic "
+            "(std_msgs/msg/Int32, std_msgs/msg/String); 'not a topic': not a valid ROS topic name") in played.stderr
+    report = repair_bag(path, tmp_path / "fixed")
+    assert set(report.counts) == {"/fine", "/two"} and report.counts["/two"] == 3
+    assert report.skipped == {"": "not a valid ROS topic name", "not a topic": "not a valid ROS topic name",
+                              "/two (std_msgs/msg/String)": "a second type on a topic kept as std_msgs/msg/Int32"}

@@ -52,3 +52,16 @@ def test_a_json_path_that_cannot_be_written_is_refused_before_listening(tmp_path
     with pytest.raises(UserError, match="does not exist"):
         check_json_path(tmp_path / "no" / "s.json")
     assert check_json_path(tmp_path / "s.json") == tmp_path / "s.json"
+
+
+def test_a_process_that_stopped_sending_within_the_window_is_no_second_graph() -> None:
+    """A node restarted while status listened: its old process's statuses are the window's oldest;
+    it is shown as stopped, not as another graph."""
+    heard = GraphStatus("7", 10.0)
+    old = LiveStatus("/m: process", 0, "pid 1", "/m", {"pid": "1"}, 8.0, "1")
+    new = LiveStatus("/m: process", 0, "pid 2", "/m", {"pid": "2"}, 0.2, "2")
+    for s in (old, new):
+        heard.statuses[(s.source, s.name)] = s
+    text = format_status(heard)
+    assert heard.namesakes() == {} and "two graphs" not in text
+    assert "/m [1]  OK       1       (stopped sending 8 s before the end)" in text, text

@@ -309,13 +309,17 @@ class FisheyeCamera:
         return np.moveaxis(moved[0] - moved[1], 0, -1)  # (N, 2 ground, 2 pixel axes)
 
 
-def image_scale(size: tuple[int, int], rig_size: tuple[int, int],
-                tolerance: float = 0.01) -> tuple[float, float] | None:
+def image_scale(size: tuple[int, int], rig_size: tuple[int, int]) -> tuple[float, float] | None:
     """(sx, sy) of an image of ``size`` against the rig's calibration at ``rig_size`` when it is the
-    same picture resized (both sides in one ratio, within ``tolerance``); None when it is not (a
-    crop, another camera): its pixels then fit no scaling of the lens."""
-    sx, sy = size[0] / rig_size[0], size[1] / rig_size[1]
-    return (sx, sy) if abs(sx - sy) <= tolerance * max(sx, sy) else None
+    same picture resized: both sides scaled by one factor, each rounded to whole pixels (the height
+    the width's factor gives is within a pixel of the image's); None otherwise (a crop, another
+    camera: its pixels fit no scaling of the lens)."""
+    (w, h), (rw, rh) = size, rig_size
+    if min(w, h, rw, rh) <= 0:
+        return None
+    if abs(w / rw * rh - h) > 1.0 and abs(h / rh * rw - w) > 1.0:
+        return None
+    return w / rw, h / rh
 
 
 def lens_disagreement_px(camera: FisheyeCamera, other: FisheyeIntrinsics, grid: tuple[int, int] = (32, 18)) -> float:

@@ -51,6 +51,7 @@ class Rig:
             cameras = {}
             for cam in rig["cameras"]:
                 c = rig[cam]
+                _check_camera_entry(c)
                 intrinsics = FisheyeIntrinsics.woodscape(c["calib_width"], c["calib_height"], c["k"],
                                                          c["cx_offset"], c["cy_offset"], c["aspect_ratio"])
                 intrinsics = intrinsics.cropped(c.get("crop_left", 0), c.get("crop_top", 0), c["width"], c["height"])
@@ -77,6 +78,24 @@ class Rig:
 
 def _rotation(q: Any) -> np.ndarray:
     return quaternion_xyzw_to_matrix(q)
+
+
+def _check_camera_entry(c: Mapping[str, Any]) -> None:
+    """Numbers that would make every ground point NaN without a word: a rotation of no length,
+    an aspect or an image side that is not positive, anything not finite."""
+    numbers = [c["calib_width"], c["calib_height"], c["width"], c["height"], c["aspect_ratio"], c["cx_offset"],
+               c["cy_offset"], *c["k"], *c["quaternion_xyzw"], *c["translation"]]
+    values = np.asarray(numbers, float)
+    if not np.isfinite(values).all():
+        raise ValueError("a number that is not finite")
+    if min(c["calib_width"], c["calib_height"], c["width"], c["height"]) <= 0:
+        raise ValueError("an image side that is not positive")
+    if float(c["aspect_ratio"]) <= 0:
+        raise ValueError(f"aspect_ratio {c['aspect_ratio']} is not positive")
+    if len(c["quaternion_xyzw"]) != 4 or np.linalg.norm(np.asarray(c["quaternion_xyzw"], float)) < 1e-6:
+        raise ValueError(f"quaternion_xyzw {list(c['quaternion_xyzw'])} is no rotation")
+    if len(c["translation"]) != 3:
+        raise ValueError(f"translation {list(c['translation'])} is not x, y, z")
 
 
 def write_rig_yaml_from_woodscape(

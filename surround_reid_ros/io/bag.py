@@ -142,6 +142,9 @@ class BagWriter:
     def has_topic(self, topic: str) -> bool:
         return topic in self._connections
 
+    def topic_type(self, topic: str) -> str:
+        return self._connections[topic].msgtype
+
     def write_raw(self, topic: str, timestamp_ns: int, data: bytes) -> None:
         self._writer.write(self._connections[topic], timestamp_ns, data)
         self.counts[topic] += 1

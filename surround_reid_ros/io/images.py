@@ -26,7 +26,9 @@ def decode_image(data: bytes | bytearray | memoryview | np.ndarray) -> np.ndarra
     if buf.size == 0:
         return None
     try:
-        image = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        # as the pixels came from the camera: an EXIF orientation would turn them from the box and wheel
+        # coordinates of the same frame (and from the size in the header, which the fusion reads)
+        image = cv2.imdecode(buf, cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     except cv2.error:
         return None
     return image if image is not None and image.size else None
@@ -58,8 +60,9 @@ def image_size(data: bytes | bytearray | memoryview | np.ndarray) -> tuple[int, 
     64 KiB each), and fill bytes before a marker are skipped."""
     buf = memoryview(data).cast("B") if not isinstance(data, np.ndarray) else memoryview(data.reshape(-1))
     if bytes(buf[:8]) == b"\x89PNG\r\n\x1a\n":
-        return (int.from_bytes(buf[16:20], "big"), int.from_bytes(buf[20:24], "big")) if bytes(buf[12:16]) == b"IHDR" \
-            else None
+        if len(buf) < 24 or bytes(buf[12:16]) != b"IHDR":  # cut before the size
+            return None
+        return _size(int.from_bytes(buf[16:20], "big"), int.from_bytes(buf[20:24], "big"))
     if bytes(buf[:2]) != b"\xff\xd8":
         return None
     at, end = 2, len(buf)
@@ -82,8 +85,14 @@ def image_size(data: bytes | bytearray | memoryview | np.ndarray) -> tuple[int, 
         if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # SOFn: precision, height, width
             if at + 9 > end:
                 return None
-            return int.from_bytes(buf[at + 7:at + 9], "big"), int.from_bytes(buf[at + 5:at + 7], "big")
+            return _size(int.from_bytes(buf[at + 7:at + 9], "big"), int.from_bytes(buf[at + 5:at + 7], "big"))
         if length < 2:
             return None
         at += 2 + length
     return None
+
+
+def _size(width: int, height: int) -> tuple[int, int] | None:
+    """A size an image can have: none for a side of 0 (a header that names none, as a JPEG whose
+    height comes later in a DNL segment, or one cut or damaged)."""
+    return (width, height) if width > 0 and height > 0 else None

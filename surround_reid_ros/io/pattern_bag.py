@@ -5,8 +5,8 @@ fisheye rig): here each camera sees flat coloured boxes sliding across a grey
 image, with detections and ground truth taken from the same boxes, so every
 topic, type, stamp and header of the contract is exercised with real JPEGs.
 Camera info describes an ideal equidistant fisheye (D = 0) of the image size, or, at a size the
-package ships a rig for (1280x720, 1280x966), that rig's calibration, which the graph's sensor
-monitor checks camera_info against.
+package ships a rig for (1280x720, 1280x966) or one its 1280x720 picture resizes to (640x360),
+that rig's calibration, which the graph's sensor monitor checks camera_info against.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from surround_reid_ros.geometry.fisheye import image_scale
 from surround_reid_ros.geometry.rig import Rig, shipped_rig_file
 from surround_reid_ros.io import messages as msgs
 from surround_reid_ros.io.bag import BagWriter
@@ -73,8 +74,7 @@ def write_pattern_bag(
                  "p": [f, 0, width / 2, 0, 0, f, height / 2, 0, 0, 0, 1, 0]}
     # at a size the package ships a rig for, that rig's calibration: the graph's sensor monitor
     # checks camera_info against it, and a plumbing bag should not make it warn
-    shipped = shipped_rig_file((width, height))
-    rig = Rig.from_yaml(shipped) if shipped is not None else None
+    rig = _rig_for((width, height))
     fields = {cam: rig[cam].camera_info_fields() if rig is not None and cam in rig.names else synthetic
               for cam in cameras}
     messages = 0
@@ -117,3 +117,14 @@ def write_pattern_bag(
                     messages += 1
     return PatternBagInfo(Path(out), frames, tuple(cameras), messages)
 
+
+def _rig_for(size: tuple[int, int]) -> Rig | None:
+    """The package's rig at ``size``: its file there, or its 1280x720 one with every lens resized
+    to it (the picture resized, as the fusion takes such a stream); None for other sizes."""
+    shipped = shipped_rig_file(size)
+    if shipped is not None:
+        return Rig.from_yaml(shipped)
+    base = Rig.from_yaml(shipped_rig_file((1280, 720)))
+    if image_scale(size, (1280, 720)) is None:
+        return None
+    return Rig(base.name, {n: c.with_intrinsics(c.intrinsics.scaled(*size)) for n, c in base.cameras.items()})

@@ -219,6 +219,21 @@ class Lockstep:
             self.node.destroy_subscription(self.subscription)
 
 
+def _unplayable(topic: str, types: set[str]) -> str:
+    """Why a bag's topic cannot be published ("" when it can): a name that is no ROS topic name, or
+    messages of two types under one name (a bag of another tool; one publisher has one type)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    try:
+        validate_full_topic_name(topic)
+    except InvalidTopicNameException:
+        return "not a valid ROS topic name"
+    if len(types) > 1:
+        return f"messages of {len(types)} types under one topic ({', '.join(sorted(types))})"
+    return ""
+
+
 class BagPlayer:
     """Publishes one bag through ``node``'s publishers; call :meth:`play`."""
 
@@ -234,9 +249,21 @@ class BagPlayer:
             self.start_ns = reader.start_time
             self.duration_ns = reader.duration
             self.types = {c.topic: c.msgtype for c in reader.connections}
+            types_of: dict[str, set[str]] = {}
+            for c in reader.connections:
+                types_of.setdefault(c.topic, set()).add(c.msgtype)
         finally:
             reader.close()
         self.topics = list(options.topics) if options.topics else sorted(self.types)
+        unplayable = {t: why for t in self.topics if (why := _unplayable(t, types_of.get(t, set())))}
+        if unplayable:
+            left = "; ".join(f"{t!r}: {why}" for t, why in unplayable.items())
+            if options.topics:
+                raise BagError(f"cannot play {left}")
+            self.topics = [t for t in self.topics if t not in unplayable]
+            if not self.topics:
+                raise BagError(f"nothing to play in {self.bag}: {left}")
+            print(f"play: not playing {left}", file=sys.stderr, flush=True)
         if options.start_s * 1e9 > self.duration_ns:
             raise UserError(f"--start {options.start_s} s is past the bag's end ({self.duration_ns / 1e9:.3f} s)")
         self.publishers = {}

@@ -17,6 +17,8 @@ from pathlib import Path
 from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
+from rclpy.exceptions import InvalidTopicNameException
+from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosbags.rosbag2.metadata import parse_qos
 
 from surround_reid_ros.errors import BagError, first_line
@@ -41,7 +43,7 @@ class Repaired:
         text = (f"{', '.join(str(f) for f in self.files)}: {where}; wrote {self.out}: {self.messages} messages "
                 f"on {len(self.counts)} topics, {span:.2f} s")
         if self.skipped:
-            text += "; left out " + ", ".join(f"{t} ({why})" for t, why in sorted(self.skipped.items()))
+            text += "; left out " + ", ".join(f"{t or repr(t)} ({why})" for t, why in sorted(self.skipped.items()))
         return text
 
 
@@ -109,9 +111,21 @@ def _add_channel(writer: BagWriter, report: Repaired, channel: Channel, schemas:
     schema = schemas.get(channel.schema_id)
     msgtype = schema.name if schema is not None else ""
     msgdef = None
+    try:
+        validate_full_topic_name(channel.topic)
+    except InvalidTopicNameException:
+        report.skipped[channel.topic] = "not a valid ROS topic name"
+        return ""
+    if writer.has_topic(channel.topic):  # a second channel of the topic: kept when it is the same type
+        if writer.topic_type(channel.topic) == msgtype:
+            return channel.topic
+        report.skipped[f"{channel.topic} ({msgtype or '?'})"] = (f"a second type on a topic kept as "
+                                                                 f"{writer.topic_type(channel.topic)}")
+        return ""
     if not ts.knows(msgtype):
         if schema is None or schema.encoding != "ros2msg":
-            encoding = f"a {schema.encoding} schema" if schema is not None and schema.encoding else "no schema"
+            encoding = (f"schema encoding {schema.encoding!r}" if schema is not None and schema.encoding
+                        else "no schema")
             report.skipped[channel.topic] = f"type {msgtype or '?'} unknown to the typestore, and {encoding}"
             return ""
         msgdef = bytes(schema.data).decode("utf-8", "replace")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import difflib
 import os
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -153,6 +154,20 @@ class SurroundNode(Node):
                 raise ParameterError(f"{where}: parameter '{spec.name}': {reason}")
             values[spec.name] = value
         return values
+
+    def camera_parameter(self, name: str = "cameras", rig: Any = None) -> list[str]:
+        """A list of camera names as the topic contract can name topics after them (and, with
+        ``rig``, each one a camera of it): a clear ParameterError otherwise, not rclpy's
+        invalid-topic traceback."""
+        cameras = [str(c) for c in self.params[name]]  # type: ignore[union-attr]
+        where = f"{self.get_fully_qualified_name()}: parameter '{name}'"
+        for cam in cameras:
+            if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", cam):
+                raise ParameterError(f"{where}: {cam!r} is not a camera name (letters, digits, '_')")
+            if rig is not None and cam not in rig.names:
+                raise ParameterError(f"{where}: camera {cam!r} is not in the rig ({', '.join(rig.names)}; "
+                                     "rig_file names the rig)")
+        return cameras
 
     def rig_parameter(self, name: str = "rig_file") -> Any:
         """The rig a ``rig_file`` parameter names (empty: the shipped WoodScape rig at 1280x720);
@@ -358,9 +373,11 @@ class SurroundNode(Node):
             _kv("incompatible_qos_publishers", ", ".join(found.incompatible)),
             _kv("other_type_publishers", ", ".join(other_type)),
         ] + [_kv(f"dropped[{reason}]", n) for reason, n in sorted(snap.dropped_by_reason.items())]
+        subscription = self._input_subscriptions.get(topic)
+        shown = subscription.topic_name if subscription is not None else topic  # as remapped, what it reads
         return DiagnosticStatus(
             level=level,
-            name=f"{self.get_fully_qualified_name()}: input {topic}",
+            name=f"{self.get_fully_qualified_name()}: input {shown}",
             message=message,
             hardware_id=self.get_fully_qualified_name(),
             values=values,

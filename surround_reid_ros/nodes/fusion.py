@@ -193,10 +193,7 @@ class FusionNode(SurroundNode):
         import torch
 
         rig = self.rig_parameter()
-        self.cameras = [str(c) for c in self.params["cameras"]]
-        for c in self.cameras:
-            if c not in rig.names:
-                raise ValueError(f"camera {c!r} is not in the rig ({', '.join(rig.names)})")
+        self.cameras = self.camera_parameter(rig=rig)
         computed = regions_from_rig(rig)
         regions = CameraRegions(*(float(self.params[k]) if float(self.params[k]) >= 0 else getattr(computed, k)
                                   for k in ("front_split_u", "left_outer_u", "right_outer_u")))

@@ -99,7 +99,7 @@ class SensorMonitor(SurroundNode):
         self.rig = self.rig_parameter()
         self.calibration_tolerance_px = float(self.params["calibration_tolerance_px"])
         self.cameras: dict[str, CameraHealth] = {}
-        for cam in self.params["cameras"]:  # type: ignore[union-attr]
+        for cam in self.camera_parameter():
             self.cameras[cam] = CameraHealth(RewindingSync(("image", "detections"), queue, rewind_ns, silent_s))
             self.subscribe_input(CompressedImage, image_topic(cam), self._on_image(cam))
             self.subscribe_input(DetectionArray, detections_topic(cam), self._on_detections(cam))

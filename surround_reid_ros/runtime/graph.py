@@ -142,6 +142,9 @@ def load_params_yaml(path: str | Path) -> dict:
     for key, section in data.items():
         if not isinstance(section, dict) or "ros__parameters" not in section:
             raise ParameterError(f"params file {path}: section {key!r} has no 'ros__parameters'")
+        if not isinstance(section["ros__parameters"], dict | None):
+            raise ParameterError(f"params file {path}: section {key!r}: 'ros__parameters' must be a mapping of "
+                                 "parameter names to values")
     return data
 
 
@@ -162,7 +165,11 @@ def load_graph(path: str | Path) -> GraphSpec:
         node = params.get(name)
         if not isinstance(node, dict) or not isinstance(node.get("type"), str):
             raise ParameterError(f"params file {path}: {LAUNCH_SECTION}.{name}.type (a string) is missing")
-        entries.append(NodeEntry(name=name, type=node["type"], namespace=node.get("namespace", namespace)))
+        node_namespace = node.get("namespace", namespace)
+        if not isinstance(node_namespace, str) or not node_namespace.startswith("/"):
+            raise ParameterError(f"params file {path}: {LAUNCH_SECTION}.{name}.namespace must be an absolute "
+                                 "namespace string")
+        entries.append(NodeEntry(name=name, type=node["type"], namespace=node_namespace))
     if len({e.fqn for e in entries}) != len(entries):
         raise ParameterError(f"params file {path}: two nodes share one name")
     return GraphSpec(params_file=path.resolve(), nodes=tuple(entries))

@@ -29,6 +29,7 @@ LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 DISCOVERY_S = 5.0  # how long a listener waits to discover a first /diagnostics publisher (a loaded machine)
 NOTHING_HEARD = 3  # exit status when no node answered (as monitoring plugins say "unknown")
 TEXT_MAX = 300  # characters of a status message shown in a table
+GONE_S = 3.0  # a process whose last diagnostics are this old at the end of the window has stopped sending
 
 
 def level_name(level: int) -> str:
@@ -81,11 +82,18 @@ class GraphStatus:
         """The names of the nodes that published /diagnostics, sorted."""
         return sorted({node for node, _ in self.reporters()})
 
+    def quiet_for(self, node: str, source: str) -> float:
+        """Seconds since the node's process last sent diagnostics, at the end of the window."""
+        return min((s.age_s for s in self.statuses.values() if s.node == node and s.source == source),
+                   default=float("inf"))
+
     def namesakes(self) -> dict[str, list[str]]:
-        """Node names heard from more than one process -> those processes' pids: two graphs."""
+        """Node names heard from more than one process that still sends -> those processes' pids:
+        two graphs (a node restarted within the window has one process that stopped)."""
         sources: dict[str, list[str]] = {}
         for node, source in self.reporters():
-            sources.setdefault(node, []).append(source)
+            if self.quiet_for(node, source) < GONE_S:
+                sources.setdefault(node, []).append(source)
         return {node: pids for node, pids in sources.items() if len(pids) > 1}
 
     def silent_nodes(self) -> list[str]:
@@ -195,8 +203,10 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
         out.append("several processes report nodes of one name (two graphs on this domain and namespace?): "
                    + "; ".join(f"{node} (pids {', '.join(p or '?' for p in pids)})" for node, pids in twins.items()))
 
+    several = {node for node, _ in reporters if sum(n == node for n, _ in reporters) > 1}
+
     def shown_name(node: str, source: str) -> str:
-        return f"{node} [{source or '?'}]" if node in twins else node
+        return f"{node} [{source or '?'}]" if node in several else node
 
     rows = []
     for node, source in reporters:
@@ -215,6 +225,9 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
             detail += [f"{level_name(level)} {n} input{'s' if n > 1 else ''}: {message}"
                        for (level, message), n in sorted(grouped.items(), key=lambda g: (-g[0][0], g[0][1]))]
         detail = detail or ["ok"]
+        quiet = status.quiet_for(node, source)
+        if quiet >= GONE_S:  # a process that stopped within the window (a node restarted, a graph stopped)
+            detail.insert(0, f"(stopped sending {quiet:.0f} s before the end)")
         for k, text in enumerate(detail):
             first = k == 0
             rows.append([shown_name(node, source) if first else "",
@@ -230,7 +243,7 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
         node, topic = s.name.split(INPUT_INFIX, 1)
         v = s.values
         short = node.rsplit("/", 1)[-1]
-        inputs.append([f"{short} [{s.source or '?'}]" if node in twins else short, _one_line(topic),
+        inputs.append([f"{short} [{s.source or '?'}]" if node in several else short, _one_line(topic),
                        *(_one_line(v.get(k, "?"))[:12] for k in ("rate_hz", "latency_ms_mean", "received", "dropped",
                                                                "lost", "missing", "publishers")),
                        _one_line(s.message)])
@@ -250,10 +263,21 @@ def check_json_path(path: str | Path) -> Path:
         raise UserError(f"--json {path}: that is a folder; name a file")
     if not path.parent.is_dir():
         raise UserError(f"--json {path}: the folder {path.parent} does not exist")
+    existed = path.exists()
+    try:  # the one test that holds for root and /proc alike: open it for writing, without truncating
+        with path.open("a"):
+            pass
+    except OSError as exc:
+        raise UserError(f"--json {path}: {exc.strerror or exc}") from None
+    if not existed:
+        path.unlink(missing_ok=True)
     return path
 
 
 def write_status_json(status: GraphStatus, path: str | Path) -> Path:
     path = check_json_path(path)
-    path.write_text(json.dumps(status.to_json(), indent=1) + "\n")
+    try:
+        path.write_text(json.dumps(status.to_json(), indent=1) + "\n")
+    except OSError as exc:
+        raise UserError(f"--json {path}: {exc.strerror or exc}") from None
     return path
