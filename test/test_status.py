@@ -65,3 +65,11 @@ def test_a_process_that_stopped_sending_within_the_window_is_no_second_graph() -
     text = format_status(heard)
     assert heard.namesakes() == {} and "two graphs" not in text
     assert "/m [1]  OK       1       (stopped sending 8 s before the end)" in text, text
+
+
+def test_inputs_that_say_the_same_but_their_numbers_are_one_line() -> None:
+    heard = GraphStatus("7", 2.5)
+    for k, age in enumerate(("32.8", "32.9", "33.0")):
+        s = _status(f"/m: input /cam{k}", 1, f"silent for {age} s", "1")
+        heard.statuses[(s.source, s.name)] = s
+    assert "WARN 3 inputs: silent for 32.8 s (or so)" in format_status(heard)

@@ -7,6 +7,7 @@ schema that rclpy uses on the wire.
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 from typing import Any
 
@@ -55,7 +56,7 @@ def foreign_type_hash(msgtype: str, msgdef: str) -> str:
         missing = exc.args[0] if exc.args else "?"
         raise ValueError(f"the definition of {msgtype} needs {missing}, which its schema does not define") from None
     except Exception as exc:  # rosbags' parser raises its own errors
-        text = " ".join(str(exc).encode("ascii", "replace").decode().split())[:200]
+        text = re.sub(r"[\x00-\x1f\x7f]", "?", " ".join(str(exc).encode("ascii", "replace").decode().split()))[:200]
         raise ValueError(f"the definition of {msgtype} does not parse: {text}") from None
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -217,13 +218,14 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
         detail = [f"{level_name(s.level)} {_one_line(s.what)}: {_one_line(s.message)}" for s in own
                   if every or (s.level > 0 and INPUT_INFIX not in s.name)]
         if not every:  # inputs that are not OK, by what they say (the inputs table names each)
-            grouped: dict[tuple[int, str], int] = {}
+            grouped: dict[tuple[int, str], list[str]] = {}  # by what they say, their numbers aside
             for s in own:
                 if s.level > 0 and INPUT_INFIX in s.name:
-                    key = (s.level, _one_line(s.message))
-                    grouped[key] = grouped.get(key, 0) + 1
-            detail += [f"{level_name(level)} {n} input{'s' if n > 1 else ''}: {message}"
-                       for (level, message), n in sorted(grouped.items(), key=lambda g: (-g[0][0], g[0][1]))]
+                    text = _one_line(s.message)
+                    grouped.setdefault((s.level, re.sub(r"\d+(\.\d+)?", "#", text)), []).append(text)
+            detail += [f"{level_name(level)} {len(texts)} input{'s' if len(texts) > 1 else ''}: {texts[0]}"
+                       + (" (or so)" if len(set(texts)) > 1 else "")
+                       for (level, _), texts in sorted(grouped.items(), key=lambda g: (-g[0][0], g[0][1]))]
         detail = detail or ["ok"]
         quiet = status.quiet_for(node, source)
         if quiet >= GONE_S:  # a process that stopped within the window (a node restarted, a graph stopped)
