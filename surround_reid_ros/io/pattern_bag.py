@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from surround_reid_ros.geometry.fisheye import image_scale
-from surround_reid_ros.geometry.rig import Rig, shipped_rig_file
+from surround_reid_ros.geometry.rig import Rig, load_rig, shipped_rig_file
 from surround_reid_ros.io import messages as msgs
 from surround_reid_ros.io.bag import BagWriter
 from surround_reid_ros.io.topics import (
@@ -121,10 +121,9 @@ def write_pattern_bag(
 def _rig_for(size: tuple[int, int]) -> Rig | None:
     """The package's rig at ``size``: its file there, or its 1280x720 one with every lens resized
     to it (the picture resized, as the fusion takes such a stream); None for other sizes."""
-    shipped = shipped_rig_file(size)
-    if shipped is not None:
-        return Rig.from_yaml(shipped)
-    base = Rig.from_yaml(shipped_rig_file((1280, 720)))
+    if shipped_rig_file(size) is not None:
+        return load_rig(size)
     if image_scale(size, (1280, 720)) is None:
         return None
+    base = load_rig((1280, 720))
     return Rig(base.name, {n: c.with_intrinsics(c.intrinsics.scaled(*size)) for n, c in base.cameras.items()})

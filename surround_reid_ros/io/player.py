@@ -31,7 +31,7 @@ from surround_reid_ros.errors import BagError, UserError
 from surround_reid_ros.io.bag import check_topics, iter_raw, open_reader
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import message_class, reliable_qos
-from surround_reid_ros.io.topics import CLOCK_TOPIC
+from surround_reid_ros.io.topics import CLOCK_TOPIC, is_topic_name
 
 MIN_RATE = 1e-3  # playback speed factors below this would take years
 
@@ -222,12 +222,7 @@ class Lockstep:
 def _unplayable(topic: str, types: set[str]) -> str:
     """Why a bag's topic cannot be published ("" when it can): a name that is no ROS topic name, or
     messages of two types under one name (a bag of another tool; one publisher has one type)."""
-    from rclpy.exceptions import InvalidTopicNameException
-    from rclpy.validate_full_topic_name import validate_full_topic_name
-
-    try:
-        validate_full_topic_name(topic)
-    except InvalidTopicNameException:
+    if not is_topic_name(topic):
         return "not a valid ROS topic name"
     if len(types) > 1:
         return f"messages of {len(types)} types under one topic ({', '.join(sorted(types))})"

@@ -17,13 +17,12 @@ from pathlib import Path
 from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
-from rclpy.exceptions import InvalidTopicNameException
-from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosbags.rosbag2.metadata import parse_qos
 
 from surround_reid_ros.errors import BagError, first_line
 from surround_reid_ros.io import typestore as ts
 from surround_reid_ros.io.bag import BagWriter
+from surround_reid_ros.io.topics import is_topic_name
 
 
 @dataclass
@@ -111,9 +110,7 @@ def _add_channel(writer: BagWriter, report: Repaired, channel: Channel, schemas:
     schema = schemas.get(channel.schema_id)
     msgtype = schema.name if schema is not None else ""
     msgdef = None
-    try:
-        validate_full_topic_name(channel.topic)
-    except InvalidTopicNameException:
+    if not is_topic_name(channel.topic):
         report.skipped[channel.topic] = "not a valid ROS topic name"
         return ""
     if writer.has_topic(channel.topic):  # a second channel of the topic: kept when it is the same type

@@ -13,6 +13,18 @@ from enum import Enum
 CAMERAS: tuple[str, ...] = ("front", "left", "right")
 
 
+def is_topic_name(topic: str) -> bool:
+    """Whether ``topic`` is a fully qualified ROS topic name (what a bag of another tool may not hold)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    try:
+        validate_full_topic_name(topic)
+    except InvalidTopicNameException:
+        return False
+    return True
+
+
 class QosKind(Enum):
     """Which QoS a topic uses: sensor data (best effort) or reliable keep-last."""
 

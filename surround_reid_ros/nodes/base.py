@@ -276,16 +276,21 @@ class SurroundNode(Node):
         return self._inputs[topic].snapshot(time.monotonic())
 
     def info_throttled(self, key: str, text: str, period_s: float = 60.0) -> None:
-        now = time.monotonic()
-        if now - self._warned.get(key, -1e9) >= period_s:
-            self._warned[key] = now
+        if self._due(key, period_s):
             self.get_logger().info(text)
 
     def warn_throttled(self, key: str, text: str, period_s: float = 5.0) -> None:
-        now = time.monotonic()
-        if now - self._warned.get(key, -1e9) >= period_s:
-            self._warned[key] = now
+        if self._due(key, period_s):
             self.get_logger().warning(text)
+
+    def _due(self, key: str, period_s: float) -> bool:
+        """Whether a throttled line of ``key`` may be logged now (each severity keeps its own call:
+        rclpy refuses one call site that logs at two severities)."""
+        now = time.monotonic()
+        if now - self._warned.get(key, -1e9) < period_s:
+            return False
+        self._warned[key] = now
+        return True
 
     def _guard(self, fn: Callable[[], None]) -> Callable[[], None]:
         def call() -> None:

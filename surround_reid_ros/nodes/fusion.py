@@ -271,8 +271,7 @@ class FusionNode(SurroundNode):
         decode either) is taken as its camera's last."""
         size = image_size(data)
         if size is None:
-            known = self.other_size.get(camera)
-            return known[1] if known is not None else (1.0, 1.0)
+            return self._last_fit(camera)
         if size == self.rig_size[camera]:
             self.other_size.pop(camera, None)
             return (1.0, 1.0)
@@ -290,6 +289,11 @@ class FusionNode(SurroundNode):
                                 "are matched by appearance alone, no spatial constraint (rig_file names the rig; "
                                 "`surround-reid rig` writes one)")
         return scale
+
+    def _last_fit(self, camera: str) -> tuple[float, float] | None:
+        """The fit of the camera's latest image that told its size ((1, 1) before any other)."""
+        known = self.other_size.get(camera)
+        return known[1] if known is not None else (1.0, 1.0)
 
     def _on_tracklets(self, cam: str, msg: TrackletArray) -> None:
         """Tracklets of ``cam``, the camera of the topic they came on; a message that names another
@@ -406,8 +410,7 @@ class FusionNode(SurroundNode):
     def _fuse(self, stamp: int, camera: str, msg: TrackletArray) -> None:
         t0 = time.monotonic()
         entry = self.images[camera].get(stamp)
-        known = self.other_size.get(camera)
-        fit = entry[1] if entry is not None else (known[1] if known is not None else (1.0, 1.0))
+        fit = entry[1] if entry is not None else self._last_fit(camera)
         inputs = tracklet_inputs(msg, self.max_tracklets)
         scaled = fit is not None and fit != (1.0, 1.0)
         if scaled:
