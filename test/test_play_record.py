@@ -411,9 +411,9 @@ def test_repair_of_a_bag_cut_anywhere_keeps_what_is_whole_or_says_why_not(tmp_pa
 
 
 def test_bags_of_other_tools_and_schemas_that_do_not_parse_are_said_so(tmp_path: Path) -> None:
-    """A whole MCAP file with a jsonschema channel is not a damaged rosbag2 bag (before: "truncated
-    or corrupt? repair it"); repair leaves out, each with its reason, a topic whose ros2msg schema
-    is empty or needs a type it does not define, and keeps the rest."""
+    """A whole MCAP file with a jsonschema channel, or one of an encoding no one names, is not a
+    damaged rosbag2 bag (before: "truncated or corrupt? repair it"); repair leaves out, each with its
+    reason, a topic whose ros2msg schema is empty or needs a type it does not define, and keeps the rest."""
     import struct
 
     from mcap.writer import Writer
@@ -432,10 +432,11 @@ def test_bags_of_other_tools_and_schemas_that_do_not_parse_are_said_so(tmp_path:
             writer.finish()
         return path
 
-    other = bag(tmp_path / "json.mcap", [("foo/Bar", "jsonschema", b"{}")])
-    result = run_cli("info", other)
-    assert result.returncode == 2 and "a channel's schema is jsonschema" in result.stderr, result.stderr
-    assert "corrupt" not in result.stderr
+    for encoding in ("jsonschema", "xyz"):  # an encoding MCAP names, and one nobody does
+        other = bag(tmp_path / f"{encoding}.mcap", [("foo/Bar", encoding, b"{}")])
+        result = run_cli("info", other)
+        assert result.returncode == 2 and f"a channel's schema is '{encoding}'" in result.stderr, result.stderr
+        assert "corrupt" not in result.stderr
     mixed = bag(tmp_path / "mixed.mcap", [("std_msgs/msg/Int32", "ros2msg", b"int32 data\n"),
                                           ("lab_msgs/msg/Empty", "ros2msg", b""),
                                           ("lab_msgs/msg/Pair", "ros2msg", b"lab_msgs/Other a\n")])
@@ -477,3 +478,58 @@ def test_topics_no_publisher_can_have_are_left_out_of_play_and_repair(tmp_path: 
     assert set(report.counts) == {"/fine", "/two"} and report.counts["/two"] == 3
     assert report.skipped == {"": "not a valid ROS topic name", "not a topic": "not a valid ROS topic name",
                               "/two (std_msgs/msg/String)": "a second type on a topic kept as std_msgs/msg/Int32"}
+
+
+def test_play_says_when_the_bags_timing_makes_it_wait(tmp_path: Path, background) -> None:
+    """A bag whose next message is far off (a stamp of 0 beside a real one, a paused recording) made
+    play publish nothing for as long, centuries here, without a word: it now says what it waits for
+    and how to skip it, and Ctrl-C still stops it at once."""
+    import struct
+
+    from mcap.writer import Writer
+
+    path = tmp_path / "gap.mcap"
+    with path.open("wb") as f:
+        writer = Writer(f)
+        writer.start(profile="ros2", library="test")
+        channel = writer.register_channel("/n", "cdr", writer.register_schema("std_msgs/msg/Int32", "ros2msg",
+                                                                              b"int32 data\n"))
+        for n, t in enumerate((0, 2**62)):
+            writer.add_message(channel, log_time=t, publish_time=t, data=bytes([0, 1, 0, 0]) + struct.pack("<i", n))
+        writer.finish()
+    play = background("play", "play", path, "--quiet")
+    play.wait_for("play: the bag's next message is at")
+    line = next(x for x in play.output().splitlines() if "next message" in x)
+    assert line == ("play: the bag's next message is at 4611686018.43 s: waiting 146 years, as its timing says "
+                    "(--start 4611686018 skips to it; Ctrl-C stops)"), line
+    assert play.stop(timeout=10) == 0, play.output()
+    skipped = run_cli("play", path, "--quiet", "--start", "4611686018")
+    assert skipped.returncode == 0 and "next message" not in skipped.stderr, skipped.stderr
+
+
+def test_messages_not_in_cdr_are_left_out_of_play_and_repair(tmp_path: Path) -> None:
+    """A channel of JSON messages under a ros2msg schema: play published the JSON text as CDR (a
+    subscriber read garbage) and repair relabelled it as CDR; both now leave it out with the reason."""
+    import struct
+
+    from mcap.writer import Writer
+
+    from surround_reid_ros.io.repair import repair_bag
+
+    path = tmp_path / "json.mcap"
+    with path.open("wb") as f:
+        writer = Writer(f)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema("std_msgs/msg/Int32", "ros2msg", b"int32 data\n")
+        text, cdr = writer.register_channel("/j", "json", schema), writer.register_channel("/c", "cdr", schema)
+        for n in range(3):
+            writer.add_message(text, log_time=S0 + n, publish_time=S0, data=b'{"data": %d}' % n)
+            writer.add_message(cdr, log_time=S0 + n, publish_time=S0, data=bytes([0, 1, 0, 0]) + struct.pack("<i", n))
+        writer.finish()
+    played = run_cli("play", path, "--quiet")
+    assert played.returncode == 0, played.stderr
+    assert "play: not playing '/j': messages in 'json' encoding, not CDR" in played.stderr, played.stderr
+    asked = run_cli("play", path, "--quiet", "--topics", "/j")
+    assert asked.returncode == 2 and "messages in 'json' encoding, not CDR" in asked.stderr, asked.stderr
+    report = repair_bag(path, tmp_path / "fixed")
+    assert report.counts == {"/c": 3} and report.skipped == {"/j": "messages in 'json' encoding, not CDR"}

@@ -37,6 +37,25 @@ def _explain(path: Path, exc: BaseException) -> str:
 
 
 OTHER_SCHEMA_ENCODINGS = ("jsonschema", "protobuf", "flatbuffer", "ros1msg", "omgidl")  # MCAP's, not ROS 2's
+ROS2_SCHEMA_ENCODINGS = ("ros2msg", "ros2idl")
+
+
+def schema_encodings(path: Path) -> set[str]:
+    """The schema encodings an MCAP file (or a bag directory's files) declares, read record by record
+    as far as the records are whole: what tells another tool's bag from a damaged one."""
+    from mcap.records import Schema
+    from mcap.stream_reader import StreamReader
+
+    found: set[str] = set()
+    for file in sorted(path.glob("*.mcap")) if path.is_dir() else [path]:
+        try:
+            with file.open("rb") as f:
+                for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
+                    if isinstance(record, Schema) and record.encoding:
+                        found.add(record.encoding)
+        except Exception:  # a damaged file: what was read so far is the answer
+            pass
+    return found
 
 
 def open_reader(path: str | Path) -> Reader:
@@ -64,9 +83,12 @@ def open_reader(path: str | Path) -> Reader:
         raise BagError(_explain(path, exc) + never_closed) from None
     except KeyError as exc:
         encoding = str(exc.args[0]) if exc.args else ""
-        if encoding in OTHER_SCHEMA_ENCODINGS:  # rosbags knows ROS 2's schemas only: a whole file, of another kind
-            raise BagError(f"cannot read bag {path}: a channel's schema is {encoding}, which a rosbag2 reader does "
-                           "not read (ros2msg and ros2idl only): a bag of another tool, not a damaged one") from None
+        # rosbags knows ROS 2's schemas only: a whole file, of another kind (a named one, or one found in it)
+        if encoding in OTHER_SCHEMA_ENCODINGS or (encoding not in ROS2_SCHEMA_ENCODINGS
+                                                  and encoding in schema_encodings(path)):
+            raise BagError(f"cannot read bag {path}: a channel's schema is {encoding!r}, which a rosbag2 "
+                           "reader does not read (ros2msg and ros2idl only): a bag of another tool, not a damaged "
+                           "one") from None
         raise BagError(_explain(path, exc) + f" (truncated or corrupt? {REPAIR_HINT})") from None
     except Exception as exc:  # the MCAP/YAML parsers raise many kinds on damaged files
         raise BagError(_explain(path, exc) + f" (truncated or corrupt? {REPAIR_HINT})") from None

@@ -34,6 +34,16 @@ from surround_reid_ros.io.qos import message_class, reliable_qos
 from surround_reid_ros.io.topics import CLOCK_TOPIC, is_topic_name
 
 MIN_RATE = 1e-3  # playback speed factors below this would take years
+GAP_NOTICE_S = 5.0  # a wait this long (wall time) for the bag's next message is said, once per gap
+
+
+def human_duration(seconds: float) -> str:
+    """A duration as a person reads it: '12.5 s', '3.2 min', '4.1 h', '2.3 days', '292 years'."""
+    for unit, size, from_s in (("years", 365.25 * 86400, 2 * 365.25 * 86400), ("days", 86400, 2 * 86400),
+                               ("h", 3600, 3600), ("min", 60, 60)):
+        if seconds >= from_s:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.1f} s"
 
 
 @dataclass
@@ -219,13 +229,16 @@ class Lockstep:
             self.node.destroy_subscription(self.subscription)
 
 
-def _unplayable(topic: str, types: set[str]) -> str:
-    """Why a bag's topic cannot be published ("" when it can): a name that is no ROS topic name, or
-    messages of two types under one name (a bag of another tool; one publisher has one type)."""
+def _unplayable(topic: str, types: set[str], encodings: set[str]) -> str:
+    """Why a bag's topic cannot be published ("" when it can): a name that is no ROS topic name,
+    messages of two types under one name (a bag of another tool; one publisher has one type), or
+    messages not in CDR (a JSON channel, published as it is, would not decode)."""
     if not is_topic_name(topic):
         return "not a valid ROS topic name"
     if len(types) > 1:
         return f"messages of {len(types)} types under one topic ({', '.join(sorted(types))})"
+    if encodings - {"cdr"}:
+        return f"messages in {', '.join(repr(e) for e in sorted(encodings - {'cdr'}))} encoding, not CDR"
     return ""
 
 
@@ -245,12 +258,15 @@ class BagPlayer:
             self.duration_ns = reader.duration
             self.types = {c.topic: c.msgtype for c in reader.connections}
             types_of: dict[str, set[str]] = {}
+            encodings_of: dict[str, set[str]] = {}
             for c in reader.connections:
                 types_of.setdefault(c.topic, set()).add(c.msgtype)
+                encodings_of.setdefault(c.topic, set()).add(getattr(c.ext, "serialization_format", "cdr"))
         finally:
             reader.close()
         self.topics = list(options.topics) if options.topics else sorted(self.types)
-        unplayable = {t: why for t in self.topics if (why := _unplayable(t, types_of.get(t, set())))}
+        unplayable = {t: why for t in self.topics
+                      if (why := _unplayable(t, types_of.get(t, set()), encodings_of.get(t, set())))}
         if unplayable:
             left = "; ".join(f"{t!r}: {why}" for t, why in unplayable.items())
             if options.topics:
@@ -360,6 +376,8 @@ class BagPlayer:
                             loop_begin += late
                             next_clock += late
                     due = loop_begin + (msg.timestamp_ns - first_ns) / 1e9 / opts.rate
+                    if due - time.monotonic() > GAP_NOTICE_S:  # a gap in the bag: say why nothing comes
+                        self._say_gap(msg.timestamp_ns, due - time.monotonic())
                     while True:
                         now = time.monotonic()
                         if should_stop():
@@ -393,6 +411,14 @@ class BagPlayer:
         self.flush()
         stats.wall_s = time.monotonic() - begin
         return stats
+
+    def _say_gap(self, next_ns: int, wait_s: float) -> None:
+        """One line for a wait the bag's timing makes (a recording paused, or a stamp far off), so a
+        player that publishes nothing for minutes, or centuries, is not taken for a hung one."""
+        at = (next_ns - self.start_ns) / 1e9
+        rate = f" at --rate {self.options.rate:g}" if self.options.rate != 1.0 else ""
+        print(f"play: the bag's next message is at {at:.2f} s: waiting {human_duration(wait_s)}{rate}, "
+              f"as its timing says (--start {math.floor(at)} skips to it; Ctrl-C stops)", file=sys.stderr, flush=True)
 
     def flush(self, timeout_s: float = 5.0) -> bool:
         """Wait until reliable subscribers acknowledged everything published.

@@ -113,6 +113,9 @@ def _add_channel(writer: BagWriter, report: Repaired, channel: Channel, schemas:
     if not is_topic_name(channel.topic):
         report.skipped[channel.topic] = "not a valid ROS topic name"
         return ""
+    if channel.message_encoding != "cdr":  # written as it is under rosbag2's CDR, it would not decode
+        report.skipped[channel.topic] = f"messages in {channel.message_encoding!r} encoding, not CDR"
+        return ""
     if writer.has_topic(channel.topic):  # a second channel of the topic: kept when it is the same type
         if writer.topic_type(channel.topic) == msgtype:
             return channel.topic
