@@ -513,6 +513,11 @@ def test_markers_keep_their_ids_and_lifetimes_in_the_message_ranges() -> None:
     assert [m.id for m in vehicle_markers("left", header, [track], "base_link", 0.0).markers[1:]] == [0, 1]
     nowhere = SimpleNamespace(global_id=8, local_id=3, ground_position=SimpleNamespace(x=float("nan"), y=0.0))
     assert len(vehicle_markers("left", header, [nowhere], "base_link").markers) == 1  # only the clear
+    # local ids L and L + 2^30 gave one marker id (2L mod 2^31): one vehicle's disc replaced the other's
+    twins = [SimpleNamespace(global_id=g, local_id=local, ground_position=SimpleNamespace(x=1.0, y=float(g)))
+             for g, local in ((9, 5), (10, 5 + 2**30))]
+    ids = [m.id for m in vehicle_markers("left", header, [nowhere, *twins], "base_link").markers[1:]]
+    assert ids == [0, 1, 2, 3], ids
 
 
 def test_a_resized_frames_keypoint_noise_grows_in_the_rigs_pixels(rig) -> None:

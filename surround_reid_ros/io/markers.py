@@ -40,14 +40,16 @@ def vehicle_markers(camera: str, header: Any, tracks: Iterable[Any], frame_id: s
     out.markers.append(clear)
     sec, nanosec = divmod(round(lifetime_s * 1e9), 1_000_000_000)
     lifetime = Duration(sec=int(sec), nanosec=int(nanosec))  # 0: no expiry (the next frame's DELETEALL clears)
-    for track in tracks:
+    shown = 0  # marker ids count the frame's vehicles: the DELETEALL above makes them unique enough,
+    for track in tracks:  # where ids made of local ids (up to 2^32) alias in int32
         p = track.ground_position
         if not track.global_id or not (math.isfinite(p.x) and math.isfinite(p.y)):
             continue
+        shown += 1
         r, g, b = id_rgb(int(track.global_id))
         for kind, z, scale in ((Marker.CYLINDER, DISC_HEIGHT_M / 2, (DISC_DIAMETER_M, DISC_DIAMETER_M, DISC_HEIGHT_M)),
                                (Marker.TEXT_VIEW_FACING, LABEL_HEIGHT_M, (0.0, 0.0, LABEL_SIZE_M))):
-            m = Marker(ns=camera, id=(2 * int(track.local_id) + (kind == Marker.TEXT_VIEW_FACING)) % 2**31, type=kind,
+            m = Marker(ns=camera, id=2 * shown - 2 + (kind == Marker.TEXT_VIEW_FACING), type=kind,
                        action=Marker.ADD, lifetime=lifetime, frame_locked=False)
             m.header.stamp, m.header.frame_id = header.stamp, frame_id
             m.pose.position.x, m.pose.position.y, m.pose.position.z = float(p.x), float(p.y), z
