@@ -151,6 +151,6 @@ def test_params_file_sets_the_tracking_step_the_offline_tables_use() -> None:
     data = load_params_yaml(default_params_file())
     default = TrackerParams()
     for cam in ("front", "left", "right"):
-        section = data[f"/surround_reid/tracker_{cam}"]["ros__parameters"]
+        section = data.node_parameters(f"/surround_reid/tracker_{cam}")
         assert (section["context_amount"], section["penalty_k"], section["window_influence"], section["scale_lr"]) == (
             default.context_amount, default.penalty_k, default.window_influence, default.lr)

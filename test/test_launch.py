@@ -275,3 +275,63 @@ def test_params_files_of_the_wrong_shape_are_one_error(tmp_path: Path) -> None:
         path.write_text(text)
         with pytest.raises(ParameterError, match=re.escape(said)):
             load_graph(path)
+
+
+def test_params_files_are_read_as_rcl_reads_them(tmp_path: Path) -> None:
+    """The launcher reads a params file for the nodes to start, their threads and the rig they must
+    share; rcl reads it again for each node. Both must read the same: a node name given two sections
+    (PyYAML kept the last; rcl applies both), nested namespaces (the launcher refused them), nested
+    parameter mappings (dotted names), wildcards inside a namespace. Checked against rclpy's own
+    parameter overrides for every node the files name."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    from surround_reid_ros.runtime.graph import load_params_yaml
+
+    files = {
+        "dup.yaml": "/ns/a:\n  ros__parameters:\n    x: 1\n    deep: {p: 5}\n"
+                    "/ns/a:\n  ros__parameters:\n    y: 2\n    deep: {q: 6}\n    x: 3\n",
+        "nested.yaml": "ns:\n  a:\n    ros__parameters:\n      x: 1\n  '*':\n    ros__parameters:\n      z: [1, 2]\n"
+                       "  deeper:\n    b:\n      ros__parameters: {w: hello}\n/**:\n  ros__parameters: {all: true}\n",
+    }
+    nodes = (("a", "/ns"), ("b", "/ns/deeper"), ("c", "/ns"), ("d", "/"))
+    compared = 0
+    for name, text in files.items():
+        path = tmp_path / name
+        path.write_text(text)
+        ours = load_params_yaml(path)
+        context = Context()
+        rclpy.init(args=["--ros-args", "--params-file", str(path)], context=context)
+        try:
+            for node_name, namespace in nodes:
+                node = Node(node_name, namespace=namespace, context=context)
+                try:
+                    theirs = {k: p.value for k, p in node._parameter_overrides.items()}
+                    fqn = f"{namespace.rstrip('/')}/{node_name}"
+                    got = {k: list(v) if isinstance(v, tuple | list) else v
+                           for k, v in ours.node_parameters(fqn).items()}
+                    want = {k: list(v) if not isinstance(v, str | bool | int | float) else v
+                            for k, v in theirs.items()}
+                    assert got == want, (name, fqn, got, want)
+                    compared += len(want)
+                finally:
+                    node.destroy_node()
+        finally:
+            rclpy.shutdown(context=context)
+    assert compared == 4 + 3 + 2 + 2 + 1, compared  # dup: a's 4; nested: a 3, b 2, c 2, d 1
+    assert load_params_yaml(tmp_path / "dup.yaml").node_parameters("/ns/a") == {"x": 3, "deep.p": 5, "deep.q": 6,
+                                                                                  "y": 2}
+
+
+def test_the_launch_section_may_come_in_parts(tmp_path: Path) -> None:
+    """The launcher's own section, split in two (rcl applies both): the second adds a node."""
+    from surround_reid_ros.runtime.graph import load_graph
+
+    path = tmp_path / "graph.yaml"
+    path.write_text("surround_reid_launch:\n  ros__parameters:\n    namespace: /t\n    nodes: [sensor_monitor]\n"
+                    "    sensor_monitor: {type: sensor_monitor}\n"
+                    "surround_reid_launch:\n  ros__parameters:\n    nodes: [sensor_monitor, m2]\n"
+                    "    m2: {type: sensor_monitor}\n")
+    graph = load_graph(path)
+    assert [e.fqn for e in graph.nodes] == ["/t/sensor_monitor", "/t/m2"]

@@ -9,12 +9,29 @@ from typing import Any
 import yaml
 
 
-def read_yaml(path: str | Path, what: str, error: type[Exception] = ValueError) -> Any:
-    """The document in ``path``; ``error`` ("{what} {path} is not valid YAML at line N: ...") for a
-    file that is not text or not YAML."""
+class Pairs(list):
+    """A YAML mapping as its (key, value) pairs in file order, duplicate keys kept: what a reader
+    that applies every section of a params file, as rcl does, needs (a dict keeps the last)."""
+
+
+class _PairsLoader(yaml.SafeLoader):
+    pass
+
+
+def _construct_pairs(loader: yaml.SafeLoader, node: yaml.MappingNode) -> Pairs:
+    loader.flatten_mapping(node)  # YAML merge keys ('<<') as the safe loader takes them
+    return Pairs((loader.construct_object(k, deep=True), loader.construct_object(v, deep=True)) for k, v in node.value)
+
+
+_PairsLoader.add_constructor("tag:yaml.org,2002:map", _construct_pairs)
+
+
+def read_yaml(path: str | Path, what: str, error: type[Exception] = ValueError, pairs: bool = False) -> Any:
+    """The document in ``path`` (with ``pairs``, every mapping as :class:`Pairs`); ``error`` ("{what}
+    {path} is not valid YAML at line N: ...") for a file that is not text or not YAML."""
     path = Path(path)
     try:
-        return yaml.safe_load(path.read_text())
+        return yaml.load(path.read_text(), Loader=_PairsLoader) if pairs else yaml.safe_load(path.read_text())
     except UnicodeDecodeError:
         raise error(f"{what} {path} is not a text file") from None
     except yaml.YAMLError as exc:

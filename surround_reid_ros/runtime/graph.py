@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from surround_reid_ros.errors import ParameterError
-from surround_reid_ros.io.yaml_file import read_yaml
+from surround_reid_ros.io.yaml_file import Pairs, read_yaml
 
 LAUNCH_SECTION = "surround_reid_launch"
 
@@ -122,38 +122,105 @@ def section_applies(key: str, fqn: str) -> bool:
     return re.fullmatch(pattern, fqn) is not None
 
 
-def node_parameters(data: dict, fqn: str) -> dict:
-    """The parameters a params file gives the node ``fqn``: every section that applies, in file
-    order, a later one overriding an earlier (as rcl applies them)."""
-    merged: dict = {}
-    for key, section in data.items():
-        if key != LAUNCH_SECTION and isinstance(key, str) and section_applies(key, fqn):
-            merged.update((section or {}).get("ros__parameters") or {})
-    return merged
+@dataclass(frozen=True)
+class ParamsFile:
+    """A params file as rcl reads it: its sections in file order, each a node name (nested
+    namespaces joined, '/' in front) and its ``ros__parameters`` as written (nested mappings kept).
+    A node name may have several sections (rcl applies every one; a YAML dict keeps the last)."""
+
+    path: Path
+    sections: tuple[tuple[str, dict], ...]
+
+    def node_parameters(self, fqn: str) -> dict:
+        """The parameters the node ``fqn`` is given, by their dotted names ('a: {b: 1}' is 'a.b'):
+        every section that applies, in file order, a later one overriding an earlier."""
+        merged: dict = {}
+        for key, params in self.sections:
+            if section_applies(key, fqn):
+                merged.update(_dotted(params))
+        return merged
+
+    def section(self, name: str) -> dict:
+        """The parameters of the sections named exactly ``name`` (no wildcards), merged in file order,
+        nested mappings kept: the launcher's own section."""
+        merged: dict = {}
+        for key, params in self.sections:
+            if key == "/" + name.strip("/"):
+                _merge(merged, params)
+        return merged
 
 
-def load_params_yaml(path: str | Path) -> dict:
+def _dotted(params: dict, prefix: str = "") -> dict:
+    out: dict = {}
+    for name, value in params.items():
+        if isinstance(value, dict):
+            out.update(_dotted(value, f"{prefix}{name}."))
+        else:
+            out[f"{prefix}{name}"] = value
+    return out
+
+
+def _merge(into: dict, params: dict) -> None:
+    for name, value in params.items():
+        if isinstance(value, dict) and isinstance(into.get(name), dict):
+            _merge(into[name], value)
+        else:
+            into[name] = value
+
+
+def _as_dict(pairs: Pairs) -> dict:
+    """A parameters mapping with its duplicate keys merged, the later over the earlier."""
+    out: dict = {}
+    for key, value in pairs:
+        _merge(out, {key: _as_dict(value) if isinstance(value, Pairs) else _plain(value)})
+    return out
+
+
+def _plain(value: object) -> object:
+    return [_as_dict(v) if isinstance(v, Pairs) else _plain(v) for v in value] if isinstance(value, list) else value
+
+
+def node_parameters(data: ParamsFile, fqn: str) -> dict:
+    """The parameters a params file gives the node ``fqn`` (:meth:`ParamsFile.node_parameters`)."""
+    return data.node_parameters(fqn)
+
+
+def load_params_yaml(path: str | Path) -> ParamsFile:
+    """Read a params file as rcl does: sections of one node name are all applied, and a key that is
+    not ``ros__parameters`` is a namespace holding further sections (``ns: {node: {ros__parameters:
+    ...}}`` is the node /ns/node). One ParameterError for what rcl would refuse."""
     path = Path(path)
     if not path.is_file():
         raise ParameterError(f"params file {path} " + ("is not a file" if path.exists() else "does not exist"))
-    data = read_yaml(path, "params file", ParameterError)
-    if not isinstance(data, dict):
+    data = read_yaml(path, "params file", ParameterError, pairs=True)
+    if not isinstance(data, Pairs):
         raise ParameterError(f"params file {path}: expected a mapping of node names to ros__parameters")
-    for key, section in data.items():
-        if not isinstance(section, dict) or "ros__parameters" not in section:
-            raise ParameterError(f"params file {path}: section {key!r} has no 'ros__parameters'")
-        if not isinstance(section["ros__parameters"], dict | None):
-            raise ParameterError(f"params file {path}: section {key!r}: 'ros__parameters' must be a mapping of "
-                                 "parameter names to values")
-    return data
+    sections: list[tuple[str, dict]] = []
+
+    def walk(pairs: Pairs, prefix: str, written: str) -> None:  # written: the section's name as the file has it
+        for key, value in pairs:
+            if key == "ros__parameters" and prefix:
+                if not isinstance(value, Pairs | None):
+                    raise ParameterError(f"params file {path}: section {written!r}: 'ros__parameters' "
+                                         "must be a mapping of parameter names to values")
+                sections.append((prefix, _as_dict(value or Pairs())))
+                continue
+            name = f"{written}.{key}" if written else key
+            if isinstance(key, str) and key.strip("/") and isinstance(value, Pairs) and value:
+                walk(value, f"{prefix}/{key.strip('/')}", name)
+            else:
+                raise ParameterError(f"params file {path}: section {name!r} has no 'ros__parameters'")
+
+    walk(data, "", "")
+    return ParamsFile(path=path, sections=tuple(sections))
 
 
 def load_graph(path: str | Path) -> GraphSpec:
     path = Path(path)
     data = load_params_yaml(path)
-    if LAUNCH_SECTION not in data:
+    if not any(key == "/" + LAUNCH_SECTION for key, _ in data.sections):
         raise ParameterError(f"params file {path} has no '{LAUNCH_SECTION}' section naming the nodes to start")
-    params = data[LAUNCH_SECTION]["ros__parameters"] or {}
+    params = data.section(LAUNCH_SECTION)
     namespace = params.get("namespace", "/")
     names = params.get("nodes")
     if not isinstance(namespace, str) or not namespace.startswith("/"):
