@@ -26,7 +26,7 @@
 #   RATES         bench graph replay rates ("0.2 0.4 1.0")
 #   GRAPH_ARGS    more bench graph options ("": one process; "--processes": one per node;
 #                 "--layouts one processes": both, alternately, with their ratios)
-#   TRACKER_ARGS  bench tracker options ("--configs light resnet50 --targets 1 4 8 16 --frames 6")
+#   TRACKER_ARGS  bench tracker options ("--configs light resnet50 --targets 1 4 8 16 --frames 6 --threads 3")
 #   JOBS          parallel build jobs (nproc)
 #   UNTIL=build   stop after the venv, msg_defs, the ROS smoke test and the bag (a dry run without torch)
 #   TRACKER_TIMEOUT, GRAPH_TIMEOUT  seconds per bench step (180, 240)
@@ -43,7 +43,7 @@ BAG=${BAG:-}
 UNTIL=${UNTIL:-}
 RATES=${RATES:-0.2 0.4 1.0}
 GRAPH_ARGS=${GRAPH_ARGS:-}
-TRACKER_ARGS=${TRACKER_ARGS:---configs light resnet50 --targets 1 4 8 16 --frames 6}
+TRACKER_ARGS=${TRACKER_ARGS:---configs light resnet50 --targets 1 4 8 16 --frames 6 --threads 3}
 JOBS=${JOBS:-$(nproc)}
 TRACKER_TIMEOUT=${TRACKER_TIMEOUT:-180}
 GRAPH_TIMEOUT=${GRAPH_TIMEOUT:-240}

@@ -53,6 +53,8 @@ CONTRACT: tuple[TopicSpec, ...] = (
               "per-camera tracker output"),
     TopicSpec("/surround_reid/global_ids", "surround_reid_msgs/msg/GlobalTrackArray", QosKind.RELIABLE,
               "globally consistent vehicle ids (what planning subscribes to)"),
+    TopicSpec("/surround_reid/markers", "visualization_msgs/msg/MarkerArray", QosKind.RELIABLE,
+              "the global ids on the ground plane, for RViz / Foxglove (in the ground frame)"),
     TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKind.RELIABLE,
               "node health: input rates, latency, drops"),
     TopicSpec("/clock", "rosgraph_msgs/msg/Clock", QosKind.RELIABLE, "replay time (surround-reid play --clock)"),
@@ -80,7 +82,7 @@ def tracklets_topic(cam: str) -> str:
 
 
 GLOBAL_IDS_TOPIC = "/surround_reid/global_ids"
-MARKERS_TOPIC = "/surround_reid/markers"  # the global ids on the ground, for RViz / Foxglove
+MARKERS_TOPIC = "/surround_reid/markers"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 CLOCK_TOPIC = "/clock"
 
