@@ -199,6 +199,8 @@ def load_params_yaml(path: str | Path) -> ParamsFile:
 
     def walk(pairs: Pairs, prefix: str, written: str) -> None:  # written: the section's name as the file has it
         for key, value in pairs:
+            if isinstance(key, int | float | bool):  # rcl reads every key as text: '1:' names the node /1
+                key = str(key).lower() if isinstance(key, bool) else str(key)
             if key == "ros__parameters" and prefix:
                 if not isinstance(value, Pairs | None):
                     raise ParameterError(f"params file {path}: section {written!r}: 'ros__parameters' "
