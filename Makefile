@@ -7,6 +7,7 @@ VENV   := .venv
 VPY    := $(VENV)/bin/python
 STAMPS := $(VENV)/.stamps
 MSG_SRC := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml tools/build_msgs.py
+TF2_SRC := tools/tf2_msgs/msg/TFMessage.msg tools/tf2_msgs/CMakeLists.txt tools/tf2_msgs/package.xml tools/build_msgs.py
 PKG_SRC := setup.py setup.cfg package.xml resource/surround_reid_ros $(wildcard params/*.yaml) $(wildcard launch/*.py)
 PYTEST_ARGS ?=
 
@@ -15,7 +16,7 @@ PYTEST_ARGS ?=
 help:  ## list targets
 	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
 
-setup: $(STAMPS)/msgs $(STAMPS)/package  ## create .venv, install deps, build msg_defs, install the package
+setup: $(STAMPS)/msgs $(STAMPS)/tf2_msgs $(STAMPS)/package  ## create .venv, install deps, build msg_defs, install the package
 
 demo: setup  ## run the main job on the built-in default
 	$(VENV)/bin/surround-reid demo
@@ -37,6 +38,11 @@ $(STAMPS)/msgs: $(STAMPS)/deps $(MSG_SRC)
 	$(VPY) tools/build_msgs.py --src msg_defs --build build/msg_defs
 	@touch $@
 
+# tf2_msgs/TFMessage, which PyPI lacks (the sensor monitor's /tf_static); ROS installs have their own
+$(STAMPS)/tf2_msgs: $(STAMPS)/deps $(TF2_SRC)
+	$(VPY) tools/build_msgs.py --src tools/tf2_msgs --build build/tf2_msgs
+	@touch $@
+
 $(STAMPS)/package: $(STAMPS)/deps $(PKG_SRC)
 	$(VPY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
 	@touch $@
@@ -50,7 +56,7 @@ bench-env: .venv-bench/.stamp  ## environment with OpenCV contrib trackers for e
 	@touch $@
 
 clean:  ## remove build outputs (keeps .venv)
-	rm -rf build *.egg-info $(STAMPS)/msgs $(STAMPS)/package
+	rm -rf build *.egg-info $(STAMPS)/msgs $(STAMPS)/tf2_msgs $(STAMPS)/package
 
 distclean: clean  ## remove .venv too
 	rm -rf $(VENV) .venv-bench

@@ -26,6 +26,7 @@ surround_reid_launch:
     stall_timeout: 2.0              # double, s: an input silent this long is reported
     rig_file: ""                    # string: camera_info is checked against this rig; keep it the fusion's
     calibration_tolerance_px: 2.0   # double, px: camera_info this far from the rig's lens is a WARN
+    publish_tf_static: true         # bool: the rig's camera poses on /tf_static (transient local)
 
 # Camera trackers: SiamRPN++ (the shipped light weights) with the quality evaluation mechanism.
 # Every parameter of camera_tracker is listed in README ("Parameters"); these set the camera and the

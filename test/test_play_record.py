@@ -533,3 +533,41 @@ def test_messages_not_in_cdr_are_left_out_of_play_and_repair(tmp_path: Path) -> 
     assert asked.returncode == 2 and "messages in 'json' encoding, not CDR" in asked.stderr, asked.stderr
     report = repair_bag(path, tmp_path / "fixed")
     assert report.counts == {"/c": 3} and report.skipped == {"/j": "messages in 'json' encoding, not CDR"}
+
+
+def test_a_topic_recorded_transient_local_is_played_so(tmp_path: Path, background) -> None:
+    """/tf_static is published once, transient local: played back volatile (as every topic was), a
+    subscriber that joins after its one message never gets the rig's camera poses. play now keeps
+    the durability the bag recorded, as rosbag2 does, and record writes it down."""
+    from rclpy.serialization import serialize_message
+    from rclpy.time import Time
+
+    from surround_reid_ros.geometry.rig import load_rig
+    from surround_reid_ros.io.bag import BagWriter
+    from surround_reid_ros.io.qos import from_bag_qos, to_bag_qos
+    from surround_reid_ros.io.tf import rig_transforms, tf_static_qos
+
+    source = tmp_path / "tf"
+    with BagWriter(source) as bag:
+        bag.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", [to_bag_qos(tf_static_qos())])
+        bag.add_topic("/n", "std_msgs/msg/Int32")
+        cdr = serialize_message(rig_transforms(load_rig((1280, 720)), Time(seconds=1).to_msg()))
+        bag.write_raw("/tf_static", S0, cdr)
+        for n in range(20):  # 2 s of something else, so the recorder comes long after /tf_static's message
+            bag.write_raw("/n", S0 + n * 100_000_000, bytes([0, 1, 0, 0]) + n.to_bytes(4, "little"))
+    play = background("play", "play", source, "--quiet")
+    time.sleep(1.0)
+    out = tmp_path / "recorded"
+    rec = background("record", "record", out, "--topics", "/tf_static", "--quiet")
+    rec.wait_for("recording /tf_static", timeout=20)
+    assert play.popen.wait(timeout=30) == 0, play.output()
+    time.sleep(0.5)
+    assert rec.stop() == 0, rec.output()
+    recorded = by_topic(out)
+    assert [d[: len(cdr)] for _, d in recorded["/tf_static"]] == [cdr]
+    reader = open_reader(out)
+    try:
+        (conn,) = [c for c in reader.connections if c.topic == "/tf_static"]
+        assert from_bag_qos(conn.ext.offered_qos_profiles[0]).durability == tf_static_qos().durability
+    finally:
+        reader.close()

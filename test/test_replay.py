@@ -129,6 +129,7 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
     laps: dict[str, list[tuple]] = {}  # topic (and camera) -> each frame's (stamp, ids, boxes), as recorded
     restarts: dict[str, int] = {}
     markers = 0
+    tf_static: list[int] = []
     reader = open_reader(out)
     try:
         for raw in iter_raw(reader):
@@ -142,6 +143,9 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
             if raw.topic == MARKERS_TOPIC:  # the global ids drawn: recorded beside them
                 markers += 1
                 continue
+            if raw.topic == "/tf_static":  # the rig's camera poses, once
+                tf_static.append(len(msg.transforms))
+                continue
             key = f"{raw.topic}:{msg.camera}"
             items = msg.tracks if raw.topic == GLOBAL_IDS_TOPIC else msg.tracklets
             ids = [t.global_id if raw.topic == GLOBAL_IDS_TOPIC else t.local_id for t in items]
@@ -152,6 +156,7 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
     # three trackers, the fusion node and the sensor monitor's three cameras, once each
     assert len(restarts) == 7 and set(restarts.values()) == {1}, restarts
     assert markers == sum(len(v) for k, v in laps.items() if k.startswith(GLOBAL_IDS_TOPIC))  # one per frame
+    assert tf_static == [3], tf_static  # the monitor's camera poses, recorded though sent before the recorder came
     assert len(laps) == 6
     for key, frames in laps.items():
         assert len(frames) == 30, (key, len(frames))

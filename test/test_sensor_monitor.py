@@ -195,3 +195,64 @@ def test_a_camera_info_that_disagrees_with_the_rig_is_a_warning() -> None:
     assert float(values["calibration_px"]) < 0.5 and "camera_info" not in resized.message, resized.message
     assert "camera_info's k or d hold a NaN, an inf or a focal length that is not positive" in nan_front.message
     assert compared == []
+
+
+def test_the_rigs_camera_poses_are_on_tf_static_for_a_late_subscriber() -> None:
+    """Images and tracklets are stamped in the cameras' optical frames and the markers in base_link:
+    the monitor publishes the rig's extrinsics on /tf_static (transient local), so a subscriber
+    that comes after it (RViz, a recorder) still gets them, and they move a camera-frame point
+    where the rig's own camera_to_vehicle does."""
+    import rclpy
+    from tf2_msgs.msg import TFMessage
+
+    from surround_reid_ros.geometry.fisheye import quaternion_xyzw_to_matrix
+    from surround_reid_ros.geometry.rig import load_rig
+    from surround_reid_ros.io.tf import tf_static_qos
+    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
+    from surround_reid_ros.runtime.session import ros_context
+
+    rig = load_rig((1280, 720))
+    got: list = []
+    with ros_context():
+        monitor = SensorMonitor("sensor_monitor", namespace="/tf_test")
+        time.sleep(0.5)  # published before anyone listens: only transient local delivers it now
+        listener = rclpy.create_node("tf_listener")
+        listener.create_subscription(TFMessage, "/tf_static", got.append, tf_static_qos())
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(listener)
+        try:
+            deadline = time.monotonic() + 10
+            while not got and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.1)
+        finally:
+            executor.shutdown()
+            listener.destroy_node()
+            monitor.destroy_node()
+    assert len(got) == 1, got
+    transforms = {t.child_frame_id: t for t in got[0].transforms}
+    assert sorted(transforms) == ["front_camera_optical_frame", "left_camera_optical_frame",
+                                  "right_camera_optical_frame"]
+    point = np.array([0.3, -0.2, 4.0])  # a point 4 m along a camera's optical axis
+    for cam in rig.names:
+        t = transforms[f"{cam}_camera_optical_frame"]
+        assert t.header.frame_id == "base_link"
+        q, p = t.transform.rotation, t.transform.translation
+        moved = quaternion_xyzw_to_matrix([q.x, q.y, q.z, q.w]) @ point + [p.x, p.y, p.z]
+        assert np.allclose(moved, rig[cam].camera_to_vehicle(point), atol=1e-9), cam
+    assert transforms["front_camera_optical_frame"].transform.translation.x > 3  # the front camera is ahead
+
+
+def test_tf_static_can_be_switched_off() -> None:
+    from rclpy.parameter import Parameter
+
+    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
+    from surround_reid_ros.runtime.session import ros_context
+
+    with ros_context():
+        monitor = SensorMonitor("sensor_monitor", namespace="/tf_test",
+                                parameter_overrides=[Parameter("publish_tf_static", value=False)])
+        try:
+            assert monitor.tf_static is None
+            assert monitor.count_publishers("/tf_static") == 0
+        finally:
+            monitor.destroy_node()

@@ -142,6 +142,8 @@ print("rclpy + rosbags import in the venv; cv2 from", cv2.__file__)'
 
   step "build msg_defs"
   logged "$OUT/build_msgs.log" "$VPY" tools/build_msgs.py --src msg_defs --build "$WORK/build/msg_defs" --jobs "$JOBS"
+  logged "$OUT/build_tf2_msgs.log" "$VPY" tools/build_msgs.py --src tools/tf2_msgs --build "$WORK/build/tf2_msgs" \
+    --jobs "$JOBS"
   tail -3 "$OUT/build_msgs.log"
 
   step "ROS smoke test (a GlobalTrackArray over Fast DDS, one process)"

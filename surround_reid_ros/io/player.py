@@ -25,6 +25,8 @@ from pathlib import Path
 
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
+from rosbags.interfaces import QosDurability
 from rosgraph_msgs.msg import Clock
 
 from surround_reid_ros.errors import BagError, UserError
@@ -259,12 +261,17 @@ class BagPlayer:
             self.types = {c.topic: c.msgtype for c in reader.connections}
             types_of: dict[str, set[str]] = {}
             encodings_of: dict[str, set[str]] = {}
+            offered: dict[str, list] = {}
             for c in reader.connections:
                 types_of.setdefault(c.topic, set()).add(c.msgtype)
                 encodings_of.setdefault(c.topic, set()).add(getattr(c.ext, "serialization_format", "cdr"))
+                offered.setdefault(c.topic, []).extend(getattr(c.ext, "offered_qos_profiles", None) or [])
         finally:
             reader.close()
         self.topics = list(options.topics) if options.topics else sorted(self.types)
+        # topics whose every recorded publisher was transient local are played so, as rosbag2 does
+        self.latched = {t for t, profiles in offered.items()
+                        if profiles and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in profiles)}
         unplayable = {t: why for t in self.topics
                       if (why := _unplayable(t, types_of.get(t, set()), encodings_of.get(t, set())))}
         if unplayable:
@@ -287,7 +294,10 @@ class BagPlayer:
                     raise BagError(f"cannot play {topic}: message type {self.types[topic]} is not installed") from None
                 self.not_installed.append(topic)  # as ros2 bag play, the other topics play
                 continue
-            self.publishers[topic] = node.create_publisher(cls, topic, reliable_qos(options.depth))
+            qos = reliable_qos(options.depth)
+            if topic in self.latched:  # as recorded (/tf_static): a subscriber that joins later still gets it
+                qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+            self.publishers[topic] = node.create_publisher(cls, topic, qos)
         if self.not_installed:
             self.topics = [t for t in self.topics if t not in self.not_installed]
             left = ", ".join(f"{t} ({self.types[t]})" for t in self.not_installed)

@@ -55,6 +55,8 @@ CONTRACT: tuple[TopicSpec, ...] = (
               "globally consistent vehicle ids (what planning subscribes to)"),
     TopicSpec("/surround_reid/markers", "visualization_msgs/msg/MarkerArray", QosKind.RELIABLE,
               "the global ids on the ground plane, for RViz / Foxglove (in the ground frame)"),
+    TopicSpec("/tf_static", "tf2_msgs/msg/TFMessage", QosKind.RELIABLE,
+              "the rig's camera poses (base_link -> each camera's optical frame), transient local"),
     TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKind.RELIABLE,
               "node health: input rates, latency, drops"),
     TopicSpec("/clock", "rosgraph_msgs/msg/Clock", QosKind.RELIABLE, "replay time (surround-reid play --clock)"),
@@ -85,6 +87,10 @@ GLOBAL_IDS_TOPIC = "/surround_reid/global_ids"
 MARKERS_TOPIC = "/surround_reid/markers"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 CLOCK_TOPIC = "/clock"
+
+
+VEHICLE_FRAME = "base_link"  # the rig's extrinsics and the fusion's ground positions (ISO 8855: x ahead, z up)
+TF_STATIC_TOPIC = "/tf_static"
 
 
 def optical_frame(cam: str) -> str:

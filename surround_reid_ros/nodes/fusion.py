@@ -63,6 +63,7 @@ from surround_reid_ros.io.topics import (
     CAMERAS,
     GLOBAL_IDS_TOPIC,
     MARKERS_TOPIC,
+    VEHICLE_FRAME,
     image_topic,
     optical_frame,
     tracklets_topic,
@@ -70,7 +71,7 @@ from surround_reid_ros.io.topics import (
 from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, BadMessage, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 
-GROUND_FRAME = "base_link"
+GROUND_FRAME = VEHICLE_FRAME
 ID_CLOCK_EPOCH_S = 1_767_225_600  # 2026-01-01T00:00:00Z: where the clock's first ids count from
 ID_CLOCK_RATE = 10  # new ids a second that the clock's first ids leave room for (uint32 lasts 13 years)
 IMAGES_PER_S = 60  # images kept per camera at most: image_buffer_s of a 60 fps camera, whatever their stamps

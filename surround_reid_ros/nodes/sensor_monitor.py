@@ -6,7 +6,8 @@ Per camera it subscribes the compressed image, camera_info and detections
 late), stamps going backwards, stamp age against the node clock (sim time during
 replay), undecodable images and unusable detections (NaN boxes, boxes outside
 the image), each camera_info against the rig's calibration (``rig_file``: the one the fusion
-projects with). It publishes nothing else: it is the graph's front-line health check. A camera
+projects with). Besides /diagnostics it publishes the rig's camera poses on /tf_static (once,
+transient local): it is the graph's front-line health check and the keeper of the rig. A camera
 whose image and detection stamps both go back (a bag played again or looped) is paired afresh
 (``rewind_reset_s``, io.rewind) and counted as a restart, not as late stamps from then on.
 """
@@ -27,7 +28,7 @@ from surround_reid_ros.geometry.fisheye import FisheyeCamera, image_scale, lens_
 from surround_reid_ros.io.images import image_size
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.rewind import RewindingSync
-from surround_reid_ros.io.topics import CAMERAS, camera_info_topic, detections_topic, image_topic
+from surround_reid_ros.io.topics import CAMERAS, TF_STATIC_TOPIC, camera_info_topic, detections_topic, image_topic
 from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, BadMessage, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 
@@ -90,6 +91,8 @@ class SensorMonitor(SurroundNode):
         ParamSpec("calibration_tolerance_px", 2.0, "camera_info whose lens puts rays more than this many pixels "
                   "from where the rig's does is a WARN (the fit of the rig's lens to camera_info's model is within "
                   "0.5 px; 0: no comparison)", min=0.0),
+        ParamSpec("publish_tf_static", True, "publish the rig's camera poses on /tf_static once, transient local "
+                  "(base_link -> each camera's optical frame, the frame_id of its images and detections)"),
     )
 
     def __init__(self, node_name: str = "sensor_monitor", **kwargs: Any) -> None:
@@ -104,6 +107,21 @@ class SensorMonitor(SurroundNode):
             self.subscribe_input(CompressedImage, image_topic(cam), self._on_image(cam))
             self.subscribe_input(DetectionArray, detections_topic(cam), self._on_detections(cam))
             self.subscribe_input(CameraInfo, camera_info_topic(cam), self._on_camera_info(cam))
+        self.tf_static = self._publish_tf_static() if self.params["publish_tf_static"] else None
+
+    def _publish_tf_static(self) -> Any:
+        """The rig's camera poses, once: transient local keeps them for whoever subscribes later."""
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:  # a ROS set-up without tf2_msgs (make setup builds it): the rest works
+            self.get_logger().warning("tf2_msgs is not installed: the rig's camera poses are not published "
+                                      "on /tf_static")
+            return None
+        from surround_reid_ros.io.tf import rig_transforms, tf_static_qos
+
+        publisher = self.create_publisher(TFMessage, TF_STATIC_TOPIC, tf_static_qos())
+        publisher.publish(rig_transforms(self.rig, self.get_clock().now().to_msg()))
+        return publisher
 
     def _age(self, health: CameraHealth, stamp: int) -> None:
         # in integers: rclpy's Time refuses a negative stamp, which a bad source can send

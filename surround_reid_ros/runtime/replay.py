@@ -26,12 +26,20 @@ from typing import TYPE_CHECKING
 
 from surround_reid_ros.errors import UserError
 from surround_reid_ros.io.player import PlayStats
-from surround_reid_ros.io.topics import CAMERAS, DIAGNOSTICS_TOPIC, GLOBAL_IDS_TOPIC, MARKERS_TOPIC, tracklets_topic
+from surround_reid_ros.io.topics import (
+    CAMERAS,
+    DIAGNOSTICS_TOPIC,
+    GLOBAL_IDS_TOPIC,
+    MARKERS_TOPIC,
+    TF_STATIC_TOPIC,
+    tracklets_topic,
+)
 
 if TYPE_CHECKING:
     from surround_reid_ros.runtime.probe import GraphInputs
 
-OUTPUTS = (DIAGNOSTICS_TOPIC, GLOBAL_IDS_TOPIC, MARKERS_TOPIC, *(tracklets_topic(cam) for cam in CAMERAS))
+OUTPUTS = (DIAGNOSTICS_TOPIC, GLOBAL_IDS_TOPIC, MARKERS_TOPIC, TF_STATIC_TOPIC,
+           *(tracklets_topic(cam) for cam in CAMERAS))
 
 
 @dataclass
