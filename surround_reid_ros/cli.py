@@ -252,7 +252,7 @@ def cmd_status(args: argparse.Namespace) -> int:
         write_status_json(status, args.json)
     if stop.is_set() and not args.watch:
         return 130  # interrupted: what was heard so far is printed
-    if not status.statuses:
+    if not status.statuses and not status.not_heard():
         if not stop.is_set():
             print(f"status: no /diagnostics on ROS_DOMAIN_ID {status.domain} (none published in "
                   f"{max(args.seconds, DISCOVERY_S):g} s): no node of this package runs on this domain, or "

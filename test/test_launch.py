@@ -335,3 +335,48 @@ def test_the_launch_section_may_come_in_parts(tmp_path: Path) -> None:
                     "    m2: {type: sensor_monitor}\n")
     graph = load_graph(path)
     assert [e.fqn for e in graph.nodes] == ["/t/sensor_monitor", "/t/m2"]
+
+
+STUCK_NODE = """
+import time
+from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
+from surround_reid_ros.runtime.session import ros_context
+with ros_context():
+    monitor = SensorMonitor("stuck_monitor", namespace="/test")
+    print("up", flush=True)
+    time.sleep(60)  # never spun: as a node whose executor is held by a callback that does not return
+"""
+
+
+def test_a_node_that_sends_no_diagnostics_though_it_publishes_them_is_stale(background, tmp_path: Path) -> None:
+    """A node stuck in a callback (or busy past its diagnostics period): discovery shows its
+    /diagnostics publisher and nothing comes. status left it out without a word, at the worst level
+    of the others; it is now a STALE row, and --check exits 2. After a node that did send stops
+    (killed: its last statuses are the window's oldest and nothing replaced it), it is STALE too."""
+    import subprocess
+    import sys
+
+    params = tmp_path / "graph.yaml"
+    params.write_text(QUIET_MONITOR_GRAPH)
+    launch = background("launch", "launch", "--params", params)
+    launch.wait_for("graph up")
+    stuck = subprocess.Popen([sys.executable, "-c", STUCK_NODE], stdout=subprocess.PIPE, text=True)
+    try:
+        assert stuck.stdout.readline().strip() == "up"
+        time.sleep(1.0)
+        result = run_cli("status", "--seconds", "2.0", "--check", timeout=60)
+        assert result.returncode == 2, result.stdout + result.stderr
+        text = result.stdout
+        assert "1 node(s) reporting, 1 not heard from, worst level STALE" in text, text
+        assert re.search(r"/test/stuck_monitor\s+STALE\s+publishes /diagnostics but sent nothing in 5\.\d s: stuck",
+                         text), text
+        assert re.search(r"/test/monitor\s+WARN", text), text
+    finally:
+        stuck.kill()
+        stuck.wait()
+    watch = background("watch", "status", "--seconds", "10", "--check")
+    time.sleep(5.0)  # status started and heard the monitor; then the monitor goes
+    assert launch.stop(signal.SIGKILL) != 0
+    assert watch.popen.wait(timeout=60) == 2, watch.output()
+    assert re.search(r"/test/monitor\s+STALE\s+\d+\s+\d+\s+\(stopped sending \d s before the end\)", watch.output()), (
+        watch.output())

@@ -31,6 +31,8 @@ DISCOVERY_S = 5.0  # how long a listener waits to discover a first /diagnostics 
 NOTHING_HEARD = 3  # exit status when no node answered (as monitoring plugins say "unknown")
 TEXT_MAX = 300  # characters of a status message shown in a table
 GONE_S = 3.0  # a process whose last diagnostics are this old at the end of the window has stopped sending
+STALE_GRACE_S = 3.0  # more listening for a /diagnostics publisher not heard within the window
+STALE = 3
 
 
 def level_name(level: int) -> str:
@@ -102,16 +104,38 @@ class GraphStatus:
         publishing = set(self.diagnostics_publishers) | set(self.nodes())
         return [n for n in self.graph_nodes if n not in publishing]
 
+    def not_heard(self) -> list[str]:
+        """Nodes that publish /diagnostics but sent no status named after them in the window: a node
+        stuck in a callback, or busy past its diagnostics period. (Statuses are named '<node>: ...'
+        by this package and by diagnostic_updater, which leaves the namespace out.)"""
+        named = set(self.nodes())
+        return [p for p in self.diagnostics_publishers
+                if p not in named and p.rsplit("/", 1)[-1] not in named]
+
+    def stopped(self) -> list[tuple[str, str]]:
+        """(node, source) of processes that stopped sending within the window with no other process of
+        the node's name sending since (a node restarted has a newer one): stuck or gone."""
+        fresh = {node for node, source in self.reporters() if self.quiet_for(node, source) < GONE_S}
+        return [(node, source) for node, source in self.reporters()
+                if node not in fresh and self.quiet_for(node, source) >= GONE_S]
+
     def worst(self, node: str | None = None, source: str | None = None) -> int:
         levels = [s.level for s in self.statuses.values()
                   if (node is None or s.node == node) and (source is None or s.source == source)]
+        if node is None and source is None:
+            if self.not_heard() or self.stopped():
+                levels.append(STALE)
+        elif (node, source) in self.stopped():
+            levels.append(STALE)
         return max(levels, default=0)
 
     def to_json(self) -> dict:
         return {"domain": self.domain, "seconds": round(self.seconds, 3), "nodes": self.nodes(),
                 "reported_from_several_processes": self.namesakes(),
                 "nodes_without_diagnostics": self.silent_nodes(),
-                "worst_level": level_name(self.worst()) if self.statuses else None,
+                "not_heard": self.not_heard(),
+                "stopped_sending": [{"node": node, "pid": source} for node, source in self.stopped()],
+                "worst_level": level_name(self.worst()) if self.statuses or self.not_heard() else None,
                 "statuses": [{"name": s.name, "level": level_name(s.level), "message": s.message,
                               "hardware_id": s.hardware_id, "pid": s.source, "age_s": round(s.age_s, 3),
                               "values": s.values}
@@ -155,18 +179,23 @@ def listen(node, seconds: float, stop: Callable[[], bool] = lambda: False) -> Gr
     start = time.monotonic()
     try:
         matched: float | None = None
+        graced = False
         while not stop():
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
             if matched is None and subscription.get_publisher_count() > 0:
                 matched = now  # the window starts once a reporting node is seen, not while discovery runs
             if now >= (matched + seconds if matched is not None else start + max(seconds, DISCOVERY_S)):
-                break
+                publishers = _diagnostics_publishers(node)
+                heard_nodes = GraphStatus("", 0.0, {k: _live(k[0], st, 0.0) for k, (_, st) in heard.items()},
+                                          diagnostics_publishers=publishers)
+                if graced or not heard_nodes.not_heard():
+                    break
+                graced, seconds = True, seconds + STALE_GRACE_S  # once: a loaded node may be a little late
         me = (node.get_name(), node.get_namespace())
         graph = sorted(f"{ns.rstrip('/')}/{name}" for name, ns in node.get_node_names_and_namespaces()
                        if (name, ns) != me)
-        publishers = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                             for i in node.get_publishers_info_by_topic(DIAGNOSTICS_TOPIC)})
+        publishers = _diagnostics_publishers(node)
     finally:
         executor.remove_node(node)
         node.destroy_subscription(subscription)
@@ -174,9 +203,20 @@ def listen(node, seconds: float, stop: Callable[[], bool] = lambda: False) -> Gr
     out = GraphStatus(os.environ.get("ROS_DOMAIN_ID", "") or "0", now - start, graph_nodes=graph,
                       diagnostics_publishers=publishers, interrupted=stop())
     for (source, name), (at, st) in heard.items():
-        out.statuses[(source, name)] = LiveStatus(name, _level(st.level), st.message, st.hardware_id,
-                                                  {kv.key: kv.value for kv in st.values}, now - at, source)
+        out.statuses[(source, name)] = _live(source, st, now - at)
     return out
+
+
+def _live(source: str, st, age_s: float) -> LiveStatus:
+    return LiveStatus(st.name, _level(st.level), st.message, st.hardware_id, {kv.key: kv.value for kv in st.values},
+                      age_s, source)
+
+
+def _diagnostics_publishers(node) -> list[str]:
+    """The nodes publishing /diagnostics, by name (an endpoint whose node discovery has not named yet,
+    or no longer can, which rmw gives as _NODE_NAME_UNKNOWN_, is left out)."""
+    return sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                   for i in node.get_publishers_info_by_topic(DIAGNOSTICS_TOPIC) if "_UNKNOWN_" not in i.node_name})
 
 
 def _mib(text: str) -> str:
@@ -193,12 +233,13 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
 
     reporters = status.reporters()
     twins = status.namesakes()
-    if not reporters:
+    unheard = status.not_heard()
+    if not reporters and not unheard:
         return (f"status: ROS_DOMAIN_ID {status.domain}, {status.seconds:.1f} s of {DIAGNOSTICS_TOPIC}: "
                 "no node reporting\n")
     head = (f"status: ROS_DOMAIN_ID {status.domain}, {status.seconds:.1f} s of {DIAGNOSTICS_TOPIC}"
-            f"{' (interrupted)' if status.interrupted else ''}: {len(reporters)} node(s) reporting, worst level "
-            f"{level_name(status.worst())}")
+            f"{' (interrupted)' if status.interrupted else ''}: {len(reporters)} node(s) reporting"
+            f"{f', {len(unheard)} not heard from' if unheard else ''}, worst level {level_name(status.worst())}")
     out = [head]
     if twins:
         out.append("several processes report nodes of one name (two graphs on this domain and namespace?): "
@@ -236,6 +277,9 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
                          level_name(status.worst(node, source)) if first else "",
                          (process.values.get("pid", "") if process else "") if first else "",
                          (_mib(memory) if memory else "") if first else "", text])
+    for node in unheard:  # discovery shows its /diagnostics publisher, and nothing of it came
+        rows.append([node, level_name(STALE), "", "", f"publishes {DIAGNOSTICS_TOPIC} but sent nothing in "
+                     f"{status.seconds:.1f} s: stuck in a callback, or busy past its diagnostics period"])
     out += ["", format_table(["node", "level", "pid", "MiB", "statuses" + ("" if every else " not OK")],
                              rows, left=(0, 1, 4)).rstrip()]
     inputs = []
