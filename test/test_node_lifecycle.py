@@ -662,3 +662,86 @@ def test_a_publisher_dds_cannot_match_with_an_input_is_a_warning_not_a_silent_ca
     assert "cannot take" not in after.message, after.message
     assert kind.message == ("publishers of another type than this input's sensor_msgs/msg/CompressedImage: "
                             "/foreign_type (std_msgs/msg/String); their messages never arrive"), kind.message
+
+
+def _level(status) -> int:
+    return int(status.level[0] if isinstance(status.level, bytes) else status.level)
+
+
+def test_a_camera_silent_past_stall_error_timeout_is_an_error_and_counted_problems_pass() -> None:
+    """No status ever went past WARN: a camera gone for minutes read as a hiccup did. An input that
+    sent and then fell silent is a WARN past stall_timeout and an ERROR past stall_error_timeout,
+    the fusion's camera too. Counted problems (here the fusion's late frames) are a WARN while they
+    grow and OK, with their total, once problem_window_s has passed without more: a looped bag's
+    restarts had kept the graph at WARN for good."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from surround_reid_msgs.msg import TrackletArray
+    from surround_reid_ros.io.qos import reliable_qos
+    from surround_reid_ros.io.topics import tracklets_topic
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime.session import ros_context
+
+    topic = tracklets_topic("left")
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[
+            Parameter("use_appearance", value=False), Parameter("stall_timeout", value=0.3),
+            Parameter("stall_error_timeout", value=1.0), Parameter("problem_window_s", value=1.0)])
+        source = rclpy.create_node("tracker_left")
+        pub = source.create_publisher(TrackletArray, topic, reliable_qos())
+        executor = SingleThreadedExecutor()
+        for node in (fusion, source):
+            executor.add_node(node)
+        try:
+            _wait(executor, lambda: pub.get_subscription_count() > 0, 10.0, "the fusion to subscribe")
+            pub.publish(TrackletArray(header=_header(2_000_000_000, "left_camera_optical_frame"), camera="left"))
+            _wait(executor, lambda: fusion.input_snapshot(topic).received == 1, 10.0, "the frame")
+            levels = []
+            fusion.late = 3  # as if three frames had come too late
+            for wait_s in (0.5, 1.0):  # silent 0.5 s: WARN; then 1.5 s: ERROR
+                t_end = time.monotonic() + wait_s
+                while time.monotonic() < t_end:
+                    executor.spin_once(timeout_sec=0.05)
+                own = fusion.extra_statuses()[0]
+                levels.append((_level(fusion.input_status(topic, fusion.input_snapshot(topic))), _level(own),
+                               own.message))
+            executor.shutdown()
+        finally:
+            source.destroy_node()
+            fusion.destroy_node()
+    (warn_input, warn_fusion, first), (error_input, error_fusion, later) = levels
+    assert (warn_input, warn_fusion, error_input, error_fusion) == (1, 1, 2, 2), levels
+    assert "3 late frames dropped in the last 1 s (3 so far)" in first, first
+    assert "ok (so far 3 late frames dropped)" in later and "in the last" not in later, later
+
+
+def test_frames_fused_without_their_image_are_a_warning() -> None:
+    """In one process the fusion's image subscription missed 70 % of the frames its trackers sent
+    (soak audit): those frames compared no appearance, and its status said "ok". Now a share of
+    them above no_image_warn_share within problem_window_s is a WARN that says how many."""
+    from rclpy.parameter import Parameter
+
+    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.runtime.session import ros_context
+
+    with ros_context():
+        fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[
+            Parameter("use_appearance", value=False), Parameter("stall_timeout", value=60.0)])
+        try:
+            from surround_reid_ros.io.topics import image_topic
+
+            subscription = fusion._input_subscriptions[image_topic("left")]
+            assert (subscription.qos_profile.depth, subscription.qos_profile.reliability.name) == (30, "BEST_EFFORT")
+            fusion.last_arrival = dict.fromkeys(fusion.cameras, time.monotonic())
+            fusion.frames_done, fusion.no_image = 100, 5
+            fine = fusion.extra_statuses()[0]
+            fusion.frames_done, fusion.no_image = 200, 75
+            blind = fusion.extra_statuses()[0]
+        finally:
+            fusion.destroy_node()
+    assert _level(fine) == 0 and fine.message == "ok", fine.message
+    assert _level(blind) == 1, blind.message
+    assert blind.message == ("75 of the 200 frames fused in the last 10 s found no image of their stamp (no "
+                             "appearance compared; 75 so far)"), blind.message

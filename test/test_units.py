@@ -137,3 +137,27 @@ def test_bad_graph_files_are_one_line_errors(tmp_path: Path, text: str, expected
     path.write_text(text)
     with pytest.raises(ParameterError, match=expected):
         load_graph(path)
+
+
+def test_input_stats_counts_the_missing_of_a_stream_that_loses_most_of_its_frames() -> None:
+    """An overloaded graph's input got 18 % of a camera's frames from its first ones on: the period
+    was learnt from steps that were gaps, and 35 % of the missing frames went uncounted."""
+    import random
+
+    period = 66_666_667  # 15 fps
+    rng = random.Random(3)
+    arrived = [k for k in range(3000) if k == 0 or rng.random() < 0.18]
+    stats = InputStats(window_s=1.0)
+    for n, k in enumerate(arrived):
+        stats.on_receive(float(n))
+        stats.on_stamp(float(n), 7_000_000_000 + k * period + rng.randint(-2_000_000, 2_000_000))
+    really = arrived[-1] + 1 - len(arrived)
+    # only the steps before the period is known (the first 8) go uncounted
+    assert really - 80 <= stats.missing <= really, (stats.missing, really)
+    # one stray short step (a duplicated frame 1 ms on) is no period
+    stray = InputStats(window_s=1.0)
+    stamps = [k * period for k in range(20)]
+    stamps.insert(5, stamps[4] + 1_000_000)
+    for n, t in enumerate(stamps):
+        stray.on_stamp(float(n), 9_000_000_000 + t)
+    assert stray.missing == 0

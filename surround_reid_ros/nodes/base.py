@@ -16,7 +16,8 @@ import difflib
 import os
 import re
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -57,6 +58,11 @@ BASE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", min=0.05, max=60.0),
     ParamSpec("stall_timeout", 2.0, "seconds without messages after which an input is reported silent",
               min=0.1, max=3600.0),
+    ParamSpec("stall_error_timeout", 10.0, "seconds an input that did send has been silent after which it is an "
+              "ERROR, not a WARN (a camera gone, not a hiccup; 0: never)", min=0.0, max=86400.0),
+    ParamSpec("problem_window_s", 10.0, "counted problems (frames dropped, late or backward stamps, a source that "
+              "started over) make a status WARN while they grow within this many seconds; their totals stay in "
+              "the message and the values", min=0.1, max=86400.0),
     ParamSpec("missing_warn_share", 0.1, "share of an input's messages missing between header stamps over the "
               "last 5 s (gaps of the stamps' own period) above which the input is a WARN", min=0.0, max=1.0),
     ParamSpec("max_stamp_ahead_s", 10.0, "a message whose header stamp is zero (unset) or more than this (s) ahead of "
@@ -129,6 +135,7 @@ class SurroundNode(Node):
         self._input_types: dict[str, str] = {}  # topic -> its message type, as the ROS graph names types
         self._started = time.monotonic()
         self._warned: dict[str, float] = {}
+        self._counts: dict[str, deque[tuple[float, int]]] = {}
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, reliable_qos())
         self._diag_timer = self.create_timer(
             float(self.params["diagnostics_period"]),
@@ -283,6 +290,33 @@ class SurroundNode(Node):
         if self._due(key, period_s):
             self.get_logger().warning(text)
 
+    def grew_recently(self, key: str, total: int) -> int:
+        """How much the count ``total`` (of what ``key`` names) grew over the last problem_window_s:
+        what makes a status WARN now, where a count since the start kept it WARN for good."""
+        now = time.monotonic()
+        history = self._counts.setdefault(key, deque([(self._started, 0)]))
+        history.append((now, total))
+        since = now - float(self.params["problem_window_s"])
+        while len(history) > 1 and history[1][0] <= since:  # keep the newest sample from before the window
+            history.popleft()
+        return max(0, total - history[0][1])
+
+    def counted_problems(self, scope: str, counts: Sequence[tuple[str, int]]) -> tuple[int, str]:
+        """(level, message) of counted problems ((what, total) pairs): WARN, naming each that grew
+        within problem_window_s with its total; else OK, with the totals so far."""
+        window = float(self.params["problem_window_s"])
+        grew = [(text, n, self.grew_recently(f"{scope}:{text}", n)) for text, n in counts]
+        now = [f"{g} {text} in the last {window:g} s ({n} so far)" for text, n, g in grew if g]
+        if now:
+            return WARN, ", ".join(now)
+        past = [f"{n} {text}" for text, n, _ in grew if n]
+        return OK, f"ok (so far {', '.join(past)})" if past else "ok"
+
+    def silence_level(self, silent_s: float) -> int:
+        """WARN for an input silent past stall_timeout, ERROR past stall_error_timeout (when set)."""
+        error_s = float(self.params["stall_error_timeout"])
+        return ERROR if error_s > 0 and silent_s > error_s else WARN
+
     def _due(self, key: str, period_s: float) -> bool:
         """Whether a throttled line of ``key`` may be logged now (each severity keeps its own call:
         rclpy refuses one call site that logs at two severities)."""
@@ -349,7 +383,7 @@ class SurroundNode(Node):
             else:
                 message = "waiting for first message"
         elif snap.since_last_s > stall:
-            level, message = WARN, f"silent for {snap.since_last_s:.1f} s"
+            level, message = self.silence_level(snap.since_last_s), f"silent for {snap.since_last_s:.1f} s"
         elif len(publishers) > 1:  # two graphs (or a graph and a player of its outputs) on one domain and namespace
             level, message = WARN, (f"{len(publishers)} publishers ({', '.join(publishers)}), one expected: another "
                                     f"graph or player on ROS_DOMAIN_ID {self._domain()}? Their messages mix (a "

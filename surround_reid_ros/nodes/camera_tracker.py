@@ -25,7 +25,7 @@ from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.qos import reliable_qos
 from surround_reid_ros.io.rewind import RewindingSync
 from surround_reid_ros.io.topics import detections_topic, image_topic, optical_frame, tracklets_topic
-from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, SurroundNode
+from surround_reid_ros.nodes.base import REWIND_RESET, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 from surround_reid_ros.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
 from surround_reid_ros.tracking.siamrpn_params import RANGES, TrackerParams
@@ -225,8 +225,7 @@ class CameraTrackerNode(SurroundNode):
                   "late_stamps": self.sync.sync.late, "restarts": s.restarts, "over_capacity": s.over_capacity}
         counts = (("frames dropped to keep up", self.frames_dropped), ("images that do not decode", self.bad_images),
                   ("detections over max_tracks", s.over_capacity), ("late stamps", self.sync.sync.late))
-        message = ", ".join(f"{n} {text}" for text, n in counts if n) or "ok"
-        level = WARN if message != "ok" else OK
+        level, message = self.counted_problems("tracker", counts)
         return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: tracker {self.camera}",
                                  message=message, hardware_id=self.camera,
                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]

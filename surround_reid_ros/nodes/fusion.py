@@ -57,7 +57,7 @@ from surround_reid_ros.geometry.fisheye import image_scale
 from surround_reid_ros.io.images import decode_image, image_size
 from surround_reid_ros.io.markers import vehicle_markers
 from surround_reid_ros.io.messages import stamp_ns
-from surround_reid_ros.io.qos import reliable_qos
+from surround_reid_ros.io.qos import reliable_qos, sensor_qos
 from surround_reid_ros.io.rewind import RewindDetector, Verdict
 from surround_reid_ros.io.topics import (
     CAMERAS,
@@ -131,6 +131,11 @@ class FusionNode(SurroundNode):
         ParamSpec("max_tracklets", 256, "most tracklets of one message that are fused; beyond them (a faulty or "
                   "foreign publisher) they are counted (tracklets_over_capacity) and warned of", min=1, max=4096),
         ParamSpec("image_buffer_s", 2.0, "seconds of images kept per camera for crops", min=0.1, max=30.0),
+        ParamSpec("image_queue_depth", 30, "images the middleware keeps per camera until the node takes them "
+                  "(best effort, as sensor data; deeper than its 5, so that a node busy with a frame still finds "
+                  "the images of the frames its trackers sent)", min=1, max=1000),
+        ParamSpec("no_image_warn_share", 0.1, "share of the frames fused over problem_window_s that found no image "
+                  "of their stamp (no appearance compared) above which the fusion is a WARN", min=0.0, max=1.0),
         REWIND_RESET,
         ParamSpec("publish_markers", True, "also publish each frame's vehicles as RViz / Foxglove markers (a disc "
                   "and the global id, coloured by it) on /surround_reid/markers, in the ground frame"),
@@ -239,10 +244,13 @@ class FusionNode(SurroundNode):
         self.markers = (self.create_publisher(MarkerArray, MARKERS_TOPIC, reliable_qos())
                         if self.params["publish_markers"] else None)
         self.marker_lifetime_s = float(self.params["marker_lifetime_s"])
+        image_qos = sensor_qos()
+        image_qos.depth = int(self.params["image_queue_depth"])
         for cam in self.cameras:
             self.subscribe_input(TrackletArray, tracklets_topic(cam), lambda m, c=cam: self._on_tracklets(c, m),
                                  qos=reliable_qos())
-            self.subscribe_input(CompressedImage, image_topic(cam), lambda m, c=cam: self._on_image(c, m))
+            self.subscribe_input(CompressedImage, image_topic(cam), lambda m, c=cam: self._on_image(c, m),
+                                 qos=image_qos)
         self._work = self.create_timer(0.01, self._guard(self._process), clock=Clock(clock_type=ClockType.STEADY_TIME))
         r = regions
         self.get_logger().info(f"fusion: regions front split u={r.front_split_u:.0f}, "
@@ -392,7 +400,14 @@ class FusionNode(SurroundNode):
         return len(queued)
 
     def _decoder(self, camera: str, stamp: int):
+        done: list[np.ndarray | None] = []  # decoded (and counted) once per frame, however often asked
+
         def decode() -> np.ndarray | None:
+            if not done:
+                done.append(first_decode())
+            return done[0]
+
+        def first_decode() -> np.ndarray | None:
             entry = self.images[camera].get(stamp)
             if entry is None:
                 self.no_image += 1
@@ -466,19 +481,27 @@ class FusionNode(SurroundNode):
         stall = float(self.params["stall_timeout"])
         silent = [c for c in self.cameras if now - self.last_arrival.get(c, -math.inf) > stall]
         unfit = {c: size for c, (size, scale) in self.other_size.items() if scale is None}
-        level = WARN if silent or self.late or unfit or self.over_capacity else OK
+        level, counted = self.counted_problems("fusion", (("tracklets over max_tracklets", self.over_capacity),
+                                                          ("late frames dropped", self.late)))
         # as the input statuses say it: how long each camera has been quiet (a replay that ended reads so too)
         quiet = [f"{c} (silent for {now - self.last_arrival[c]:.1f} s)" if c in self.last_arrival
                  else f"{c} (none received yet)" for c in silent]
         problems = [f"no tracklets from {', '.join(quiet)}"] if silent else []
+        for c in silent:  # a camera gone for long is an ERROR, as its input says
+            level = max(level, self.silence_level(now - self.last_arrival[c]) if c in self.last_arrival else WARN)
         problems += [f"{c} images {w}x{h}, not the rig's {self.rig_size[c][0]}x{self.rig_size[c][1]} nor resized "
                      "from it: appearance only" for c, (w, h) in sorted(unfit.items())]
+        level = max(level, WARN if unfit else OK)
+        fused = self.grew_recently("fusion:frames", self.frames_done)
+        blind = self.grew_recently("fusion:blind", self.no_image)
+        if fused and blind / fused > float(self.params["no_image_warn_share"]):
+            level = max(level, WARN)
+            problems.append(f"{blind} of the {fused} frames fused in the last {self.params['problem_window_s']:g} s "
+                            f"found no image of their stamp (no appearance compared; {self.no_image} so far)")
         problems += [f"{c} images {w}x{h}, scaled to the rig's {self.rig_size[c][0]}x{self.rig_size[c][1]}"
                      for c, ((w, h), scale) in sorted(self.other_size.items()) if scale is not None]
-        if self.over_capacity:
-            problems.append(f"{self.over_capacity} tracklets over max_tracklets")
-        if self.late:
-            problems.append(f"{self.late} late frames dropped")
+        if counted != "ok":
+            problems.append(counted)
         message = "; ".join(problems) or "ok"
         return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: fusion", message=message,
                                  hardware_id="fusion",

@@ -13,10 +13,12 @@ from __future__ import annotations
 
 from collections import Counter, deque
 from dataclasses import dataclass
+from itertools import pairwise
 
 GAP_FACTOR = 1.5  # a stamp step above this many periods is a gap
 PERIOD_DELTAS = 64  # stamp steps the period is estimated over
-PERIOD_QUANTILE = 25  # the period: this percentile of them (robust to gaps that are not too frequent)
+PERIOD_QUANTILE = 25  # the period when no step length comes twice: this percentile of the steps
+PERIOD_REPEAT = 1.25  # two steps within this ratio of each other are one step length, seen twice
 RESTART_PERIODS = 8  # a stamp this many periods behind the last one starts the count again
 
 
@@ -65,9 +67,7 @@ class InputStats:
         A message that arrives late, inside the gap just counted, takes one off the count; a stamp
         far behind the last (a replay started again) starts the count afresh."""
         last = self._last_stamp
-        # the percentile by rank: this runs for every message, and a sort of 64 ints is 60x cheaper than numpy's
-        period = (float(sorted(self._steps)[len(self._steps) * PERIOD_QUANTILE // 100]) if len(self._steps) >= 8
-                  else None)
+        period = self._period()
         if last is None or (stamp_ns < last and (period is None or last - stamp_ns > RESTART_PERIODS * period)):
             self._last_stamp, self._gap = stamp_ns, None
             return 0
@@ -80,13 +80,29 @@ class InputStats:
         self._last_stamp = stamp_ns
         step = stamp_ns - last
         missing = round(step / period) - 1 if period is not None and step > GAP_FACTOR * period else 0
+        self._steps.append(step)  # gaps too: where most frames are lost, the period's own steps are few
         if missing <= 0:
-            self._steps.append(step)
             return 0
         self.missing += missing
         self._missing_events.append((now, missing))
         self._gap = [last, stamp_ns, missing]
         return missing
+
+    def _period(self) -> float | None:
+        """The stamps' period: the shortest step length that comes twice among the last steps (one
+        stray short step is no period; the median of those steps, so jitter does not bias it), else
+        a low percentile of them. A percentile of the steps that
+        were no gap had learnt a gap's length when a stream lost most of its frames from the start
+        (the soak audit's overloaded graph: 7,750 of some 12,000 missing frames counted). This runs
+        for every message: a sort of 64 ints is 60x cheaper than numpy's."""
+        if len(self._steps) < 8:
+            return None
+        steps = sorted(self._steps)
+        for k, (a, b) in enumerate(pairwise(steps)):
+            if a > 0 and b <= PERIOD_REPEAT * a:  # the shortest length seen twice: the median of its steps
+                same = [x for x in steps[k:] if x <= PERIOD_REPEAT * a]
+                return float(same[len(same) // 2])
+        return float(steps[len(steps) * PERIOD_QUANTILE // 100])
 
     def on_processed(self, now: float, latency_s: float) -> None:
         self.processed += 1

@@ -29,7 +29,7 @@ from surround_reid_ros.io.images import image_size
 from surround_reid_ros.io.messages import stamp_ns
 from surround_reid_ros.io.rewind import RewindingSync
 from surround_reid_ros.io.topics import CAMERAS, TF_STATIC_TOPIC, camera_info_topic, detections_topic, image_topic
-from surround_reid_ros.nodes.base import OK, REWIND_RESET, WARN, BadMessage, SurroundNode
+from surround_reid_ros.nodes.base import REWIND_RESET, WARN, BadMessage, SurroundNode
 from surround_reid_ros.nodes.parameters import ParamSpec
 
 _JPEG_MAGIC = b"\xff\xd8"
@@ -213,18 +213,20 @@ class SensorMonitor(SurroundNode):
         for cam, h in self.cameras.items():
             h.sync.due(time.monotonic())
             sync, backwards = h.sync.sync, sum(h.backwards.values())
+            # counts: a WARN while they grow (a looped bag's restarts are said, and then the camera is in sync)
+            level, counted = self.counted_problems(f"camera {cam}", (
+                ("stamps that went backwards", backwards), ("starts over of the source", h.sync.restarts),
+                ("unmatched image/detection stamps", sync.unmatched), ("late image/detection stamps", sync.late)))
             problems = []
-            if backwards:
-                problems.append(f"{backwards} stamps went backwards")
-            if h.sync.restarts:
-                problems.append(f"the source started over {h.sync.restarts} time(s)")
             if not h.size_ok and h.last_size is not None:  # the latest image: a WARN while it lasts, counted always
                 (w, ht), (cw, ch) = h.last_size
                 problems.append(f"images of {w}x{ht}, not camera_info's {cw}x{ch} ({h.size_mismatch} so far)")
             if h.calibration_problem:
                 problems.append(h.calibration_problem)
-            if sync.unmatched or sync.late:
-                problems.append(f"{sync.unmatched} unmatched, {sync.late} late image/detection stamps")
+            if problems:
+                level = WARN
+            if counted != "ok":
+                problems.append(counted.replace("ok (so far", "in sync (so far", 1))
             values = [
                 KeyValue(key="synced_frames", value=str(sync.matched)),
                 KeyValue(key="unmatched", value=str(sync.unmatched)),
@@ -239,7 +241,7 @@ class SensorMonitor(SurroundNode):
             ]
             statuses.append(
                 DiagnosticStatus(
-                    level=WARN if problems else OK,
+                    level=level,
                     name=f"{self.get_fully_qualified_name()}: camera {cam}",
                     message="; ".join(problems) or "in sync",
                     hardware_id=cam,
