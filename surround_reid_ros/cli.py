@@ -341,10 +341,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
         from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
 
         outputs = read_bag_outputs(args.run_bag, args.gt, min_visibility=args.min_visibility)
+        if outputs.passes > 1:
+            left = ", ".join(f"{n} of {kind}" for kind, n in outputs.later_passes.items())
+            print(f"eval: the recording holds {outputs.passes} passes of the played bag (a looped replay, each "
+                  f"pass under its own ids): scored the first only, the {left} messages of the others left out",
+                  file=sys.stderr)
         if outputs.repeated:
             again = ", ".join(f"{n} of {kind}" for kind, n in outputs.repeated.items())
-            print(f"eval: camera frames that came again ({again}: a bag played more than once?) are scored "
-                  f"from their first message, the first pass", file=sys.stderr)
+            print(f"eval: camera frames that came again within the pass ({again}) are scored from their first "
+                  "message", file=sys.stderr)
         try:
             if outputs.local:
                 results["local"] = evaluate(frames_for(outputs, "local"), mode="local", iou_threshold=args.iou,

@@ -208,3 +208,58 @@ def test_the_strip_shows_an_image_that_does_not_decode_as_a_grey_tile(pattern_ba
     assert np.array_equal(strip[:, 2 * third:], plain[:, 2 * third:])
     tile = strip[:, third:2 * third]
     assert (tile == 64).mean() > 0.95 and not np.array_equal(tile, plain[:, third:2 * third])
+
+
+def test_a_looped_run_is_scored_on_its_first_pass_alone(pattern_bag: Path, tmp_path: Path) -> None:
+    """A replay that looped records one pass after another, each under its own ids. eval took each
+    frame from its first message, so a frame the first pass missed came from a later pass, under
+    that pass's ids: the soak audit's six-pass recording scored IC 0.18. Now only the first pass
+    counts: a run whose first pass lost every other frame scores what that pass alone scores."""
+    once = tmp_path / "once"
+    write_run_bag(pattern_bag, once)
+    reader = open_reader(once)
+    raws = list(iter_raw(reader))
+    reader.close()
+    span = raws[-1].timestamp_ns - raws[0].timestamp_ns + 1_000_000_000
+    kept = {r.timestamp_ns for r in raws[::4]} | {r.timestamp_ns for r in raws[1::4]}  # every other frame's pair
+    first_only, looped = tmp_path / "first_only", tmp_path / "looped"
+    for out, passes in ((first_only, 1), (looped, 3)):
+        with BagWriter(out) as bag:
+            for topic in sorted({r.topic for r in raws}):
+                bag.add_topic(topic, next(r.msgtype for r in raws if r.topic == topic))
+            for k in range(passes):
+                for raw in raws:
+                    if k == 0 and raw.timestamp_ns not in kept:
+                        continue  # the first pass lost it; the later ones have it
+                    msg = ts.deserialize(raw.data, raw.msgtype)
+                    for t in getattr(msg, "tracks", None) or getattr(msg, "tracklets", None) or []:
+                        if hasattr(t, "global_id"):
+                            t.global_id += 1000 * k
+                        t.local_id += 1000 * k
+                    bag.write(raw.topic, raw.timestamp_ns + k * span, msg)
+    scores = {}
+    for name, run in (("first_only", first_only), ("looped", looped)):
+        result = run_cli("eval", run, "--gt", pattern_bag, "--json", tmp_path / f"{name}.json")
+        assert result.returncode == 0, result.stderr
+        scores[name] = json.loads((tmp_path / f"{name}.json").read_text())
+        if name == "looped":
+            assert "the recording holds 3 passes of the played bag" in result.stderr, result.stderr
+    for mode in ("local", "global"):
+        assert scores["looped"][mode]["overall"] == scores["first_only"][mode]["overall"], mode
+    assert scores["looped"]["global"]["overall"]["idsw"] == 0
+    outputs = read_bag_outputs(looped, pattern_bag)
+    assert outputs.passes == 3 and outputs.repeated == {}
+
+
+def test_a_stray_late_stamp_is_no_new_pass() -> None:
+    from surround_reid_ros.io.rewind import PassSplitter
+
+    splitter = PassSplitter(1_000_000_000)
+    stamps = [10, 11, 12, 8, 13, 14, 2, 3, 4, 1]  # s: one stray 4 s late, then a new pass from 2 s, one stray at the end
+    got = []
+    for k, s in enumerate(stamps):
+        got += splitter.feed("cam", s * 1_000_000_000, k)
+    got += splitter.flush()
+    assert sorted(got, key=lambda p: p[1]) == [(0, 0), (0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (1, 6), (1, 7),
+                                               (1, 8), (1, 9)]
+    assert splitter.passes == 2

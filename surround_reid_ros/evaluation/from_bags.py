@@ -8,16 +8,19 @@ the ground truth of the image it came from whatever its log time.
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from surround_reid_ros.errors import BagError
 from surround_reid_ros.evaluation.tables import FrameData
 from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import iter_raw, open_reader
+from surround_reid_ros.io.bag import RawMessage, iter_raw, open_reader
 from surround_reid_ros.io.messages import stamp_ns
+from surround_reid_ros.io.rewind import PassSplitter
 from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, camera_of, lookup
 
 GT_TYPE = "surround_reid_msgs/msg/GroundTruthArray"
@@ -36,10 +39,11 @@ class BagOutputs:
     global_: Objects  # global ids
     ground_truth_wheels: Wheels = field(default_factory=dict)  # (front, rear) wheel points beside each box
     local_wheels: Wheels = field(default_factory=dict)
-    # messages of a camera frame that the bag held already (a bag played more than once, as by
-    # ``play --loop``), by kind ("ground truth", "tracklets", "global ids"): each frame is scored
-    # from its first message only, the first pass
+    # messages of a camera frame that the first pass held already, by kind ("ground truth",
+    # "tracklets", "global ids"): each frame is scored from its first message
     repeated: dict[str, int] = field(default_factory=dict)
+    passes: int = 1  # passes of the played bag in the recording (a looped replay: one per loop)
+    later_passes: dict[str, int] = field(default_factory=dict)  # messages of the passes after the first, by kind
 
     @property
     def cameras(self) -> list[str]:
@@ -54,10 +58,50 @@ def _wheels(m) -> np.ndarray:
     return np.array([[w.u, w.v, w.visibility] for w in (m.front_wheel, m.rear_wheel)], float)
 
 
+# stamps going back by more than this (two messages in a row) start a new pass: a stream of one publisher
+# comes in order, so only a replay started again goes back (by the bag's length, 0.47 s for the tests' shortest)
+PASS_THRESHOLD_NS = 100_000_000
+
+
+class FirstPass:
+    """The messages of a recording's first pass of the played bag, decoded: ``for raw, msg in
+    FirstPass()(raws)``. A replay that looped recorded one pass after another, each under its own
+    ids; each stream (a topic, and a camera of it) is split into passes by io.rewind.PassSplitter.
+    Messages without a header go through as they are; ``later(raw)`` hears of each one left out."""
+
+    def __init__(self, later: Callable[[RawMessage], None] | None = None) -> None:
+        self.later = later
+        self.passes = 1
+
+    def __call__(self, raws: Iterable[RawMessage]) -> Iterator[tuple[RawMessage, Any]]:
+        splitter = PassSplitter(PASS_THRESHOLD_NS)
+        try:
+            for raw in raws:
+                msg = ts.deserialize(raw.data, raw.msgtype)
+                header = getattr(msg, "header", None)
+                if header is None:
+                    yield raw, msg
+                    continue
+                camera = getattr(msg, "camera", "") or camera_of(raw.topic) or ""
+                yield from self._first(splitter.feed((raw.topic, camera), stamp_ns(header), (raw, msg)))
+            yield from self._first(splitter.flush())
+        finally:
+            self.passes = max(self.passes, splitter.passes)
+
+    def _first(self, decided: list[tuple[int, tuple[RawMessage, Any]]]) -> Iterator[tuple[RawMessage, Any]]:
+        for pass_, (raw, msg) in decided:
+            if pass_ == 0:
+                yield raw, msg
+            elif self.later is not None:
+                self.later(raw)
+
+
 def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_visibility: float = 0.0,
                      states: tuple[int, ...] = (STATE_TRACKED, STATE_OCCLUDED)) -> BagOutputs:
-    """Ground truth (from ``gt_bag`` or else ``run_bag``) and the system's output of ``run_bag``;
-    a camera frame that comes again (a replay that looped) is taken from its first message."""
+    """Ground truth (from ``gt_bag`` or else ``run_bag``) and the system's output of ``run_bag``,
+    of the first pass of the played bag only (a replay that looped recorded one pass after another,
+    each under its own ids; io.rewind.PassSplitter tells them apart); a camera frame that comes
+    again within the pass is taken from its first message."""
     gt: Objects = defaultdict(lambda: ([], []))
     local: Objects = defaultdict(lambda: ([], []))
     glob: Objects = defaultdict(lambda: ([], []))
@@ -65,6 +109,7 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
     local_wheels: Wheels = defaultdict(list)
     seen: dict[str, set[tuple[str, int]]] = defaultdict(set)
     repeated: dict[str, int] = defaultdict(int)
+    later: dict[str, int] = defaultdict(int)
 
     def first(kind: str, key: tuple[str, int]) -> bool:
         if key in seen[kind]:
@@ -73,54 +118,62 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
         seen[kind].add(key)
         return True
 
+    def take(kind: str, camera: str, msg) -> None:
+        key = (camera, stamp_ns(msg.header))
+        if not first(kind, key):
+            return
+        if kind == "ground truth":
+            ids, boxes = gt[key]
+            for o in msg.objects:
+                if o.visible_fraction >= min_visibility:
+                    ids.append(int(o.object_id))
+                    boxes.append(_box(o.box))
+                    gt_wheels[key].append(_wheels(o))
+        elif kind == "tracklets":
+            ids, boxes = local[key]
+            for t in msg.tracklets:
+                if t.state in states:
+                    ids.append(int(t.local_id))
+                    boxes.append(_box(t.box))
+                    local_wheels[key].append(_wheels(t))
+        else:
+            ids, boxes = glob[key]
+            for t in msg.tracks:
+                if t.tracklet_state in states:
+                    ids.append(int(t.global_id))
+                    boxes.append(_box(t.box))
+
+    def kind_of(topic: str, msgtype: str, is_run: bool) -> str:
+        if msgtype == GT_TYPE and (gt_bag is None or not is_run):
+            return "ground truth"
+        if msgtype == TRACKLET_TYPE and is_run:
+            return "tracklets"
+        if msgtype == GLOBAL_TYPE and is_run and topic == GLOBAL_IDS_TOPIC:
+            return "global ids"
+        return ""
+
     sources = [(Path(run_bag), True)]
     if gt_bag is not None:
         sources.append((Path(gt_bag), False))
+    passes = 1
     for path, is_run in sources:
         reader = open_reader(path)
         try:
-            for raw in iter_raw(reader):
-                spec = lookup(raw.topic)
-                if spec is None:
-                    continue
-                if raw.msgtype == GT_TYPE and (gt_bag is None or not is_run):
-                    msg = ts.deserialize(raw.data, raw.msgtype)
-                    key = (msg.camera or camera_of(raw.topic), stamp_ns(msg.header))
-                    if not first("ground truth", key):
-                        continue
-                    ids, boxes = gt[key]
-                    for o in msg.objects:
-                        if o.visible_fraction >= min_visibility:
-                            ids.append(int(o.object_id))
-                            boxes.append(_box(o.box))
-                            gt_wheels[key].append(_wheels(o))
-                elif raw.msgtype == TRACKLET_TYPE and is_run:
-                    msg = ts.deserialize(raw.data, raw.msgtype)
-                    key = (msg.camera or camera_of(raw.topic), stamp_ns(msg.header))
-                    if not first("tracklets", key):
-                        continue
-                    ids, boxes = local[key]
-                    for t in msg.tracklets:
-                        if t.state in states:
-                            ids.append(int(t.local_id))
-                            boxes.append(_box(t.box))
-                            local_wheels[key].append(_wheels(t))
-                elif raw.msgtype == GLOBAL_TYPE and is_run and raw.topic == GLOBAL_IDS_TOPIC:
-                    msg = ts.deserialize(raw.data, raw.msgtype)
-                    key = (msg.camera, stamp_ns(msg.header))
-                    if not first("global ids", key):
-                        continue
-                    ids, boxes = glob[key]
-                    for t in msg.tracks:
-                        if t.tracklet_state in states:
-                            ids.append(int(t.global_id))
-                            boxes.append(_box(t.box))
+            kinds = {}  # topic -> what it holds, in this bag
+            for conn in reader.connections:
+                kinds[conn.topic] = kind_of(conn.topic, conn.msgtype, is_run) if lookup(conn.topic) else ""
+            chosen = FirstPass(lambda raw, kinds=kinds: later.update({kinds[raw.topic]: later[kinds[raw.topic]] + 1}))
+            for raw, msg in chosen(raw for raw in iter_raw(reader) if kinds.get(raw.topic)):
+                kind = kinds[raw.topic]
+                take(kind, (msg.camera if kind == "global ids" else msg.camera or camera_of(raw.topic)) or "", msg)
         finally:
             reader.close()
+        passes = max(passes, chosen.passes)
     if not gt:
         where = gt_bag or run_bag
         raise BagError(f"bag {where} has no ground truth (/ground_truth/<camera>/objects); pass --gt GT_BAG")
-    return BagOutputs(dict(gt), dict(local), dict(glob), dict(gt_wheels), dict(local_wheels), dict(repeated))
+    return BagOutputs(dict(gt), dict(local), dict(glob), dict(gt_wheels), dict(local_wheels), dict(repeated),
+                      passes, dict(later))
 
 
 def frames_for(outputs: BagOutputs, which: str) -> list[FrameData]:

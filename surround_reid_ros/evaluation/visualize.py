@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 
 from surround_reid_ros.errors import BagError
-from surround_reid_ros.io import typestore as ts
+from surround_reid_ros.evaluation.from_bags import FirstPass
 from surround_reid_ros.io.bag import iter_raw, open_reader
 from surround_reid_ros.io.images import decode_image, write_image
 from surround_reid_ros.io.markers import id_rgb
@@ -74,11 +74,11 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
         picked = {stamps[int(i)] for i in np.linspace(0, len(stamps) - 1, moments)}
         images: dict[tuple[str, int], np.ndarray] = {}
         boxes: dict[tuple[str, int], list] = {}
-        seen: set[tuple[str, str, int]] = set()  # a frame that comes again (a looped replay): its first pass
+        seen: set[tuple[str, str, int]] = set()  # a frame that comes again within the first pass: its first
         found = 0  # messages of the boxes' topics
-        for raw in iter_raw(reader, [image_topic(c) for c in CAMERAS] + ([] if boxes_bag else topics)):
+        raws = iter_raw(reader, [image_topic(c) for c in CAMERAS] + ([] if boxes_bag else topics))
+        for raw, msg in FirstPass()(raws):  # a looped replay's recording: its first pass, as eval scores it
             found += raw.topic in topics
-            msg = ts.deserialize(raw.data, raw.msgtype)
             stamp = stamp_ns(msg.header)
             if stamp not in picked or not _first(seen, raw.topic, msg, stamp):
                 continue
@@ -91,9 +91,8 @@ def render_strip(bag: str | Path, out: str | Path, source: str = "gt", moments: 
     if boxes_bag is not None:
         reader = open_reader(boxes_bag)
         try:
-            for raw in iter_raw(reader, topics):
+            for raw, msg in FirstPass()(iter_raw(reader, topics)):
                 found += 1
-                msg = ts.deserialize(raw.data, raw.msgtype)
                 if stamp_ns(msg.header) in picked and _first(seen, raw.topic, msg, stamp_ns(msg.header)):
                     boxes.setdefault((msg.camera, stamp_ns(msg.header)), []).extend(_boxes(msg, source))
         finally:

@@ -185,3 +185,49 @@ class RewindingSync:
         for stamp, key, msg in arrived:
             sets += self.sync.add(key, stamp, msg)
         return sets
+
+
+class PassSplitter:
+    """Offline, for a recording: the pass of the played bag each message of a stream belongs to.
+
+    A replay that looped (``play --loop``) was recorded once per pass, each pass under its own ids;
+    scoring a frame from whichever pass's message came first mixes them. A stream's pass goes up
+    where its stamps go back by more than ``threshold_ns`` from the newest of the pass and the next
+    message stays back too (one stray late stamp, whose successor is on the pass's timeline again,
+    is no new pass): each message is held until its successor says which, so :meth:`feed` returns
+    the messages it has decided, as (pass, item), and :meth:`flush` the rest at the end.
+    """
+
+    def __init__(self, threshold_ns: int) -> None:
+        if threshold_ns <= 0:
+            raise ValueError("threshold_ns must be > 0")
+        self.threshold_ns = int(threshold_ns)
+        self._pass: dict[Hashable, int] = {}
+        self._newest: dict[Hashable, int] = {}
+        self._held: dict[Hashable, tuple[int, Any]] = {}  # a message that went back: (its stamp, item)
+        self.passes = 1  # the most passes of any stream
+
+    def feed(self, stream: Hashable, stamp_ns: int, item: Any) -> list[tuple[int, Any]]:
+        out: list[tuple[int, Any]] = []
+        pass_, newest = self._pass.get(stream, 0), self._newest.get(stream)
+        back = newest is not None and stamp_ns < newest - self.threshold_ns
+        if stream in self._held:
+            held_stamp, held = self._held.pop(stream)
+            if back:  # two in a row: the stream started over at the held message
+                pass_ += 1
+                self._pass[stream], self._newest[stream] = pass_, max(held_stamp, stamp_ns)
+                self.passes = max(self.passes, pass_ + 1)
+                return [(pass_, held), (pass_, item)]
+            out.append((pass_, held))  # a stray: late, of this pass
+        elif back:
+            self._held[stream] = (stamp_ns, item)
+            return out
+        self._newest[stream] = stamp_ns if newest is None else max(newest, stamp_ns)
+        out.append((pass_, item))
+        return out
+
+    def flush(self) -> list[tuple[int, Any]]:
+        """What is still held (a last message that went back, with none after it), as of its pass."""
+        out = [(self._pass.get(stream, 0), item) for stream, (_, item) in self._held.items()]
+        self._held.clear()
+        return out
