@@ -255,7 +255,7 @@ def test_a_stray_late_stamp_is_no_new_pass() -> None:
     from surround_reid_ros.io.rewind import PassSplitter
 
     splitter = PassSplitter(1_000_000_000)
-    stamps = [10, 11, 12, 8, 13, 14, 2, 3, 4, 1]  # s: one stray 4 s late, then a new pass from 2 s, one stray at the end
+    stamps = [10, 11, 12, 8, 13, 14, 2, 3, 4, 1]  # s: a stray 4 s late, a new pass from 2 s, a stray at the end
     got = []
     for k, s in enumerate(stamps):
         got += splitter.feed("cam", s * 1_000_000_000, k)

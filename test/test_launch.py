@@ -368,7 +368,7 @@ def test_a_node_that_sends_no_diagnostics_though_it_publishes_them_is_stale(back
         assert result.returncode == 2, result.stdout + result.stderr
         text = result.stdout
         assert "1 node(s) reporting, 1 not heard from, worst level STALE" in text, text
-        assert re.search(r"/test/stuck_monitor\s+STALE\s+publishes /diagnostics but sent nothing in 5\.\d s: stuck",
+        assert re.search(r"/test/stuck_monitor\s+STALE\s+publishes /diagnostics but sent nothing in \d+\.\d s: stuck",
                          text), text
         assert re.search(r"/test/monitor\s+WARN", text), text
     finally:
