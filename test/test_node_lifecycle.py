@@ -730,10 +730,6 @@ def test_frames_fused_without_their_image_are_a_warning() -> None:
         fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[
             Parameter("use_appearance", value=False), Parameter("stall_timeout", value=60.0)])
         try:
-            from surround_reid_ros.io.topics import image_topic
-
-            subscription = fusion._input_subscriptions[image_topic("left")]
-            assert (subscription.qos_profile.depth, subscription.qos_profile.reliability.name) == (30, "BEST_EFFORT")
             fusion.last_arrival = dict.fromkeys(fusion.cameras, time.monotonic())
             fusion.frames_done, fusion.no_image = 100, 5
             fine = fusion.extra_statuses()[0]

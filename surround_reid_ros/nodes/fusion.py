@@ -57,7 +57,7 @@ from surround_reid_ros.geometry.fisheye import image_scale
 from surround_reid_ros.io.images import decode_image, image_size
 from surround_reid_ros.io.markers import vehicle_markers
 from surround_reid_ros.io.messages import stamp_ns
-from surround_reid_ros.io.qos import reliable_qos, sensor_qos
+from surround_reid_ros.io.qos import reliable_qos
 from surround_reid_ros.io.rewind import RewindDetector, Verdict
 from surround_reid_ros.io.topics import (
     CAMERAS,
@@ -131,9 +131,6 @@ class FusionNode(SurroundNode):
         ParamSpec("max_tracklets", 256, "most tracklets of one message that are fused; beyond them (a faulty or "
                   "foreign publisher) they are counted (tracklets_over_capacity) and warned of", min=1, max=4096),
         ParamSpec("image_buffer_s", 2.0, "seconds of images kept per camera for crops", min=0.1, max=30.0),
-        ParamSpec("image_queue_depth", 30, "images the middleware keeps per camera until the node takes them "
-                  "(best effort, as sensor data; deeper than its 5, so that a node busy with a frame still finds "
-                  "the images of the frames its trackers sent)", min=1, max=1000),
         ParamSpec("no_image_warn_share", 0.1, "share of the frames fused over problem_window_s that found no image "
                   "of their stamp (no appearance compared) above which the fusion is a WARN", min=0.0, max=1.0),
         REWIND_RESET,
@@ -244,13 +241,10 @@ class FusionNode(SurroundNode):
         self.markers = (self.create_publisher(MarkerArray, MARKERS_TOPIC, reliable_qos())
                         if self.params["publish_markers"] else None)
         self.marker_lifetime_s = float(self.params["marker_lifetime_s"])
-        image_qos = sensor_qos()
-        image_qos.depth = int(self.params["image_queue_depth"])
         for cam in self.cameras:
             self.subscribe_input(TrackletArray, tracklets_topic(cam), lambda m, c=cam: self._on_tracklets(c, m),
                                  qos=reliable_qos())
-            self.subscribe_input(CompressedImage, image_topic(cam), lambda m, c=cam: self._on_image(c, m),
-                                 qos=image_qos)
+            self.subscribe_input(CompressedImage, image_topic(cam), lambda m, c=cam: self._on_image(c, m))
         self._work = self.create_timer(0.01, self._guard(self._process), clock=Clock(clock_type=ClockType.STEADY_TIME))
         r = regions
         self.get_logger().info(f"fusion: regions front split u={r.front_split_u:.0f}, "
