@@ -11,6 +11,7 @@ of k periods between two stamps means k - 1 frames that did not arrive.
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from collections import Counter, deque
 from dataclasses import dataclass
 from itertools import pairwise
@@ -100,8 +101,8 @@ class InputStats:
         steps = sorted(self._steps)
         for k, (a, b) in enumerate(pairwise(steps)):
             if a > 0 and b <= PERIOD_REPEAT * a:  # the shortest length seen twice: the median of its steps
-                same = [x for x in steps[k:] if x <= PERIOD_REPEAT * a]
-                return float(same[len(same) // 2])
+                end = bisect_right(steps, PERIOD_REPEAT * a, lo=k)
+                return float(steps[(k + end) // 2])
         return float(steps[len(steps) * PERIOD_QUANTILE // 100])
 
     def on_processed(self, now: float, latency_s: float) -> None:
