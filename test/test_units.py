@@ -154,10 +154,17 @@ def test_input_stats_counts_the_missing_of_a_stream_that_loses_most_of_its_frame
     really = arrived[-1] + 1 - len(arrived)
     # only the steps before the period is known (the first 8) go uncounted
     assert really - 80 <= stats.missing <= really, (stats.missing, really)
-    # one stray short step (a duplicated frame 1 ms on) is no period
-    stray = InputStats(window_s=1.0)
-    stamps = [k * period for k in range(20)]
-    stamps.insert(5, stamps[4] + 1_000_000)
-    for n, t in enumerate(stamps):
-        stray.on_stamp(float(n), 9_000_000_000 + t)
-    assert stray.missing == 0
+    # streams that lose nothing count (about) nothing: jitter, a frame re-sent 1 ms on every 20th
+    # frame, a camera going from 30 to 10 fps (the period follows within a few dozen frames)
+    p30 = 33_333_333
+    lossless = {
+        "gaussian jitter 3 ms": [int(k * p30 + rng.gauss(0, 3e6)) for k in range(3000)],
+        "uniform jitter 8 ms": [k * p30 + rng.randint(-8_000_000, 8_000_000) for k in range(3000)],
+        "re-sent frames": sorted([k * p30 for k in range(3000)] + [k * p30 + 1_000_000 for k in range(0, 3000, 20)]),
+        "30 then 10 fps": [k * p30 for k in range(1500)] + [1500 * p30 + 3 * k * p30 for k in range(1500)],
+    }
+    for name, stamps in lossless.items():
+        counted = InputStats(window_s=1.0)
+        for n, t in enumerate(stamps):
+            counted.on_stamp(float(n), 9_000_000_000 + t)
+        assert counted.missing <= (150 if "fps" in name else 30), (name, counted.missing)

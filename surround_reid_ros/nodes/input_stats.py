@@ -14,12 +14,14 @@ from __future__ import annotations
 from bisect import bisect_right
 from collections import Counter, deque
 from dataclasses import dataclass
-from itertools import pairwise
 
 GAP_FACTOR = 1.5  # a stamp step above this many periods is a gap
 PERIOD_DELTAS = 64  # stamp steps the period is estimated over
-PERIOD_QUANTILE = 25  # the period when no step length comes twice: this percentile of the steps
-PERIOD_REPEAT = 1.25  # two steps within this ratio of each other are one step length, seen twice
+PERIOD_QUANTILE = 25  # the first guess when no step length is shared by a tenth of the steps: this percentile
+PERIOD_REPEAT = 1.25  # steps within this ratio of each other are one step length
+PERIOD_EVERY = 8  # steps between two estimates of the period
+PERIOD_CANDIDATES = 5  # repeated step lengths tried as the period, shortest first
+PERIOD_EXPLAINS = 0.8  # share of the steps within 0.2 of a whole multiple that makes a candidate the period
 RESTART_PERIODS = 8  # a stamp this many periods behind the last one starts the count again
 
 
@@ -55,6 +57,8 @@ class InputStats:
         self._missing_events: deque[tuple[float, int]] = deque()  # (arrival, frames missing before it)
         self._last_stamp: int | None = None
         self._steps: deque[int] = deque(maxlen=PERIOD_DELTAS)
+        self._period_cache: float | None = None
+        self._since_period = 0  # steps since the period was estimated
         self._gap: list[int] | None = None  # the last gap: [stamp before, stamp after, still missing]
 
     def on_receive(self, now: float) -> None:
@@ -82,6 +86,7 @@ class InputStats:
         step = stamp_ns - last
         missing = round(step / period) - 1 if period is not None and step > GAP_FACTOR * period else 0
         self._steps.append(step)  # gaps too: where most frames are lost, the period's own steps are few
+        self._since_period += 1
         if missing <= 0:
             return 0
         self.missing += missing
@@ -90,20 +95,43 @@ class InputStats:
         return missing
 
     def _period(self) -> float | None:
-        """The stamps' period: the shortest step length that comes twice among the last steps (one
-        stray short step is no period; the median of those steps, so jitter does not bias it), else
-        a low percentile of them. A percentile of the steps that
-        were no gap had learnt a gap's length when a stream lost most of its frames from the start
-        (the soak audit's overloaded graph: 7,750 of some 12,000 missing frames counted). This runs
-        for every message: a sort of 64 ints is 60x cheaper than numpy's."""
+        """The stamps' period from the last steps, gaps included (where most frames are lost, the
+        period's own steps are few). Candidates are the medians of step lengths that come more than
+        once (within PERIOD_REPEAT of each other), shortest first: the first that makes nearly every
+        step a whole multiple of itself (PERIOD_EXPLAINS; a stream of small jitter, however lossy),
+        else the first that a tenth of the steps share (a frame re-sent 1 ms on is no period), else a
+        low percentile; then refined as the median of each step near a small multiple of it, divided
+        by that multiple (jitter does not pull it down). Recomputed every PERIOD_EVERY steps: this
+        runs for every message. A percentile of the steps that were no gap had learnt a gap's length
+        when a stream lost most of its frames from the start (the soak audit's overloaded graph:
+        7,750 of some 12,000 missing frames counted)."""
         if len(self._steps) < 8:
             return None
-        steps = sorted(self._steps)
-        for k, (a, b) in enumerate(pairwise(steps)):
-            if a > 0 and b <= PERIOD_REPEAT * a:  # the shortest length seen twice: the median of its steps
-                end = bisect_right(steps, PERIOD_REPEAT * a, lo=k)
-                return float(steps[(k + end) // 2])
-        return float(steps[len(steps) * PERIOD_QUANTILE // 100])
+        if self._period_cache is not None and self._since_period < PERIOD_EVERY:
+            return self._period_cache
+        steps = sorted(x for x in self._steps if x > 0)
+        if not steps:
+            return None
+        clusters = []  # (steps in it, its median), shortest first
+        for k, a in enumerate(steps):
+            end = bisect_right(steps, PERIOD_REPEAT * a, lo=k)
+            if end - k >= 2:
+                clusters.append((end - k, float(steps[(k + end) // 2])))
+
+        def explains(p: float) -> float:
+            return sum(abs(x / p - round(x / p)) < 0.2 for x in steps) / len(steps)
+
+        guess = next((p for _, p in clusters[:PERIOD_CANDIDATES] if explains(p) >= PERIOD_EXPLAINS), None)
+        if guess is None:
+            guess = next((p for n, p in clusters if n >= max(2, len(steps) // 10)),
+                         float(steps[len(steps) * PERIOD_QUANTILE // 100]))
+        for _ in range(3):  # the single steps if there are a few, else steps near a small multiple, each / its multiple
+            ratios = sorted(x for x in steps if round(x / guess) == 1)
+            if len(ratios) < 3:
+                ratios = sorted(x / m for x in steps if 1 <= (m := round(x / guess)) <= 4)
+            guess = ratios[len(ratios) // 2] if ratios else guess
+        self._period_cache, self._since_period = guess, 0
+        return guess
 
     def on_processed(self, now: float, latency_s: float) -> None:
         self.processed += 1
