@@ -342,9 +342,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
         outputs = read_bag_outputs(args.run_bag, args.gt, min_visibility=args.min_visibility)
         if outputs.passes > 1:
-            left = ", ".join(f"{n} of {kind}" for kind, n in outputs.later_passes.items())
+            left = ", ".join(f"{n} {kind}" for kind, n in outputs.later_passes.items())
             print(f"eval: the recording holds {outputs.passes} passes of the played bag (a looped replay, each "
-                  f"pass under its own ids): scored the first only, the {left} messages of the others left out",
+                  f"pass under its own ids): scored the first only, leaving out the others' messages ({left})",
                   file=sys.stderr)
         if outputs.repeated:
             again = ", ".join(f"{n} of {kind}" for kind, n in outputs.repeated.items())

@@ -263,3 +263,17 @@ def test_a_stray_late_stamp_is_no_new_pass() -> None:
     assert sorted(got, key=lambda p: p[1]) == [(0, 0), (0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (1, 6), (1, 7),
                                                (1, 8), (1, 9)]
     assert splitter.passes == 2
+
+
+def test_a_stamp_far_ahead_or_a_few_late_ones_are_no_new_pass() -> None:
+    """The audit: one stamp 60 s ahead made every later message 'back', a second pass, and eval
+    dropped three quarters of a camera; two late stamps in a row started a pass too."""
+    from surround_reid_ros.io.rewind import PassSplitter
+
+    ms = 1_000_000
+    for stamps in ([k * 33 * ms for k in range(20)] + [60_000 * ms] + [k * 33 * ms for k in range(20, 40)],
+                   [k * 100 * ms for k in range(30)] + [2_500 * ms, 2_550 * ms] + [k * 100 * ms for k in range(30, 40)]):
+        splitter = PassSplitter(100 * ms)
+        got = [p for k, s in enumerate(stamps) for p, _ in splitter.feed("cam", s, k)] + [
+            p for p, _ in splitter.flush()]
+        assert set(got) == {0} and splitter.passes == 1 and len(got) == len(stamps), got

@@ -175,6 +175,6 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
     scored = run_cli("eval", out, "--gt", bag, "--json", tmp_path / "scores.json")
     assert scored.returncode == 0, scored.stderr
     assert "the recording holds 2 passes of the played bag" in scored.stderr, scored.stderr
-    assert all(f"45 of {kind}" in scored.stderr for kind in ("tracklets", "global ids", "ground truth")), scored.stderr
+    assert all(f"45 {kind}" in scored.stderr for kind in ("tracklets", "global ids", "ground truth")), scored.stderr
     numbers = json.loads((tmp_path / "scores.json").read_text())
     assert numbers["global"]["overall"]["recall"] > 0.5 and numbers["global"]["overall"]["fp"] < 45, numbers

@@ -73,3 +73,18 @@ def test_inputs_that_say_the_same_but_their_numbers_are_one_line() -> None:
         s = _status(f"/m: input /cam{k}", 1, f"silent for {age} s", "1")
         heard.statuses[(s.source, s.name)] = s
     assert "WARN 3 inputs: silent for 32.8 s (or so)" in format_status(heard)
+
+
+def test_a_slow_diagnostics_period_and_a_player_of_diagnostics_are_not_stale() -> None:
+    """The audit: a monitor with diagnostics_period 5 s read as 'stopped sending' (STALE, exit 2)
+    whenever the window ended 3 s after its last message; a player of a bag holding /diagnostics
+    publishes statuses named after other nodes, and was a STALE row. Neither is now; a node that
+    really went quiet, for more than twice its period, still is."""
+    heard = GraphStatus("7", 9.0, diagnostics_publishers=["/m", "/surround_reid_player"])
+    slow = LiveStatus("/m: process", 0, "pid 3", "/m", {"pid": "3", "diagnostics_period_s": "5.000"}, 4.0, "3")
+    heard.statuses[(slow.source, slow.name)] = slow
+    assert heard.not_heard() == [] and heard.stopped() == [] and heard.worst() == 0
+    assert "stopped sending" not in format_status(heard)
+    gone = LiveStatus("/m: process", 0, "pid 3", "/m", {"pid": "3", "diagnostics_period_s": "1.000"}, 4.0, "3")
+    heard.statuses[(gone.source, gone.name)] = gone
+    assert heard.stopped() == [("/m", "3")] and heard.worst() == 3

@@ -192,10 +192,13 @@ class PassSplitter:
 
     A replay that looped (``play --loop``) was recorded once per pass, each pass under its own ids;
     scoring a frame from whichever pass's message came first mixes them. A stream's pass goes up
-    where its stamps go back by more than ``threshold_ns`` from the newest of the pass and the next
-    message stays back too (one stray late stamp, whose successor is on the pass's timeline again,
-    is no new pass): each message is held until its successor says which, so :meth:`feed` returns
-    the messages it has decided, as (pass, item), and :meth:`flush` the rest at the end.
+    where its stamps go back, below the newest confirmed stamp of the pass, by more than
+    ``threshold_ns`` and by more than half the pass's span so far (a loop goes back to the bag's
+    start; a few late messages go back a little), and the next message stays back too. A stamp
+    is confirmed once the next one does not go back from it, so one stray stamp far ahead is no
+    reference and one stray late stamp is no new pass. Each message that goes back is held until
+    its successor says which: :meth:`feed` returns the messages it has decided, as (pass, item),
+    and :meth:`flush` the rest at the end.
     """
 
     def __init__(self, threshold_ns: int) -> None:
@@ -203,26 +206,46 @@ class PassSplitter:
             raise ValueError("threshold_ns must be > 0")
         self.threshold_ns = int(threshold_ns)
         self._pass: dict[Hashable, int] = {}
-        self._newest: dict[Hashable, int] = {}
+        self._first: dict[Hashable, int] = {}  # the pass's first stamp
+        self._confirmed: dict[Hashable, int] = {}  # the newest stamp that a successor did not go back from
+        self._last: dict[Hashable, int] = {}  # the last stamp taken, not confirmed yet
         self._held: dict[Hashable, tuple[int, Any]] = {}  # a message that went back: (its stamp, item)
         self.passes = 1  # the most passes of any stream
 
+    def _back(self, stream: Hashable, stamp_ns: int) -> bool:
+        ref = self._confirmed.get(stream, self._last.get(stream))
+        if ref is None:
+            return False
+        span = ref - self._first.get(stream, ref)
+        return stamp_ns < ref - max(self.threshold_ns, span // 2)
+
+    def _take(self, stream: Hashable, stamp_ns: int) -> None:
+        last = self._last.get(stream)
+        if last is not None and stamp_ns >= last - self.threshold_ns:  # the last one is not a stray ahead
+            self._confirmed[stream] = max(self._confirmed.get(stream, last), last)
+        self._last[stream] = stamp_ns
+        self._first.setdefault(stream, stamp_ns)
+
     def feed(self, stream: Hashable, stamp_ns: int, item: Any) -> list[tuple[int, Any]]:
         out: list[tuple[int, Any]] = []
-        pass_, newest = self._pass.get(stream, 0), self._newest.get(stream)
-        back = newest is not None and stamp_ns < newest - self.threshold_ns
+        pass_ = self._pass.get(stream, 0)
+        back = self._back(stream, stamp_ns)
         if stream in self._held:
             held_stamp, held = self._held.pop(stream)
             if back:  # two in a row: the stream started over at the held message
                 pass_ += 1
-                self._pass[stream], self._newest[stream] = pass_, max(held_stamp, stamp_ns)
+                self._pass[stream] = pass_
                 self.passes = max(self.passes, pass_ + 1)
+                for key in (self._confirmed, self._last, self._first):
+                    key.pop(stream, None)
+                self._take(stream, held_stamp)
+                self._take(stream, stamp_ns)
                 return [(pass_, held), (pass_, item)]
             out.append((pass_, held))  # a stray: late, of this pass
         elif back:
             self._held[stream] = (stamp_ns, item)
             return out
-        self._newest[stream] = stamp_ns if newest is None else max(newest, stamp_ns)
+        self._take(stream, stamp_ns)
         out.append((pass_, item))
         return out
 

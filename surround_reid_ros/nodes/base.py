@@ -429,7 +429,8 @@ class SurroundNode(Node):
         memory = process_memory()
         times = os.times()
         values = [_kv("pid", os.getpid()), _kv("cpu_s", times.user + times.system),
-                  _kv("uptime_s", time.monotonic() - self._started)]
+                  _kv("uptime_s", time.monotonic() - self._started),
+                  _kv("diagnostics_period_s", float(self.params["diagnostics_period"]))]
         message = f"pid {os.getpid()}"
         if memory is not None:
             values += [_kv("rss_mib", memory.rss / MIB), _kv("peak_rss_mib", memory.peak / MIB)]

@@ -33,6 +33,8 @@ TEXT_MAX = 300  # characters of a status message shown in a table
 GONE_S = 3.0  # a process whose last diagnostics are this old at the end of the window has stopped sending
 STALE_GRACE_S = 3.0  # more listening for a /diagnostics publisher not heard within the window
 STALE = 3
+# nodes that publish /diagnostics of others (a bag played): statuses named after them never come
+RELAYS = ("/surround_reid_player", "/rosbag2_player")
 
 
 def level_name(level: int) -> str:
@@ -90,12 +92,23 @@ class GraphStatus:
         return min((s.age_s for s in self.statuses.values() if s.node == node and s.source == source),
                    default=float("inf"))
 
+    def gone_after(self, node: str, source: str) -> float:
+        """How long the node may be quiet before it has stopped sending: GONE_S, or twice its
+        diagnostics period and a second where its process status says it (a slow period is no stop)."""
+        periods = [s.values.get("diagnostics_period_s", "") for s in self.statuses.values()
+                   if s.node == node and s.source == source and s.name.endswith(PROCESS_SUFFIX)]
+        try:
+            period = max(float(p) for p in periods if p)
+        except ValueError:  # none said, or not a number (another package's)
+            return GONE_S
+        return max(GONE_S, 2 * period + 1.0) if period == period else GONE_S
+
     def namesakes(self) -> dict[str, list[str]]:
         """Node names heard from more than one process that still sends -> those processes' pids:
         two graphs (a node restarted within the window has one process that stopped)."""
         sources: dict[str, list[str]] = {}
         for node, source in self.reporters():
-            if self.quiet_for(node, source) < GONE_S:
+            if self.quiet_for(node, source) < self.gone_after(node, source):
                 sources.setdefault(node, []).append(source)
         return {node: pids for node, pids in sources.items() if len(pids) > 1}
 
@@ -110,14 +123,16 @@ class GraphStatus:
         by this package and by diagnostic_updater, which leaves the namespace out.)"""
         named = set(self.nodes())
         return [p for p in self.diagnostics_publishers
-                if p not in named and p.rsplit("/", 1)[-1] not in named]
+                if p not in named and p.rsplit("/", 1)[-1] not in named and not p.startswith(RELAYS)]
 
     def stopped(self) -> list[tuple[str, str]]:
         """(node, source) of processes that stopped sending within the window with no other process of
         the node's name sending since (a node restarted has a newer one): stuck or gone."""
-        fresh = {node for node, source in self.reporters() if self.quiet_for(node, source) < GONE_S}
-        return [(node, source) for node, source in self.reporters()
-                if node not in fresh and self.quiet_for(node, source) >= GONE_S]
+        def quiet(node: str, source: str) -> bool:
+            return self.quiet_for(node, source) >= self.gone_after(node, source)
+
+        fresh = {node for node, source in self.reporters() if not quiet(node, source)}
+        return [(node, source) for node, source in self.reporters() if node not in fresh and quiet(node, source)]
 
     def worst(self, node: str | None = None, source: str | None = None) -> int:
         levels = [s.level for s in self.statuses.values()
@@ -269,7 +284,7 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
                        for (level, _), texts in sorted(grouped.items(), key=lambda g: (-g[0][0], g[0][1]))]
         detail = detail or ["ok"]
         quiet = status.quiet_for(node, source)
-        if quiet >= GONE_S:  # a process that stopped within the window (a node restarted, a graph stopped)
+        if quiet >= status.gone_after(node, source):  # a process that stopped within the window (restarted, stopped)
             detail.insert(0, f"(stopped sending {quiet:.0f} s before the end)")
         for k, text in enumerate(detail):
             first = k == 0
