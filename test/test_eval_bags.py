@@ -271,8 +271,9 @@ def test_a_stamp_far_ahead_or_a_few_late_ones_are_no_new_pass() -> None:
     from surround_reid_ros.io.rewind import PassSplitter
 
     ms = 1_000_000
-    for stamps in ([k * 33 * ms for k in range(20)] + [60_000 * ms] + [k * 33 * ms for k in range(20, 40)],
-                   [k * 100 * ms for k in range(30)] + [2_500 * ms, 2_550 * ms] + [k * 100 * ms for k in range(30, 40)]):
+    ahead = [k * 33 * ms for k in range(20)] + [60_000 * ms] + [k * 33 * ms for k in range(20, 40)]
+    late = [k * 100 * ms for k in range(30)] + [2_500 * ms, 2_550 * ms] + [k * 100 * ms for k in range(30, 40)]
+    for stamps in (ahead, late):
         splitter = PassSplitter(100 * ms)
         got = [p for k, s in enumerate(stamps) for p, _ in splitter.feed("cam", s, k)] + [
             p for p, _ in splitter.flush()]

@@ -191,3 +191,18 @@ def test_a_rig_file_whose_numbers_make_no_camera_is_refused(tmp_path) -> None:
         path.write_text(yaml.safe_dump(data))
         with pytest.raises(ValueError, match=f"camera left: a bad entry .*{said}"):
             Rig.from_yaml(path)
+
+
+def test_matrix_to_quaternion_round_trips_half_turns_and_any_rotation() -> None:
+    """The audit: a half turn about (1, -1, 0) came back as one about (1, 1, 0): the signs came
+    from the off-diagonal differences, all 0 at w = 0."""
+    from surround_reid_ros.geometry.fisheye import matrix_to_quaternion_xyzw, quaternion_xyzw_to_matrix
+
+    rng = np.random.default_rng(4)
+    axes = [np.array(a, float) / np.linalg.norm(a) for a in ((1, -1, 0), (0, 1, -1), (1, -2, 3), (1, 0, 0),
+                                                               (0, 0, 1))]
+    quaternions = [np.array([*a, 0.0]) for a in axes] + list(rng.normal(size=(200, 4)))
+    for q in quaternions:
+        m = quaternion_xyzw_to_matrix(q)
+        back = quaternion_xyzw_to_matrix(matrix_to_quaternion_xyzw(m))
+        assert np.allclose(back, m, atol=1e-9), q

@@ -52,16 +52,25 @@ def quaternion_xyzw_to_matrix(q: Any) -> np.ndarray:
 
 
 def matrix_to_quaternion_xyzw(r: np.ndarray) -> np.ndarray:
-    """Inverse of quaternion_xyzw_to_matrix (w >= 0)."""
+    """Inverse of quaternion_xyzw_to_matrix (w >= 0), by the largest of the trace and the diagonal
+    (Shepperd's method): signs from the off-diagonal terms alone were lost for half turns (w = 0),
+    which /tf_static would have published for a camera so mounted."""
     m = np.asarray(r, float)
-    w = np.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
-    x = np.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2
-    y = np.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2
-    z = np.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2
-    x = np.copysign(x, m[2, 1] - m[1, 2])
-    y = np.copysign(y, m[0, 2] - m[2, 0])
-    z = np.copysign(z, m[1, 0] - m[0, 1])
-    q = np.array([x, y, z, w])
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    k = int(np.argmax([trace, m[0, 0], m[1, 1], m[2, 2]]))
+    if k == 0:
+        w = np.sqrt(1.0 + trace) / 2
+        q = np.array([(m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w), w])
+    elif k == 1:
+        x = np.sqrt(max(0.0, 1.0 + 2 * m[0, 0] - trace)) / 2
+        q = np.array([x, (m[0, 1] + m[1, 0]) / (4 * x), (m[0, 2] + m[2, 0]) / (4 * x), (m[2, 1] - m[1, 2]) / (4 * x)])
+    elif k == 2:
+        y = np.sqrt(max(0.0, 1.0 + 2 * m[1, 1] - trace)) / 2
+        q = np.array([(m[0, 1] + m[1, 0]) / (4 * y), y, (m[1, 2] + m[2, 1]) / (4 * y), (m[0, 2] - m[2, 0]) / (4 * y)])
+    else:
+        z = np.sqrt(max(0.0, 1.0 + 2 * m[2, 2] - trace)) / 2
+        q = np.array([(m[0, 2] + m[2, 0]) / (4 * z), (m[1, 2] + m[2, 1]) / (4 * z), z, (m[1, 0] - m[0, 1]) / (4 * z)])
+    q = q if q[3] >= 0 else -q
     return q / np.linalg.norm(q)
 
 
