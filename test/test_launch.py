@@ -294,6 +294,11 @@ def test_params_files_are_read_as_rcl_reads_them(tmp_path: Path) -> None:
                     "/ns/a:\n  ros__parameters:\n    y: 2\n    deep: {q: 6}\n    x: 3\n",
         "nested.yaml": "ns:\n  a:\n    ros__parameters:\n      x: 1\n  '*':\n    ros__parameters:\n      z: [1, 2]\n"
                        "  deeper:\n    b:\n      ros__parameters: {w: hello}\n/**:\n  ros__parameters: {all: true}\n",
+        # a name again is merged into its first place: the node's own value wins over the later '/**'
+        "order.yaml": "/**:\n  ros__parameters: {p: 1, q: 1}\n/ns/a:\n  ros__parameters: {p: 2}\n"
+                      "/**:\n  ros__parameters: {p: 3, r: 3}\n",
+        # numbers as rcl types them (strtol, strtod), not as YAML 1.1 does
+        "types.yaml": "/ns/a:\n  ros__parameters: {e: 1e3, u: 1_000, h: 0x10, o: 010, f: .5, i: .inf, b: yes}\n",
     }
     nodes = (("a", "/ns"), ("b", "/ns/deeper"), ("c", "/ns"), ("d", "/"))
     compared = 0
@@ -319,7 +324,7 @@ def test_params_files_are_read_as_rcl_reads_them(tmp_path: Path) -> None:
                     node.destroy_node()
         finally:
             rclpy.shutdown(context=context)
-    assert compared == 4 + 3 + 2 + 2 + 1, compared  # dup: a's 4; nested: a 3, b 2, c 2, d 1
+    assert compared == 4 + 3 + 2 + 2 + 1 + 3 * 4 + 7, compared  # dup 4; nested 3, 2, 2, 1; order 3 a node; types 7
     assert load_params_yaml(tmp_path / "dup.yaml").node_parameters("/ns/a") == {"x": 3, "deep.p": 5, "deep.q": 6,
                                                                                   "y": 2}
 
@@ -380,3 +385,31 @@ def test_a_node_that_sends_no_diagnostics_though_it_publishes_them_is_stale(back
     assert watch.popen.wait(timeout=60) == 2, watch.output()
     assert re.search(r"/test/monitor\s+STALE\s+\d+\s+\d+\s+\(stopped sending \d s before the end\)", watch.output()), (
         watch.output())
+
+
+
+def test_params_files_that_rcl_refuses_are_one_error_before_any_node_starts(tmp_path: Path) -> None:
+    """The audit: files rcl refuses were read by the launcher as if fine (a node name that starts
+    with a digit or holds '-', a key beside ros__parameters, lists of mixed types or of lists);
+    each is one ParameterError here, and rcl refuses each too."""
+    import rclpy
+    from rclpy.context import Context
+
+    from surround_reid_ros.errors import ParameterError
+    from surround_reid_ros.runtime.graph import load_params_yaml
+
+    cases = {"1:\n  ros__parameters: {x: 2}\n": "'1' is no node or namespace name",
+             "/ns/sensor-monitor:\n  ros__parameters: {x: 2}\n": "'sensor-monitor' is no node",
+             "/ns/a:\n  ros__parameters: {x: 2}\n  other: {y: 1}\n": "holds other keys beside 'ros__parameters'",
+             "/ns/a:\n  ros__parameters: {x: [1, 2.5]}\n": "parameter 'x' is a list of float, int",
+             "/ns/a:\n  ros__parameters: {x: [[1, 2], [3]]}\n": "parameter 'x' is a list of list"}
+    for k, (text, said) in enumerate(cases.items()):
+        path = tmp_path / f"bad{k}.yaml"
+        path.write_text(text)
+        with pytest.raises(ParameterError, match=re.escape(said)):
+            load_params_yaml(path)
+        context = Context()
+        with pytest.raises(Exception):  # noqa: B017 (rclpy raises its own RCLError kinds)
+            rclpy.init(args=["--ros-args", "--params-file", str(path)], context=context)
+        if context.ok():
+            rclpy.shutdown(context=context)

@@ -3,6 +3,7 @@ and the line, never a parser traceback."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,17 @@ def _construct_pairs(loader: yaml.SafeLoader, node: yaml.MappingNode) -> Pairs:
 
 
 _PairsLoader.add_constructor("tag:yaml.org,2002:map", _construct_pairs)
+# Numbers typed as rcl types a params file's plain scalars (strtol, strtod), not as YAML 1.1 does:
+# '1e3' is a double (YAML 1.1: a string), '1_000' a string (YAML 1.1: an int)
+_INT, _FLOAT = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
+_PairsLoader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in resolvers if tag not in (_INT, _FLOAT)]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_PairsLoader.add_implicit_resolver(_INT, re.compile(r"^[-+]?(?:0|[1-9][0-9]*|0[0-7]+|0[xX][0-9a-fA-F]+)$"),
+                                   list("-+0123456789"))
+_PairsLoader.add_implicit_resolver(
+    _FLOAT, re.compile(r"^(?:[-+]?(?:(?:[0-9]+\.[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?|[0-9]+[eE][-+]?[0-9]+"
+                       r"|\.(?:inf|Inf|INF))|\.(?:nan|NaN|NAN))$"), list("-+0123456789."))
 
 
 def read_yaml(path: str | Path, what: str, error: type[Exception] = ValueError, pairs: bool = False) -> Any:

@@ -24,6 +24,7 @@ from surround_reid_ros.errors import ParameterError
 from surround_reid_ros.io.yaml_file import Pairs, read_yaml
 
 LAUNCH_SECTION = "surround_reid_launch"
+NODE_NAME_TOKEN = re.compile(r"[A-Za-z_*][A-Za-z0-9_*]*")  # a node or namespace name as rcl takes it, or a wildcard
 
 
 @dataclass(frozen=True)
@@ -132,12 +133,17 @@ class ParamsFile:
     sections: tuple[tuple[str, dict], ...]
 
     def node_parameters(self, fqn: str) -> dict:
-        """The parameters the node ``fqn`` is given, by their dotted names ('a: {b: 1}' is 'a.b'):
-        every section that applies, in file order, a later one overriding an earlier."""
-        merged: dict = {}
+        """The parameters the node ``fqn`` is given, by their dotted names ('a: {b: 1}' is 'a.b'), as
+        rcl applies a file: the sections of one name merged in file order into the place of its first,
+        then every name that applies in the order of first appearance, a later one overriding an
+        earlier ('/**', '/ns/node', '/**' again: the node's own value wins)."""
+        by_name: dict[str, dict] = {}
         for key, params in self.sections:
+            by_name.setdefault(key, {}).update(_dotted(params))
+        merged: dict = {}
+        for key, params in by_name.items():
             if section_applies(key, fqn):
-                merged.update(_dotted(params))
+                merged.update(params)
         return merged
 
     def section(self, name: str) -> dict:
@@ -168,16 +174,22 @@ def _merge(into: dict, params: dict) -> None:
             into[name] = value
 
 
-def _as_dict(pairs: Pairs) -> dict:
-    """A parameters mapping with its duplicate keys merged, the later over the earlier."""
+def _as_dict(pairs: Pairs, where: str) -> dict:
+    """A parameters mapping with its duplicate keys merged, the later over the earlier; a value that
+    no ROS parameter can hold (a list of mixed types, of lists or of mappings) is a ParameterError,
+    as rcl refuses the file."""
     out: dict = {}
     for key, value in pairs:
-        _merge(out, {key: _as_dict(value) if isinstance(value, Pairs) else _plain(value)})
+        if isinstance(value, Pairs):
+            value = _as_dict(value, where)
+        elif isinstance(value, list):
+            kinds = {type(v) for v in value}
+            if len(kinds) > 1 or kinds & {list, Pairs, dict, type(None)}:
+                raise ParameterError(f"{where}: parameter {key!r} is a list of "
+                                     f"{', '.join(sorted(k.__name__ for k in kinds))}: a ROS parameter's list "
+                                     "holds one type of scalar")
+        _merge(out, {key: value})
     return out
-
-
-def _plain(value: object) -> object:
-    return [_as_dict(v) if isinstance(v, Pairs) else _plain(v) for v in value] if isinstance(value, list) else value
 
 
 def node_parameters(data: ParamsFile, fqn: str) -> dict:
@@ -198,20 +210,27 @@ def load_params_yaml(path: str | Path) -> ParamsFile:
     sections: list[tuple[str, dict]] = []
 
     def walk(pairs: Pairs, prefix: str, written: str) -> None:  # written: the section's name as the file has it
+        keys = [k for k, _ in pairs]
+        if "ros__parameters" in keys and len(set(map(str, keys))) > 1:  # rcl: "error creating param namespace"
+            raise ParameterError(f"params file {path}: section {written!r} holds other keys beside "
+                                 f"'ros__parameters' ({', '.join(str(k) for k in keys if k != 'ros__parameters')})")
         for key, value in pairs:
-            if isinstance(key, int | float | bool):  # rcl reads every key as text: '1:' names the node /1
-                key = str(key).lower() if isinstance(key, bool) else str(key)
+            if isinstance(key, int | float):  # a node name as the file wrote it, which the token check refuses
+                key = str(key)
             if key == "ros__parameters" and prefix:
                 if not isinstance(value, Pairs | None):
                     raise ParameterError(f"params file {path}: section {written!r}: 'ros__parameters' "
                                          "must be a mapping of parameter names to values")
-                sections.append((prefix, _as_dict(value or Pairs())))
+                sections.append((prefix, _as_dict(value or Pairs(), f"params file {path}: section {written!r}")))
                 continue
-            name = f"{written}.{key}" if written else key
-            if isinstance(key, str) and key.strip("/") and isinstance(value, Pairs) and value:
-                walk(value, f"{prefix}/{key.strip('/')}", name)
-            else:
+            name = f"{written}.{key}" if written else str(key)
+            if not (isinstance(key, str) and key.strip("/") and isinstance(value, Pairs) and value):
                 raise ParameterError(f"params file {path}: section {name!r} has no 'ros__parameters'")
+            bad = [t for t in key.strip("/").split("/") if not NODE_NAME_TOKEN.fullmatch(t)]
+            if bad:  # rcl refuses the file: a token that starts with a digit, or holds '-', ' ', ...
+                raise ParameterError(f"params file {path}: section {name!r}: {bad[0]!r} is no node or namespace "
+                                     "name (letters, digits and '_', not first a digit; '*' and '**' as wildcards)")
+            walk(value, f"{prefix}/{key.strip('/')}", name)
 
     walk(data, "", "")
     return ParamsFile(path=path, sections=tuple(sections))
