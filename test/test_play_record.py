@@ -553,14 +553,15 @@ def test_a_topic_recorded_transient_local_is_played_so(tmp_path: Path, backgroun
         bag.add_topic("/n", "std_msgs/msg/Int32")
         cdr = serialize_message(rig_transforms(load_rig((1280, 720)), Time(seconds=1).to_msg()))
         bag.write_raw("/tf_static", S0, cdr)
-        for n in range(20):  # 2 s of something else, so the recorder comes long after /tf_static's message
+        for n in range(100):  # 10 s of something else: the recorder comes long after /tf_static's message, and
+            # finds the player still there on a slow machine
             bag.write_raw("/n", S0 + n * 100_000_000, bytes([0, 1, 0, 0]) + n.to_bytes(4, "little"))
     play = background("play", "play", source, "--quiet")
     time.sleep(1.0)
     out = tmp_path / "recorded"
     rec = background("record", "record", out, "--topics", "/tf_static", "--quiet")
     rec.wait_for("recording /tf_static", timeout=20)
-    assert play.popen.wait(timeout=30) == 0, play.output()
+    assert play.popen.wait(timeout=60) == 0, play.output()
     time.sleep(0.5)
     assert rec.stop() == 0, rec.output()
     recorded = by_topic(out)
