@@ -572,3 +572,12 @@ def test_a_topic_recorded_transient_local_is_played_so(tmp_path: Path, backgroun
         assert from_bag_qos(conn.ext.offered_qos_profiles[0]).durability == tf_static_qos().durability
     finally:
         reader.close()
+
+
+def test_waiting_for_subscribers_that_never_come_says_how_to_play_fewer_topics(pattern_bag: Path) -> None:
+    """The soak audit: `play --wait-for-subscribers 30` of a whole bag always waited the 30 s, for
+    the ground truth that no node reads; the warning now says how to leave such topics out."""
+    play = run_cli("play", pattern_bag, "--wait-for-subscribers", "0.5", "--quiet", "--rate", "10")
+    assert play.returncode == 0, play.stderr
+    assert "too few subscribers after 0.5 s on: [" in play.stderr, play.stderr
+    assert "no node reads them? --topics names the topics to play" in play.stderr, play.stderr

@@ -348,8 +348,12 @@ class BagPlayer:
         if opts.wait_for_subscribers_s > 0 and not self.wait_for_subscribers(should_stop):
             if should_stop():  # stopped while waiting: nothing was played, and no warning is due
                 return stats
+            waiting = self._waiting_for()
+            hint = ("; no node reads them? --topics names the topics to play (replay plays only what its graph "
+                    "reads)" if not opts.topics and any(p.get_subscription_count() == 0 for t, p in
+                                                        self.publishers.items() if t in waiting) else "")
             self.node.get_logger().warning(f"too few subscribers after {opts.wait_for_subscribers_s:.1f} s on: "
-                                           f"{self._waiting_for()}")
+                                           f"{waiting}{hint}")
         if before_start is not None:
             before_start(self.topics)
         lockstep = None
