@@ -162,7 +162,11 @@ def read_bag_outputs(run_bag: str | Path, gt_bag: str | Path | None = None, min_
             kinds = {}  # topic -> what it holds, in this bag
             for conn in reader.connections:
                 kinds[conn.topic] = kind_of(conn.topic, conn.msgtype, is_run) if lookup(conn.topic) else ""
-            chosen = FirstPass(lambda raw, kinds=kinds: later.update({kinds[raw.topic]: later[kinds[raw.topic]] + 1}))
+
+            def left_out(raw: RawMessage, kinds: dict[str, str] = kinds) -> None:
+                later[kinds[raw.topic]] += 1
+
+            chosen = FirstPass(left_out)
             for raw, msg in chosen(raw for raw in iter_raw(reader) if kinds.get(raw.topic)):
                 kind = kinds[raw.topic]
                 take(kind, (msg.camera if kind == "global ids" else msg.camera or camera_of(raw.topic)) or "", msg)

@@ -349,9 +349,9 @@ class BagPlayer:
             if should_stop():  # stopped while waiting: nothing was played, and no warning is due
                 return stats
             waiting = self._waiting_for()
+            unread = any(self.publishers[t].get_subscription_count() == 0 for t in waiting)
             hint = ("; no node reads them? --topics names the topics to play (replay plays only what its graph "
-                    "reads)" if not opts.topics and any(p.get_subscription_count() == 0 for t, p in
-                                                        self.publishers.items() if t in waiting) else "")
+                    "reads)" if unread and not opts.topics else "")
             self.node.get_logger().warning(f"too few subscribers after {opts.wait_for_subscribers_s:.1f} s on: "
                                            f"{waiting}{hint}")
         if before_start is not None:
@@ -390,8 +390,8 @@ class BagPlayer:
                             loop_begin += late
                             next_clock += late
                     due = loop_begin + (msg.timestamp_ns - first_ns) / 1e9 / opts.rate
-                    if due - time.monotonic() > GAP_NOTICE_S:  # a gap in the bag: say why nothing comes
-                        self._say_gap(msg.timestamp_ns, due - time.monotonic())
+                    if (wait := due - time.monotonic()) > GAP_NOTICE_S:  # a gap in the bag: say why nothing comes
+                        self._say_gap(msg.timestamp_ns, wait)
                     while True:
                         now = time.monotonic()
                         if should_stop():

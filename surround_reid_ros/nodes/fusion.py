@@ -31,6 +31,7 @@ and so are the frames of a new pass that a camera had begun.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections import OrderedDict
@@ -394,14 +395,8 @@ class FusionNode(SurroundNode):
         return len(queued)
 
     def _decoder(self, camera: str, stamp: int):
-        done: list[np.ndarray | None] = []  # decoded (and counted) once per frame, however often asked
-
+        @functools.cache  # decoded (and counted) once per frame, however often asked
         def decode() -> np.ndarray | None:
-            if not done:
-                done.append(first_decode())
-            return done[0]
-
-        def first_decode() -> np.ndarray | None:
             entry = self.images[camera].get(stamp)
             if entry is None:
                 self.no_image += 1

@@ -102,16 +102,14 @@ class InputStats:
         else the first that a tenth of the steps share (a frame re-sent 1 ms on is no period), else a
         low percentile; then refined as the median of each step near a small multiple of it, divided
         by that multiple (jitter does not pull it down). Recomputed every PERIOD_EVERY steps: this
-        runs for every message. A percentile of the steps that were no gap had learnt a gap's length
-        when a stream lost most of its frames from the start (the soak audit's overloaded graph:
-        7,750 of some 12,000 missing frames counted)."""
+        runs for every message. The 25th percentile of the steps that were no gap, used before, never
+        followed a camera from 30 to 10 fps and counted 662 of 2,923 frames missing where 98 % were
+        lost (README, "Nodes")."""
         if len(self._steps) < 8:
             return None
         if self._period_cache is not None and self._since_period < PERIOD_EVERY:
             return self._period_cache
-        steps = sorted(x for x in self._steps if x > 0)
-        if not steps:
-            return None
+        steps = sorted(self._steps)  # each > 0: a stamp that does not go forward is no step
         clusters = []  # (steps in it, its median), shortest first
         for k, a in enumerate(steps):
             end = bisect_right(steps, PERIOD_REPEAT * a, lo=k)

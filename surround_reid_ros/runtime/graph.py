@@ -103,7 +103,7 @@ def network_threads(graph: GraphSpec, cpus: int | None = None) -> dict[str, int]
     data = load_params_yaml(graph.params_file)
 
     def sets_threads(entry: NodeEntry) -> bool:
-        return "threads" in node_parameters(data, entry.fqn)
+        return "threads" in data.node_parameters(entry.fqn)
 
     share = max(1, (cpus or usable_cpus()) // len(networks))
     return {e.fqn: share for e in networks if not sets_threads(e)}
@@ -190,11 +190,6 @@ def _as_dict(pairs: Pairs, where: str) -> dict:
                                      "holds one type of scalar")
         _merge(out, {key: value})
     return out
-
-
-def node_parameters(data: ParamsFile, fqn: str) -> dict:
-    """The parameters a params file gives the node ``fqn`` (:meth:`ParamsFile.node_parameters`)."""
-    return data.node_parameters(fqn)
 
 
 def load_params_yaml(path: str | Path) -> ParamsFile:
@@ -290,7 +285,7 @@ def shared_parameter_conflicts(graph: GraphSpec) -> list[str]:
         values: dict[str, object] = {}
         for entry in graph.nodes:
             takes, default = default_of(entry.type, name)
-            value = node_parameters(data, entry.fqn).get(name, default)
+            value = data.node_parameters(entry.fqn).get(name, default)
             if not takes or not isinstance(value, str):  # a value of the wrong type: the node itself says so
                 continue
             try:

@@ -15,6 +15,7 @@ process that sent them, and the nodes that report from more than one process are
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import time
@@ -101,7 +102,7 @@ class GraphStatus:
             period = max(float(p) for p in periods if p)
         except ValueError:  # none said, or not a number (another package's)
             return GONE_S
-        return max(GONE_S, 2 * period + 1.0) if period == period else GONE_S
+        return max(GONE_S, 2 * period + 1.0) if math.isfinite(period) else GONE_S
 
     def namesakes(self) -> dict[str, list[str]]:
         """Node names heard from more than one process that still sends -> those processes' pids:
