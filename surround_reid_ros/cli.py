@@ -34,6 +34,21 @@ def _size(text: str) -> tuple[int, int]:
 MAX_SIDE = 8192  # px: an image side past any camera's (and the memory of a frame of three)
 
 
+def _output_file(text: str) -> Path:
+    """An argparse type for a file a command writes when it is done (a JSON, a plot): its folder
+    is made now, so that a long run does not end on a missing or unwritable folder."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise argparse.ArgumentTypeError(f"cannot make the folder of {text}: {e.strerror or e}") from None
+    if not os.access(path.parent, os.W_OK):
+        raise argparse.ArgumentTypeError(f"cannot write into {path.parent}")
+    return path
+
+
 def _number(kind: type, *, above: float | None = None, least: float | None = None,
             most: float | None = None) -> Callable[[str], Any]:
     """An argparse type: a finite number of ``kind`` in the given bounds, with a message that
@@ -292,11 +307,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
         only = args.only
         if only:
-            known = {s.name for s in sequences()}
+            known = {s.name for s in sequences(holdout=True)}
             unknown = [n for n in only if n not in known]
             if unknown:
                 raise UserError(f"not benchmark sequences: {', '.join(unknown)} (see bags/README.md)")
-        index = write_benchmark(args.benchmark, jobs=args.jobs, only=only)
+        index = write_benchmark(args.benchmark, jobs=args.jobs, only=only, holdout=args.holdout)
         print(f"simulate: benchmark index {index}")
         return 0
     if args.scenario is None or args.out is None:
@@ -540,6 +555,7 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     import torch
 
     from surround_reid_ros.evaluation.report import format_table
+    from surround_reid_ros.simulation.benchmark import simulate_hint
     from surround_reid_ros.tracking.single_target import (
         opencv_factory,
         paired_auc_difference,
@@ -560,8 +576,7 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     split_dir = args.benchmark / args.split
     bags = sorted(p for p in split_dir.iterdir() if (p / "metadata.yaml").exists()) if split_dir.is_dir() else []
     if not bags:
-        raise UserError(f"no {args.split} sequences under {split_dir}; "
-                        f"run: surround-reid simulate --benchmark {args.benchmark}")
+        raise UserError(f"no {args.split} sequences under {split_dir}; {simulate_hint(args.benchmark, args.split)}")
     sequences = []
     for bag in bags:
         found = target_sequences(bag)
@@ -608,6 +623,7 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
 def cmd_ablate(args: argparse.Namespace) -> int:
     import torch
 
+    from surround_reid_ros.simulation.benchmark import simulate_hint
     from surround_reid_ros.tracking.ablation import ablate_single_camera, siamrpn_tracker_factory
 
     split = args.split
@@ -618,8 +634,7 @@ def cmd_ablate(args: argparse.Namespace) -> int:
     if args.base and args.study != "single-camera":
         raise UserError("--base moves single-camera's tracker parameters; multi-camera's are tune-fusion's")
     if not (args.benchmark / split).is_dir():
-        raise UserError(f"no {split} split under {args.benchmark}; "
-                        f"run: surround-reid simulate --benchmark {args.benchmark}")
+        raise UserError(f"no {split} split under {args.benchmark}; {simulate_hint(args.benchmark, split)}")
     torch.set_num_threads(args.threads)
     if args.study == "single-camera":
         from surround_reid_ros.evaluation import sweep
@@ -835,8 +850,9 @@ def add_sweep_arguments(p: argparse.ArgumentParser, names: str, base_example: st
                    help="one variant that sets several parameters together, repeatable (e.g. --variant "
                         f"{variant_example}); after the --set variants")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
-    p.add_argument("--split", choices=["train", "test"], default="train",
-                   help="which split (default train: choose there, confirm on test once)")
+    p.add_argument("--split", choices=["train", "test", "holdout"], default="train",
+                   help="which split (default train: choose there, confirm on test once; holdout: "
+                        "simulate --benchmark DIR --holdout)")
     p.add_argument("--sequences", nargs="+", metavar="PATTERN",
                    help="only sequences whose names match these shell patterns (e.g. '*_00')")
 
@@ -927,7 +943,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--watch", action="store_true", help="print again every SEC seconds, until Ctrl-C")
     p.add_argument("--check", action="store_true", help="exit status from the worst level: 0 OK, 1 WARN, 2 ERROR "
                    "or STALE (3 when no node answered, with or without --check)")
-    p.add_argument("--json", type=Path, metavar="OUT", help="write the last statuses heard as JSON")
+    p.add_argument("--json", type=_output_file, metavar="OUT", help="write the last statuses heard as JSON")
 
     p = add("info", cmd_info, "Print a bag's duration, topics, types and message counts.")
     p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file")
@@ -956,6 +972,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--benchmark", type=Path, metavar="DIR",
                    help="write the standard benchmark (36 sequences, train/test) into DIR instead")
     p.add_argument("--only", nargs="+", metavar="NAME", help="with --benchmark: just these sequences")
+    p.add_argument("--holdout", action="store_true",
+                   help="with --benchmark: the holdout split instead (seeds 100 and 101 of every scenario, "
+                        "20 sequences, into DIR/holdout)")
     p.add_argument("--jobs", type=_positive_int, help="with --benchmark: parallel processes (default: CPU count)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -975,9 +994,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wheels", action="store_true",
                    help="also score the tracklets' wheel-ground points against the true ones (pixels, box "
                         "heights, share beyond the fusion's gate)")
-    p.add_argument("--json", type=Path, metavar="OUT", help="also write the numbers as JSON")
-    p.add_argument("--plot", type=Path, metavar="OUT.png", help="also plot IC and recall per camera")
-    p.add_argument("--memory-plot", type=Path, metavar="OUT.png",
+    p.add_argument("--json", type=_output_file, metavar="OUT", help="also write the numbers as JSON")
+    p.add_argument("--plot", type=_output_file, metavar="OUT.png", help="also plot IC and recall per camera")
+    p.add_argument("--memory-plot", type=_output_file, metavar="OUT.png",
                    help="also plot the graph's processes' resident memory over the recording (from /diagnostics)")
 
     p = add("train-tracker", cmd_train_tracker,
@@ -1034,7 +1053,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--attention", action="store_true",
                    help="also report where each attention network looks: the share of its attention map on the "
                         "crop's own vehicle (the test crops' vehicle masks are drawn on first use)")
-    p.add_argument("--attention-strip", type=Path, metavar="OUT.png",
+    p.add_argument("--attention-strip", type=_output_file, metavar="OUT.png",
                    help="also draw twelve test crops with each attention network's map over them to this PNG")
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="cpu (default) or cuda")
     p.add_argument("--threads", type=_positive_int, default=2, help="torch threads (default 2)")
@@ -1042,8 +1061,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("eval-tracker", cmd_eval_tracker,
             "Single-target accuracy (success AUC, precision at 20 px) on the test split, beside OpenCV trackers.")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
-    p.add_argument("--split", choices=("test", "train"), default="test",
-                   help="which split's vehicles (default test; tune on train)")
+    p.add_argument("--split", choices=("test", "train", "holdout"), default="test",
+                   help="which split's vehicles (default test; tune on train; holdout: "
+                        "simulate --benchmark DIR --holdout)")
     p.add_argument("--weights", type=Path, nargs="*",
                    help="tracker weights, one row each, the differences paired against the first "
                         "(default: the shipped light model)")
@@ -1068,8 +1088,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--max-sequences", type=_positive_int, help="only the first N sequences of the split (quick look)")
-    p.add_argument("--json", type=Path, help="also write the tables' numbers to this JSON file")
-    p.add_argument("--plot", type=Path, help="also draw the tables to this PNG")
+    p.add_argument("--json", type=_output_file, help="also write the tables' numbers to this JSON file")
+    p.add_argument("--plot", type=_output_file, help="also draw the tables to this PNG")
     p.add_argument("--threads", type=_positive_int, default=2,
                    help="torch threads (per process with --jobs; default 2, the README's numbers use 1)")
     p.add_argument("--reid-weights", type=Path, nargs="+", metavar="FILE",
@@ -1078,9 +1098,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baseline-weights", type=Path, nargs="+", default=[BASELINE_REID_WEIGHTS], metavar="FILE",
                    help="multi-camera: plain BDB weights of the Baseline row (default: the shipped ones, "
                         "from surround-reid train-reid --drop batch); several: pooled, as --reid-weights")
-    p.add_argument("--split", choices=["test", "train"], default="test",
-                   help="which split (default test, the tables' split; train: for tuning the fusion parameters, "
-                        "or for Table 1's row order on four times the sequences)")
+    p.add_argument("--split", choices=["test", "train", "holdout"], default="test",
+                   help="which split (default test, the tables' split; train: for tuning the fusion parameters; "
+                        "holdout: 20 sequences that chose nothing, for the row orders, from "
+                        "simulate --benchmark DIR --holdout)")
     p.add_argument("--tables", type=int, nargs="+", choices=[1, 2], default=[1, 2], metavar="N",
                    help="single-camera: which of Tables 1 and 2 to run (default both; Table 2's N=4 row is "
                         "Table 1's full method, run again when Table 1 is not)")
@@ -1108,8 +1129,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder of the cached tracks and features (default runs/tune_fusion)")
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--reid-weights", type=Path, help="attention-BDBnet weights (default: shipped)")
-    p.add_argument("--json", type=Path, help="also write every variant's numbers and per-sequence IC here")
-    p.add_argument("--plot", type=Path, metavar="OUT.png",
+    p.add_argument("--json", type=_output_file, help="also write every variant's numbers and per-sequence IC here")
+    p.add_argument("--plot", type=_output_file, metavar="OUT.png",
                    help="also draw each variant's IC and its conflicts by distance to this PNG")
     p.add_argument("--threads", type=_positive_int, default=1,
                    help="torch threads (default 1, as the README's numbers; part of the cache key)")
@@ -1132,15 +1153,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "with other --threads, weights, bags or code is made again (default runs/tracker_scores; "
                         "ablate single-camera --cache reads it too)")
     p.add_argument("--no-cache", action="store_true", help="measure every variant afresh and keep nothing")
-    p.add_argument("--json", type=Path, help="also write every variant's parameters, numbers and per-sequence IC")
-    p.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw each variant's IC per camera to this PNG")
+    p.add_argument("--json", type=_output_file,
+                   help="also write every variant's parameters, numbers and per-sequence IC")
+    p.add_argument("--plot", type=_output_file, metavar="OUT.png",
+                   help="also draw each variant's IC per camera to this PNG")
 
     p = add("view", cmd_view, "Draw an image strip of a bag: the three cameras at a few moments, boxes by id.")
     p.add_argument("bag", type=Path, help="bag with images (and the boxes to draw)")
     p.add_argument("--boxes", type=Path, metavar="RUN_BAG",
                    help="read the boxes from this bag instead: a recorded run (replay's output) of BAG; a frame "
                         "recorded more than once (a looped replay) is drawn from its first pass")
-    p.add_argument("--out", type=Path, default=Path("strip.png"), help="PNG to write (default strip.png)")
+    p.add_argument("--out", type=_output_file, default=Path("strip.png"), help="PNG to write (default strip.png)")
     p.add_argument("--source", choices=["gt", "detections", "tracklets", "global"], default="gt",
                    help="which boxes to draw (default gt)")
     p.add_argument("--moments", type=_positive_int, default=4, help="rows: moments spread over the bag (default 4)")
@@ -1151,7 +1174,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cameras", nargs="+", metavar="NAME", help="camera names for --woodscape (default front left "
                                                                 "right [rear])")
     p.add_argument("--size", type=_size, help="with --woodscape: image size, a centred crop (e.g. 1280x720)")
-    p.add_argument("--out", type=Path, help="with --woodscape: rig YAML to write")
+    p.add_argument("--out", type=_output_file, help="with --woodscape: rig YAML to write")
 
     p = add("bench", cmd_bench, "Measure speed: 'simulate' (camera-frames/s of the simulator, per stage), "
                                 "'tracker' (per-frame tracking cost, batched vs a loop, per stage) or 'graph' "

@@ -134,6 +134,20 @@ def test_ablate_tables_only_for_single_camera(tmp_path: Path) -> None:
                           "unknown camera tracker parameter 't9'")
 
 
+def test_holdout_split_hint_and_output_files_checked_first(tmp_path: Path) -> None:
+    """A missing holdout split names the command that writes it; an output file's folder is made
+    before the long work (a run must not end on a missing folder), and a bad one is refused."""
+    assert_one_line_error(run_cli("ablate", "single-camera", "--benchmark", tmp_path, "--split", "holdout"),
+                          "no holdout split", f"simulate --benchmark {tmp_path} --holdout")
+    nested = tmp_path / "runs" / "deep" / "table.json"
+    assert_one_line_error(run_cli("tune-tracker", "--benchmark", tmp_path, "--json", nested), "no train split")
+    assert nested.parent.is_dir() and not nested.exists()
+    assert_one_line_error(run_cli("tune-tracker", "--benchmark", tmp_path, "--json", tmp_path), "is a folder")
+    (tmp_path / "plain_file").write_text("x")
+    assert_one_line_error(run_cli("ablate", "single-camera", "--benchmark", tmp_path, "--plot",
+                                  tmp_path / "plain_file" / "t.png"), "cannot make the folder")
+
+
 def test_bench_graph_bad_bag_or_layouts(pattern_bag: Path, tmp_path: Path) -> None:
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(next(pattern_bag.glob("*.mcap")).read_bytes()[:20000])

@@ -218,8 +218,13 @@ def test_benchmark_plan_and_readme() -> None:
     assert len(seqs) == 36 and len({s.name for s in seqs}) == 36
     test = [s for s in seqs if s.split == "test"]
     assert len(test) == 7  # 80/20 by sequence
+    holdout = [s for s in sequences(holdout=True) if s.split == "holdout"]
+    assert [s for s in sequences(holdout=True) if s.split != "holdout"] == seqs
+    assert len(holdout) == 20 and len({s.name for s in seqs + holdout}) == 56
+    assert {s.scenario for s in holdout} == {s.scenario for s in seqs}
+    assert not {(s.scenario, s.seed) for s in holdout} & {(s.scenario, s.seed) for s in seqs}
     readme = (repo_root() / "bags" / "README.md").read_text()
-    for s in seqs:
+    for s in seqs + holdout:
         assert f"| `{s.name}` | {s.scenario} | {s.seed} | {s.split} |" in readme, s.name
 
 

@@ -246,7 +246,8 @@ class Tally:
 def select_sequences(benchmark: Path, split: str, patterns: Sequence[str] | None) -> list[Path]:
     folder = benchmark / split
     if not folder.is_dir():
-        raise UserError(f"no {split} split under {benchmark}; run: surround-reid simulate --benchmark {benchmark}")
+        from surround_reid_ros.simulation.benchmark import simulate_hint
+        raise UserError(f"no {split} split under {benchmark}; {simulate_hint(benchmark, split)}")
     bags = sorted(p for p in folder.iterdir() if (p / "metadata.yaml").exists())
     if patterns:
         bags = [b for b in bags if any(fnmatch(b.name, pat) for pat in patterns)]

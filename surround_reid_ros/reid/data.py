@@ -205,8 +205,8 @@ def crops_for_split(benchmark: Path, split: str, cache: Path, progress: bool = T
             print(f"reid crops: {cache} holds {cached} px crops, rebuilding at {size} px", file=sys.stderr)
     bags = benchmark_bags(benchmark, split)
     if not bags:
-        raise UserError(f"no {split} sequences under {benchmark / split}; "
-                        f"run: surround-reid simulate --benchmark {benchmark}")
+        from surround_reid_ros.simulation.benchmark import simulate_hint
+        raise UserError(f"no {split} sequences under {benchmark / split}; {simulate_hint(benchmark, split)}")
     crops = build_reid_crops(bags, cache, size=size, progress=progress)
     if masks:
         build_reid_masks(benchmark, crops, progress)

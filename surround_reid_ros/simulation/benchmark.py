@@ -1,5 +1,7 @@
 """The standard benchmark, modelled on the paper's data: 36 sequences of 7 s at 30 fps over
-three cameras (22,680 images), split 80/20 by sequence into train and test."""
+three cameras (22,680 images), split 80/20 by sequence into train and test; and, on request, a
+larger held-out split (``holdout``: two more seeds of every scenario, 20 sequences) that chose
+nothing, for row orders that the seven test sequences are too few to tell apart."""
 
 from __future__ import annotations
 
@@ -30,6 +32,10 @@ _PLAN = (
 )
 TEST_SCENARIOS = ("overtaken_left", "overtaking_right", "oncoming", "parking_lot", "cut_in", "crossing",
                   "identical_pair")
+# the holdout split: these seeds of every scenario, far from the train/test seeds (0-3). Its size
+# was fixed before any row was run on it, from the row-order intervals of the test split.
+HOLDOUT_SEEDS = (100, 101)
+SPLITS = ("train", "test", "holdout")
 
 
 @dataclass(frozen=True)
@@ -40,13 +46,22 @@ class SequenceSpec:
     split: str
 
 
-def sequences() -> list[SequenceSpec]:
+def sequences(holdout: bool = False) -> list[SequenceSpec]:
+    """The train and test sequences; with ``holdout``, the holdout split's after them."""
     out = []
     for scenario, seeds in _PLAN:
         for seed in range(seeds):
             split = "test" if scenario in TEST_SCENARIOS and seed == seeds - 1 else "train"
             out.append(SequenceSpec(f"{scenario}_{seed:02d}", scenario, seed, split))
+    if holdout:
+        out += [SequenceSpec(f"{scenario}_{seed:03d}", scenario, seed, "holdout")
+                for scenario, _ in _PLAN for seed in HOLDOUT_SEEDS]
     return out
+
+
+def simulate_hint(benchmark: str | Path, split: str) -> str:
+    """The command that writes ``split`` of the benchmark at ``benchmark``, for error messages."""
+    return f"run: surround-reid simulate --benchmark {benchmark}" + (" --holdout" if split == "holdout" else "")
 
 
 def _one(args: tuple[SequenceSpec, str]) -> dict:
@@ -59,11 +74,17 @@ def _one(args: tuple[SequenceSpec, str]) -> dict:
             "images": info.images, "gt_objects": info.gt_objects, "detections": info.detections}
 
 
-def write_benchmark(root: str | Path, jobs: int | None = None, only: list[str] | None = None) -> Path:
-    """Simulate every benchmark sequence into root/{train,test}/NAME; writes root/benchmark.json."""
+def write_benchmark(root: str | Path, jobs: int | None = None, only: list[str] | None = None,
+                    holdout: bool = False) -> Path:
+    """Simulate every train and test sequence into root/{train,test}/NAME (``holdout``: the
+    holdout split's instead, into root/holdout/NAME; ``only``: just these names, of any split);
+    sequences already there are kept. Writes root/benchmark.json, every split's sequences."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    todo = [s for s in sequences() if only is None or s.name in only]
+    if only is not None:
+        todo = [s for s in sequences(holdout=True) if s.name in only]
+    else:
+        todo = [s for s in sequences(holdout=True) if (s.split == "holdout") == holdout]
     todo = [s for s in todo if not (root / s.split / s.name / "metadata.yaml").exists()]
     jobs = jobs or max(1, min(len(todo), os.cpu_count() or 1))
     begin = time.monotonic()
@@ -77,7 +98,7 @@ def write_benchmark(root: str | Path, jobs: int | None = None, only: list[str] |
     index = root / "benchmark.json"
     previous = json.loads(index.read_text())["sequences"] if index.exists() else []
     merged = {r["name"]: r for r in previous + results}
-    ordered = [merged[s.name] for s in sequences() if s.name in merged]
+    ordered = [merged[s.name] for s in sequences(holdout=True) if s.name in merged]
     index.write_text(json.dumps({"duration_s": DURATION_S, "fps": FPS, "size": list(SIZE),
                                  "sequences": ordered}, indent=1))
     return index
