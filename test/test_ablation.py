@@ -51,6 +51,11 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
                                                           - numbers["table1"]["Default"]["IC_front"])
     assert full_vs_default["low"] == pytest.approx(full_vs_default["difference"]) == full_vs_default["high"]
     assert "Table 1's row order" in text and "+IoU_R+C_R minus ByteTrack (peer)" in text
+    order2 = {(d["row"], d["minus"]): d for d in numbers["table2_order"]}  # the paper's: up to N = 4, then down
+    assert set(order2) == {("N=2", "N=0"), ("N=3", "N=2"), ("N=4", "N=3"), ("N=4", "N=5")}
+    assert order2["N=2", "N=0"]["IC_left"]["difference"] == pytest.approx(
+        numbers["table2"]["N=2"]["IC_left"] - numbers["table2"]["N=0"]["IC_left"])
+    assert "Table 2's row order" in text and "N=4 minus N=5" in text
     # how often each gate re-initialised a template: never without a gate, and for every camera
     updates = numbers["template_updates"]
     assert set(updates) == set(numbers["table1"]) - {"ByteTrack (peer)"} | set(numbers["table2"])
@@ -67,7 +72,7 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
                                  plot_path=tmp_path / "t1.png", split="train", tables=(1,), jobs=2)
     train = json.loads((tmp_path / "t1.json").read_text())
     assert train["split"] == "train" and train["train_sequences"] == ["crossing_tiny"]
-    assert train["table1"] == numbers["table1"] and train["table2"] == {}
+    assert train["table1"] == numbers["table1"] and train["table2"] == {} and train["table2_order"] == []
     assert train["template_updates"] == {name: numbers["template_updates"][name] for name in train["table1"]
                                          if name != "ByteTrack (peer)"}
     assert "train split" in text1 and "Table 2" not in text1

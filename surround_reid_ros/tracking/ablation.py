@@ -5,7 +5,8 @@ row order, on the split where the tracker's parameters were chosen, so it is not
 
 Every variant runs the same CameraTracker offline over the test bags (the code the
 camera_tracker node runs), and is scored on local ids per camera with the project's scorer:
-IC beside recall and IDF1, and the paper's numbers beside ours. Below Table 1, its row order:
+IC beside recall and IDF1, and the paper's numbers beside ours. Below each table, its row order
+in the paper (Table 1: each gate above the one before; Table 2: up to N = 4, then down at 5):
 each pair's IC difference per camera with a paired bootstrap interval over the sequences
 (``evaluation.bootstrap``), which says whether a row is above the one before or level with it.
 """
@@ -64,6 +65,8 @@ TABLE1_GATES: dict[str, dict] = {
 # (row, the row it should be above)
 TABLE1_ORDER = (("+IoU_T+C_T", "Default"), ("+IoU_R+C_R", "+IoU_T+C_T"), ("+IoU_R+C_R", "Default"),
                 ("+IoU_R+C_R", "ByteTrack (peer)"))
+# the paper's order of Table 2: IC rises with N up to 4 (0.94 / 0.96 / 0.97) and falls at 5
+TABLE2_ORDER = (("N=2", "N=0"), ("N=3", "N=2"), ("N=4", "N=3"), ("N=4", "N=5"))
 
 
 def benchmark_image(bag: Path, camera: str, stamp_ns: int, jpeg: bytes) -> np.ndarray:
@@ -299,6 +302,7 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
     table1 = [row(name) for name in [*TABLE1_GATES, "ByteTrack (peer)"]] if 1 in tables else []
     table2 = [row(f"N={n}") for n in (0, 2, 3, 4, 5)] if 2 in tables else []
     order = row_differences(of_row, TABLE1_ORDER, CAMERAS) if 1 in tables else []
+    order2 = row_differences(of_row, TABLE2_ORDER, CAMERAS) if 2 in tables else []
     parts = []
     if 1 in tables:
         parts += [format_paper_table(f"Table 1: template update (IC on local ids, {where})", table1, columns),
@@ -306,13 +310,16 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
                   format_row_order(order, "Table 1's row order: IC differences, paired bootstrap over the sequences",
                                    digits=5)]
     if 2 in tables:
-        parts.append(format_paper_table(f"Table 2: frames N an occluded vehicle keeps its id ({where})",
-                                        table2, columns))
+        parts += [format_paper_table(f"Table 2: frames N an occluded vehicle keeps its id ({where})",
+                                     table2, columns),
+                  format_row_order(order2, "Table 2's row order: IC differences, paired bootstrap over the sequences",
+                                   digits=5)]
     if json_path is not None:
         json_path.write_text(json.dumps({"split": split, f"{split}_sequences": [b.name for b in bags],
                                          "base": moved, "base_not_applied": kept,
                                          "table1": dict(table1), "table2": dict(table2),
                                          "table1_order": [d.to_dict() for d in order],
+                                         "table2_order": [d.to_dict() for d in order2],
                                          "template_updates": updates_of_row}, indent=1))
     if plot_path is not None:
         plot_ablation(table1, table2, plot_path)
