@@ -493,15 +493,16 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
     from surround_reid_ros.reid.extractor import load_reid_model
 
     torch.set_num_threads(args.threads)
+    crops_base = args.crops or Path(f"runs/reid/crops_{args.split}")
     by_size: dict[int, object] = {}
     rows, first, strips = [], {}, {}
     for path in args.weights or [None]:
         model = load_reid_model(path, args.device)
         size = int(model.config.size)
         if size not in by_size:  # each network gets the crops it was trained on (one cache per size)
-            by_size[size] = crops_for_split(args.benchmark, "test", crops_folder(args.crops, size), size=size,
+            by_size[size] = crops_for_split(args.benchmark, args.split, crops_folder(crops_base, size), size=size,
                                             masks=args.attention)
-            print(f"eval-reid: {len(by_size[size])} test crops ({size} px) of "
+            print(f"eval-reid: {len(by_size[size])} {args.split} crops ({size} px) of "
                   f"{len(by_size[size].identity_names)} identities", file=sys.stderr)
         crops = by_size[size]
         begin = time.monotonic()
@@ -528,8 +529,9 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
               "first minus this mAP (90 %)"]
     if args.attention:
         header += ["attention on vehicle", "vehicle share"]
-    print(format_table(header, rows, title="cross-camera re-ID on the test split (same-camera matches excluded; "
-                                           "interval: paired bootstrap over sequences)"))
+    title = (f"cross-camera re-ID on the {args.split} split (same-camera matches excluded; "
+             "interval: paired bootstrap over sequences)")
+    print(format_table(header, rows, title=title))
     if args.attention_strip:
         import numpy as np
 
@@ -1043,18 +1045,21 @@ def build_parser() -> argparse.ArgumentParser:
                         "free core run several times slower)")
 
     p = add("eval-reid", cmd_eval_reid,
-            "Cross-camera re-ID accuracy (mAP, CMC rank-1/5) of re-ID weights on the benchmark's test split.")
+            "Cross-camera re-ID accuracy (mAP, CMC rank-1/5) of re-ID weights on the benchmark's test split "
+            "(or the holdout split).")
     p.add_argument("weights", type=Path, nargs="*", help="weights files (default: the shipped model)")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
-    p.add_argument("--crops", type=Path, default=Path("runs/reid/crops_test"),
-                   help="crop cache of the test split (built on first use)")
+    p.add_argument("--split", choices=("test", "holdout"), default="test",
+                   help="which split's crops (default test; holdout: simulate --benchmark DIR --holdout)")
+    p.add_argument("--crops", type=Path,
+                   help="crop cache of the split (default runs/reid/crops_SPLIT; built on first use)")
     p.add_argument("--queries", choices=("one", "all"), default="one",
                    help="one query per identity and camera (default) or every crop")
     p.add_argument("--attention", action="store_true",
                    help="also report where each attention network looks: the share of its attention map on the "
-                        "crop's own vehicle (the test crops' vehicle masks are drawn on first use)")
+                        "crop's own vehicle (the crops' vehicle masks are drawn on first use)")
     p.add_argument("--attention-strip", type=_output_file, metavar="OUT.png",
-                   help="also draw twelve test crops with each attention network's map over them to this PNG")
+                   help="also draw twelve of the split's crops with each attention network's map over them to this PNG")
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="cpu (default) or cuda")
     p.add_argument("--threads", type=_positive_int, default=2, help="torch threads (default 2)")
 

@@ -323,6 +323,13 @@ def test_crops_from_a_simulated_bag(tmp_path: Path) -> None:
     assert len(bigger) > 0 and bigger.images.shape[1:] == (48, 48, 3)
     with pytest.raises(UserError, match="no test sequences"):
         crops_for_split(tmp_path, "test", tmp_path / "other")
+    # a cache of other sequences than the split's (a test cache given for the holdout split) is rebuilt
+    (tmp_path / "holdout").mkdir()
+    (tmp_path / "holdout" / "seq_100").symlink_to(bag)
+    rebuilt = crops_for_split(tmp_path, "holdout", tmp_path / "cache", size=48, progress=False)
+    assert rebuilt.sequence_names == ["seq_100"] and len(rebuilt) > 0
+    with pytest.raises(UserError, match="--holdout"):
+        crops_for_split(tmp_path / "nowhere", "holdout", tmp_path / "none")
 
 
 def test_vehicle_masks_drawn_again_match_the_recorded_boxes(tmp_path: Path) -> None:

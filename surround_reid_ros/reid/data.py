@@ -190,20 +190,24 @@ def crops_folder(base: Path, size: int) -> Path:
 
 def crops_for_split(benchmark: Path, split: str, cache: Path, progress: bool = True,
                     size: int = CROP_SIZE, masks: bool = False) -> ReidCrops:
-    """The cached crops of a split, built on first use (and rebuilt when cached at another size);
-    with ``masks``, their vehicle masks too (drawn on first use)."""
+    """The cached crops of a split, built on first use (and rebuilt when cached at another size,
+    or from other sequences than the split's bags, where those are there: a test cache handed to
+    the holdout split); with ``masks``, their vehicle masks too (drawn on first use)."""
     from surround_reid_ros.errors import UserError
 
+    bags = benchmark_bags(benchmark, split)
     if (cache / "index.json").exists():
         crops = load_reid_crops(cache)
         cached = crops.images.shape[1]
-        if cached == size:
+        theirs = sorted(crops.sequence_names)
+        if cached == size and (not bags or theirs == [b.name for b in bags]):
             if masks and crops.masks is None:
                 build_reid_masks(benchmark, crops, progress)
             return crops
         if progress:
-            print(f"reid crops: {cache} holds {cached} px crops, rebuilding at {size} px", file=sys.stderr)
-    bags = benchmark_bags(benchmark, split)
+            why = (f"{cached} px crops" if cached != size else
+                   f"crops of {len(theirs)} other sequences than the {len(bags)} of the {split} split")
+            print(f"reid crops: {cache} holds {why}, rebuilding", file=sys.stderr)
     if not bags:
         from surround_reid_ros.simulation.benchmark import simulate_hint
         raise UserError(f"no {split} sequences under {benchmark / split}; {simulate_hint(benchmark, split)}")
