@@ -301,16 +301,16 @@ class SurroundNode(Node):
             history.popleft()
         return max(0, total - history[0][1])
 
-    def counted_problems(self, scope: str, counts: Sequence[tuple[str, int]]) -> tuple[int, str]:
+    def counted_problems(self, scope: str, counts: Sequence[tuple[str, int]], ok: str = "ok") -> tuple[int, str]:
         """(level, message) of counted problems ((what, total) pairs): WARN, naming each that grew
-        within problem_window_s with its total; else OK, with the totals so far."""
+        within problem_window_s with its total; else OK, ``ok`` with the totals so far."""
         window = float(self.params["problem_window_s"])
         grew = [(text, n, self.grew_recently(f"{scope}:{text}", n)) for text, n in counts]
         now = [f"{g} {text} in the last {window:g} s ({n} so far)" for text, n, g in grew if g]
         if now:
             return WARN, ", ".join(now)
         past = [f"{n} {text}" for text, n, _ in grew if n]
-        return OK, f"ok (so far {', '.join(past)})" if past else "ok"
+        return OK, f"{ok} (so far {', '.join(past)})" if past else ok
 
     def silence_level(self, silent_s: float) -> int:
         """WARN for an input silent past stall_timeout, ERROR past stall_error_timeout (when set)."""

@@ -216,7 +216,8 @@ class SensorMonitor(SurroundNode):
             # counts: a WARN while they grow (a looped bag's restarts are said, and then the camera is in sync)
             level, counted = self.counted_problems(f"camera {cam}", (
                 ("stamps that went backwards", backwards), ("starts over of the source", h.sync.restarts),
-                ("unmatched image/detection stamps", sync.unmatched), ("late image/detection stamps", sync.late)))
+                ("unmatched image/detection stamps", sync.unmatched), ("late image/detection stamps", sync.late)),
+                ok="in sync")
             problems = []
             if not h.size_ok and h.last_size is not None:  # the latest image: a WARN while it lasts, counted always
                 (w, ht), (cw, ch) = h.last_size
@@ -225,8 +226,8 @@ class SensorMonitor(SurroundNode):
                 problems.append(h.calibration_problem)
             if problems:
                 level = WARN
-            if counted != "ok":
-                problems.append(counted.replace("ok (so far", "in sync (so far", 1))
+            if counted != "in sync":
+                problems.append(counted)
             values = [
                 KeyValue(key="synced_frames", value=str(sync.matched)),
                 KeyValue(key="unmatched", value=str(sync.unmatched)),

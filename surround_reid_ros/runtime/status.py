@@ -129,11 +129,10 @@ class GraphStatus:
     def stopped(self) -> list[tuple[str, str]]:
         """(node, source) of processes that stopped sending within the window with no other process of
         the node's name sending since (a node restarted has a newer one): stuck or gone."""
-        def quiet(node: str, source: str) -> bool:
-            return self.quiet_for(node, source) >= self.gone_after(node, source)
-
-        fresh = {node for node, source in self.reporters() if not quiet(node, source)}
-        return [(node, source) for node, source in self.reporters() if node not in fresh and quiet(node, source)]
+        quiet = [(node, source, self.quiet_for(node, source) >= self.gone_after(node, source))
+                 for node, source in self.reporters()]
+        fresh = {node for node, _, gone in quiet if not gone}
+        return [(node, source) for node, source, gone in quiet if gone and node not in fresh]
 
     def worst(self, node: str | None = None, source: str | None = None) -> int:
         levels = [s.level for s in self.statuses.values()

@@ -35,7 +35,6 @@ TEST_SCENARIOS = ("overtaken_left", "overtaking_right", "oncoming", "parking_lot
 # the holdout split: these seeds of every scenario, far from the train/test seeds (0-3). Its size
 # was fixed before any row was run on it, from the row-order intervals of the test split.
 HOLDOUT_SEEDS = (100, 101)
-SPLITS = ("train", "test", "holdout")
 
 
 @dataclass(frozen=True)
