@@ -16,9 +16,9 @@ setup(
         (f"share/{PACKAGE}/params", sorted(glob("params/*.yaml"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
     ],
-    package_data={PACKAGE: ["py.typed", "tracking/weights/*.pt", "tracking/weights/*.json",
-                            "tracking/weights/*.jsonl", "reid/weights/*.pt",
-                            "reid/weights/*.json", "reid/weights/*.jsonl"]},
+    package_data={PACKAGE: ["py.typed", "core/tracking/weights/*.pt", "core/tracking/weights/*.json",
+                            "core/tracking/weights/*.jsonl", "core/reid/weights/*.pt",
+                            "core/reid/weights/*.json", "core/reid/weights/*.jsonl"]},
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="surround_reid_ros maintainers",
@@ -30,9 +30,9 @@ setup(
         "console_scripts": [
             "surround-reid = surround_reid_ros.cli:main",
             # One executable per node type, for `ros2 run` / launch_ros on ROS installs.
-            "sensor_monitor = surround_reid_ros.nodes.sensor_monitor:main",
-            "camera_tracker = surround_reid_ros.nodes.camera_tracker:main",
-            "fusion = surround_reid_ros.nodes.fusion:main",
+            "sensor_monitor = surround_reid_ros.ros.nodes.sensor_monitor:main",
+            "camera_tracker = surround_reid_ros.ros.nodes.camera_tracker:main",
+            "fusion = surround_reid_ros.ros.nodes.fusion:main",
         ],
     },
 )

@@ -18,7 +18,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
-from surround_reid_ros.runtime.graph import executables, load_graph, network_threads
+from surround_reid_ros.ros.runtime.graph import executables, load_graph, network_threads
 
 
 def _nodes(context, *args, **kwargs):

@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from surround_reid_ros import __version__
-from surround_reid_ros.errors import UserError
-from surround_reid_ros.reid.weights import BASELINE as BASELINE_REID_WEIGHTS
-from surround_reid_ros.tracking.siamrpn_params import RANGES, TrackerParams
+from surround_reid_ros.core.errors import UserError
+from surround_reid_ros.core.reid.weights import BASELINE as BASELINE_REID_WEIGHTS
+from surround_reid_ros.core.tracking.siamrpn_params import RANGES, TrackerParams
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -83,7 +83,7 @@ _frame_rate = _number(float, above=0, most=1000)
 
 def _known_scenario(name: str) -> str:
     """A scenario of the simulator, or a one-line error that lists them (before any work starts)."""
-    from surround_reid_ros.simulation.world import SCENARIOS
+    from surround_reid_ros.lab.simulation.world import SCENARIOS
 
     if name not in SCENARIOS:
         raise UserError(f"unknown scenario {name!r} (known: {', '.join(SCENARIOS)})")
@@ -92,8 +92,8 @@ def _known_scenario(name: str) -> str:
 
 # -- subcommands ---------------------------------------------------------------
 def cmd_play(args: argparse.Namespace) -> int:
-    from surround_reid_ros.io.player import BagPlayer, PlayOptions
-    from surround_reid_ros.runtime.session import StopFlag, ros_context
+    from surround_reid_ros.ros.bags.player import BagPlayer, PlayOptions
+    from surround_reid_ros.ros.runtime.session import StopFlag, ros_context
 
     subscribers = {}
     for item in args.subscribers or []:
@@ -140,9 +140,9 @@ def _play_once_read(node: Any, bag: Path, options: Any, stop: Any) -> Any:
 
     import rclpy
 
-    from surround_reid_ros.io.player import BagPlayer
-    from surround_reid_ros.runtime.probe import GraphInputs
-    from surround_reid_ros.runtime.session import spinning
+    from surround_reid_ros.ros.bags.player import BagPlayer
+    from surround_reid_ros.ros.runtime.probe import GraphInputs
+    from surround_reid_ros.ros.runtime.session import spinning
 
     probe = rclpy.create_node("surround_reid_player_probe")
     try:
@@ -156,8 +156,8 @@ def _play_once_read(node: Any, bag: Path, options: Any, stop: Any) -> Any:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from surround_reid_ros.io.recorder import BagRecorder
-    from surround_reid_ros.runtime.session import StopFlag, ros_context
+    from surround_reid_ros.ros.bags.recorder import BagRecorder
+    from surround_reid_ros.ros.runtime.session import StopFlag, ros_context
 
     if not args.topics and not args.all:
         raise UserError("name the topics to record with --topics, or pass --all")
@@ -185,11 +185,11 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    from surround_reid_ros.nodes.registry import NODE_TYPES, resolve
-    from surround_reid_ros.paths import default_params_file
-    from surround_reid_ros.runtime.graph import load_graph, shared_parameter_conflicts
-    from surround_reid_ros.runtime.launcher import launch_in_process, launch_processes
-    from surround_reid_ros.runtime.session import StopFlag
+    from surround_reid_ros.core.paths import default_params_file
+    from surround_reid_ros.ros.nodes.registry import NODE_TYPES, resolve
+    from surround_reid_ros.ros.runtime.graph import load_graph, shared_parameter_conflicts
+    from surround_reid_ros.ros.runtime.launcher import launch_in_process, launch_processes
+    from surround_reid_ros.ros.runtime.session import StopFlag
 
     graph = load_graph(args.params or default_params_file())
     for entry in graph.nodes:  # a node type that does not load is said before any node starts
@@ -210,8 +210,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from surround_reid_ros.runtime.replay import replay_bag
-    from surround_reid_ros.runtime.session import StopFlag
+    from surround_reid_ros.ros.runtime.replay import replay_bag
+    from surround_reid_ros.ros.runtime.session import StopFlag
 
     stop = StopFlag()
     stop.install()
@@ -230,14 +230,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_node(args: argparse.Namespace) -> int:
-    from surround_reid_ros.runtime.launcher import run_single_node
+    from surround_reid_ros.ros.runtime.launcher import run_single_node
 
     return run_single_node(args.type, args.node_args)
 
 
 def cmd_status(args: argparse.Namespace) -> int:
-    from surround_reid_ros.runtime.session import StopFlag, ros_context
-    from surround_reid_ros.runtime.status import (
+    from surround_reid_ros.ros.runtime.session import StopFlag, ros_context
+    from surround_reid_ros.ros.runtime.status import (
         DISCOVERY_S,
         NOTHING_HEARD,
         check_json_path,
@@ -277,14 +277,14 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from surround_reid_ros.io.bag import summarize
+    from surround_reid_ros.ros.bags.bag import summarize
 
     print(summarize(args.bag).format())
     return 0
 
 
 def cmd_repair(args: argparse.Namespace) -> int:
-    from surround_reid_ros.io.repair import repair_bag
+    from surround_reid_ros.ros.bags.repair import repair_bag
 
     out = args.out or Path(f"{Path(args.bag).with_suffix('')}_repaired")
     print(f"repair: {repair_bag(args.bag, out).line()}", file=sys.stderr)
@@ -292,7 +292,7 @@ def cmd_repair(args: argparse.Namespace) -> int:
 
 
 def cmd_pattern_bag(args: argparse.Namespace) -> int:
-    from surround_reid_ros.io.pattern_bag import write_pattern_bag
+    from surround_reid_ros.ros.bags.pattern_bag import write_pattern_bag
 
     if Path(args.out).exists():
         raise UserError(f"{args.out} exists already")
@@ -303,7 +303,7 @@ def cmd_pattern_bag(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     if args.benchmark is not None:
-        from surround_reid_ros.simulation.benchmark import sequences, write_benchmark
+        from surround_reid_ros.lab.simulation.benchmark import sequences, write_benchmark
 
         only = args.only
         if only:
@@ -319,7 +319,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     _known_scenario(args.scenario)
     if Path(args.out).exists():
         raise UserError(f"{args.out} exists already")
-    from surround_reid_ros.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
     try:
         info = simulate_sequence(args.out, args.scenario, args.seed, args.duration, args.fps, args.size,
@@ -334,14 +334,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     import json
 
-    from surround_reid_ros.evaluation.metrics import evaluate
-    from surround_reid_ros.evaluation.report import format_metrics_table, format_switch_table, plot_results
-    from surround_reid_ros.evaluation.wheels import format_wheel_table, wheel_errors
+    from surround_reid_ros.lab.evaluation.metrics import evaluate
+    from surround_reid_ros.lab.evaluation.report import format_metrics_table, format_switch_table, plot_results
+    from surround_reid_ros.lab.evaluation.wheels import format_wheel_table, wheel_errors
 
     results = {}
     wheels = None
     if args.mot_gt or args.mot_pred:
-        from surround_reid_ros.evaluation.mot_files import read_mot_sequence
+        from surround_reid_ros.lab.evaluation.mot_files import read_mot_sequence
 
         if not (args.mot_gt and args.mot_pred):
             raise UserError("--mot-gt and --mot-pred go together")
@@ -353,7 +353,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     else:
         if args.run_bag is None:
             raise UserError("give RUN_BAG (or --mot-gt and --mot-pred)")
-        from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
+        from surround_reid_ros.lab.evaluation.from_bags import frames_for, read_bag_outputs
 
         outputs = read_bag_outputs(args.run_bag, args.gt, min_visibility=args.min_visibility)
         if outputs.passes > 1:
@@ -389,7 +389,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             print(format_switch_table(result))
     numbers = {k: r.to_dict() for k, r in results.items()}
     if args.run_bag is not None:
-        from surround_reid_ros.io.diagnostics import (
+        from surround_reid_ros.lab.evaluation.diagnostics import (
             format_inputs,
             format_memory,
             last_statuses,
@@ -425,10 +425,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_train_tracker(args: argparse.Namespace) -> int:
-    from surround_reid_ros.tracking.anchors import AnchorTarget
-    from surround_reid_ros.tracking.training.crops import build_crop_cache, load_crop_cache
-    from surround_reid_ros.tracking.training.pairs import PairConfig
-    from surround_reid_ros.tracking.training.train import TrainConfig, train
+    from surround_reid_ros.core.tracking.anchors import AnchorTarget
+    from surround_reid_ros.lab.training.tracker.crops import build_crop_cache, load_crop_cache
+    from surround_reid_ros.lab.training.tracker.pairs import PairConfig
+    from surround_reid_ros.lab.training.tracker.train import TrainConfig, train
 
     train_dir = args.benchmark / "train"
     bags = sorted(p for p in train_dir.iterdir() if (p / "metadata.yaml").exists()) if train_dir.is_dir() else []
@@ -458,9 +458,9 @@ def cmd_train_tracker(args: argparse.Namespace) -> int:
 
 
 def cmd_train_reid(args: argparse.Namespace) -> int:
-    from surround_reid_ros.reid.data import crops_folder, crops_for_split
-    from surround_reid_ros.reid.model import ReidConfig
-    from surround_reid_ros.reid.train import TrainConfig, train
+    from surround_reid_ros.core.reid.model import ReidConfig
+    from surround_reid_ros.lab.training.reid.data import crops_folder, crops_for_split
+    from surround_reid_ros.lab.training.reid.train import TrainConfig, train
 
     if args.mask_weight > 0 and args.drop != "attention":
         raise UserError(f"--mask-weight supervises the attention mask: it needs --drop attention, not {args.drop}")
@@ -482,15 +482,15 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
 
     import torch
 
-    from surround_reid_ros.evaluation.report import format_table, format_value
-    from surround_reid_ros.reid.data import crops_folder, crops_for_split
-    from surround_reid_ros.reid.evaluate import (
+    from surround_reid_ros.core.reid.extractor import load_reid_model
+    from surround_reid_ros.lab.evaluation.reid import (
         attention_on_vehicle,
         embed_crops,
         evaluate_features,
         paired_map_difference,
     )
-    from surround_reid_ros.reid.extractor import load_reid_model
+    from surround_reid_ros.lab.evaluation.report import format_table, format_value
+    from surround_reid_ros.lab.training.reid.data import crops_folder, crops_for_split
 
     torch.set_num_threads(args.threads)
     crops_base = args.crops or Path(f"runs/reid/crops_{args.split}")
@@ -535,8 +535,8 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
     if args.attention_strip:
         import numpy as np
 
-        from surround_reid_ros.io.images import write_image
-        from surround_reid_ros.reid.evaluate import attention_strip
+        from surround_reid_ros.lab.evaluation.reid import attention_strip
+        from surround_reid_ros.pipeline.images import write_image
 
         if not strips:
             raise UserError("--attention-strip: none of the weights has an attention map (drop attention)")
@@ -556,16 +556,16 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     import cv2
     import torch
 
-    from surround_reid_ros.evaluation.report import format_table
-    from surround_reid_ros.simulation.benchmark import simulate_hint
-    from surround_reid_ros.tracking.single_target import (
+    from surround_reid_ros.core.tracking.weights import load_tracker_model
+    from surround_reid_ros.lab.evaluation.report import format_table
+    from surround_reid_ros.lab.experiments.single_target import (
         opencv_factory,
         paired_auc_difference,
         score_tracker,
         siamrpn_factory,
         target_sequences,
     )
-    from surround_reid_ros.tracking.weights import load_tracker_model
+    from surround_reid_ros.lab.simulation.benchmark import simulate_hint
 
     for flag, value, field in (("--context-amount", args.context_amount, "context_amount"),
                                ("--penalty-k", args.penalty_k, "penalty_k"),
@@ -625,8 +625,8 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
 def cmd_ablate(args: argparse.Namespace) -> int:
     import torch
 
-    from surround_reid_ros.simulation.benchmark import simulate_hint
-    from surround_reid_ros.tracking.ablation import ablate_single_camera, siamrpn_tracker_factory
+    from surround_reid_ros.lab.experiments.tracker_ablation import ablate_single_camera, siamrpn_tracker_factory
+    from surround_reid_ros.lab.simulation.benchmark import simulate_hint
 
     split = args.split
     if args.tables != [1, 2] and args.study != "single-camera":
@@ -639,8 +639,8 @@ def cmd_ablate(args: argparse.Namespace) -> int:
         raise UserError(f"no {split} split under {args.benchmark}; {simulate_hint(args.benchmark, split)}")
     torch.set_num_threads(args.threads)
     if args.study == "single-camera":
-        from surround_reid_ros.evaluation import sweep
-        from surround_reid_ros.tracking.tuning import SCHEMA, WHAT
+        from surround_reid_ros.lab.experiments import sweep
+        from surround_reid_ros.lab.experiments.tracker_tuning import SCHEMA, WHAT
 
         base = sweep.parse_base(args.base or [], SCHEMA, WHAT)
         if args.weights is not None and not args.weights.is_file():
@@ -649,11 +649,11 @@ def cmd_ablate(args: argparse.Namespace) -> int:
                                    plot_path=args.plot, split=split, tables=tuple(sorted(set(args.tables))),
                                    jobs=args.jobs, threads=args.threads, base=base, cache=args.cache))
     else:
-        from surround_reid_ros.fusion.ablation import ablate_multi_camera
-        from surround_reid_ros.fusion.tuning import track_cache
-        from surround_reid_ros.geometry.rig import load_rig
-        from surround_reid_ros.reid.extractor import FeatureExtractor
-        from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
+        from surround_reid_ros.core.geometry.rig import load_rig
+        from surround_reid_ros.core.reid.extractor import FeatureExtractor
+        from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+        from surround_reid_ros.lab.experiments.fusion_ablation import ablate_multi_camera
+        from surround_reid_ros.lab.experiments.fusion_tuning import track_cache
 
         make = siamrpn_tracker_factory(args.weights)
         reid_weights = args.reid_weights or [None]
@@ -682,7 +682,10 @@ def cmd_ablate(args: argparse.Namespace) -> int:
 def cmd_tune_fusion(args: argparse.Namespace) -> int:
     import torch
 
-    from surround_reid_ros.fusion.tuning import (
+    from surround_reid_ros.core.geometry.rig import load_rig
+    from surround_reid_ros.core.reid.extractor import FeatureExtractor
+    from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+    from surround_reid_ros.lab.experiments.fusion_tuning import (
         SCHEMA,
         WHAT,
         make_variants,
@@ -690,10 +693,7 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
         track_cache,
         tune_fusion,
     )
-    from surround_reid_ros.geometry.rig import load_rig
-    from surround_reid_ros.reid.extractor import FeatureExtractor
-    from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
-    from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
+    from surround_reid_ros.lab.experiments.tracker_ablation import siamrpn_tracker_factory
 
     settings, base, extra = parse_sweep_arguments(args, SCHEMA, WHAT)
     variants = make_variants(settings, grid=args.grid, base=base, extra=extra)
@@ -713,8 +713,8 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
 
 
 def cmd_tune_tracker(args: argparse.Namespace) -> int:
-    from surround_reid_ros.fusion.tuning import select_sequences
-    from surround_reid_ros.tracking.tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
+    from surround_reid_ros.lab.experiments.fusion_tuning import select_sequences
+    from surround_reid_ros.lab.experiments.tracker_tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
 
     settings, base, extra = parse_sweep_arguments(args, SCHEMA, WHAT)
     variants = make_tracker_variants(settings, grid=args.grid, base=base, extra=extra)
@@ -732,7 +732,7 @@ def cmd_tune_tracker(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    from surround_reid_ros.evaluation.visualize import render_strip
+    from surround_reid_ros.lab.evaluation.visualize import render_strip
 
     path = render_strip(args.bag, args.out, source=args.source, moments=args.moments, boxes_bag=args.boxes)
     print(f"view: wrote {path}")
@@ -742,7 +742,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 def cmd_rig(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from surround_reid_ros.geometry.rig import Rig, write_rig_yaml_from_woodscape
+    from surround_reid_ros.core.geometry.rig import Rig, write_rig_yaml_from_woodscape
 
     if args.woodscape:
         if args.out is None:
@@ -762,7 +762,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
                             f"{what}") from None
         path = args.out
     else:
-        from surround_reid_ros.paths import params_dir
+        from surround_reid_ros.core.paths import params_dir
 
         path = args.rig or params_dir() / "rig_woodscape_1280x720.yaml"
     try:
@@ -783,7 +783,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.target == "simulate":
-        from surround_reid_ros.simulation.bench import bench_simulate
+        from surround_reid_ros.lab.experiments.bench_simulate import bench_simulate
 
         threads = 3 if args.threads is None else args.threads
         print(bench_simulate(_known_scenario(args.scenario), args.seconds, args.size, threads))
@@ -791,8 +791,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.target == "tracker":
         import torch
 
-        from surround_reid_ros.runtime.graph import usable_cpus
-        from surround_reid_ros.tracking.bench import bench_tracker
+        from surround_reid_ros.lab.experiments.bench_tracker import bench_tracker
+        from surround_reid_ros.ros.runtime.graph import usable_cpus
 
         threads = usable_cpus() if args.threads is None else args.threads
         devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
@@ -801,7 +801,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                                 max(1, threads if device == "cpu" else 1)))
         return 0
     if args.target == "graph":
-        from surround_reid_ros.runtime.bench_graph import bench_graph
+        from surround_reid_ros.lab.experiments.bench_graph import bench_graph
 
         bag = args.bag
         if bag is None:
@@ -821,7 +821,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from surround_reid_ros.demo import run_demo
+    from surround_reid_ros.lab.demo import run_demo
 
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise UserError(f"--out {args.out} is a file; the demo writes a folder")
@@ -832,7 +832,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def parse_sweep_arguments(args: argparse.Namespace, schema, what: str):
     """The ``--set`` settings, the ``--base`` assignment and the ``--variant`` assignments of
     ``add_sweep_arguments``, typed by ``schema`` (tune-fusion's or tune-tracker's)."""
-    from surround_reid_ros.evaluation import sweep
+    from surround_reid_ros.lab.experiments import sweep
 
     return ([sweep.parse_setting(t, schema, what) for t in args.set or []],
             sweep.parse_base(args.base or [], schema, what),

@@ -101,7 +101,7 @@ def background(tmp_path: Path) -> Iterator:
 @pytest.fixture(scope="session")
 def pattern_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 2 s, 3-camera, 30 fps bag in the topic contract (small images)."""
-    from surround_reid_ros.io.pattern_bag import write_pattern_bag
+    from surround_reid_ros.ros.bags.pattern_bag import write_pattern_bag
 
     path = tmp_path_factory.mktemp("bags") / "pattern"
     write_pattern_bag(path, duration_s=2.0, fps=30.0, size=(320, 240), seed=1)

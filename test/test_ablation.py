@@ -7,17 +7,17 @@ from pathlib import Path
 
 import pytest
 
-from surround_reid_ros.geometry.rig import load_rig
-from surround_reid_ros.simulation.sequence import simulate_sequence
-from surround_reid_ros.tracking.ablation import (
+from surround_reid_ros.core.geometry.rig import load_rig
+from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+from surround_reid_ros.lab.experiments.bytetrack import ByteTracker
+from surround_reid_ros.lab.experiments.tracker_ablation import (
     PAPER_TABLE2,
     ablate_single_camera,
     run_variant,
     siamrpn_tracker_factory,
     table_row,
 )
-from surround_reid_ros.tracking.bytetrack import ByteTracker
-from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
+from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
 
 def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
@@ -97,10 +97,10 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
 
 
 def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
-    from surround_reid_ros.fusion.ablation import ablate_multi_camera
-    from surround_reid_ros.fusion.tuning import TrackCache
-    from surround_reid_ros.reid.extractor import FeatureExtractor
-    from surround_reid_ros.reid.weights import BASELINE
+    from surround_reid_ros.core.reid.extractor import FeatureExtractor
+    from surround_reid_ros.core.reid.weights import BASELINE
+    from surround_reid_ros.lab.experiments.fusion_ablation import ablate_multi_camera
+    from surround_reid_ros.lab.experiments.fusion_tuning import TrackCache
 
     bag = tmp_path / "bench" / "test" / "crossing_tiny"
     simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)

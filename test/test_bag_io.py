@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from surround_reid_ros.errors import BagError
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import check_topics, iter_raw, open_reader, summarize
-from surround_reid_ros.io.pattern_bag import write_pattern_bag
-from surround_reid_ros.io.topics import CAMERAS, lookup
+from surround_reid_ros.core.errors import BagError
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import check_topics, iter_raw, open_reader, summarize
+from surround_reid_ros.ros.bags.pattern_bag import write_pattern_bag
+from surround_reid_ros.ros.topics import CAMERAS, lookup
 
 
 def test_pattern_bag_follows_the_topic_contract(pattern_bag: Path) -> None:

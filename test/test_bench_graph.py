@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from surround_reid_ros.runtime.bench_graph import bench_graph
+from surround_reid_ros.lab.experiments.bench_graph import bench_graph
 
 
 @pytest.fixture(scope="module")
 def tiny_bag(tmp_path_factory) -> Path:
-    from surround_reid_ros.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
     out = tmp_path_factory.mktemp("bench_graph") / "crossing"
     simulate_sequence(out, "crossing", seed=1, duration=0.5, progress=False)
@@ -21,8 +21,8 @@ def tiny_bag(tmp_path_factory) -> Path:
 
 
 def test_bench_graph_counts_times_and_weighs_both_layouts_run_alternately(tiny_bag: Path) -> None:
-    from surround_reid_ros.io.bag import open_reader
-    from surround_reid_ros.io.topics import CAMERAS, image_topic
+    from surround_reid_ros.ros.bags.bag import open_reader
+    from surround_reid_ros.ros.topics import CAMERAS, image_topic
 
     reader = open_reader(tiny_bag)
     try:
@@ -62,7 +62,7 @@ def test_bench_graph_counts_times_and_weighs_both_layouts_run_alternately(tiny_b
 
 
 def test_bench_graph_refuses_a_missing_bag_before_starting_a_graph(tmp_path: Path) -> None:
-    from surround_reid_ros.io.bag import BagError
+    from surround_reid_ros.ros.bags.bag import BagError
 
     with pytest.raises(BagError, match="does not exist"):
         bench_graph(tmp_path / "nothing", (0.5,))

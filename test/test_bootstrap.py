@@ -7,9 +7,9 @@ from dataclasses import fields
 
 import pytest
 
-from surround_reid_ros.evaluation.bootstrap import ic_difference_over_runs, paired_ic_difference, row_differences
-from surround_reid_ros.evaluation.metrics import Metrics
-from surround_reid_ros.evaluation.report import format_row_order
+from surround_reid_ros.lab.evaluation.bootstrap import ic_difference_over_runs, paired_ic_difference, row_differences
+from surround_reid_ros.lab.evaluation.metrics import Metrics
+from surround_reid_ros.lab.evaluation.report import format_row_order
 
 
 def scores(idsw: int, matches: int) -> Metrics:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from surround_reid_ros.tracking.camera_tracker import (
+from surround_reid_ros.core.tracking.camera_tracker import (
     COASTING,
     LOST,
     OCCLUDED,
@@ -281,7 +281,7 @@ def test_bad_detections_are_skipped_and_counted() -> None:
 
 
 def test_bytetrack_peer_keeps_ids_of_moving_boxes() -> None:
-    from surround_reid_ros.tracking.bytetrack import ByteTracker
+    from surround_reid_ros.lab.experiments.bytetrack import ByteTracker
 
     tracker = ByteTracker()
     ids_seen = []

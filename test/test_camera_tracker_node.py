@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
-from surround_reid_ros.io.topics import detections_topic, image_topic, tracklets_topic
-from surround_reid_ros.tracking.weights import SHIPPED
+from surround_reid_ros.core.tracking.weights import SHIPPED
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader
+from surround_reid_ros.ros.topics import detections_topic, image_topic, tracklets_topic
 
 BAD_IMAGES = (25, 27)  # the 26th and 28th of the 30 images
 
@@ -37,7 +37,7 @@ surround_reid_launch:
 def front_bag(tmp_path_factory) -> Path:
     """1 s of the crossing scenario, front camera only, one detection made NaN, and near the end
     one image emptied (zero bytes, which OpenCV refuses with an exception) and one garbled."""
-    from surround_reid_ros.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
     root = tmp_path_factory.mktemp("tracker_node")
     full = root / "full"
@@ -125,8 +125,8 @@ def test_tracking_step_parameters_reach_the_siamrpn_tracker() -> None:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from surround_reid_ros.errors import ParameterError
-    from surround_reid_ros.nodes.camera_tracker import CameraTrackerNode
+    from surround_reid_ros.core.errors import ParameterError
+    from surround_reid_ros.ros.nodes.camera_tracker import CameraTrackerNode
 
     rclpy.init()
     try:
@@ -144,9 +144,9 @@ def test_tracking_step_parameters_reach_the_siamrpn_tracker() -> None:
 
 def test_params_file_sets_the_tracking_step_the_offline_tables_use() -> None:
     """The shipped graph.yaml and TrackerParams (which ablate and eval-tracker default to) agree."""
-    from surround_reid_ros.paths import default_params_file
-    from surround_reid_ros.runtime.graph import load_params_yaml
-    from surround_reid_ros.tracking.siamrpn_params import TrackerParams
+    from surround_reid_ros.core.paths import default_params_file
+    from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
+    from surround_reid_ros.ros.runtime.graph import load_params_yaml
 
     data = load_params_yaml(default_params_file())
     default = TrackerParams()

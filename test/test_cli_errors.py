@@ -161,10 +161,10 @@ def test_bench_graph_bad_bag_or_layouts(pattern_bag: Path, tmp_path: Path) -> No
 
 
 def test_eval_memory_plot_needs_process_statuses(pattern_bag: Path, tmp_path: Path) -> None:
-    from surround_reid_ros.io import messages as msgs
-    from surround_reid_ros.io import typestore as ts
-    from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
-    from surround_reid_ros.io.topics import ground_truth_topic, tracklets_topic
+    from surround_reid_ros.ros.bags import messages as msgs
+    from surround_reid_ros.ros.bags import typestore as ts
+    from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader
+    from surround_reid_ros.ros.topics import ground_truth_topic, tracklets_topic
 
     reader = open_reader(pattern_bag)
     stamps = [msgs.stamp_ns(ts.deserialize(r.data, r.msgtype).header)
@@ -228,7 +228,7 @@ def test_bad_arguments_are_one_line_errors(argv: list[str], fragment: str, patte
     """In this process, through the command's own entry point: no traceback, a line that names the
     problem, a non-zero status, and nothing written."""
     from surround_reid_ros.cli import main
-    from surround_reid_ros.io.bag import BagWriter
+    from surround_reid_ros.ros.bags.bag import BagWriter
 
     (tmp_path / "rig.yaml").write_text("{not: yaml\n")
     with BagWriter(tmp_path / "empty") as empty:
@@ -257,8 +257,8 @@ def test_a_bag_info_piped_into_head_ends_quietly(pattern_bag: Path) -> None:
 def test_a_misspelt_parameter_is_named_with_the_one_meant(capfd: pytest.CaptureFixture[str]) -> None:
     from rclpy.parameter import Parameter
 
-    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.nodes.sensor_monitor import SensorMonitor
+    from surround_reid_ros.ros.runtime.session import ros_context
 
     with ros_context():
         node = SensorMonitor("sensor_monitor", parameter_overrides=[

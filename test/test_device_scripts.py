@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from surround_reid_ros.cli import build_parser
-from surround_reid_ros.simulation.benchmark import sequences
+from surround_reid_ros.lab.simulation.benchmark import sequences
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECK = ROOT / "tools" / "device_check.sh"

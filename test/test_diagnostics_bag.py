@@ -8,9 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import BagWriter
-from surround_reid_ros.io.diagnostics import (
+from surround_reid_ros.lab.evaluation.diagnostics import (
     format_inputs,
     format_memory,
     last_statuses,
@@ -18,7 +16,9 @@ from surround_reid_ros.io.diagnostics import (
     plot_memory,
     read_diagnostics,
 )
-from surround_reid_ros.io.messages import header
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import BagWriter
+from surround_reid_ros.ros.bags.messages import header
 
 T = ts.typestore().types
 DIAG = "diagnostic_msgs/msg/DiagnosticArray"

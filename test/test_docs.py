@@ -5,9 +5,9 @@ from pathlib import Path
 
 import pytest
 
-from surround_reid_ros.io.topics import CONTRACT
-from surround_reid_ros.nodes.base import BASE_PARAMETERS
-from surround_reid_ros.nodes.registry import NODE_TYPES, resolve
+from surround_reid_ros.ros.nodes.base import BASE_PARAMETERS
+from surround_reid_ros.ros.nodes.registry import NODE_TYPES, resolve
+from surround_reid_ros.ros.topics import CONTRACT
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()

@@ -8,11 +8,11 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
-from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
-from surround_reid_ros.evaluation.metrics import evaluate
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
-from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, tracklets_topic
+from surround_reid_ros.lab.evaluation.from_bags import frames_for, read_bag_outputs
+from surround_reid_ros.lab.evaluation.metrics import evaluate
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader
+from surround_reid_ros.ros.topics import GLOBAL_IDS_TOPIC, tracklets_topic
 
 
 def write_run_bag(gt_bag: Path, out: Path, switch_from: int | None = None,
@@ -135,7 +135,7 @@ def test_the_strip_of_a_looped_run_draws_its_first_pass(pattern_bag: Path, tmp_p
     import cv2
     import numpy as np
 
-    from surround_reid_ros.evaluation.visualize import render_strip
+    from surround_reid_ros.lab.evaluation.visualize import render_strip
 
     once, looped = tmp_path / "once", tmp_path / "looped"
     write_run_bag(pattern_bag, once)
@@ -181,8 +181,8 @@ def test_the_strip_shows_an_image_that_does_not_decode_as_a_grey_tile(pattern_ba
     import cv2
     import numpy as np
 
-    from surround_reid_ros.evaluation.visualize import render_strip
-    from surround_reid_ros.io.topics import image_topic
+    from surround_reid_ros.lab.evaluation.visualize import render_strip
+    from surround_reid_ros.ros.topics import image_topic
 
     plain = cv2.imread(str(render_strip(pattern_bag, tmp_path / "plain.png", source="gt", moments=1)))
     reader = open_reader(pattern_bag)
@@ -252,7 +252,7 @@ def test_a_looped_run_is_scored_on_its_first_pass_alone(pattern_bag: Path, tmp_p
 
 
 def test_a_stray_late_stamp_is_no_new_pass() -> None:
-    from surround_reid_ros.io.rewind import PassSplitter
+    from surround_reid_ros.pipeline.rewind import PassSplitter
 
     splitter = PassSplitter(1_000_000_000)
     stamps = [10, 11, 12, 8, 13, 14, 2, 3, 4, 1]  # s: a stray 4 s late, a new pass from 2 s, a stray at the end
@@ -268,7 +268,7 @@ def test_a_stray_late_stamp_is_no_new_pass() -> None:
 def test_a_stamp_far_ahead_or_a_few_late_ones_are_no_new_pass() -> None:
     """The audit: one stamp 60 s ahead made every later message 'back', a second pass, and eval
     dropped three quarters of a camera; two late stamps in a row started a pass too."""
-    from surround_reid_ros.io.rewind import PassSplitter
+    from surround_reid_ros.pipeline.rewind import PassSplitter
 
     ms = 1_000_000
     ahead = [k * 33 * ms for k in range(20)] + [60_000 * ms] + [k * 33 * ms for k in range(20, 40)]

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surround_reid_ros.evaluation import FrameData, evaluate, sort_frames
-from surround_reid_ros.evaluation.matching import iou_matrix, match_frame
-from surround_reid_ros.evaluation.metrics import max_identity_overlap
-from surround_reid_ros.evaluation.mot_files import read_mot_file, read_mot_sequence, write_mot_file
-from surround_reid_ros.evaluation.report import (
+from surround_reid_ros.lab.evaluation import FrameData, evaluate, sort_frames
+from surround_reid_ros.lab.evaluation.matching import iou_matrix, match_frame
+from surround_reid_ros.lab.evaluation.metrics import max_identity_overlap
+from surround_reid_ros.lab.evaluation.mot_files import read_mot_file, read_mot_sequence, write_mot_file
+from surround_reid_ros.lab.evaluation.report import (
     PAPER_COLUMNS,
     format_metrics_table,
     format_paper_table,
@@ -418,7 +418,7 @@ def test_plot_results_writes_a_png(tmp_path: Path) -> None:
 
 
 def test_metrics_of_two_sequences_add_up() -> None:
-    from surround_reid_ros.evaluation import FrameData, evaluate
+    from surround_reid_ros.lab.evaluation import FrameData, evaluate
 
     a = evaluate([FrameData.from_objects("front", 0, [(1, (0, 0, 10, 10))], [(7, (0, 0, 10, 10))]),
                   FrameData.from_objects("front", 1, [(1, (0, 0, 10, 10))], [(8, (0, 0, 10, 10))])], mode="local")

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surround_reid_ros.evaluation import FrameData, evaluate, sort_frames
-from surround_reid_ros.evaluation.metrics import Metrics
-from surround_reid_ros.evaluation.mot_files import read_mot_sequence, write_mot_file
+from surround_reid_ros.lab.evaluation import FrameData, evaluate, sort_frames
+from surround_reid_ros.lab.evaluation.metrics import Metrics
+from surround_reid_ros.lab.evaluation.mot_files import read_mot_sequence, write_mot_file
 
 mm = pytest.importorskip("motmetrics")
 

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from surround_reid_ros.fusion.engine import (
+from surround_reid_ros.core.fusion.engine import (
     COASTING,
     LOST,
     TENTATIVE,
@@ -18,8 +18,8 @@ from surround_reid_ros.fusion.engine import (
     OutOfOrder,
     TrackletInput,
 )
-from surround_reid_ros.fusion.gallery import Gallery, score_of_distance
-from surround_reid_ros.fusion.regions import (
+from surround_reid_ros.core.fusion.gallery import Gallery, score_of_distance
+from surround_reid_ros.core.fusion.regions import (
     RULE_FRONT_LEFT,
     RULE_FRONT_RIGHT,
     RULE_KNOWN,
@@ -29,8 +29,8 @@ from surround_reid_ros.fusion.regions import (
     RULE_SAME_CAMERA,
     regions_from_rig,
 )
-from surround_reid_ros.fusion.spatial import SpatialParams, compare, lift_wheels, mahalanobis_all, to_axle_centres
-from surround_reid_ros.geometry.rig import load_rig
+from surround_reid_ros.core.fusion.spatial import SpatialParams, compare, lift_wheels, mahalanobis_all, to_axle_centres
+from surround_reid_ros.core.geometry.rig import load_rig
 
 VISIBLE = 3
 
@@ -419,7 +419,7 @@ def test_vehicles_the_wheels_cannot_tell_apart_are_not_merged(rig) -> None:
 
 
 def test_a_candidate_without_wheels_needs_the_appearance_only_threshold(rig) -> None:
-    from surround_reid_ros.reid.extractor import FeatureExtractor
+    from surround_reid_ros.core.reid.extractor import FeatureExtractor
 
     rng = np.random.default_rng(0)
     image = (90 + rng.integers(0, 10, (720, 1280, 3))).astype(np.uint8)
@@ -442,7 +442,7 @@ def test_a_candidate_without_wheels_needs_the_appearance_only_threshold(rig) -> 
 
 
 def test_fusion_node_declares_every_engine_parameter() -> None:
-    from surround_reid_ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
 
     declared = {spec.name for spec in FusionNode.PARAMETERS}
     assert set(FusionParams.__dataclass_fields__) <= declared
@@ -450,10 +450,10 @@ def test_fusion_node_declares_every_engine_parameter() -> None:
 
 
 def test_merge_blocker_and_conflict_blockers_say_what_keeps_two_ids_of_one_vehicle(rig) -> None:
-    from surround_reid_ros.evaluation.metrics import evaluate
-    from surround_reid_ros.fusion.conflicts import conflict_blockers
-    from surround_reid_ros.fusion.engine import MERGE_BLOCKERS
-    from surround_reid_ros.fusion.offline import TrackedFrame, fuse
+    from surround_reid_ros.core.fusion.engine import MERGE_BLOCKERS
+    from surround_reid_ros.lab.evaluation.metrics import evaluate
+    from surround_reid_ros.lab.experiments.conflicts import conflict_blockers
+    from surround_reid_ros.lab.offline import TrackedFrame, fuse
 
     a, b = AHEAD_LEFT, ((8.0, 3.3), (5.5, 3.3))  # two vehicles the wheels cannot tell apart
     scene = {"left": [(1, a), (2, b)], "front": [(5, a), (6, b)]}
@@ -503,7 +503,7 @@ def test_markers_keep_their_ids_and_lifetimes_in_the_message_ranges() -> None:
 
     from builtin_interfaces.msg import Time
 
-    from surround_reid_ros.io.markers import vehicle_markers
+    from surround_reid_ros.ros.markers import vehicle_markers
 
     track = SimpleNamespace(global_id=7, local_id=2**31, ground_position=SimpleNamespace(x=3.0, y=4.0))
     header = SimpleNamespace(stamp=Time(sec=5))

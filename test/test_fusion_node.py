@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
-from surround_reid_ros.io import messages as msgs
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
-from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, ground_truth_topic, image_topic, tracklets_topic
-from surround_reid_ros.reid.weights import SHIPPED
+from surround_reid_ros.core.reid.weights import SHIPPED
+from surround_reid_ros.ros.bags import messages as msgs
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader
+from surround_reid_ros.ros.topics import CAMERAS, GLOBAL_IDS_TOPIC, ground_truth_topic, image_topic, tracklets_topic
 
 TRACKLETS = "surround_reid_msgs/msg/TrackletArray"
 SILENT_AFTER_NS = 600_000_000  # the right camera's tracklets stop after 0.6 s of the bag
@@ -43,7 +43,7 @@ surround_reid_launch:
 def tracklet_bag(tmp_path_factory) -> Path:
     """2 s of the crossing scenario: images and tracklets made from the ground truth (local id =
     object id + 100 x camera index); the right camera's tracklets stop early; one late left frame."""
-    from surround_reid_ros.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
     root = tmp_path_factory.mktemp("fusion_node")
     full = root / "full"

@@ -9,13 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surround_reid_ros.errors import UserError
-from surround_reid_ros.evaluation import sweep
-from surround_reid_ros.evaluation.metrics import evaluate
-from surround_reid_ros.fusion.engine import FusionEngine, FusionParams
-from surround_reid_ros.fusion.offline import FrameImage, fuse, track_bag
-from surround_reid_ros.fusion.spatial import SpatialParams
-from surround_reid_ros.fusion.tuning import (
+from surround_reid_ros.core.errors import UserError
+from surround_reid_ros.core.fusion.engine import FusionEngine, FusionParams
+from surround_reid_ros.core.fusion.spatial import SpatialParams
+from surround_reid_ros.core.geometry.rig import load_rig
+from surround_reid_ros.core.reid.extractor import FeatureExtractor
+from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+from surround_reid_ros.lab.evaluation.metrics import evaluate
+from surround_reid_ros.lab.experiments import sweep
+from surround_reid_ros.lab.experiments.fusion_tuning import (
     SCHEMA,
     WHAT,
     MemoisedFeatures,
@@ -24,11 +26,9 @@ from surround_reid_ros.fusion.tuning import (
     parse_setting,
     tune_fusion,
 )
-from surround_reid_ros.geometry.rig import load_rig
-from surround_reid_ros.reid.extractor import FeatureExtractor
-from surround_reid_ros.simulation.sequence import simulate_sequence
-from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
-from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
+from surround_reid_ros.lab.experiments.tracker_ablation import siamrpn_tracker_factory
+from surround_reid_ros.lab.offline import FrameImage, fuse, track_bag
+from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
 
 def test_settings_take_the_fields_types_and_unknown_or_bad_ones_are_user_errors() -> None:
@@ -157,9 +157,9 @@ def test_frame_image_names_its_frame_and_decodes(tmp_path: Path) -> None:
 
 
 def test_switches_are_binned_by_the_vehicles_distance_from_the_car() -> None:
-    from surround_reid_ros.evaluation.metrics import SwitchEvent
-    from surround_reid_ros.evaluation.tables import FrameData
-    from surround_reid_ros.fusion.tuning import switch_ranges
+    from surround_reid_ros.lab.evaluation.metrics import SwitchEvent
+    from surround_reid_ros.lab.evaluation.tables import FrameData
+    from surround_reid_ros.lab.experiments.fusion_tuning import switch_ranges
 
     rig = load_rig((1280, 720))
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surround_reid_ros.geometry import FisheyeCamera, FisheyeIntrinsics
-from surround_reid_ros.geometry.fisheye import matrix_to_quaternion_xyzw, quaternion_xyzw_to_matrix
-from surround_reid_ros.geometry.rig import Rig, write_rig_yaml_from_woodscape
-from surround_reid_ros.paths import params_dir
+from surround_reid_ros.core.geometry import FisheyeCamera, FisheyeIntrinsics
+from surround_reid_ros.core.geometry.fisheye import matrix_to_quaternion_xyzw, quaternion_xyzw_to_matrix
+from surround_reid_ros.core.geometry.rig import Rig, write_rig_yaml_from_woodscape
+from surround_reid_ros.core.paths import params_dir
 
 CALIB = Path(__file__).parent / "data" / "woodscape_calib"
 FILES = sorted(CALIB.glob("*.json"))
@@ -154,8 +154,8 @@ def test_intrinsics_reject_a_non_increasing_lens() -> None:
 def test_a_lens_scaled_with_its_image_projects_the_full_size_pixels_scaled() -> None:
     """A stream resized on the way: the rig's lens scaled to the image puts every point at the
     full-size pixel scaled (pixel centres: (x + 0.5) s - 0.5), and back; a crop is no scaling."""
-    from surround_reid_ros.geometry.fisheye import image_scale
-    from surround_reid_ros.geometry.rig import load_rig
+    from surround_reid_ros.core.geometry.fisheye import image_scale
+    from surround_reid_ros.core.geometry.rig import load_rig
 
     rig = load_rig((1280, 720))
     points = np.array([[8.0, 1.0, 0.0], [3.0, 4.0, 0.5], [-2.0, 5.0, 0.0], [1.0, -4.0, 0.2]])
@@ -179,8 +179,8 @@ def test_a_rig_file_whose_numbers_make_no_camera_is_refused(tmp_path) -> None:
     """A zero quaternion or an aspect of 0 made every ground point NaN, without a word."""
     import yaml
 
-    from surround_reid_ros.geometry.rig import Rig
-    from surround_reid_ros.paths import params_dir
+    from surround_reid_ros.core.geometry.rig import Rig
+    from surround_reid_ros.core.paths import params_dir
 
     shipped = yaml.safe_load((params_dir() / "rig_woodscape_1280x720.yaml").read_text())
     for key, value, said in (("quaternion_xyzw", [0, 0, 0, 0], "is no rotation"), ("aspect_ratio", 0.0, "not positive"),
@@ -196,7 +196,7 @@ def test_a_rig_file_whose_numbers_make_no_camera_is_refused(tmp_path) -> None:
 def test_matrix_to_quaternion_round_trips_half_turns_and_any_rotation() -> None:
     """The audit: a half turn about (1, -1, 0) came back as one about (1, 1, 0): the signs came
     from the off-diagonal differences, all 0 at w = 0."""
-    from surround_reid_ros.geometry.fisheye import matrix_to_quaternion_xyzw, quaternion_xyzw_to_matrix
+    from surround_reid_ros.core.geometry.fisheye import matrix_to_quaternion_xyzw, quaternion_xyzw_to_matrix
 
     rng = np.random.default_rng(4)
     axes = [np.array(a, float) / np.linalg.norm(a) for a in ((1, -1, 0), (0, 1, -1), (1, -2, 3), (1, 0, 0),

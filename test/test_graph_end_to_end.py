@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from conftest import TRACKERS_AND_FUSION, run_cli
-from surround_reid_ros.evaluation.from_bags import frames_for, read_bag_outputs
-from surround_reid_ros.evaluation.metrics import evaluate
-from surround_reid_ros.io.topics import (
+from surround_reid_ros.lab.evaluation.from_bags import frames_for, read_bag_outputs
+from surround_reid_ros.lab.evaluation.metrics import evaluate
+from surround_reid_ros.ros.topics import (
     CAMERAS,
     DIAGNOSTICS_TOPIC,
     GLOBAL_IDS_TOPIC,
@@ -26,7 +26,7 @@ from surround_reid_ros.io.topics import (
 
 @pytest.fixture(scope="module")
 def crossing_bag(tmp_path_factory) -> Path:
-    from surround_reid_ros.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
     out = tmp_path_factory.mktemp("e2e") / "crossing"
     simulate_sequence(out, "crossing", seed=1, duration=1.5, progress=False)
@@ -64,7 +64,7 @@ def test_graph_gives_one_global_id_per_vehicle(crossing_bag: Path, tmp_path: Pat
     assert overall.handover_accuracy > 0.4, overall  # vehicles keep their id from one camera to the next
     assert overall.ic > 0.5, {c: m.ic for c, m in result.per_camera.items()}
     # the graph's memory over the run, from the nodes' process statuses: one process, four nodes
-    from surround_reid_ros.io.diagnostics import memory_over_time, read_diagnostics
+    from surround_reid_ros.lab.evaluation.diagnostics import memory_over_time, read_diagnostics
 
     (series,) = memory_over_time(read_diagnostics(tmp_path / "out")).values()
     assert series.pid == launch.popen.pid and len(series.nodes) == 4
@@ -89,12 +89,12 @@ def test_graph_gives_one_global_id_per_vehicle(crossing_bag: Path, tmp_path: Pat
 def _offline_global_ids(bag: Path) -> list:
     import torch
 
-    from surround_reid_ros.fusion.engine import FusionEngine, FusionParams
-    from surround_reid_ros.fusion.offline import fuse, track_bag
-    from surround_reid_ros.geometry.rig import load_rig
-    from surround_reid_ros.reid.extractor import FeatureExtractor
-    from surround_reid_ros.tracking.ablation import siamrpn_tracker_factory
-    from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
+    from surround_reid_ros.core.fusion.engine import FusionEngine, FusionParams
+    from surround_reid_ros.core.geometry.rig import load_rig
+    from surround_reid_ros.core.reid.extractor import FeatureExtractor
+    from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+    from surround_reid_ros.lab.experiments.tracker_ablation import siamrpn_tracker_factory
+    from surround_reid_ros.lab.offline import fuse, track_bag
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # as the graph's nodes

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from surround_reid_ros.io.images import decode_image
+from surround_reid_ros.pipeline.images import decode_image
 
 
 def test_a_jpeg_decodes_and_bad_buffers_are_no_image() -> None:
@@ -24,7 +24,7 @@ def test_a_jpeg_decodes_and_bad_buffers_are_no_image() -> None:
 
 
 def test_the_size_of_an_image_is_read_from_its_header() -> None:
-    from surround_reid_ros.io.images import image_size
+    from surround_reid_ros.pipeline.images import image_size
 
     for w, h in ((1280, 720), (320, 180), (1, 1), (3840, 2160)):
         image = np.zeros((h, w, 3), np.uint8)
@@ -51,7 +51,7 @@ def test_cut_or_zero_sized_headers_give_no_size_and_exif_orientation_does_not_tu
     boxes of the same frame, say 1280x720."""
     import struct
 
-    from surround_reid_ros.io.images import decode_image, image_size
+    from surround_reid_ros.pipeline.images import decode_image, image_size
 
     image = np.zeros((720, 1280, 3), np.uint8)
     image[:10, :20] = 255  # a mark in the top-left corner, to see which way the pixels lie

@@ -88,8 +88,8 @@ def test_ros_launch_file_matches_the_launcher(tmp_path: Path) -> None:
     that the processes it would start are the ones `launch --processes` starts."""
     import py_compile
 
-    from surround_reid_ros.paths import default_params_file, share_dir
-    from surround_reid_ros.runtime.graph import executables, load_graph
+    from surround_reid_ros.core.paths import default_params_file, share_dir
+    from surround_reid_ros.ros.runtime.graph import executables, load_graph
 
     py_compile.compile(str(share_dir() / "launch" / "surround_reid.launch.py"), doraise=True,
                        cfile=str(tmp_path / "launch.pyc"))
@@ -108,8 +108,8 @@ def test_one_process_per_node_shares_the_cpus_among_the_network_nodes(tmp_path: 
     """Every network node's default of 2 torch threads, each in its own process, oversubscribes
     a small machine; `launch --processes` and the ROS launch file give them a share instead,
     unless the params file sets their threads."""
-    from surround_reid_ros.paths import default_params_file
-    from surround_reid_ros.runtime.graph import load_graph, network_threads
+    from surround_reid_ros.core.paths import default_params_file
+    from surround_reid_ros.ros.runtime.graph import load_graph, network_threads
 
     graph = load_graph(default_params_file())
     networks = ["/surround_reid/tracker_front", "/surround_reid/tracker_left", "/surround_reid/tracker_right",
@@ -133,7 +133,7 @@ def test_the_registry_knows_which_nodes_run_a_network_without_loading_them() -> 
     import subprocess
     import sys
 
-    from surround_reid_ros.nodes.registry import NETWORK_NODE_TYPES, NODE_TYPES, RIG_NODE_TYPES, resolve
+    from surround_reid_ros.ros.nodes.registry import NETWORK_NODE_TYPES, NODE_TYPES, RIG_NODE_TYPES, resolve
 
     for name in NODE_TYPES:
         has_threads = any(spec.name == "threads" for spec in resolve(name).PARAMETERS)
@@ -141,10 +141,10 @@ def test_the_registry_knows_which_nodes_run_a_network_without_loading_them() -> 
         rig = [spec for spec in resolve(name).PARAMETERS if spec.name == "rig_file"]
         assert (name in RIG_NODE_TYPES) == bool(rig) and all(spec.default == "" for spec in rig), name
     script = ("import sys\n"
-              "from surround_reid_ros.paths import default_params_file\n"
-              "from surround_reid_ros.runtime.graph import executables, load_graph, network_threads, "
+              "from surround_reid_ros.core.paths import default_params_file\n"
+              "from surround_reid_ros.ros.runtime.graph import executables, load_graph, network_threads, "
               "shared_parameter_conflicts\n"
-              "import surround_reid_ros.runtime.launcher\n"
+              "import surround_reid_ros.ros.runtime.launcher\n"
               "graph = load_graph(default_params_file())\n"
               "executables(graph)\n"
               "assert shared_parameter_conflicts(graph) == []\n"
@@ -156,7 +156,7 @@ def test_the_registry_knows_which_nodes_run_a_network_without_loading_them() -> 
 
 
 def test_a_node_process_takes_its_share_over_the_params_files_default(background) -> None:
-    from surround_reid_ros.runtime.graph import usable_cpus
+    from surround_reid_ros.ros.runtime.graph import usable_cpus
 
     launch = background("launch", "launch", "--processes")
     launch.wait_for("graph up")
@@ -233,8 +233,8 @@ def test_nodes_that_must_share_the_rig_are_warned_of_when_they_do_not(tmp_path: 
     """The fusion projects with its rig_file, the sensor monitor checks camera_info against its
     own: given two different rigs, launch says so before it starts (one line naming both); a
     wildcard section gives every node that does not set its own."""
-    from surround_reid_ros.paths import default_params_file
-    from surround_reid_ros.runtime.graph import load_graph, shared_parameter_conflicts
+    from surround_reid_ros.core.paths import default_params_file
+    from surround_reid_ros.ros.runtime.graph import load_graph, shared_parameter_conflicts
 
     shipped = default_params_file().read_text()
     assert shared_parameter_conflicts(load_graph(default_params_file())) == []
@@ -260,9 +260,9 @@ def test_nodes_that_must_share_the_rig_are_warned_of_when_they_do_not(tmp_path: 
 def test_params_files_of_the_wrong_shape_are_one_error(tmp_path: Path) -> None:
     """A list where a mapping of parameters belongs, a namespace that is a number: before, a
     traceback out of the launcher."""
-    from surround_reid_ros.errors import ParameterError
-    from surround_reid_ros.paths import default_params_file
-    from surround_reid_ros.runtime.graph import load_graph
+    from surround_reid_ros.core.errors import ParameterError
+    from surround_reid_ros.core.paths import default_params_file
+    from surround_reid_ros.ros.runtime.graph import load_graph
 
     shipped = default_params_file().read_text()
     cases = ((shipped + "/**:\n  ros__parameters: [a, b]\n", "section '/**': 'ros__parameters' must be a mapping"),
@@ -287,7 +287,7 @@ def test_params_files_are_read_as_rcl_reads_them(tmp_path: Path) -> None:
     from rclpy.context import Context
     from rclpy.node import Node
 
-    from surround_reid_ros.runtime.graph import load_params_yaml
+    from surround_reid_ros.ros.runtime.graph import load_params_yaml
 
     files = {
         "dup.yaml": "/ns/a:\n  ros__parameters:\n    x: 1\n    deep: {p: 5}\n"
@@ -331,7 +331,7 @@ def test_params_files_are_read_as_rcl_reads_them(tmp_path: Path) -> None:
 
 def test_the_launch_section_may_come_in_parts(tmp_path: Path) -> None:
     """The launcher's own section, split in two (rcl applies both): the second adds a node."""
-    from surround_reid_ros.runtime.graph import load_graph
+    from surround_reid_ros.ros.runtime.graph import load_graph
 
     path = tmp_path / "graph.yaml"
     path.write_text("surround_reid_launch:\n  ros__parameters:\n    namespace: /t\n    nodes: [sensor_monitor]\n"
@@ -344,8 +344,8 @@ def test_the_launch_section_may_come_in_parts(tmp_path: Path) -> None:
 
 STUCK_NODE = """
 import time
-from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
-from surround_reid_ros.runtime.session import ros_context
+from surround_reid_ros.ros.nodes.sensor_monitor import SensorMonitor
+from surround_reid_ros.ros.runtime.session import ros_context
 with ros_context():
     monitor = SensorMonitor("stuck_monitor", namespace="/test")
     print("up", flush=True)
@@ -395,8 +395,8 @@ def test_params_files_that_rcl_refuses_are_one_error_before_any_node_starts(tmp_
     import rclpy
     from rclpy.context import Context
 
-    from surround_reid_ros.errors import ParameterError
-    from surround_reid_ros.runtime.graph import load_params_yaml
+    from surround_reid_ros.core.errors import ParameterError
+    from surround_reid_ros.ros.runtime.graph import load_params_yaml
 
     cases = {"1:\n  ros__parameters: {x: 2}\n": "'1' is no node or namespace name",
              "/ns/sensor-monitor:\n  ros__parameters: {x: 2}\n": "'sensor-monitor' is no node",

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surround_reid_ros.runtime.memory import MIB, PeakMemory, mib, process_memory, process_name, process_tree
+from surround_reid_ros.ros.runtime.memory import MIB, PeakMemory, mib, process_memory, process_name, process_tree
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="needs Linux /proc")
 

@@ -9,10 +9,10 @@ import pytest
 from mcap_ros2.reader import read_ros2_messages
 from rclpy.serialization import deserialize_message, serialize_message
 
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
-from surround_reid_ros.io.qos import message_class
-from surround_reid_ros.paths import msg_dirs
+from surround_reid_ros.core.paths import msg_dirs
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader
+from surround_reid_ros.ros.qos import message_class
 
 MSG_NAMES = sorted(p.stem for p in msg_dirs()[-1].glob("*.msg"))
 

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 import pytest
 
-from surround_reid_ros.tracking.weights import SHIPPED
+from surround_reid_ros.core.tracking.weights import SHIPPED
 
 S = 1_000_000_000
 
@@ -67,13 +67,13 @@ def test_stopping_works_off_the_frames_the_nodes_hold(capsys: pytest.CaptureFixt
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import GlobalTrackArray, TrackletArray
-    from surround_reid_ros.io.messages import stamp_ns
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, tracklets_topic
-    from surround_reid_ros.nodes.camera_tracker import CameraTrackerNode
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime import launcher
-    from surround_reid_ros.runtime.session import StopFlag, ros_context
+    from surround_reid_ros.ros.bags.messages import stamp_ns
+    from surround_reid_ros.ros.nodes.camera_tracker import CameraTrackerNode
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime import launcher
+    from surround_reid_ros.ros.runtime.session import StopFlag, ros_context
+    from surround_reid_ros.ros.topics import GLOBAL_IDS_TOPIC, tracklets_topic
 
     if not SHIPPED.exists():
         pytest.fail(f"the package must ship tracker weights at {SHIPPED}")
@@ -144,12 +144,12 @@ def test_a_restarted_tracker_does_not_pass_its_old_ids_to_new_vehicles() -> None
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import GlobalTrackArray
-    from surround_reid_ros.io.messages import stamp_ns
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, tracklets_topic
-    from surround_reid_ros.nodes.camera_tracker import CameraTrackerNode
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.bags.messages import stamp_ns
+    from surround_reid_ros.ros.nodes.camera_tracker import CameraTrackerNode
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.topics import GLOBAL_IDS_TOPIC, tracklets_topic
 
     if not SHIPPED.exists():
         pytest.fail(f"the package must ship tracker weights at {SHIPPED}")
@@ -204,10 +204,10 @@ def test_a_restarted_tracker_does_not_pass_its_old_ids_to_new_vehicles() -> None
 def test_a_restarted_fusion_node_can_start_its_global_ids_above_its_earlier_runs() -> None:
     from rclpy.parameter import Parameter
 
-    from surround_reid_ros.errors import ParameterError
-    from surround_reid_ros.fusion.engine import TRACKED, TrackletInput
-    from surround_reid_ros.nodes.fusion import FusionNode, clock_first_id
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.core.errors import ParameterError
+    from surround_reid_ros.core.fusion.engine import TRACKED, TrackletInput
+    from surround_reid_ros.ros.nodes.fusion import FusionNode, clock_first_id
+    from surround_reid_ros.ros.runtime.session import ros_context
 
     def fusion(name: str, first: int) -> FusionNode:
         return FusionNode(name, namespace="/surround_reid", parameter_overrides=[
@@ -237,11 +237,11 @@ def test_stopping_fuses_a_new_pass_one_camera_had_begun_and_drops_a_stray_stamp(
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import GlobalTrackArray
-    from surround_reid_ros.io.messages import stamp_ns
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.bags.messages import stamp_ns
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.topics import GLOBAL_IDS_TOPIC
 
     frame = S // 10
     with ros_context():
@@ -290,11 +290,11 @@ def test_a_frame_stamped_far_ahead_or_unset_is_dropped_not_taken_for_a_restart()
     from sensor_msgs.msg import CompressedImage
 
     from surround_reid_msgs.msg import DetectionArray, TrackletArray
-    from surround_reid_ros.io.messages import stamp_ns
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import detections_topic, image_topic, tracklets_topic
-    from surround_reid_ros.nodes.camera_tracker import CameraTrackerNode
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.bags.messages import stamp_ns
+    from surround_reid_ros.ros.nodes.camera_tracker import CameraTrackerNode
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.topics import detections_topic, image_topic, tracklets_topic
 
     if not SHIPPED.exists():
         pytest.fail(f"the package must ship tracker weights at {SHIPPED}")
@@ -352,9 +352,9 @@ def test_the_fusion_trusts_the_topic_not_the_camera_field_and_bounds_its_images(
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import CompressedImage
 
-    from surround_reid_ros.nodes.base import BadMessage
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.nodes.base import BadMessage
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.runtime.session import ros_context
 
     with ros_context():
         fusion = FusionNode("fusion", namespace="/surround_reid",
@@ -394,11 +394,11 @@ def test_a_stopping_node_waits_for_its_upstream_graph_nodes_in_other_processes()
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import TrackletArray
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import tracklets_topic
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime import launcher
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime import launcher
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.topics import tracklets_topic
 
     with ros_context():
         fusion = FusionNode("fusion", namespace="/surround_reid",
@@ -438,11 +438,11 @@ def test_a_stop_that_runs_out_of_time_names_the_upstream_node_it_waited_for() ->
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import TrackletArray
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import tracklets_topic
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime import launcher
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime import launcher
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.topics import tracklets_topic
 
     with ros_context():
         fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[
@@ -478,11 +478,11 @@ def test_images_resized_from_the_rigs_are_scaled_to_it_and_other_sizes_turn_the_
     from visualization_msgs.msg import Marker, MarkerArray
 
     from surround_reid_msgs.msg import GlobalTrackArray, Tracklet, WheelKeypoint
-    from surround_reid_ros.geometry.rig import load_rig
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import GLOBAL_IDS_TOPIC, MARKERS_TOPIC
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.core.geometry.rig import load_rig
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.topics import GLOBAL_IDS_TOPIC, MARKERS_TOPIC
 
     rig = load_rig((1280, 720))
     where = {"front": [6.0, 0.0, 0.0], "left": [0.0, 4.0, 0.0], "right": [0.0, -4.0, 0.0]}  # metres from the ego
@@ -572,10 +572,10 @@ def test_a_second_graph_on_the_same_domain_and_namespace_is_a_warning_that_names
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import TrackletArray
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import tracklets_topic
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.topics import tracklets_topic
 
     topic = tracklets_topic("left")
     with ros_context():
@@ -624,10 +624,10 @@ def test_a_publisher_dds_cannot_match_with_an_input_is_a_warning_not_a_silent_ca
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import TrackletArray
-    from surround_reid_ros.io.qos import sensor_qos
-    from surround_reid_ros.io.topics import image_topic, tracklets_topic
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.qos import sensor_qos
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.topics import image_topic, tracklets_topic
 
     tracklets, images = tracklets_topic("left"), image_topic("right")
     with ros_context():
@@ -679,10 +679,10 @@ def test_a_camera_silent_past_stall_error_timeout_is_an_error_and_counted_proble
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import TrackletArray
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import tracklets_topic
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.topics import tracklets_topic
 
     topic = tracklets_topic("left")
     with ros_context():
@@ -723,8 +723,8 @@ def test_frames_fused_without_their_image_are_a_warning() -> None:
     them above no_image_warn_share within problem_window_s is a WARN that says how many."""
     from rclpy.parameter import Parameter
 
-    from surround_reid_ros.nodes.fusion import FusionNode
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.nodes.fusion import FusionNode
+    from surround_reid_ros.ros.runtime.session import ros_context
 
     with ros_context():
         fusion = FusionNode("fusion", namespace="/surround_reid", parameter_overrides=[

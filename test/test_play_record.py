@@ -11,8 +11,8 @@ import pytest
 from mcap_ros2.reader import read_ros2_messages
 
 from conftest import run_cli
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import iter_raw, open_reader, summarize
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import iter_raw, open_reader, summarize
 
 S0 = 1_700_000_000_000_000_000  # a bag's start, ns
 
@@ -119,7 +119,7 @@ def test_record_stopped_by_sigterm_reads_back_completely(pattern_bag: Path, tmp_
 
 
 def test_loop_and_record_all(tmp_path: Path, background) -> None:
-    from surround_reid_ros.io.pattern_bag import write_pattern_bag
+    from surround_reid_ros.ros.bags.pattern_bag import write_pattern_bag
 
     bag = tmp_path / "short"
     write_pattern_bag(bag, duration_s=0.3, size=(160, 120), cameras=("front",))
@@ -152,10 +152,10 @@ def _play_against_an_echo(bag: Path, *play_args: str, skip_step: int | None = No
     import rclpy
     from sensor_msgs.msg import CompressedImage
 
-    from surround_reid_ros.io.messages import stamp_ns
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import CAMERAS, image_topic
-    from surround_reid_ros.runtime.session import ros_context, spinning
+    from surround_reid_ros.ros.bags.messages import stamp_ns
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime.session import ros_context, spinning
+    from surround_reid_ros.ros.topics import CAMERAS, image_topic
 
     seen: list[tuple[str, int]] = []
     waiting: dict[int, int] = {}  # stamp -> answers not sent yet
@@ -230,7 +230,7 @@ def test_play_in_lockstep_waits_for_a_dropped_frame_about_as_long_as_the_graph_t
 
 
 def test_the_lockstep_wait_follows_the_graphs_pace() -> None:
-    from surround_reid_ros.io.player import ADAPT_AFTER, answer_wait_s
+    from surround_reid_ros.ros.bags.player import ADAPT_AFTER, answer_wait_s
 
     assert answer_wait_s([0.05] * (ADAPT_AFTER - 1), 10.0) == 10.0  # too few answers to judge by
     assert answer_wait_s([0.05] * ADAPT_AFTER, 10.0) == 1.0  # a fast graph: the 1 s floor
@@ -251,7 +251,7 @@ def test_play_in_lockstep_says_when_the_answers_carry_other_stamps(pattern_bag: 
 
 
 def test_play_lockstep_refuses_what_it_cannot_pace(pattern_bag: Path) -> None:
-    from surround_reid_ros.io.topics import image_topic
+    from surround_reid_ros.ros.topics import image_topic
 
     play = run_cli("play", pattern_bag, "--lockstep", image_topic("front"), "--quiet")
     assert play.returncode == 2 and "is one of the topics replayed" in play.stderr, play.stderr
@@ -288,9 +288,9 @@ def test_a_recorder_killed_outright_leaves_a_bag_repair_recovers(pattern_bag: Pa
 
 
 def test_repair_keeps_the_whole_messages_of_a_cut_bag(pattern_bag: Path, tmp_path: Path) -> None:
-    from surround_reid_ros.errors import BagError
-    from surround_reid_ros.io.bag import BagWriter
-    from surround_reid_ros.io.repair import repair_bag
+    from surround_reid_ros.core.errors import BagError
+    from surround_reid_ros.ros.bags.bag import BagWriter
+    from surround_reid_ros.ros.bags.repair import repair_bag
 
     # a bag written in chunks (as the recorder does), then cut in the middle of its data
     whole = tmp_path / "whole"
@@ -328,8 +328,8 @@ def test_another_packages_type_is_repaired_whole_and_left_out_of_play(pattern_ba
     whole play was refused); named with --topics, it is a one-line error."""
     import struct
 
-    from surround_reid_ros.io.bag import BagWriter
-    from surround_reid_ros.io.repair import repair_bag
+    from surround_reid_ros.ros.bags.bag import BagWriter
+    from surround_reid_ros.ros.bags.repair import repair_bag
 
     reader = open_reader(pattern_bag)
     raws = [r for r in iter_raw(reader) if r.topic.startswith("/cameras/front/")][:40]
@@ -377,8 +377,8 @@ def test_repair_of_a_bag_cut_anywhere_keeps_what_is_whole_or_says_why_not(tmp_pa
 
     from mcap.writer import CompressionType, Writer
 
-    from surround_reid_ros.errors import BagError
-    from surround_reid_ros.io.repair import repair_bag
+    from surround_reid_ros.core.errors import BagError
+    from surround_reid_ros.ros.bags.repair import repair_bag
 
     whole = tmp_path / "whole.mcap"
     with whole.open("wb") as f:
@@ -418,7 +418,7 @@ def test_bags_of_other_tools_and_schemas_that_do_not_parse_are_said_so(tmp_path:
 
     from mcap.writer import Writer
 
-    from surround_reid_ros.io.repair import repair_bag
+    from surround_reid_ros.ros.bags.repair import repair_bag
 
     def bag(path: Path, schemas: list[tuple[str, str, bytes]]) -> Path:
         with path.open("wb") as f:
@@ -455,7 +455,7 @@ def test_topics_no_publisher_can_have_are_left_out_of_play_and_repair(tmp_path: 
 
     from mcap.writer import Writer
 
-    from surround_reid_ros.io.repair import repair_bag
+    from surround_reid_ros.ros.bags.repair import repair_bag
 
     path = tmp_path / "odd.mcap"
     with path.open("wb") as f:
@@ -514,7 +514,7 @@ def test_messages_not_in_cdr_are_left_out_of_play_and_repair(tmp_path: Path) -> 
 
     from mcap.writer import Writer
 
-    from surround_reid_ros.io.repair import repair_bag
+    from surround_reid_ros.ros.bags.repair import repair_bag
 
     path = tmp_path / "json.mcap"
     with path.open("wb") as f:
@@ -542,10 +542,10 @@ def test_a_topic_recorded_transient_local_is_played_so(tmp_path: Path, backgroun
     from rclpy.serialization import serialize_message
     from rclpy.time import Time
 
-    from surround_reid_ros.geometry.rig import load_rig
-    from surround_reid_ros.io.bag import BagWriter
-    from surround_reid_ros.io.qos import from_bag_qos, to_bag_qos
-    from surround_reid_ros.io.tf import rig_transforms, tf_static_qos
+    from surround_reid_ros.core.geometry.rig import load_rig
+    from surround_reid_ros.ros.bags.bag import BagWriter
+    from surround_reid_ros.ros.qos import from_bag_qos, to_bag_qos
+    from surround_reid_ros.ros.tf import rig_transforms, tf_static_qos
 
     source = tmp_path / "tf"
     with BagWriter(source) as bag:

@@ -12,10 +12,10 @@ def test_graph_inputs_names_readers_and_the_graphs_own_publishers() -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
     from surround_reid_msgs.msg import TrackletArray
-    from surround_reid_ros.io.qos import reliable_qos
-    from surround_reid_ros.io.topics import DIAGNOSTICS_TOPIC
-    from surround_reid_ros.runtime.probe import GraphInputs
-    from surround_reid_ros.runtime.session import ros_context, spinning
+    from surround_reid_ros.ros.qos import reliable_qos
+    from surround_reid_ros.ros.runtime.probe import GraphInputs
+    from surround_reid_ros.ros.runtime.session import ros_context, spinning
+    from surround_reid_ros.ros.topics import DIAGNOSTICS_TOPIC
 
     own, fed = "/surround_reid/front/tracklets", "/surround_reid/left/tracklets"
     with ros_context():

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import torch
 
-from surround_reid_ros.errors import UserError
-from surround_reid_ros.reid.data import PKSampler, load_reid_crops, preprocess_crop
-from surround_reid_ros.reid.evaluate import evaluate_distances, evaluate_features, select_queries
-from surround_reid_ros.reid.extractor import FeatureExtractor
-from surround_reid_ros.reid.losses import batch_hard_triplet, smoothed_cross_entropy
-from surround_reid_ros.reid.model import BDBNet, ReidConfig, adl_drop_mask
-from surround_reid_ros.reid.weights import BASELINE, SHIPPED
+from surround_reid_ros.core.errors import UserError
+from surround_reid_ros.core.reid.extractor import FeatureExtractor
+from surround_reid_ros.core.reid.model import BDBNet, ReidConfig, adl_drop_mask
+from surround_reid_ros.core.reid.weights import BASELINE, SHIPPED
+from surround_reid_ros.lab.evaluation.reid import evaluate_distances, evaluate_features, select_queries
+from surround_reid_ros.lab.training.reid.data import PKSampler, load_reid_crops, preprocess_crop
+from surround_reid_ros.lab.training.reid.losses import batch_hard_triplet, smoothed_cross_entropy
 
 
 @pytest.fixture(autouse=True)
@@ -151,7 +151,7 @@ def test_query_selection_and_feature_evaluation() -> None:
 
 
 def test_paired_map_difference_draws_whole_sequences() -> None:
-    from surround_reid_ros.reid.evaluate import ReidScores, paired_map_difference
+    from surround_reid_ros.lab.evaluation.reid import ReidScores, paired_map_difference
 
     scored = np.arange(6)
     sequences = np.array([0, 0, 0, 1, 1, 1])
@@ -168,7 +168,7 @@ def test_paired_map_difference_draws_whole_sequences() -> None:
 
 
 def test_attention_on_vehicle_share() -> None:
-    from surround_reid_ros.reid.evaluate import attention_on_vehicle
+    from surround_reid_ros.lab.evaluation.reid import attention_on_vehicle
 
     class Looks(torch.nn.Module):  # an "attention network" that looks at the left half only
         def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -250,7 +250,7 @@ def _tiny_cache(path: Path, identities: int = 6, per_id: int = 4, size: int = 64
 
 
 def test_train_saves_half_weights_and_resumes(tmp_path: Path) -> None:
-    from surround_reid_ros.reid.train import TrainConfig, load_weights, train
+    from surround_reid_ros.lab.training.reid.train import TrainConfig, load_weights, train
 
     cache = _tiny_cache(tmp_path)
     assert len(load_reid_crops(cache)) == 24
@@ -273,7 +273,7 @@ def test_train_saves_half_weights_and_resumes(tmp_path: Path) -> None:
 
 
 def test_train_with_vehicle_masks_teaches_the_attention_where_the_vehicle_is(tmp_path: Path) -> None:
-    from surround_reid_ros.reid.train import TrainConfig, train
+    from surround_reid_ros.lab.training.reid.train import TrainConfig, train
 
     cache = _tiny_cache(tmp_path)
     cfg = TrainConfig(model=ReidConfig(light_width="0.5", drop="attention", size=64), p=3, k=4, iterations=60,
@@ -293,8 +293,8 @@ def test_train_with_vehicle_masks_teaches_the_attention_where_the_vehicle_is(tmp
     weights = train(cache, tmp_path / "run", cfg, device="cpu", progress=False)
     log = [json.loads(line) for line in (tmp_path / "run" / "train_log.jsonl").read_text().splitlines()]
     assert log[-1]["mask"] < 0.8 * log[0]["mask"]
-    from surround_reid_ros.reid.data import to_tensor_batch
-    from surround_reid_ros.reid.train import load_weights
+    from surround_reid_ros.lab.training.reid.data import to_tensor_batch
+    from surround_reid_ros.lab.training.reid.train import load_weights
 
     model = load_weights(weights)
     mirrored = np.ascontiguousarray(np.asarray(images[:1])[:, :, ::-1])  # the vehicle now on the right
@@ -304,8 +304,8 @@ def test_train_with_vehicle_masks_teaches_the_attention_where_the_vehicle_is(tmp
 
 
 def test_crops_from_a_simulated_bag(tmp_path: Path) -> None:
-    from surround_reid_ros.reid.data import build_reid_crops, crops_for_split
-    from surround_reid_ros.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.training.reid.data import build_reid_crops, crops_for_split
 
     bag = tmp_path / "train" / "seq"
     simulate_sequence(bag, "parking_lot", seed=3, duration=0.1, size=(640, 360), progress=False, threads=1)
@@ -336,8 +336,8 @@ def test_vehicle_masks_drawn_again_match_the_recorded_boxes(tmp_path: Path) -> N
     """The simulator's second drawing of a bag's frames gives each crop its own vehicle: the mask
     fills the crop's picture to its four edges (the ground-truth box is the tight box of the
     vehicle's visible pixels) and is empty on the padding."""
-    from surround_reid_ros.reid.data import PAD_VALUE, build_reid_crops, crops_for_split
-    from surround_reid_ros.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.training.reid.data import PAD_VALUE, build_reid_crops, crops_for_split
 
     bag = tmp_path / "train" / "seq"
     simulate_sequence(bag, "parking_lot", seed=3, duration=0.1, size=(640, 360), progress=False, threads=1)
@@ -368,7 +368,7 @@ def test_vehicle_masks_drawn_again_match_the_recorded_boxes(tmp_path: Path) -> N
 
 
 def test_augment_moves_the_mask_with_the_crop_and_draws_the_same_numbers() -> None:
-    from surround_reid_ros.reid.data import AugmentConfig, augment
+    from surround_reid_ros.lab.training.reid.data import AugmentConfig, augment
 
     crop = np.full((32, 32, 3), 114, np.uint8)
     crop[8:24, 2:14] = (0, 0, 255)  # the vehicle: a red block on the left
@@ -390,7 +390,7 @@ def test_augment_moves_the_mask_with_the_crop_and_draws_the_same_numbers() -> No
 
 
 def test_attention_mask_loss_prefers_the_vehicle() -> None:
-    from surround_reid_ros.reid.losses import attention_mask_loss
+    from surround_reid_ros.lab.training.reid.losses import attention_mask_loss
 
     masks = torch.zeros(2, 64, 64)
     masks[:, 16:48, 8:40] = 1
@@ -437,7 +437,7 @@ def test_eval_reid_pairs_the_difference_and_says_where_attention_looks(tmp_path:
 
 def test_crop_folders_per_size_and_cli_default() -> None:
     from surround_reid_ros.cli import build_parser
-    from surround_reid_ros.reid.data import CROP_SIZE, crops_folder
+    from surround_reid_ros.lab.training.reid.data import CROP_SIZE, crops_folder
 
     assert crops_folder(Path("runs/reid/crops_train"), CROP_SIZE) == Path("runs/reid/crops_train")
     assert crops_folder(Path("runs/reid/crops_train"), 128) == Path("runs/reid/crops_train_128")

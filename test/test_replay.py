@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from conftest import TRACKERS_AND_FUSION, run_cli
-from surround_reid_ros.io import messages as msgs
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader
-from surround_reid_ros.io.topics import CAMERAS, GLOBAL_IDS_TOPIC, MARKERS_TOPIC, image_topic, tracklets_topic
+from surround_reid_ros.ros.bags import messages as msgs
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader
+from surround_reid_ros.ros.topics import CAMERAS, GLOBAL_IDS_TOPIC, MARKERS_TOPIC, image_topic, tracklets_topic
 
 TRACKLETS = "surround_reid_msgs/msg/TrackletArray"
 RECORDED_ID = 999  # the local id of the tracklets a bag recorded with everything already holds
@@ -20,7 +20,7 @@ RECORDED_ID = 999  # the local id of the tracklets a bag recorded with everythin
 
 @pytest.fixture(scope="module")
 def short_bag(tmp_path_factory) -> Path:
-    from surround_reid_ros.simulation.sequence import simulate_sequence
+    from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
     out = tmp_path_factory.mktemp("replay") / "crossing"
     simulate_sequence(out, "crossing", seed=1, duration=0.5, progress=False)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from surround_reid_ros.io.rewind import RewindDetector, Verdict
+from surround_reid_ros.pipeline.rewind import RewindDetector, Verdict
 
 S = 1_000_000_000
 FRAME = S // 30
@@ -93,7 +93,7 @@ def test_a_source_that_stopped_settles_a_rewind_or_a_stray() -> None:
 
 
 def test_rewinding_sync_pairs_both_passes_of_a_looped_bag() -> None:
-    from surround_reid_ros.io.rewind import RewindingSync
+    from surround_reid_ros.pipeline.rewind import RewindingSync
 
     sync = RewindingSync(("image", "detections"), queue_size=10, threshold_ns=S, silent_s=2.0)
     emitted, restarts_at = [], []

@@ -13,10 +13,10 @@ import pytest
 from rclpy.parameter import Parameter
 
 from conftest import run_cli
-from surround_reid_ros.errors import ParameterError
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import BagWriter, iter_raw, open_reader, summarize
-from surround_reid_ros.io.topics import CAMERAS, camera_info_topic, detections_topic, image_topic
+from surround_reid_ros.core.errors import ParameterError
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader, summarize
+from surround_reid_ros.ros.topics import CAMERAS, camera_info_topic, detections_topic, image_topic
 
 GRAPH = """
 surround_reid_launch:
@@ -130,7 +130,7 @@ def test_monitor_reports_faults_and_follows_sim_time(pattern_bag: Path, tmp_path
 def test_wrong_parameter_type_is_a_parameter_error() -> None:
     import rclpy
 
-    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
+    from surround_reid_ros.ros.nodes.sensor_monitor import SensorMonitor
 
     rclpy.init()
     try:
@@ -152,9 +152,9 @@ def test_a_camera_info_that_disagrees_with_the_rig_is_a_warning() -> None:
     model) is said, with how many pixels; the rig's own calibration as camera_info is not."""
     from rclpy.parameter import Parameter
 
-    from surround_reid_ros.geometry.rig import load_rig
-    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.core.geometry.rig import load_rig
+    from surround_reid_ros.ros.nodes.sensor_monitor import SensorMonitor
+    from surround_reid_ros.ros.runtime.session import ros_context
 
     rig = load_rig((1280, 720))
     with ros_context():
@@ -205,11 +205,11 @@ def test_the_rigs_camera_poses_are_on_tf_static_for_a_late_subscriber() -> None:
     import rclpy
     from tf2_msgs.msg import TFMessage
 
-    from surround_reid_ros.geometry.fisheye import quaternion_xyzw_to_matrix
-    from surround_reid_ros.geometry.rig import load_rig
-    from surround_reid_ros.io.tf import tf_static_qos
-    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.core.geometry.fisheye import quaternion_xyzw_to_matrix
+    from surround_reid_ros.core.geometry.rig import load_rig
+    from surround_reid_ros.ros.nodes.sensor_monitor import SensorMonitor
+    from surround_reid_ros.ros.runtime.session import ros_context
+    from surround_reid_ros.ros.tf import tf_static_qos
 
     rig = load_rig((1280, 720))
     got: list = []
@@ -245,8 +245,8 @@ def test_the_rigs_camera_poses_are_on_tf_static_for_a_late_subscriber() -> None:
 def test_tf_static_can_be_switched_off() -> None:
     from rclpy.parameter import Parameter
 
-    from surround_reid_ros.nodes.sensor_monitor import SensorMonitor
-    from surround_reid_ros.runtime.session import ros_context
+    from surround_reid_ros.ros.nodes.sensor_monitor import SensorMonitor
+    from surround_reid_ros.ros.runtime.session import ros_context
 
     with ros_context():
         monitor = SensorMonitor("sensor_monitor", namespace="/tf_test",

@@ -9,18 +9,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surround_reid_ros.geometry.rig import Rig, load_rig
-from surround_reid_ros.io import typestore as ts
-from surround_reid_ros.io.bag import iter_raw, open_reader
-from surround_reid_ros.paths import params_dir, repo_root
-from surround_reid_ros.simulation.benchmark import sequences
-from surround_reid_ros.simulation.detector import DetectorParams, SimulatedDetector
-from surround_reid_ros.simulation.ground_truth import VIS_VISIBLE, ObjectTruth, TruthExtractor, WheelPoint
-from surround_reid_ros.simulation.lighting import Lighting
-from surround_reid_ros.simulation.raster import FisheyeRasterizer, SceneObject
-from surround_reid_ros.simulation.sequence import simulate_sequence
-from surround_reid_ros.simulation.vehicles import BodyType, VehicleAppearance, VehicleStyle
-from surround_reid_ros.simulation.world import SCENARIOS, make_world, rot_z
+from surround_reid_ros.core.geometry.rig import Rig, load_rig
+from surround_reid_ros.core.paths import params_dir, repo_root
+from surround_reid_ros.lab.simulation.benchmark import sequences
+from surround_reid_ros.lab.simulation.detector import DetectorParams, SimulatedDetector
+from surround_reid_ros.lab.simulation.ground_truth import VIS_VISIBLE, ObjectTruth, TruthExtractor, WheelPoint
+from surround_reid_ros.lab.simulation.lighting import Lighting
+from surround_reid_ros.lab.simulation.raster import FisheyeRasterizer, SceneObject
+from surround_reid_ros.lab.simulation.sequence import simulate_sequence
+from surround_reid_ros.lab.simulation.vehicles import BodyType, VehicleAppearance, VehicleStyle
+from surround_reid_ros.lab.simulation.world import SCENARIOS, make_world, rot_z
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import iter_raw, open_reader
 
 RIG = Rig.from_yaml(params_dir() / "rig_woodscape_1280x720.yaml")
 
@@ -248,7 +248,7 @@ def test_no_camera_sees_through_the_ego_body() -> None:
     """A pixel left visible must not look through the car's own body: faces are culled from
     behind, so an open shell once let the mirror cameras see the road (and vehicles) on the far
     side of the car through the missing greenhouse, 15 % of their image."""
-    from surround_reid_ros.simulation.sequence import CameraPipeline
+    from surround_reid_ros.lab.simulation.sequence import CameraPipeline
 
     world = make_world("crossing", seed=1, duration=0.2)
     for index, name in enumerate(("front", "left", "right")):

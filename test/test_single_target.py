@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from surround_reid_ros.simulation.sequence import simulate_sequence
-from surround_reid_ros.tracking.single_target import (
+from surround_reid_ros.core.tracking.weights import SHIPPED, load_tracker_model
+from surround_reid_ros.lab.experiments.single_target import (
     THRESHOLDS,
     SingleTargetScore,
     TargetSequence,
@@ -21,7 +21,7 @@ from surround_reid_ros.tracking.single_target import (
     success_auc,
     target_sequences,
 )
-from surround_reid_ros.tracking.weights import SHIPPED, load_tracker_model
+from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
 
 def moving_box_sequence(name: str, frames: int = 30, step: float = 3.0, hidden: tuple[int, ...] = ()) -> TargetSequence:

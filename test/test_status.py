@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from surround_reid_ros.errors import UserError
-from surround_reid_ros.runtime.status import GraphStatus, LiveStatus, check_json_path, format_status
+from surround_reid_ros.core.errors import UserError
+from surround_reid_ros.ros.runtime.status import GraphStatus, LiveStatus, check_json_path, format_status
 
 
 def _status(name: str, level: int, message: str, source: str, **values: str) -> LiveStatus:

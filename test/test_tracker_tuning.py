@@ -9,12 +9,12 @@ import pytest
 from test_cli_errors import assert_one_line_error
 
 from conftest import run_cli
-from surround_reid_ros.errors import UserError
-from surround_reid_ros.evaluation import sweep
-from surround_reid_ros.simulation.sequence import simulate_sequence
-from surround_reid_ros.tracking.ablation import run_variant_per_sequence, siamrpn_tracker_factory
-from surround_reid_ros.tracking.camera_tracker import CameraTrackerParams
-from surround_reid_ros.tracking.tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
+from surround_reid_ros.core.errors import UserError
+from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+from surround_reid_ros.lab.experiments import sweep
+from surround_reid_ros.lab.experiments.tracker_ablation import run_variant_per_sequence, siamrpn_tracker_factory
+from surround_reid_ros.lab.experiments.tracker_tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
+from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
 
 def parse(text: str):
@@ -109,7 +109,7 @@ def test_tune_tracker_bad_setting_or_benchmark(tmp_path: Path) -> None:
 
 def test_measured_settings_are_read_from_the_score_cache_and_remade_when_anything_changes(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from surround_reid_ros.tracking import ablation
+    from surround_reid_ros.lab.experiments import tracker_ablation as ablation
 
     bag = tmp_path / "bench" / "train" / "crossing_tiny"
     simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)
@@ -158,9 +158,10 @@ def test_measured_settings_are_read_from_the_score_cache_and_remade_when_anythin
 
 
 def test_the_source_digest_changes_with_an_edit_of_the_library_and_not_of_a_front_end(tmp_path: Path) -> None:
-    from surround_reid_ros.io.cache import source_digest
+    from surround_reid_ros.lab.cache import source_digest
 
-    for name in ("tracking/a.py", "nodes/fusion.py", "cli.py", "runtime/launcher.py", "runtime/provenance.py"):
+    for name in ("core/tracking/a.py", "ros/nodes/fusion.py", "cli.py", "ros/runtime/launcher.py",
+                 "lab/training/provenance.py"):
         (tmp_path / "pkg" / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / "pkg" / name).write_text("x = 1\n")
 
@@ -169,23 +170,23 @@ def test_the_source_digest_changes_with_an_edit_of_the_library_and_not_of_a_fron
         source_digest.cache_clear()
         return source_digest(tmp_path / "pkg")
 
-    before = digest_after("tracking/a.py", "x = 1\n")
-    assert digest_after("tracking/a.py", "x = 2\n") != before  # the library: made again
-    assert digest_after("tracking/a.py", "x = 1\n") == before
-    assert digest_after("runtime/provenance.py", "x = 2\n") != before  # not a front end
-    digest_after("runtime/provenance.py", "x = 1\n")
-    for front_end in ("cli.py", "nodes/fusion.py", "runtime/launcher.py"):
+    before = digest_after("core/tracking/a.py", "x = 1\n")
+    assert digest_after("core/tracking/a.py", "x = 2\n") != before  # the library: made again
+    assert digest_after("core/tracking/a.py", "x = 1\n") == before
+    assert digest_after("lab/training/provenance.py", "x = 2\n") != before  # not a front end
+    digest_after("lab/training/provenance.py", "x = 1\n")
+    for front_end in ("cli.py", "ros/nodes/fusion.py", "ros/runtime/launcher.py"):
         assert digest_after(front_end, "x = 3\n") == before, front_end
     (tmp_path / "pkg" / "notes.txt").write_text("not code")
-    assert digest_after("tracking/a.py", "x = 1\n") == before
+    assert digest_after("core/tracking/a.py", "x = 1\n") == before
     source_digest.cache_clear()
 
 
 def test_the_library_never_imports_a_front_end() -> None:
-    """What keeps an edit of a front end out of the caches' keys honest (``io.cache.FRONT_ENDS``)."""
+    """What keeps an edit of a front end out of the caches' keys honest (``lab.cache.FRONT_ENDS``)."""
     import re
 
-    from surround_reid_ros.io.cache import FRONT_ENDS, PACKAGE_ROOT
+    from surround_reid_ros.lab.cache import FRONT_ENDS, PACKAGE_ROOT
 
     modules = [f.removesuffix(".py").removesuffix("/").replace("/", ".") for f in FRONT_ENDS]
     pattern = re.compile(r"surround_reid_ros\.(" + "|".join(re.escape(m) for m in modules) + r")\b"

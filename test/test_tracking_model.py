@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from surround_reid_ros.tracking.anchors import (
+from surround_reid_ros.core.tracking.anchors import (
     SCORE_SIZE,
     AnchorTarget,
     anchor_grid,
@@ -14,9 +14,9 @@ from surround_reid_ros.tracking.anchors import (
     decode,
     encode,
 )
-from surround_reid_ros.tracking.backbone import LightBackbone, ResNet50Backbone
-from surround_reid_ros.tracking.head import xcorr_depthwise
-from surround_reid_ros.tracking.model import ModelConfig, SiamRPNPP
+from surround_reid_ros.core.tracking.backbone import LightBackbone, ResNet50Backbone
+from surround_reid_ros.core.tracking.head import xcorr_depthwise
+from surround_reid_ros.core.tracking.model import ModelConfig, SiamRPNPP
 
 
 def test_anchor_shapes_and_grid() -> None:
@@ -80,7 +80,7 @@ def test_unknown_backbone() -> None:
 
 
 def test_crop_square_centres_and_pads_with_the_mean() -> None:
-    from surround_reid_ros.tracking.siamrpn_tracker import crop_square
+    from surround_reid_ros.core.tracking.siamrpn_tracker import crop_square
 
     image = np.zeros((100, 200, 3), np.uint8)
     image[40:60, 90:110] = 255  # a white square centred at (99.5, 49.5)
@@ -95,8 +95,8 @@ def test_crop_square_centres_and_pads_with_the_mean() -> None:
 
 def test_tracking_step_follows_the_score_map() -> None:
     """With a score map peaked at an offset, the tracker moves the box there (no learning involved)."""
-    from surround_reid_ros.tracking.anchors import anchor_grid
-    from surround_reid_ros.tracking.siamrpn_tracker import SiamRPNTracker, TrackState
+    from surround_reid_ros.core.tracking.anchors import anchor_grid
+    from surround_reid_ros.core.tracking.siamrpn_tracker import SiamRPNTracker, TrackState
 
     class Oracle(SiamRPNPP):
         """Scores the anchor 3 cells right and 2 cells down, regressing to the anchor itself."""
@@ -122,7 +122,7 @@ def test_tracking_step_follows_the_score_map() -> None:
 def test_folding_batch_norm_keeps_the_function() -> None:
     import copy
 
-    from surround_reid_ros.tracking.model import fold_batchnorm
+    from surround_reid_ros.core.tracking.model import fold_batchnorm
 
     torch.manual_seed(0)
     model = SiamRPNPP(ModelConfig()).eval()
@@ -141,7 +141,7 @@ def test_folding_batch_norm_keeps_the_function() -> None:
 
 
 def test_bench_tracker_reports_every_stage_and_the_memory_batched_against_the_loop() -> None:
-    from surround_reid_ros.tracking.bench import STAGES, bench_tracker
+    from surround_reid_ros.lab.experiments.bench_tracker import STAGES, bench_tracker
 
     text = bench_tracker(("light",), (1, 3), frames=1, device="cpu", threads=1)
     lines = text.splitlines()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from surround_reid_ros.tracking.quality import (
+from surround_reid_ros.core.tracking.quality import (
     OcclusionCounter,
     TemplateUpdateGate,
     box_iou,

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import torch
 
-from surround_reid_ros.tracking.anchors import AnchorTarget, anchor_grid
-from surround_reid_ros.tracking.model import ModelConfig
-from surround_reid_ros.tracking.training.crops import CROP, load_crop_cache
-from surround_reid_ros.tracking.training.pairs import PairConfig, PairSampler
-from surround_reid_ros.tracking.training.train import TrainConfig, load_weights, train
+from surround_reid_ros.core.tracking.anchors import AnchorTarget, anchor_grid
+from surround_reid_ros.core.tracking.model import ModelConfig
+from surround_reid_ros.lab.training.tracker.crops import CROP, load_crop_cache
+from surround_reid_ros.lab.training.tracker.pairs import PairConfig, PairSampler
+from surround_reid_ros.lab.training.tracker.train import TrainConfig, load_weights, train
 
 
 def _tiny_cache(tmp: Path, tracks: int = 3, frames: int = 4) -> Path:

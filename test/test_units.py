@@ -7,14 +7,14 @@ from pathlib import Path
 import pytest
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-from surround_reid_ros.errors import ParameterError
-from surround_reid_ros.io.qos import adapted_subscription_qos, from_bag_qos, reliable_qos, sensor_qos, to_bag_qos
-from surround_reid_ros.io.stamp_sync import ExactStampSync
-from surround_reid_ros.io.topics import CONTRACT, camera_of, lookup
-from surround_reid_ros.nodes.input_stats import InputStats
-from surround_reid_ros.nodes.parameters import ParamSpec
-from surround_reid_ros.paths import default_params_file
-from surround_reid_ros.runtime.graph import load_graph
+from surround_reid_ros.core.errors import ParameterError
+from surround_reid_ros.core.paths import default_params_file
+from surround_reid_ros.pipeline.stamp_sync import ExactStampSync
+from surround_reid_ros.ros.nodes.input_stats import InputStats
+from surround_reid_ros.ros.nodes.parameters import ParamSpec
+from surround_reid_ros.ros.qos import adapted_subscription_qos, from_bag_qos, reliable_qos, sensor_qos, to_bag_qos
+from surround_reid_ros.ros.runtime.graph import load_graph
+from surround_reid_ros.ros.topics import CONTRACT, camera_of, lookup
 
 
 def test_stamp_sync_pairs_equal_stamps_and_discards_stale_ones() -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from test_camera_tracker import IMAGE, ScriptedTargets
 
-from surround_reid_ros.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
-from surround_reid_ros.tracking.wheel_filter import (
+from surround_reid_ros.core.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
+from surround_reid_ros.core.tracking.wheel_filter import (
     VIS_OUTSIDE,
     VIS_UNKNOWN,
     VIS_VISIBLE,

@@ -1,5 +1,0 @@
-"""Camera geometry: the ray-based fisheye model and the surround-view rig."""
-
-from surround_reid_ros.geometry.fisheye import FisheyeCamera, FisheyeIntrinsics
-
-__all__ = ["FisheyeCamera", "FisheyeIntrinsics"]

@@ -1,1 +1,0 @@
-"""Bags, topics and messages: everything that moves data in and out of the graph."""
