@@ -10,8 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from surround_reid_ros.core.boxes import iou_matrix
+from surround_reid_ros.core.text import format_value
 from surround_reid_ros.lab.evaluation import FrameData, evaluate, sort_frames
-from surround_reid_ros.lab.evaluation.matching import iou_matrix, match_frame
+from surround_reid_ros.lab.evaluation.matching import match_frame
 from surround_reid_ros.lab.evaluation.metrics import max_identity_overlap
 from surround_reid_ros.lab.evaluation.mot_files import read_mot_file, read_mot_sequence, write_mot_file
 from surround_reid_ros.lab.evaluation.report import (
@@ -19,7 +21,6 @@ from surround_reid_ros.lab.evaluation.report import (
     format_metrics_table,
     format_paper_table,
     format_switch_table,
-    format_value,
     paper_row,
     plot_results,
 )

@@ -13,9 +13,10 @@ import torch
 from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.reid.extractor import FeatureExtractor
 from surround_reid_ros.core.reid.model import BDBNet, ReidConfig, adl_drop_mask
+from surround_reid_ros.core.reid.preprocess import preprocess_crop
 from surround_reid_ros.core.reid.weights import BASELINE, SHIPPED
 from surround_reid_ros.lab.evaluation.reid import evaluate_distances, evaluate_features, select_queries
-from surround_reid_ros.lab.training.reid.data import PKSampler, load_reid_crops, preprocess_crop
+from surround_reid_ros.lab.training.reid.data import PKSampler, load_reid_crops
 from surround_reid_ros.lab.training.reid.losses import batch_hard_triplet, smoothed_cross_entropy
 
 
@@ -250,7 +251,8 @@ def _tiny_cache(path: Path, identities: int = 6, per_id: int = 4, size: int = 64
 
 
 def test_train_saves_half_weights_and_resumes(tmp_path: Path) -> None:
-    from surround_reid_ros.lab.training.reid.train import TrainConfig, load_weights, train
+    from surround_reid_ros.core.reid.weights import load_reid_model
+    from surround_reid_ros.lab.training.reid.train import TrainConfig, train
 
     cache = _tiny_cache(tmp_path)
     assert len(load_reid_crops(cache)) == 24
@@ -268,7 +270,7 @@ def test_train_saves_half_weights_and_resumes(tmp_path: Path) -> None:
     cfg.iterations = 4
     train(cache, out, cfg, device="cpu", progress=False)  # resumes at step 3
     assert [json.loads(line)["step"] for line in (out / "train_log.jsonl").read_text().splitlines()][-1] == 4
-    model = load_weights(weights)
+    model = load_reid_model(weights)
     assert model.config.feature_dim == 1536 and not model.training
 
 
@@ -293,10 +295,10 @@ def test_train_with_vehicle_masks_teaches_the_attention_where_the_vehicle_is(tmp
     weights = train(cache, tmp_path / "run", cfg, device="cpu", progress=False)
     log = [json.loads(line) for line in (tmp_path / "run" / "train_log.jsonl").read_text().splitlines()]
     assert log[-1]["mask"] < 0.8 * log[0]["mask"]
-    from surround_reid_ros.lab.training.reid.data import to_tensor_batch
-    from surround_reid_ros.lab.training.reid.train import load_weights
+    from surround_reid_ros.core.reid.preprocess import to_tensor_batch
+    from surround_reid_ros.core.reid.weights import load_reid_model
 
-    model = load_weights(weights)
+    model = load_reid_model(weights)
     mirrored = np.ascontiguousarray(np.asarray(images[:1])[:, :, ::-1])  # the vehicle now on the right
     with torch.no_grad():
         att = model(to_tensor_batch(mirrored))["attention"][0, 0]
@@ -336,8 +338,9 @@ def test_vehicle_masks_drawn_again_match_the_recorded_boxes(tmp_path: Path) -> N
     """The simulator's second drawing of a bag's frames gives each crop its own vehicle: the mask
     fills the crop's picture to its four edges (the ground-truth box is the tight box of the
     vehicle's visible pixels) and is empty on the padding."""
+    from surround_reid_ros.core.reid.preprocess import PAD_VALUE
     from surround_reid_ros.lab.simulation.sequence import simulate_sequence
-    from surround_reid_ros.lab.training.reid.data import PAD_VALUE, build_reid_crops, crops_for_split
+    from surround_reid_ros.lab.training.reid.data import build_reid_crops, crops_for_split
 
     bag = tmp_path / "train" / "seq"
     simulate_sequence(bag, "parking_lot", seed=3, duration=0.1, size=(640, 360), progress=False, threads=1)
@@ -437,7 +440,8 @@ def test_eval_reid_pairs_the_difference_and_says_where_attention_looks(tmp_path:
 
 def test_crop_folders_per_size_and_cli_default() -> None:
     from surround_reid_ros.cli import build_parser
-    from surround_reid_ros.lab.training.reid.data import CROP_SIZE, crops_folder
+    from surround_reid_ros.core.reid.preprocess import CROP_SIZE
+    from surround_reid_ros.lab.training.reid.data import crops_folder
 
     assert crops_folder(Path("runs/reid/crops_train"), CROP_SIZE) == Path("runs/reid/crops_train")
     assert crops_folder(Path("runs/reid/crops_train"), 128) == Path("runs/reid/crops_train_128")

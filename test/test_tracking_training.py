@@ -13,9 +13,10 @@ import torch
 
 from surround_reid_ros.core.tracking.anchors import AnchorTarget, anchor_grid
 from surround_reid_ros.core.tracking.model import ModelConfig
+from surround_reid_ros.core.tracking.weights import load_tracker_model
 from surround_reid_ros.lab.training.tracker.crops import CROP, load_crop_cache
 from surround_reid_ros.lab.training.tracker.pairs import PairConfig, PairSampler
-from surround_reid_ros.lab.training.tracker.train import TrainConfig, load_weights, train
+from surround_reid_ros.lab.training.tracker.train import TrainConfig, train
 
 
 def _tiny_cache(tmp: Path, tracks: int = 3, frames: int = 4) -> Path:
@@ -80,7 +81,7 @@ def test_train_from_weights_saves_half_weights_with_provenance_and_resumes(tmp_p
 
     cfg.init, cfg.iterations = str(start), 0
     same = train(cache, tmp_path / "tune", cfg, device="cpu", progress=False)
-    a, b = load_weights(start).state_dict(), load_weights(same).state_dict()
+    a, b = load_tracker_model(start).state_dict(), load_tracker_model(same).state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)  # starts from the given weights, not random ones
 
     cfg.iterations = 3
@@ -88,7 +89,7 @@ def test_train_from_weights_saves_half_weights_with_provenance_and_resumes(tmp_p
     weights = train(cache, out, cfg, device="cpu", progress=False)
     blob = torch.load(weights, weights_only=False)
     assert all(v.dtype == torch.float16 for v in blob["state_dict"].values() if v.is_floating_point())
-    assert any(not torch.equal(a[k], v) for k, v in load_weights(weights).state_dict().items())
+    assert any(not torch.equal(a[k], v) for k, v in load_tracker_model(weights).state_dict().items())
     log = [json.loads(line) for line in (out / "train_log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in log] == [1, 2, 3] and all(math.isfinite(r["loss"]) for r in log)
     meta = json.loads((out / "config.json").read_text())

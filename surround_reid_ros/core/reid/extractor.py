@@ -1,6 +1,6 @@
 """Appearance features of vehicle boxes for cross-camera association (what the fusion engine calls).
 
-The crop is ``data.preprocess_crop``, the very function that made the training and test
+The crop is ``preprocess.preprocess_crop``, the very function that made the training and test
 crops, so online features and the offline evaluation see the same pixels.
 """
 
@@ -12,23 +12,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from surround_reid_ros.core.errors import UserError, first_line
-from surround_reid_ros.core.reid.weights import SHIPPED
-from surround_reid_ros.lab.training.reid.data import preprocess_crop, to_tensor_batch
-
-
-def load_reid_model(path: str | Path | None = None, device: str = "cpu"):
-    """The BDBNet of a weights file (default: the shipped attention/light model), in eval mode."""
-    from surround_reid_ros.lab.training.reid.train import load_weights
-
-    path = Path(path) if path else SHIPPED
-    if not path.is_file():
-        hint = " (the package ships none yet: run surround-reid train-reid)" if path == SHIPPED else ""
-        raise UserError(f"re-ID weights {path} not found{hint}")
-    try:
-        return load_weights(path, device)
-    except Exception as exc:
-        raise UserError(f"cannot load re-ID weights {path}: {first_line(exc)}") from None
+from surround_reid_ros.core.reid.preprocess import preprocess_crop, to_tensor_batch
+from surround_reid_ros.core.reid.weights import SHIPPED, load_reid_model
 
 
 class FeatureExtractor:

@@ -36,8 +36,8 @@ import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
 from surround_reid_ros.core.reid.backbone import build_backbone
+from surround_reid_ros.core.reid.preprocess import CROP_SIZE
 from surround_reid_ros.core.tracking.backbone import Bottleneck
-from surround_reid_ros.lab.training.reid.data import CROP_SIZE
 
 DROPS = ("none", "batch", "attention")
 

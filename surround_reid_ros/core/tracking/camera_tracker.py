@@ -49,6 +49,7 @@ from typing import Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from surround_reid_ros.core.boxes import containment_matrix, iou_matrix
 from surround_reid_ros.core.tracking.kalman import KalmanBox
 from surround_reid_ros.core.tracking.quality import (
     OcclusionCounter,
@@ -60,7 +61,6 @@ from surround_reid_ros.core.tracking.quality import (
     occluded,
 )
 from surround_reid_ros.core.tracking.wheel_filter import WheelFilter, WheelFilterParams
-from surround_reid_ros.lab.evaluation.matching import containment_matrix, iou_matrix
 
 TENTATIVE, TRACKED, OCCLUDED, LOST, COASTING = 0, 1, 2, 3, 4  # surround_reid_msgs/Tracklet STATE_*
 

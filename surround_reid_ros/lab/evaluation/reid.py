@@ -103,7 +103,7 @@ def attention_on_vehicle(model, images: np.ndarray, masks: np.ndarray, batch: in
     import torch
     import torch.nn.functional as F  # noqa: N812
 
-    from surround_reid_ros.lab.training.reid.data import to_tensor_batch
+    from surround_reid_ros.core.reid.preprocess import to_tensor_batch
 
     on, share = [], []
     with torch.no_grad():
@@ -120,7 +120,7 @@ def embed_crops(model, images: np.ndarray, batch: int = 128, device: str = "cpu"
     """L2-normalised features of preprocessed uint8 crops, in batches (the extractor's path)."""
     import torch
 
-    from surround_reid_ros.lab.training.reid.data import to_tensor_batch
+    from surround_reid_ros.core.reid.preprocess import to_tensor_batch
 
     out = []
     with torch.no_grad():
@@ -138,7 +138,7 @@ def attention_strip(models: Sequence[tuple[str, object]], images: np.ndarray, ma
     import cv2
     import torch
 
-    from surround_reid_ros.lab.training.reid.data import to_tensor_batch
+    from surround_reid_ros.core.reid.preprocess import to_tensor_batch
 
     picks = np.linspace(0, len(images) - 1, min(count, len(images))).round().astype(int)
     crops = np.asarray(images[picks])

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from surround_reid_ros.core.fusion.spatial import SpatialParams
+from surround_reid_ros.core.text import format_table
 from surround_reid_ros.lab.evaluation.from_bags import BagOutputs
 from surround_reid_ros.lab.evaluation.matching import match_frame
-from surround_reid_ros.lab.evaluation.report import format_table
 
 VIS_OCCLUDED, VIS_VISIBLE = 2, 3  # surround_reid_msgs/WheelKeypoint
 GATE_CHI2 = 9.21

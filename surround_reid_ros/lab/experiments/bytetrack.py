@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from surround_reid_ros.core.boxes import iou_matrix
 from surround_reid_ros.core.tracking.camera_tracker import LOST, TENTATIVE, TRACKED, DetectionInput
 from surround_reid_ros.core.tracking.kalman import KalmanBox
-from surround_reid_ros.lab.evaluation.matching import iou_matrix
 
 
 @dataclass(frozen=True)

@@ -35,10 +35,11 @@ from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.fusion.engine import MERGE_BLOCKERS, FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.rig import Rig
+from surround_reid_ros.core.text import format_table, format_value
 from surround_reid_ros.core.tracking.camera_tracker import CameraTracker
 from surround_reid_ros.lab.cache import bag_digest, file_digest, fingerprint, load, source_digest, store
 from surround_reid_ros.lab.evaluation.metrics import Metrics, SwitchEvent, evaluate, summed_per_camera, switch_counts
-from surround_reid_ros.lab.evaluation.report import format_table, format_value, grouped_bars
+from surround_reid_ros.lab.evaluation.report import grouped_bars
 from surround_reid_ros.lab.evaluation.tables import FrameData
 from surround_reid_ros.lab.experiments import sweep
 from surround_reid_ros.lab.experiments.conflicts import conflict_blockers

@@ -29,10 +29,11 @@ from functools import reduce
 from pathlib import Path
 from typing import Any
 
+from surround_reid_ros.core.text import format_table, format_value
 from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
 from surround_reid_ros.lab.evaluation.bootstrap import row_differences
 from surround_reid_ros.lab.evaluation.metrics import Metrics, summed_per_camera
-from surround_reid_ros.lab.evaluation.report import format_row_order, format_table, format_value, grouped_bars
+from surround_reid_ros.lab.evaluation.report import format_row_order, grouped_bars
 from surround_reid_ros.lab.experiments import sweep
 from surround_reid_ros.lab.experiments.tracker_ablation import score_jobs, table_row
 from surround_reid_ros.ros.topics import CAMERAS

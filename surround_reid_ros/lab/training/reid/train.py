@@ -23,19 +23,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from surround_reid_ros.core.checkpoints import resolve_device, save_half_precision, save_training_state
 from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.reid.model import BDBNet, ReidConfig
+from surround_reid_ros.core.reid.preprocess import to_tensor_batch
 from surround_reid_ros.lab.training.provenance import provenance
-from surround_reid_ros.lab.training.reid.data import (
-    AugmentConfig,
-    PKSampler,
-    ReidCrops,
-    augment,
-    load_reid_crops,
-    to_tensor_batch,
-)
+from surround_reid_ros.lab.training.reid.data import AugmentConfig, PKSampler, ReidCrops, augment, load_reid_crops
 from surround_reid_ros.lab.training.reid.losses import attention_mask_loss, reid_loss
-from surround_reid_ros.lab.training.tracker.train import learning_rate, pick_device
+from surround_reid_ros.lab.training.tracker.train import learning_rate
 
 
 @dataclass
@@ -79,7 +74,7 @@ def train(crops_dir: Path, out: Path, config: TrainConfig, device: str = "auto",
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    dev = pick_device(device)
+    dev = torch.device(resolve_device(device))
     crops = load_reid_crops(crops_dir)
     images = crops.images
     if images.shape[1] != config.model.size:
@@ -158,35 +153,12 @@ def train(crops_dir: Path, out: Path, config: TrainConfig, device: str = "auto",
                           f"ce {record['ce']:.4f}{extra}) lr {lr:.6f} {elapsed / 60:.1f} min",
                           file=sys.stderr, flush=True)
             if time.monotonic() - last_ckpt > config.checkpoint_minutes * 60:
-                _checkpoint(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
+                save_training_state(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
                 last_ckpt = time.monotonic()
-    _checkpoint(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
+    save_training_state(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
     meta["steps"] = step
     (out / "config.json").write_text(json.dumps(meta, indent=1))
     weights_path = out / f"bdb_{config.model.drop}_{config.model.backbone}.pt"
-    save_weights(model, weights_path, {"step": step, "train_config": config.to_dict()})
+    save_half_precision(model, weights_path, {"step": step, "train_config": config.to_dict()},
+                        keep=lambda key: ".classifier." not in key)  # the ID classifiers: training only
     return weights_path
-
-
-def _checkpoint(path: Path, model: BDBNet, optimiser: torch.optim.Optimizer, step: int, elapsed: float) -> None:
-    tmp = path.with_suffix(".tmp")
-    torch.save({"model": model.state_dict(), "optimiser": optimiser.state_dict(), "step": step, "elapsed": elapsed},
-               tmp)
-    tmp.replace(path)
-
-
-def save_weights(model: BDBNet, path: Path, meta: dict) -> None:
-    """Half-precision weights without the ID classifiers (training-only, and most of the size)."""
-    state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()
-             if ".classifier." not in k}
-    torch.save({"config": model.config.to_dict(), "state_dict": state, "meta": meta}, path)
-
-
-def load_weights(path: Path, device: str = "cpu") -> BDBNet:
-    blob = torch.load(path, map_location=device, weights_only=False)
-    model = BDBNet(ReidConfig(**blob["config"]))
-    missing, unexpected = model.load_state_dict(
-        {k: v.float() if v.is_floating_point() else v for k, v in blob["state_dict"].items()}, strict=False)
-    if unexpected or any(".classifier." not in k for k in missing):
-        raise ValueError(f"weights do not match the model (missing {missing[:3]}, unexpected {unexpected[:3]})")
-    return model.to(device).eval()

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from surround_reid_ros.core.errors import UserError
+from surround_reid_ros.core.checkpoints import resolve_device, save_half_precision, save_training_state
 from surround_reid_ros.core.tracking.anchors import AnchorTarget, anchor_grid
 from surround_reid_ros.core.tracking.model import ModelConfig, SiamRPNPP
 from surround_reid_ros.lab.training.provenance import provenance
@@ -82,23 +82,12 @@ def _batch(sampler: PairSampler, target: AnchorTarget, anchors: np.ndarray, size
             torch.from_numpy(np.stack(weights)))
 
 
-def pick_device(name: str) -> torch.device:
-    """``auto`` (a GPU when there is one), ``cpu`` or ``cuda``; a one-line error for anything else."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name not in ("cpu", "cuda"):
-        raise UserError(f"device {name!r}: expected auto, cpu or cuda")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise UserError("device cuda: torch sees no CUDA device here (use cpu or auto)")
-    return torch.device(name)
-
-
 def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", progress: bool = True) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    dev = pick_device(device)
+    dev = torch.device(resolve_device(device))
     index = load_crop_cache(cache)
     sampler = PairSampler(index, rng, config.pairs)
     target = config.target
@@ -159,32 +148,11 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
                           f", loc {record['loc']:.4f}) lr {lr:.5f} {elapsed / 60:.1f} min", file=sys.stderr,
                           flush=True)
             if time.monotonic() - last_ckpt > config.checkpoint_minutes * 60:
-                _checkpoint(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
+                save_training_state(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
                 last_ckpt = time.monotonic()
-    _checkpoint(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
+    save_training_state(ckpt_path, model, optimiser, step, elapsed_before + time.monotonic() - begin)
     meta["steps"] = step
     (out / "config.json").write_text(json.dumps(meta, indent=1))
     weights_path = out / "siamrpn_light.pt"
-    save_weights(model, weights_path, {"step": step, "train_config": config.to_dict()})
+    save_half_precision(model, weights_path, {"step": step, "train_config": config.to_dict()})
     return weights_path
-
-
-def _checkpoint(path: Path, model, optimiser, step: int, elapsed: float) -> None:
-    tmp = path.with_suffix(".tmp")
-    torch.save({"model": model.state_dict(), "optimiser": optimiser.state_dict(), "step": step, "elapsed": elapsed},
-               tmp)
-    tmp.replace(path)
-
-
-def save_weights(model: SiamRPNPP, path: Path, meta: dict) -> None:
-    """Half-precision weights plus the model config: what the package ships."""
-    state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
-    torch.save({"config": model.config.to_dict(), "state_dict": state, "meta": meta}, path)
-
-
-def load_weights(path: Path, device: str = "cpu") -> SiamRPNPP:
-    blob = torch.load(path, map_location=device, weights_only=False)
-    config = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in blob["config"].items()})
-    model = SiamRPNPP(config)
-    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in blob["state_dict"].items()})
-    return model.to(device).eval()
