@@ -482,14 +482,14 @@ def cmd_eval_reid(args: argparse.Namespace) -> int:
 
     import torch
 
-    from surround_reid_ros.core.reid.extractor import load_reid_model
+    from surround_reid_ros.core.reid.weights import load_reid_model
+    from surround_reid_ros.core.text import format_table, format_value
     from surround_reid_ros.lab.evaluation.reid import (
         attention_on_vehicle,
         embed_crops,
         evaluate_features,
         paired_map_difference,
     )
-    from surround_reid_ros.lab.evaluation.report import format_table, format_value
     from surround_reid_ros.lab.training.reid.data import crops_folder, crops_for_split
 
     torch.set_num_threads(args.threads)
@@ -556,8 +556,8 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
     import cv2
     import torch
 
+    from surround_reid_ros.core.text import format_table
     from surround_reid_ros.core.tracking.weights import load_tracker_model
-    from surround_reid_ros.lab.evaluation.report import format_table
     from surround_reid_ros.lab.experiments.single_target import (
         opencv_factory,
         paired_auc_difference,
@@ -625,8 +625,9 @@ def cmd_eval_tracker(args: argparse.Namespace) -> int:
 def cmd_ablate(args: argparse.Namespace) -> int:
     import torch
 
-    from surround_reid_ros.lab.experiments.tracker_ablation import ablate_single_camera, siamrpn_tracker_factory
+    from surround_reid_ros.lab.experiments.tracker_ablation import ablate_single_camera
     from surround_reid_ros.lab.simulation.benchmark import simulate_hint
+    from surround_reid_ros.pipeline.builders import camera_tracker_factory
 
     split = args.split
     if args.tables != [1, 2] and args.study != "single-camera":
@@ -655,7 +656,7 @@ def cmd_ablate(args: argparse.Namespace) -> int:
         from surround_reid_ros.lab.experiments.fusion_ablation import ablate_multi_camera
         from surround_reid_ros.lab.experiments.fusion_tuning import track_cache
 
-        make = siamrpn_tracker_factory(args.weights)
+        make = camera_tracker_factory(args.weights)
         reid_weights = args.reid_weights or [None]
         for path in reid_weights:
             if path is not None and not path.is_file():
@@ -693,7 +694,7 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
         track_cache,
         tune_fusion,
     )
-    from surround_reid_ros.lab.experiments.tracker_ablation import siamrpn_tracker_factory
+    from surround_reid_ros.pipeline.builders import camera_tracker_factory
 
     settings, base, extra = parse_sweep_arguments(args, SCHEMA, WHAT)
     variants = make_variants(settings, grid=args.grid, base=base, extra=extra)
@@ -701,7 +702,7 @@ def cmd_tune_fusion(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     params = CameraTrackerParams()
     cache = track_cache(args.cache, args.weights, params, args.threads, args.reid_weights)
-    make = siamrpn_tracker_factory(args.weights)
+    make = camera_tracker_factory(args.weights)
     print(f"tune-fusion: {len(variants)} variants x {len(bags)} {args.split} sequences; tracks cached in "
           f"{args.cache}", file=sys.stderr)
     print(tune_fusion(bags, lambda: make(params), load_rig((1280, 720)), FeatureExtractor(args.reid_weights),

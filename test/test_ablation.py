@@ -14,10 +14,10 @@ from surround_reid_ros.lab.experiments.tracker_ablation import (
     PAPER_TABLE2,
     ablate_single_camera,
     run_variant,
-    siamrpn_tracker_factory,
     table_row,
 )
 from surround_reid_ros.lab.simulation.sequence import simulate_sequence
+from surround_reid_ros.pipeline.builders import camera_tracker_factory
 
 
 def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
@@ -26,7 +26,7 @@ def test_ablation_on_a_tiny_split(tmp_path: Path) -> None:
     peer = run_variant(ByteTracker, [bag])
     assert set(peer) == {"front", "left", "right"}
     assert sum(m.num_gt for m in peer.values()) > 0
-    make = siamrpn_tracker_factory()
+    make = camera_tracker_factory()
     ours = run_variant(lambda: make(CameraTrackerParams()), [bag])
     assert sum(m.matches for m in ours.values()) > 0  # the shipped tracker follows something
     text = ablate_single_camera(tmp_path / "bench", progress=False, json_path=tmp_path / "t.json",
@@ -104,7 +104,7 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
 
     bag = tmp_path / "bench" / "test" / "crossing_tiny"
     simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)
-    make = siamrpn_tracker_factory()
+    make = camera_tracker_factory()
     features = FeatureExtractor()
     text = ablate_multi_camera(tmp_path / "bench", lambda: make(CameraTrackerParams()), load_rig((1280, 720)),
                                {"attention": features, "bdb": FeatureExtractor(BASELINE)}, progress=False,

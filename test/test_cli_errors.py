@@ -161,13 +161,14 @@ def test_bench_graph_bad_bag_or_layouts(pattern_bag: Path, tmp_path: Path) -> No
 
 
 def test_eval_memory_plot_needs_process_statuses(pattern_bag: Path, tmp_path: Path) -> None:
+    from surround_reid_ros.pipeline.conversions import stamp_ns
     from surround_reid_ros.ros.bags import messages as msgs
     from surround_reid_ros.ros.bags import typestore as ts
     from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader
     from surround_reid_ros.ros.topics import ground_truth_topic, tracklets_topic
 
     reader = open_reader(pattern_bag)
-    stamps = [msgs.stamp_ns(ts.deserialize(r.data, r.msgtype).header)
+    stamps = [stamp_ns(ts.deserialize(r.data, r.msgtype).header)
               for r in iter_raw(reader, [ground_truth_topic("front")])][:3]
     reader.close()
     run = tmp_path / "run"  # tracklets to score against the pattern bag, but no /diagnostics recorded

@@ -12,6 +12,7 @@ import pytest
 
 from conftest import run_cli
 from surround_reid_ros.core.reid.weights import SHIPPED
+from surround_reid_ros.pipeline.conversions import stamp_ns
 from surround_reid_ros.ros.bags import messages as msgs
 from surround_reid_ros.ros.bags import typestore as ts
 from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader
@@ -104,7 +105,7 @@ def test_fusion_node_publishes_consistent_global_ids(tracklet_bag: Path, tmp_pat
     reader = open_reader(tracklet_bag)
     for raw in iter_raw(reader, [tracklets_topic(c) for c in CAMERAS]):
         msg = ts.deserialize(raw.data, raw.msgtype)
-        stamp = msgs.stamp_ns(msg.header)
+        stamp = stamp_ns(msg.header)
         sent[msg.camera].add(stamp)
         truth[(msg.camera, stamp)] = {t.local_id: t.local_id % 100 for t in msg.tracklets}
     reader.close()
@@ -122,7 +123,7 @@ def test_fusion_node_publishes_consistent_global_ids(tracklet_bag: Path, tmp_pat
                     fusion_status = {kv.key: kv.value for kv in st.values} | {"_message": st.message}
                     level = int(st.level[0]) if hasattr(st.level, "__len__") else int(st.level)
             continue
-        stamp = msgs.stamp_ns(msg.header)
+        stamp = stamp_ns(msg.header)
         got[msg.camera].append(stamp)
         assert msg.header.frame_id == f"{msg.camera}_camera_optical_frame" and msg.ground_frame_id == "base_link"
         for t in msg.tracks:

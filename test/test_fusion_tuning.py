@@ -26,9 +26,9 @@ from surround_reid_ros.lab.experiments.fusion_tuning import (
     parse_setting,
     tune_fusion,
 )
-from surround_reid_ros.lab.experiments.tracker_ablation import siamrpn_tracker_factory
 from surround_reid_ros.lab.offline import FrameImage, fuse, track_bag
 from surround_reid_ros.lab.simulation.sequence import simulate_sequence
+from surround_reid_ros.pipeline.builders import camera_tracker_factory
 
 
 def test_settings_take_the_fields_types_and_unknown_or_bad_ones_are_user_errors() -> None:
@@ -100,7 +100,7 @@ def test_a_sweep_replays_cached_tracks_with_the_direct_runs_numbers(tmp_path: Pa
     bag = tmp_path / "bench" / "train" / "crossing_tiny"
     simulate_sequence(bag, "crossing", seed=2, duration=0.5, progress=False)
     rig = load_rig((1280, 720))
-    make = siamrpn_tracker_factory()
+    make = camera_tracker_factory()
     extractor = FeatureExtractor()
     direct = evaluate(fuse(track_bag(bag, lambda: make(CameraTrackerParams())), FusionEngine(rig, extractor)),
                       mode="global")

@@ -93,13 +93,13 @@ def _offline_global_ids(bag: Path) -> list:
     from surround_reid_ros.core.geometry.rig import load_rig
     from surround_reid_ros.core.reid.extractor import FeatureExtractor
     from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
-    from surround_reid_ros.lab.experiments.tracker_ablation import siamrpn_tracker_factory
     from surround_reid_ros.lab.offline import fuse, track_bag
+    from surround_reid_ros.pipeline.builders import camera_tracker_factory
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # as the graph's nodes
     try:
-        make = siamrpn_tracker_factory(None)
+        make = camera_tracker_factory(None)
         frames = track_bag(bag, lambda: make(CameraTrackerParams()))
         return fuse(frames, FusionEngine(load_rig((1280, 720)), FeatureExtractor(None), FusionParams()))
     finally:

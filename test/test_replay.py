@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from conftest import TRACKERS_AND_FUSION, run_cli
+from surround_reid_ros.pipeline.conversions import stamp_ns
 from surround_reid_ros.ros.bags import messages as msgs
 from surround_reid_ros.ros.bags import typestore as ts
 from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader
@@ -150,7 +151,7 @@ def test_a_bag_that_starts_over_is_tracked_again_with_new_ids(short_bag: Path, t
             items = msg.tracks if raw.topic == GLOBAL_IDS_TOPIC else msg.tracklets
             ids = [t.global_id if raw.topic == GLOBAL_IDS_TOPIC else t.local_id for t in items]
             boxes = [(t.box.x_min, t.box.y_min, t.box.x_max, t.box.y_max) for t in items]
-            laps.setdefault(key, []).append((msgs.stamp_ns(msg.header), ids, boxes))
+            laps.setdefault(key, []).append((stamp_ns(msg.header), ids, boxes))
     finally:
         reader.close()
     # three trackers, the fusion node and the sensor monitor's three cameras, once each

@@ -12,9 +12,10 @@ from conftest import run_cli
 from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
 from surround_reid_ros.lab.experiments import sweep
-from surround_reid_ros.lab.experiments.tracker_ablation import run_variant_per_sequence, siamrpn_tracker_factory
+from surround_reid_ros.lab.experiments.tracker_ablation import run_variant_per_sequence
 from surround_reid_ros.lab.experiments.tracker_tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
 from surround_reid_ros.lab.simulation.sequence import simulate_sequence
+from surround_reid_ros.pipeline.builders import camera_tracker_factory
 
 
 def parse(text: str):
@@ -76,7 +77,7 @@ def test_a_sweep_scores_what_table1_scores_whatever_the_processes(tmp_path: Path
     assert list(numbers["rows"]) == ["defaults", "template_update=none"]
     assert numbers["variants"]["template_update=none"]["template_update"] == "none"
     # the defaults' row is the offline path of Table 1 with the shipped parameters, number for number
-    make = siamrpn_tracker_factory()
+    make = camera_tracker_factory()
     table1 = run_variant_per_sequence(lambda: make(CameraTrackerParams()), [bag])["crossing_tiny"]
     assert {cam: m.ic for cam, m in table1.items()} == numbers["per_sequence_ic"]["defaults"]["crossing_tiny"]
     assert numbers["rows"]["defaults"]["switches"] == sum(m.idsw for m in table1.values())

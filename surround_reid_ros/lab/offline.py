@@ -15,12 +15,16 @@ from pathlib import Path
 
 import numpy as np
 
-from surround_reid_ros.core.fusion.engine import CAMERA_ORDER, OCCLUDED, TRACKED, FusionEngine, TrackletInput
+from surround_reid_ros.core.errors import BagError
+from surround_reid_ros.core.fusion.engine import OCCLUDED, TRACKED, FusionEngine, TrackletInput
 from surround_reid_ros.core.tracking.camera_tracker import CameraTracker
 from surround_reid_ros.lab.evaluation.tables import FrameData
-from surround_reid_ros.lab.experiments.tracker_ablation import benchmark_image, camera_frames
+from surround_reid_ros.pipeline.conversions import detection_inputs, tracks_as_tracklet_inputs
 from surround_reid_ros.pipeline.images import decode_image
-from surround_reid_ros.ros.topics import CAMERAS
+from surround_reid_ros.pipeline.ordering import fusion_order
+from surround_reid_ros.ros.bags import typestore as ts
+from surround_reid_ros.ros.bags.bag import iter_raw, open_reader
+from surround_reid_ros.ros.topics import CAMERAS, detections_topic, ground_truth_topic, image_topic
 
 REPORTED = (TRACKED, OCCLUDED)
 
@@ -52,6 +56,38 @@ class FrameImage:
         return decode_image(self.jpeg)
 
 
+def benchmark_image(bag: Path, camera: str, stamp_ns: int, jpeg: bytes) -> np.ndarray:
+    """A benchmark frame's image; a clear error when it does not decode (a corrupt bag)."""
+    image = decode_image(jpeg)
+    if image is None:
+        raise BagError(f"bag {bag}: the {camera} image at {stamp_ns} ns does not decode "
+                       "(a corrupt benchmark bag? simulate it again)")
+    return image
+
+
+def camera_frames(bag: Path, camera: str):
+    """(stamp, JPEG, detections, ground truth ids, ground truth boxes) per frame of one camera."""
+    reader = open_reader(bag)
+    try:
+        items: dict[int, dict] = {}
+        for raw in iter_raw(reader, [image_topic(camera), detections_topic(camera), ground_truth_topic(camera)]):
+            msg = ts.deserialize(raw.data, raw.msgtype)
+            slot = items.setdefault(raw.timestamp_ns, {})
+            if raw.topic.endswith("/compressed"):
+                slot["jpeg"] = bytes(msg.data)
+            elif raw.topic.endswith("/detections"):
+                slot["dets"] = detection_inputs(msg)
+            else:
+                slot["gt"] = ([int(o.object_id) for o in msg.objects],
+                              [(o.box.x_min, o.box.y_min, o.box.x_max, o.box.y_max) for o in msg.objects])
+        for stamp in sorted(items):
+            s = items[stamp]
+            if "jpeg" in s:
+                yield stamp, s["jpeg"], s.get("dets", []), *s.get("gt", ([], []))
+    finally:
+        reader.close()
+
+
 def track_bag(bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[TrackedFrame]:
     """Every camera frame of the bag with its tracklets, in the fusion order (stamp, then left, front, right)."""
     frames = []
@@ -60,12 +96,9 @@ def track_bag(bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[Trac
         for stamp, jpeg, dets, gt_ids, gt_boxes in camera_frames(bag, cam):
             image = benchmark_image(bag, cam, stamp, jpeg)
             tracks = tracker.step(image, dets)
-            inputs = [TrackletInput(int(t.local_id), np.asarray(t.box, float), int(t.report_state),
-                                    float(t.reid_confidence), FusionEngine.wheels_of(t.keypoints), int(t.age))
-                      for t in tracks]
-            frames.append(TrackedFrame(cam, stamp, jpeg, inputs, np.array(gt_ids, np.int64),
+            frames.append(TrackedFrame(cam, stamp, jpeg, tracks_as_tracklet_inputs(tracks), np.array(gt_ids, np.int64),
                                        np.array(gt_boxes, float).reshape(-1, 4)))
-    frames.sort(key=lambda f: (f.stamp_ns, CAMERA_ORDER.get(f.camera, 9)))
+    frames.sort(key=lambda f: fusion_order(f.stamp_ns, f.camera))
     return frames
 
 

@@ -28,9 +28,9 @@ from typing import IO
 
 import numpy as np
 
-from surround_reid_ros.lab.evaluation.report import format_table
+from surround_reid_ros.core.text import format_table
+from surround_reid_ros.ros.memory import mib, process_memory, process_name, process_tree
 from surround_reid_ros.ros.runtime.graph import usable_cpus
-from surround_reid_ros.ros.runtime.memory import mib, process_memory, process_name, process_tree
 from surround_reid_ros.ros.runtime.probe import GraphInputs
 from surround_reid_ros.ros.runtime.session import spinning
 from surround_reid_ros.ros.topics import CAMERAS, GLOBAL_IDS_TOPIC, detections_topic, image_topic
@@ -109,7 +109,7 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
 
     from surround_reid_msgs.msg import GlobalTrackArray
     from surround_reid_ros.core.paths import default_params_file
-    from surround_reid_ros.ros.bags.messages import stamp_ns
+    from surround_reid_ros.pipeline.conversions import stamp_ns
     from surround_reid_ros.ros.bags.player import BagPlayer, PlayOptions
     from surround_reid_ros.ros.qos import reliable_qos, sensor_qos
     from surround_reid_ros.ros.runtime.graph import load_graph

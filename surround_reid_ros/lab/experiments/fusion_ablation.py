@@ -31,6 +31,7 @@ from pathlib import Path
 
 from surround_reid_ros.core.fusion.engine import FeatureSource, FusionEngine, FusionParams
 from surround_reid_ros.core.geometry.rig import Rig
+from surround_reid_ros.core.text import format_table, format_value
 from surround_reid_ros.core.tracking.camera_tracker import CameraTracker
 from surround_reid_ros.lab.evaluation.bootstrap import row_differences
 from surround_reid_ros.lab.evaluation.metrics import Metrics, summed_per_camera, switch_counts
@@ -38,8 +39,6 @@ from surround_reid_ros.lab.evaluation.report import (
     format_paper_table,
     format_row_order,
     format_switch_counts,
-    format_table,
-    format_value,
     grouped_bars,
     ic_bars,
 )

@@ -29,13 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from surround_reid_ros.core.errors import BagError
 from surround_reid_ros.core.tracking.camera_tracker import (
     OCCLUDED,
     TRACKED,
-    CameraTracker,
     CameraTrackerParams,
-    DetectionInput,
 )
 from surround_reid_ros.lab.cache import bag_digest, file_digest, fingerprint, load, source_digest, store
 from surround_reid_ros.lab.evaluation.bootstrap import row_differences
@@ -44,10 +41,9 @@ from surround_reid_ros.lab.evaluation.report import format_paper_table, format_r
 from surround_reid_ros.lab.evaluation.tables import FrameData
 from surround_reid_ros.lab.experiments import sweep
 from surround_reid_ros.lab.experiments.bytetrack import ByteTracker
-from surround_reid_ros.pipeline.images import decode_image
-from surround_reid_ros.ros.bags import typestore as ts
-from surround_reid_ros.ros.bags.bag import iter_raw, open_reader
-from surround_reid_ros.ros.topics import CAMERAS, detections_topic, ground_truth_topic, image_topic
+from surround_reid_ros.lab.offline import benchmark_image, camera_frames
+from surround_reid_ros.pipeline.builders import TrackerFactory, camera_tracker_factory
+from surround_reid_ros.ros.topics import CAMERAS
 
 PAPER_TABLE1 = {"Default": (0.82, 0.81, 0.87), "+IoU_T+C_T": (0.88, 0.91, 0.90), "+IoU_R+C_R": (0.94, 0.96, 0.97)}
 PAPER_TABLE2 = {0: (0.83, 0.81, 0.80), 2: (0.85, 0.83, 0.84), 3: (0.92, 0.90, 0.93), 4: (0.94, 0.96, 0.97),
@@ -67,40 +63,6 @@ TABLE1_ORDER = (("+IoU_T+C_T", "Default"), ("+IoU_R+C_R", "+IoU_T+C_T"), ("+IoU_
                 ("+IoU_R+C_R", "ByteTrack (peer)"))
 # the paper's order of Table 2: IC rises with N up to 4 (0.94 / 0.96 / 0.97) and falls at 5
 TABLE2_ORDER = (("N=2", "N=0"), ("N=3", "N=2"), ("N=4", "N=3"), ("N=4", "N=5"))
-
-
-def benchmark_image(bag: Path, camera: str, stamp_ns: int, jpeg: bytes) -> np.ndarray:
-    """A benchmark frame's image; a clear error when it does not decode (a corrupt bag)."""
-    image = decode_image(jpeg)
-    if image is None:
-        raise BagError(f"bag {bag}: the {camera} image at {stamp_ns} ns does not decode "
-                       "(a corrupt benchmark bag? simulate it again)")
-    return image
-
-
-def camera_frames(bag: Path, camera: str):
-    """(stamp, JPEG, detections, ground truth ids, ground truth boxes) per frame of one camera."""
-    reader = open_reader(bag)
-    try:
-        items: dict[int, dict] = {}
-        for raw in iter_raw(reader, [image_topic(camera), detections_topic(camera), ground_truth_topic(camera)]):
-            msg = ts.deserialize(raw.data, raw.msgtype)
-            slot = items.setdefault(raw.timestamp_ns, {})
-            if raw.topic.endswith("/compressed"):
-                slot["jpeg"] = bytes(msg.data)
-            elif raw.topic.endswith("/detections"):
-                slot["dets"] = [DetectionInput(np.array([d.box.x_min, d.box.y_min, d.box.x_max, d.box.y_max]),
-                                               float(d.score), (d.front_wheel, d.rear_wheel))
-                                for d in msg.detections]
-            else:
-                slot["gt"] = ([int(o.object_id) for o in msg.objects],
-                              [(o.box.x_min, o.box.y_min, o.box.x_max, o.box.y_max) for o in msg.objects])
-        for stamp in sorted(items):
-            s = items[stamp]
-            if "jpeg" in s:
-                yield stamp, s["jpeg"], s.get("dets", []), *s.get("gt", ([], []))
-    finally:
-        reader.close()
 
 
 def run_variant_per_sequence(make: Callable[[], object], bags: list[Path],
@@ -169,7 +131,7 @@ def plot_ablation(table1: list[tuple[str, dict]], table2: list[tuple[str, dict]]
 
 
 Job = tuple[CameraTrackerParams | None, Path]  # a setting (None: the ByteTrack peer) on one sequence
-_FACTORIES: dict[Path | None, Callable[[CameraTrackerParams], CameraTracker]] = {}  # per process: weights -> factory
+_FACTORIES: dict[Path | None, TrackerFactory] = {}  # per process: weights -> factory
 
 
 def _score_job(job: tuple[Path | None, int, CameraTrackerParams | None, Path]
@@ -184,7 +146,7 @@ def _score_job(job: tuple[Path | None, int, CameraTrackerParams | None, Path]
         updates = None
     else:
         if weights not in _FACTORIES:
-            _FACTORIES[weights] = siamrpn_tracker_factory(weights)
+            _FACTORIES[weights] = camera_tracker_factory(weights)
         make, updates = partial(_FACTORIES[weights], params), Counter()
     scores = run_variant_per_sequence(make, [bag], updates)
     return scores[bag.name], updates
@@ -335,15 +297,3 @@ def format_update_rates(updates: dict[str, dict[str, dict[str, int]]]) -> str:
         total = sum(c["updates"] for c in by_camera.values())
         lines.append(f"  {name:<12} " + " / ".join(f"{r:.1f}" for r in rates) + f"  ({total})")
     return "\n".join(lines)
-
-
-def siamrpn_tracker_factory(weights: Path | None = None, device: str = "cpu"):
-    from surround_reid_ros.core.tracking.siamrpn_tracker import SiamRPNTracker
-    from surround_reid_ros.core.tracking.weights import load_tracker_model
-
-    model = load_tracker_model(weights, device)
-
-    def make(params: CameraTrackerParams) -> CameraTracker:
-        return CameraTracker(SiamRPNTracker(model, device=device), params)
-
-    return make

@@ -17,11 +17,6 @@ def _t(name: str) -> Any:
     return ts.typestore().types[name]
 
 
-def stamp_ns(header: Any) -> int:
-    """A std_msgs/Header's stamp in nanoseconds (rclpy and rosbags messages alike)."""
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
 def header(stamp: int, frame_id: str) -> Any:
     sec, nanosec = divmod(int(stamp), 1_000_000_000)
     return _t("std_msgs/msg/Header")(stamp=_t("builtin_interfaces/msg/Time")(sec=sec, nanosec=nanosec),

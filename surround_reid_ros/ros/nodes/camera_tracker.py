@@ -12,19 +12,22 @@ On stopping, the frame waiting to be tracked is tracked and published (``drain``
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray, Tracklet, TrackletArray, WheelKeypoint
-from surround_reid_ros.core.tracking.camera_tracker import CameraTracker, CameraTrackerParams, DetectionInput
+from surround_reid_ros.core.checkpoints import DEVICES, resolve_device
+from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
 from surround_reid_ros.core.tracking.siamrpn_params import RANGES, TrackerParams
+from surround_reid_ros.pipeline.builders import build_camera_tracker
+from surround_reid_ros.pipeline.config import TrackerConfig
+from surround_reid_ros.pipeline.conversions import detection_inputs, stamp_ns
 from surround_reid_ros.pipeline.images import decode_image
 from surround_reid_ros.pipeline.rewind import RewindingSync
-from surround_reid_ros.ros.bags.messages import stamp_ns
 from surround_reid_ros.ros.nodes.base import REWIND_RESET, SurroundNode
 from surround_reid_ros.ros.nodes.parameters import ParamSpec
 from surround_reid_ros.ros.qos import reliable_qos
@@ -44,7 +47,7 @@ class CameraTrackerNode(SurroundNode):
     PARAMETERS = (
         ParamSpec("camera", "front", "which camera of the rig this node tracks", choices=("front", "left", "right")),
         ParamSpec("weights", "", "tracker weights file; empty: the light model shipped with the package"),
-        ParamSpec("device", "auto", "where the network runs", choices=("auto", "cpu", "cuda")),
+        ParamSpec("device", "auto", "where the network runs", choices=DEVICES),
         ParamSpec("threads", 2, "CPU threads for the network", min=1, max=64),
         ParamSpec("sync_queue_size", 10, "frames kept per topic while waiting for a stamp partner", min=1, max=100),
         REWIND_RESET,
@@ -101,21 +104,11 @@ class CameraTrackerNode(SurroundNode):
         super().__init__(node_name, **kwargs)
         import torch
 
-        from surround_reid_ros.core.tracking.siamrpn_tracker import SiamRPNTracker
-        from surround_reid_ros.core.tracking.weights import load_tracker_model
-
-        self.camera = str(self.params["camera"])
-        torch.set_num_threads(int(self.params["threads"]))
-        device = str(self.params["device"])
-        if device == "auto":
-            device = "cuda" if torch.cuda.is_available() else "cpu"
-        model = load_tracker_model(str(self.params["weights"]) or None, device)
-        params = CameraTrackerParams(**{f: self.params[f] for f in CameraTrackerParams.__dataclass_fields__})
-        siamrpn = TrackerParams(context_amount=float(self.params["context_amount"]),
-                                penalty_k=float(self.params["penalty_k"]),
-                                window_influence=float(self.params["window_influence"]),
-                                lr=float(self.params["scale_lr"]))
-        self.tracker = CameraTracker(SiamRPNTracker(model, siamrpn, device=device), params)
+        config = TrackerConfig.from_values(self.params)
+        self.camera = config.camera
+        torch.set_num_threads(config.threads)
+        device = resolve_device(config.device)
+        self.tracker = build_camera_tracker(replace(config, device=device))
         self.sync = RewindingSync(("image", "detections"), int(self.params["sync_queue_size"]),
                                   int(float(self.params["rewind_reset_s"]) * 1e9), float(self.params["stall_timeout"]))
         self.pending: tuple[int, CompressedImage, DetectionArray] | None = None
@@ -184,8 +177,7 @@ class CameraTrackerNode(SurroundNode):
             self.bad_images += 1
             self.warn_throttled("image", f"{image_topic(self.camera)}: an image did not decode; frame skipped")
             return
-        detections = [DetectionInput(np.array([d.box.x_min, d.box.y_min, d.box.x_max, d.box.y_max], float),
-                                     float(d.score), (d.front_wheel, d.rear_wheel)) for d in det_msg.detections]
+        detections = detection_inputs(det_msg)
         t0 = time.monotonic()
         over = self.tracker.stats.over_capacity
         tracks = self.tracker.step(image, detections)
@@ -229,14 +221,3 @@ class CameraTrackerNode(SurroundNode):
         return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: tracker {self.camera}",
                                  message=message, hardware_id=self.camera,
                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Entry point for `ros2 run surround_reid_ros camera_tracker` on ROS installs."""
-    import sys
-
-    from surround_reid_ros.cli import main as cli_main
-
-    cli_main(["node", "camera_tracker", *(sys.argv[1:] if argv is None else argv)])
-
-

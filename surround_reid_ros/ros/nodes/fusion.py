@@ -35,6 +35,7 @@ import functools
 import math
 import time
 from collections import OrderedDict
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -44,20 +45,20 @@ from sensor_msgs.msg import CompressedImage
 from visualization_msgs.msg import MarkerArray
 
 from surround_reid_msgs.msg import GlobalTrack, GlobalTrackArray, TrackletArray
+from surround_reid_ros.core.checkpoints import DEVICES, resolve_device
 from surround_reid_ros.core.fusion.engine import (
-    CAMERA_ORDER,
-    FusionEngine,
     FusionParams,
     OutOfOrder,
-    TrackletInput,
     to_rig_pixels,
 )
-from surround_reid_ros.core.fusion.regions import CameraRegions, regions_from_rig
 from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.fisheye import image_scale
+from surround_reid_ros.pipeline.builders import build_feature_extractor, build_fusion_engine
+from surround_reid_ros.pipeline.config import FusionConfig
+from surround_reid_ros.pipeline.conversions import stamp_ns, tracklet_inputs
 from surround_reid_ros.pipeline.images import decode_image, image_size
+from surround_reid_ros.pipeline.ordering import fusion_order
 from surround_reid_ros.pipeline.rewind import RewindDetector, Verdict
-from surround_reid_ros.ros.bags.messages import stamp_ns
 from surround_reid_ros.ros.markers import vehicle_markers
 from surround_reid_ros.ros.nodes.base import OK, REWIND_RESET, WARN, BadMessage, SurroundNode
 from surround_reid_ros.ros.nodes.parameters import ParamSpec
@@ -97,20 +98,6 @@ def clock_first_id(now_s: float) -> int:
     return 1 + int(max(0.0, now_s - ID_CLOCK_EPOCH_S) * ID_CLOCK_RATE)
 
 
-def tracklet_inputs(msg: TrackletArray, limit: int | None = None) -> list[TrackletInput]:
-    """Tracklets of one message as the engine takes them; non-finite boxes are left out, and so is
-    every one beyond the first ``limit`` (a foreign flood: each new one costs a crop, a gallery
-    lookup and an id)."""
-    out = []
-    for t in msg.tracklets[:limit]:
-        box = np.array([t.box.x_min, t.box.y_min, t.box.x_max, t.box.y_max], float)
-        if not np.isfinite(box).all() or box[2] < box[0] or box[3] < box[1]:
-            continue
-        out.append(TrackletInput(int(t.local_id), box, int(t.state), float(t.reid_confidence),
-                                 FusionEngine.wheels_of((t.front_wheel, t.rear_wheel)), int(t.age)))
-    return out
-
-
 class FusionNode(SurroundNode):
     """Cross-camera re-ID: attention-BDBnet gallery, spatial constraint, the paper's ordered rules."""
 
@@ -119,7 +106,7 @@ class FusionNode(SurroundNode):
         ParamSpec("rig_file", "", "rig parameter file (params/rig_*.yaml); empty: the shipped WoodScape rig at "
                   "1280x720"),
         ParamSpec("weights", "", "re-ID weights file; empty: the attention-BDBnet shipped with the package"),
-        ParamSpec("device", "auto", "where the re-ID network runs", choices=("auto", "cpu", "cuda")),
+        ParamSpec("device", "auto", "where the re-ID network runs", choices=DEVICES),
         ParamSpec("threads", 2, "CPU threads for the re-ID network", min=1, max=64),
         ParamSpec("front_split_u", -1.0, "front camera: columns left of this are its left side (px; < 0: from the "
                   "rig's overlap)"),
@@ -198,22 +185,13 @@ class FusionNode(SurroundNode):
 
         rig = self.rig_parameter()
         self.cameras = self.camera_parameter(rig=rig)
-        computed = regions_from_rig(rig)
-        regions = CameraRegions(*(float(self.params[k]) if float(self.params[k]) >= 0 else getattr(computed, k)
-                                  for k in ("front_split_u", "left_outer_u", "right_outer_u")))
-        fusion = FusionParams(**{f: self.params[f] for f in FusionParams.__dataclass_fields__})
-        spatial = SpatialParams(**{f: self.params[f] for f in SpatialParams.__dataclass_fields__})
-        features = None
-        if fusion.use_appearance:
-            from surround_reid_ros.core.reid.extractor import FeatureExtractor
-
-            torch.set_num_threads(int(self.params["threads"]))
-            device = str(self.params["device"])
-            if device == "auto":
-                device = "cuda" if torch.cuda.is_available() else "cpu"
-            features = FeatureExtractor(str(self.params["weights"]) or None, device=device)
-        first_id = int(self.params["first_global_id"]) or clock_first_id(time.time())
-        self.engine = FusionEngine(rig, features, fusion, regions, spatial, first_id=first_id)
+        config = FusionConfig.from_values(self.params)
+        torch.set_num_threads(config.threads)
+        device = resolve_device(config.device)
+        features = build_feature_extractor(replace(config, device=device))
+        first_id = config.first_global_id or clock_first_id(time.time())
+        self.engine = build_fusion_engine(config, rig, features, first_id)
+        regions, fusion = self.engine.regions, self.engine.params
         self.rig_size = {c: (rig[c].width, rig[c].height) for c in self.cameras}
         # camera -> (size of its latest image, its scale to the rig's pixels or None), where not the rig's size
         self.other_size: dict[str, tuple[tuple[int, int], tuple[float, float] | None]] = {}
@@ -307,7 +285,7 @@ class FusionNode(SurroundNode):
         stamp = stamp_ns(msg.header)
         now = time.monotonic()
         self.last_arrival[cam] = now
-        item = (stamp, CAMERA_ORDER.get(cam, 9), cam, now, msg)
+        item = (*fusion_order(stamp, cam), cam, now, msg)
         verdict = self.rewind.classify(cam, stamp, now) if self.rewind is not None else Verdict.CURRENT
         if verdict is Verdict.STRAY:  # one stray stamp held as a rewind: late after all
             self._drop_held(cam)
@@ -495,12 +473,3 @@ class FusionNode(SurroundNode):
         return [DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: fusion", message=message,
                                  hardware_id="fusion",
                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Entry point for `ros2 run surround_reid_ros fusion` on ROS installs."""
-    import sys
-
-    from surround_reid_ros.cli import main as cli_main
-
-    cli_main(["node", "fusion", *(sys.argv[1:] if argv is None else argv)])
