@@ -30,9 +30,9 @@ setup(
         "console_scripts": [
             "surround-reid = surround_reid_ros.cli:main",
             # One executable per node type, for `ros2 run` / launch_ros on ROS installs.
-            "sensor_monitor = surround_reid_ros.ros.nodes.sensor_monitor:main",
-            "camera_tracker = surround_reid_ros.ros.nodes.camera_tracker:main",
-            "fusion = surround_reid_ros.ros.nodes.fusion:main",
+            "sensor_monitor = surround_reid_ros.ros.runtime.node_main:sensor_monitor",
+            "camera_tracker = surround_reid_ros.ros.runtime.node_main:camera_tracker",
+            "fusion = surround_reid_ros.ros.runtime.node_main:fusion",
         ],
     },
 )

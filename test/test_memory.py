@@ -1,4 +1,4 @@
-"""runtime.memory, what the benchmarks' memory columns read: a block's peak, reset between blocks,
+"""ros.memory, what the benchmarks' memory columns read: a block's peak, reset between blocks,
 and the processes of a graph."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from surround_reid_ros.ros.runtime.memory import MIB, PeakMemory, mib, process_memory, process_name, process_tree
+from surround_reid_ros.ros.memory import MIB, PeakMemory, mib, process_memory, process_name, process_tree
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="needs Linux /proc")
 

@@ -28,6 +28,7 @@ from surround_reid_ros.lab.evaluation.diagnostics import (
     read_diagnostics,
 )
 from surround_reid_ros.ros.bags.bag import summarize
+from surround_reid_ros.ros.diagnostic_names import input_status_name
 from surround_reid_ros.ros.runtime.replay import replay_bag
 from surround_reid_ros.ros.runtime.session import StopFlag
 from surround_reid_ros.ros.topics import CAMERAS, GLOBAL_IDS_TOPIC, image_topic
@@ -86,9 +87,9 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
     ok = True
     for cam in CAMERAS:
         cam_status = statuses.get(f"/surround_reid/sensor_monitor: camera {cam}", {})
-        image_status = statuses.get(f"/surround_reid/sensor_monitor: input {image_topic(cam)}", {})
+        image_status = statuses.get(input_status_name("/surround_reid/sensor_monitor", image_topic(cam)), {})
         tracker = statuses.get(f"/surround_reid/tracker_{cam}: tracker {cam}", {})
-        tracker_images = statuses.get(f"/surround_reid/tracker_{cam}: input {image_topic(cam)}", {})
+        tracker_images = statuses.get(input_status_name(f"/surround_reid/tracker_{cam}", image_topic(cam)), {})
         synced = int(cam_status.get("synced_frames", 0))
         ok &= synced >= 0.9 * info.frames  # sensor-data QoS: a busy executor may lose a few
         print(f"{cam:<8} {info.frames:>13} {synced:>7} {tracker.get('frames_tracked', '?'):>7} "

@@ -14,10 +14,8 @@ import numpy as np
 
 from surround_reid_ros.ros.bags import typestore as ts
 from surround_reid_ros.ros.bags.bag import iter_raw, open_reader
+from surround_reid_ros.ros.diagnostic_names import INPUT_INFIX, PEAK_RSS_MIB, PID, PROCESS_SUFFIX, RSS_MIB
 from surround_reid_ros.ros.topics import DIAGNOSTICS_TOPIC
-
-PROCESS_SUFFIX = ": process"
-INPUT_INFIX = ": input "
 
 
 @dataclass(frozen=True)
@@ -86,23 +84,23 @@ def memory_over_time(samples: list[StatusSample]) -> dict[int, ProcessMemorySeri
     t0 = None
     for sample in samples:
         values = sample.values
-        if not sample.name.endswith(PROCESS_SUFFIX) or "pid" not in values or "rss_mib" not in values:
+        if not sample.name.endswith(PROCESS_SUFFIX) or PID not in values or RSS_MIB not in values:
             continue
         t0 = sample.t_ns if t0 is None else t0
-        s = series.setdefault(int(values["pid"]), ProcessMemorySeries(int(values["pid"])))
+        s = series.setdefault(int(values[PID]), ProcessMemorySeries(int(values[PID])))
         node = sample.name.removesuffix(PROCESS_SUFFIX)
         if node not in s.nodes:
             s.nodes.append(node)
         s.t_s.append((sample.t_ns - t0) / 1e9)
-        s.rss_mib.append(float(values["rss_mib"]))
-        s.peak_mib = max(s.peak_mib, float(values.get("peak_rss_mib", values["rss_mib"])))
+        s.rss_mib.append(float(values[RSS_MIB]))
+        s.peak_mib = max(s.peak_mib, float(values.get(PEAK_RSS_MIB, values[RSS_MIB])))
     return series
 
 
 def format_memory(series: dict[int, ProcessMemorySeries]) -> str:
     """A table: per process its nodes, resident MiB at the start, the middle and the end, its
     peak, and the growth over the second half of the run in MiB per minute (n/a: too short)."""
-    from surround_reid_ros.lab.evaluation.report import format_table
+    from surround_reid_ros.core.text import format_table
 
     rows = []
     for s in series.values():
@@ -117,7 +115,7 @@ def format_memory(series: dict[int, ProcessMemorySeries]) -> str:
 def format_inputs(statuses: dict[str, dict[str, str]]) -> str:
     """A table of every node's inputs as last reported (``last_statuses``): messages received,
     processed, dropped, lost by the middleware and missing between stamps, and the status."""
-    from surround_reid_ros.lab.evaluation.report import format_table
+    from surround_reid_ros.core.text import format_table
 
     rows = []
     for name, v in sorted(statuses.items()):

@@ -15,7 +15,7 @@ import torch
 from surround_reid_ros.core.tracking.model import ModelConfig, SiamRPNPP
 from surround_reid_ros.core.tracking.siamrpn_tracker import SiamRPNTracker
 from surround_reid_ros.pipeline.images import decode_image
-from surround_reid_ros.ros.runtime.memory import PeakMemory, mib, resident_bytes
+from surround_reid_ros.ros.memory import PeakMemory, mib, resident_bytes
 
 STAGES = ("decode", "crop", "backbone", "heads", "post")
 

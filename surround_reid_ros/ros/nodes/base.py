@@ -30,11 +30,12 @@ from rclpy.qos import QoSCompatibility, QoSProfile, qos_check_compatible
 from rclpy.subscription import Subscription
 
 from surround_reid_ros.core.errors import ParameterError, first_line
-from surround_reid_ros.ros.bags.messages import stamp_ns
+from surround_reid_ros.pipeline.conversions import stamp_ns
+from surround_reid_ros.ros import diagnostic_names as diag
+from surround_reid_ros.ros.memory import MIB, process_memory
 from surround_reid_ros.ros.nodes.input_stats import InputSnapshot, InputStats
 from surround_reid_ros.ros.nodes.parameters import ParamSpec, ParamValue
 from surround_reid_ros.ros.qos import reliable_qos, sensor_qos
-from surround_reid_ros.ros.runtime.memory import MIB, process_memory
 from surround_reid_ros.ros.topics import DIAGNOSTICS_TOPIC
 
 OK = DiagnosticStatus.OK
@@ -416,7 +417,7 @@ class SurroundNode(Node):
         shown = subscription.topic_name if subscription is not None else topic  # as remapped, what it reads
         return DiagnosticStatus(
             level=level,
-            name=f"{self.get_fully_qualified_name()}: input {shown}",
+            name=diag.input_status_name(self.get_fully_qualified_name(), shown),
             message=message,
             hardware_id=self.get_fully_qualified_name(),
             values=values,
@@ -428,16 +429,16 @@ class SurroundNode(Node):
         process (``launch`` without ``--processes``) report the same one; ``pid`` tells."""
         memory = process_memory()
         times = os.times()
-        values = [_kv("pid", os.getpid()), _kv("cpu_s", times.user + times.system),
-                  _kv("uptime_s", time.monotonic() - self._started),
-                  _kv("diagnostics_period_s", float(self.params["diagnostics_period"]))]
+        values = [_kv(diag.PID, os.getpid()), _kv(diag.CPU_S, times.user + times.system),
+                  _kv(diag.UPTIME_S, time.monotonic() - self._started),
+                  _kv(diag.DIAGNOSTICS_PERIOD_S, float(self.params["diagnostics_period"]))]
         message = f"pid {os.getpid()}"
         if memory is not None:
-            values += [_kv("rss_mib", memory.rss / MIB), _kv("peak_rss_mib", memory.peak / MIB)]
+            values += [_kv(diag.RSS_MIB, memory.rss / MIB), _kv(diag.PEAK_RSS_MIB, memory.peak / MIB)]
             message += f", {memory.rss / MIB:.0f} MiB resident (peak {memory.peak / MIB:.0f})"
         level = OK
         twins = self.namesakes()
-        values.append(_kv("nodes_of_this_name", twins))
+        values.append(_kv(diag.NODES_OF_THIS_NAME, twins))
         if twins > 1:
             level = WARN
             text = (f"{twins} nodes named {self.get_fully_qualified_name()} on ROS_DOMAIN_ID {self._domain()}: two "
@@ -445,8 +446,8 @@ class SurroundNode(Node):
                     "--ros-args -r __ns:=/other, or another ROS_DOMAIN_ID)")
             message = f"{text}; {message}"
             self.warn_throttled("namesake", text, period_s=30.0)
-        return DiagnosticStatus(level=level, name=f"{self.get_fully_qualified_name()}: process", message=message,
-                                hardware_id=self.get_fully_qualified_name(), values=values)
+        return DiagnosticStatus(level=level, name=diag.process_status_name(self.get_fully_qualified_name()),
+                                message=message, hardware_id=self.get_fully_qualified_name(), values=values)
 
     def namesakes(self) -> int:
         """Nodes in the ROS graph with this node's name and namespace, this one included (as

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from surround_reid_ros.core.errors import UserError
-from surround_reid_ros.lab.evaluation.diagnostics import INPUT_INFIX, PROCESS_SUFFIX
+from surround_reid_ros.ros.diagnostic_names import DIAGNOSTICS_PERIOD_S, INPUT_INFIX, PID, PROCESS_SUFFIX, RSS_MIB
 from surround_reid_ros.ros.topics import DIAGNOSTICS_TOPIC
 
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
@@ -96,7 +96,7 @@ class GraphStatus:
     def gone_after(self, node: str, source: str) -> float:
         """How long the node may be quiet before it has stopped sending: GONE_S, or twice its
         diagnostics period and a second where its process status says it (a slow period is no stop)."""
-        periods = [s.values.get("diagnostics_period_s", "") for s in self.statuses.values()
+        periods = [s.values.get(DIAGNOSTICS_PERIOD_S, "") for s in self.statuses.values()
                    if s.node == node and s.source == source and s.name.endswith(PROCESS_SUFFIX)]
         try:
             period = max(float(p) for p in periods if p)
@@ -166,7 +166,7 @@ def _source_of(array) -> str:
     for st in array.status:
         if st.name.endswith(PROCESS_SUFFIX):
             for kv in st.values:
-                if kv.key == "pid":
+                if kv.key == PID:
                     return kv.value
     return ""
 
@@ -244,7 +244,7 @@ def _mib(text: str) -> str:
 def format_status(status: GraphStatus, every: bool = False) -> str:
     """The node table (worst level, process, and each status that is not OK, or every status with
     ``every``), the inputs table, and the nodes without diagnostics."""
-    from surround_reid_ros.lab.evaluation.report import format_table
+    from surround_reid_ros.core.text import format_table
 
     reporters = status.reporters()
     twins = status.namesakes()
@@ -270,7 +270,7 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
         own = sorted((s for s in status.statuses.values() if s.node == node and s.source == source),
                      key=lambda s: s.name)
         process = next((s for s in own if s.name.endswith(PROCESS_SUFFIX)), None)
-        memory = process.values.get("rss_mib", "") if process else ""
+        memory = process.values.get(RSS_MIB, "") if process else ""
         detail = [f"{level_name(s.level)} {_one_line(s.what)}: {_one_line(s.message)}" for s in own
                   if every or (s.level > 0 and INPUT_INFIX not in s.name)]
         if not every:  # inputs that are not OK, by what they say (the inputs table names each)
@@ -290,7 +290,7 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
             first = k == 0
             rows.append([shown_name(node, source) if first else "",
                          level_name(status.worst(node, source)) if first else "",
-                         (process.values.get("pid", "") if process else "") if first else "",
+                         (process.values.get(PID, "") if process else "") if first else "",
                          (_mib(memory) if memory else "") if first else "", text])
     for node in unheard:  # discovery shows its /diagnostics publisher, and nothing of it came
         rows.append([node, level_name(STALE), "", "", f"publishes {DIAGNOSTICS_TOPIC} but sent nothing in "
