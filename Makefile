@@ -24,8 +24,9 @@ demo: setup  ## run the main job on the built-in default
 test: setup  ## run the test suite
 	$(VPY) -m pytest $(PYTEST_ARGS)
 
-lint: setup  ## ruff
+lint: setup  ## ruff and the layers' import rules
 	$(VENV)/bin/ruff check surround_reid_ros test tools launch setup.py
+	$(VENV)/bin/lint-imports --no-logo
 
 $(VPY):
 	$(PYTHON) -m venv $(VENV)
