@@ -161,7 +161,7 @@ def test_bench_graph_bad_bag_or_layouts(pattern_bag: Path, tmp_path: Path) -> No
 
 
 def test_eval_memory_plot_needs_process_statuses(pattern_bag: Path, tmp_path: Path) -> None:
-    from surround_reid_ros.pipeline.conversions import stamp_ns
+    from surround_reid_ros.pipeline.stamps import stamp_ns
     from surround_reid_ros.ros.bags import messages as msgs
     from surround_reid_ros.ros.bags import typestore as ts
     from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader

@@ -67,7 +67,7 @@ def test_stopping_works_off_the_frames_the_nodes_hold(capsys: pytest.CaptureFixt
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import GlobalTrackArray, TrackletArray
-    from surround_reid_ros.pipeline.conversions import stamp_ns
+    from surround_reid_ros.pipeline.stamps import stamp_ns
     from surround_reid_ros.ros.nodes.camera_tracker import CameraTrackerNode
     from surround_reid_ros.ros.nodes.fusion import FusionNode
     from surround_reid_ros.ros.qos import reliable_qos
@@ -144,7 +144,7 @@ def test_a_restarted_tracker_does_not_pass_its_old_ids_to_new_vehicles() -> None
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import GlobalTrackArray
-    from surround_reid_ros.pipeline.conversions import stamp_ns
+    from surround_reid_ros.pipeline.stamps import stamp_ns
     from surround_reid_ros.ros.nodes.camera_tracker import CameraTrackerNode
     from surround_reid_ros.ros.nodes.fusion import FusionNode
     from surround_reid_ros.ros.qos import reliable_qos
@@ -237,7 +237,7 @@ def test_stopping_fuses_a_new_pass_one_camera_had_begun_and_drops_a_stray_stamp(
     from rclpy.parameter import Parameter
 
     from surround_reid_msgs.msg import GlobalTrackArray
-    from surround_reid_ros.pipeline.conversions import stamp_ns
+    from surround_reid_ros.pipeline.stamps import stamp_ns
     from surround_reid_ros.ros.nodes.fusion import FusionNode
     from surround_reid_ros.ros.qos import reliable_qos
     from surround_reid_ros.ros.runtime.session import ros_context
@@ -290,7 +290,7 @@ def test_a_frame_stamped_far_ahead_or_unset_is_dropped_not_taken_for_a_restart()
     from sensor_msgs.msg import CompressedImage
 
     from surround_reid_msgs.msg import DetectionArray, TrackletArray
-    from surround_reid_ros.pipeline.conversions import stamp_ns
+    from surround_reid_ros.pipeline.stamps import stamp_ns
     from surround_reid_ros.ros.nodes.camera_tracker import CameraTrackerNode
     from surround_reid_ros.ros.qos import reliable_qos
     from surround_reid_ros.ros.runtime.session import ros_context

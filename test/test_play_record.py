@@ -152,7 +152,7 @@ def _play_against_an_echo(bag: Path, *play_args: str, skip_step: int | None = No
     import rclpy
     from sensor_msgs.msg import CompressedImage
 
-    from surround_reid_ros.pipeline.conversions import stamp_ns
+    from surround_reid_ros.pipeline.stamps import stamp_ns
     from surround_reid_ros.ros.qos import reliable_qos
     from surround_reid_ros.ros.runtime.session import ros_context, spinning
     from surround_reid_ros.ros.topics import CAMERAS, image_topic

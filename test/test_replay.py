@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from conftest import TRACKERS_AND_FUSION, run_cli
-from surround_reid_ros.pipeline.conversions import stamp_ns
+from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.bags import messages as msgs
 from surround_reid_ros.ros.bags import typestore as ts
 from surround_reid_ros.ros.bags.bag import BagWriter, iter_raw, open_reader

@@ -18,11 +18,6 @@ from surround_reid_ros.core.tracking.camera_tracker import DetectionInput, Track
 NO_WHEELS = np.zeros((2, 3))
 
 
-def stamp_ns(header: Any) -> int:
-    """A std_msgs/Header's stamp in nanoseconds."""
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
 def box_array(box: Any) -> np.ndarray:
     """A PixelBox as (x_min, y_min, x_max, y_max)."""
     return np.array([box.x_min, box.y_min, box.x_max, box.y_max], float)

@@ -17,8 +17,8 @@ import numpy as np
 
 from surround_reid_ros.core.errors import BagError
 from surround_reid_ros.lab.evaluation.tables import FrameData
-from surround_reid_ros.pipeline.conversions import stamp_ns
 from surround_reid_ros.pipeline.rewind import PassSplitter
+from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.bags import typestore as ts
 from surround_reid_ros.ros.bags.bag import RawMessage, iter_raw, open_reader
 from surround_reid_ros.ros.topics import GLOBAL_IDS_TOPIC, camera_of, lookup

@@ -12,8 +12,8 @@ import numpy as np
 
 from surround_reid_ros.core.errors import BagError
 from surround_reid_ros.lab.evaluation.from_bags import FirstPass
-from surround_reid_ros.pipeline.conversions import stamp_ns
 from surround_reid_ros.pipeline.images import decode_image, write_image
+from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.bags.bag import iter_raw, open_reader
 from surround_reid_ros.ros.markers import id_rgb
 from surround_reid_ros.ros.topics import (

@@ -30,7 +30,7 @@ from rosbags.interfaces import QosDurability
 from rosgraph_msgs.msg import Clock
 
 from surround_reid_ros.core.errors import BagError, UserError
-from surround_reid_ros.pipeline.conversions import stamp_ns
+from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.bags.bag import check_topics, iter_raw, open_reader
 from surround_reid_ros.ros.qos import message_class, reliable_qos
 from surround_reid_ros.ros.topics import CLOCK_TOPIC, is_topic_name

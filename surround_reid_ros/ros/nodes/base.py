@@ -30,7 +30,7 @@ from rclpy.qos import QoSCompatibility, QoSProfile, qos_check_compatible
 from rclpy.subscription import Subscription
 
 from surround_reid_ros.core.errors import ParameterError, first_line
-from surround_reid_ros.pipeline.conversions import stamp_ns
+from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros import diagnostic_names as diag
 from surround_reid_ros.ros.memory import MIB, process_memory
 from surround_reid_ros.ros.nodes.input_stats import InputSnapshot, InputStats

@@ -25,9 +25,10 @@ from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
 from surround_reid_ros.core.tracking.siamrpn_params import RANGES, TrackerParams
 from surround_reid_ros.pipeline.builders import build_camera_tracker
 from surround_reid_ros.pipeline.config import TrackerConfig
-from surround_reid_ros.pipeline.conversions import detection_inputs, stamp_ns
+from surround_reid_ros.pipeline.conversions import detection_inputs
 from surround_reid_ros.pipeline.images import decode_image
 from surround_reid_ros.pipeline.rewind import RewindingSync
+from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.nodes.base import REWIND_RESET, SurroundNode
 from surround_reid_ros.ros.nodes.parameters import ParamSpec
 from surround_reid_ros.ros.qos import reliable_qos

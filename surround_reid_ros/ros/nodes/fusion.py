@@ -55,10 +55,11 @@ from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.fisheye import image_scale
 from surround_reid_ros.pipeline.builders import build_feature_extractor, build_fusion_engine
 from surround_reid_ros.pipeline.config import FusionConfig
-from surround_reid_ros.pipeline.conversions import stamp_ns, tracklet_inputs
+from surround_reid_ros.pipeline.conversions import tracklet_inputs
 from surround_reid_ros.pipeline.images import decode_image, image_size
 from surround_reid_ros.pipeline.ordering import fusion_order
 from surround_reid_ros.pipeline.rewind import RewindDetector, Verdict
+from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.markers import vehicle_markers
 from surround_reid_ros.ros.nodes.base import OK, REWIND_RESET, WARN, BadMessage, SurroundNode
 from surround_reid_ros.ros.nodes.parameters import ParamSpec

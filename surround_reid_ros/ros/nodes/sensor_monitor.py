@@ -25,9 +25,9 @@ from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray
 from surround_reid_ros.core.geometry.fisheye import FisheyeCamera, image_scale, lens_disagreement_px
-from surround_reid_ros.pipeline.conversions import stamp_ns
 from surround_reid_ros.pipeline.images import image_size
 from surround_reid_ros.pipeline.rewind import RewindingSync
+from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.nodes.base import REWIND_RESET, WARN, BadMessage, SurroundNode
 from surround_reid_ros.ros.nodes.parameters import ParamSpec
 from surround_reid_ros.ros.topics import CAMERAS, TF_STATIC_TOPIC, camera_info_topic, detections_topic, image_topic
