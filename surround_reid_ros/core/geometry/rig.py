@@ -161,3 +161,15 @@ def load_rig(size: tuple[int, int]) -> Rig:
             raise ValueError(f"image size {w}x{h} is larger than the calibrated {intr.width}x{intr.height}")
         cams[name] = cam.with_intrinsics(intr.cropped((intr.width - w) // 2, (intr.height - h) // 2, w, h))
     return Rig(full.name, cams)
+
+
+def camera_summary(name: str, cam: FisheyeCamera) -> str:
+    """One line about a rig camera: size, pose, how far off-axis its corners look, and how well a
+    Kannala-Brandt model fits its lens (what a rig file's reader checks first)."""
+    f, _k, err = cam.intrinsics.fit_kannala_brandt()
+    corners = np.array([[0, 0], [cam.width - 1, 0], [0, cam.height - 1], [cam.width - 1, cam.height - 1]], float)
+    theta = np.degrees(np.arccos(cam.pixel_to_ray(corners)[:, 2])).max()
+    axis = cam.rotation[:, 2]
+    return (f"{name:<6} {cam.width}x{cam.height}  at ({cam.translation[0]:.2f}, {cam.translation[1]:.2f}, "
+            f"{cam.translation[2]:.2f}) m  looking ({axis[0]:+.2f}, {axis[1]:+.2f}, {axis[2]:+.2f})  "
+            f"corners {theta:.1f} deg off-axis  Kannala-Brandt fit f={f:.1f}px, worst {err:.2f}px")

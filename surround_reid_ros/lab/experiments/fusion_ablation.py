@@ -207,3 +207,33 @@ def format_per_sequence(per_sequence: dict[str, dict[str, float]], names: list[s
     body = [[seq] + [format_value(ic.get(n)) for n in names] for seq, ic in per_sequence.items()]
     legend = ", ".join(f"{s} {n}" for s, n in zip(short, names, strict=True))
     return format_table(["sequence", *short], body, title="IC over the three cameras per sequence") + "\n" + legend
+
+
+def table3(benchmark: Path, tracker_weights: Path | None, reid_weights: Sequence[Path | None],
+           baseline_weights: Sequence[Path], threads: int, cache_dir: Path | None = None, **options) -> str:
+    """Table 3 with the shipped (or given) networks: ``ablate multi-camera``. The attention rows use
+    ``reid_weights`` (several: pooled), the Baseline row ``baseline_weights`` (left out, with a
+    line saying how to train them, when they are missing); ``options`` go to ``ablate_multi_camera``."""
+    from surround_reid_ros.core.errors import UserError
+    from surround_reid_ros.core.geometry.rig import load_rig
+    from surround_reid_ros.core.reid.extractor import FeatureExtractor
+    from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+    from surround_reid_ros.lab.experiments.fusion_tuning import track_cache
+    from surround_reid_ros.pipeline.builders import camera_tracker_factory
+
+    for path in reid_weights:
+        if path is not None and not path.is_file():
+            raise UserError(f"re-ID weights {path} not found")
+    make = camera_tracker_factory(tracker_weights)
+    features = {"attention": [FeatureExtractor(path) for path in reid_weights]}
+    missing = [path for path in baseline_weights if not path.is_file()]
+    if not missing:
+        features["bdb"] = [FeatureExtractor(path) for path in baseline_weights]
+    else:
+        print(f"ablate: no plain BDB weights at {missing[0]}, so no Baseline row; train them with: "
+              f"surround-reid train-reid --drop batch --out {missing[0].parent}", file=sys.stderr)
+    params = CameraTrackerParams()
+    cache = (track_cache(cache_dir, tracker_weights, params, threads, reid_weights[0])
+             if cache_dir is not None else None)
+    return ablate_multi_camera(benchmark, lambda: make(params), load_rig((1280, 720)), features, cache=cache,
+                               **options)

@@ -352,3 +352,19 @@ def format_sweep(rows: dict[str, dict[str, Any]], sequences: Sequence[str]) -> s
     title = (f"Fusion sweep over {len(sequences)} sequences (IC on global ids; dIC: against the defaults; "
              "conflicts by the vehicle's distance from the car)")
     return format_table(header, body, title=title, rule_before=[1])
+
+
+def sweep_fusion(bags: Sequence[Path], variants: Sequence[Variant], cache_dir: Path, tracker_weights: Path | None,
+                 reid_weights: Path | None, threads: int, **options) -> str:
+    """``tune-fusion``: the shipped (or given) networks' tracks of every bag, cached in ``cache_dir``,
+    replayed through every variant; ``options`` go to ``tune_fusion``."""
+    from surround_reid_ros.core.geometry.rig import load_rig
+    from surround_reid_ros.core.reid.extractor import FeatureExtractor
+    from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+    from surround_reid_ros.pipeline.builders import camera_tracker_factory
+
+    params = CameraTrackerParams()
+    cache = track_cache(cache_dir, tracker_weights, params, threads, reid_weights)
+    make = camera_tracker_factory(tracker_weights)
+    return tune_fusion(bags, lambda: make(params), load_rig((1280, 720)), FeatureExtractor(reid_weights), variants,
+                       cache, **options)

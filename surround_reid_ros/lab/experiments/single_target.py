@@ -11,14 +11,16 @@ not independent draws), so two trackers whose intervals overlap widely are not t
 
 from __future__ import annotations
 
+import sys
 import time
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.tracking.quality import box_iou
 from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
 from surround_reid_ros.lab.evaluation.bootstrap import BOOTSTRAP_DRAWS, percentile_interval
@@ -191,3 +193,70 @@ def opencv_factory(create: Callable) -> Callable[[], tuple[Callable, Callable]]:
         return init, update
 
     return make
+
+
+# -- eval-tracker: the trackers side by side -------------------------------------
+COMPARISON_HEADER = ["tracker", "success AUC", "AUC 90 % interval", "precision@20px", "sequences", "frames", "fps",
+                     "first minus this (90 %)"]
+
+
+def split_sequences(benchmark: Path, split: str, per_sequence: int = 0) -> list[TargetSequence]:
+    """The labelled vehicles of a split's bags, at most ``per_sequence`` per bag (0: all), spread over it."""
+    from surround_reid_ros.lab.simulation.benchmark import simulate_hint
+
+    split_dir = benchmark / split
+    bags = sorted(p for p in split_dir.iterdir() if (p / "metadata.yaml").exists()) if split_dir.is_dir() else []
+    if not bags:
+        raise UserError(f"no {split} sequences under {split_dir}; {simulate_hint(benchmark, split)}")
+    sequences = []
+    for bag in bags:
+        found = target_sequences(bag)
+        step = max(1, len(found) // per_sequence) if per_sequence else 1
+        sequences += found[::step][: per_sequence or None]
+    if not sequences:
+        raise UserError(f"no vehicle of the {len(bags)} {split} bags under {split_dir} is labelled long enough "
+                        "to start a tracker on")
+    print(f"eval-tracker: {len(sequences)} vehicle sequences from {len(bags)} {split} bags", file=sys.stderr)
+    return sequences
+
+
+def comparison_trackers(weights: Sequence[Path | None], step: TrackerParams, opencv: Sequence[str]
+                        ) -> dict[str, Callable[[], tuple[Callable, Callable]]]:
+    """Name -> factory of each tracker to compare: SiamRPN++ per weights file, then OpenCV's (those this
+    OpenCV build has; KCF and CSRT need opencv-contrib)."""
+    import cv2
+
+    from surround_reid_ros.core.tracking.weights import load_tracker_model
+
+    trackers = {}
+    for path in weights:
+        name = "SiamRPN++ light (ours)" if path is None else f"SiamRPN++ {path.parent.name}/{path.name}"
+        if name in trackers:
+            name += f" #{len(trackers) + 1}"
+        trackers[name] = siamrpn_factory(load_tracker_model(path), step)
+    if "mil" in opencv:
+        trackers["OpenCV MIL"] = opencv_factory(cv2.TrackerMIL_create)
+    for name in opencv:
+        maker = {"kcf": "TrackerKCF_create", "csrt": "TrackerCSRT_create"}.get(name)
+        if maker is None:
+            continue
+        factory = getattr(cv2, maker, None) or getattr(getattr(cv2, "legacy", None), maker, None)
+        if factory is None:
+            print(f"eval-tracker: OpenCV {name.upper()} needs opencv-contrib; skipped", file=sys.stderr)
+            continue
+        trackers[f"OpenCV {name.upper()}"] = opencv_factory(factory)
+    return trackers
+
+
+def compare_trackers(trackers: dict[str, Callable[[], tuple[Callable, Callable]]],
+                     sequences: list[TargetSequence]) -> list[list[str]]:
+    """One row per tracker (``COMPARISON_HEADER``), each after the first with its paired AUC difference."""
+    rows, scores = [], []
+    for name, factory in trackers.items():
+        score = score_tracker(name, factory, sequences)
+        scores.append(score)
+        diff = "" if len(scores) == 1 else "{:+.3f} ({:+.3f} to {:+.3f})".format(
+            *paired_auc_difference(scores[0], score))
+        rows.append([*score.row(), diff])
+        print(f"eval-tracker: {name}: AUC {score.auc:.3f}", file=sys.stderr, flush=True)
+    return rows

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from surround_reid_ros.core.checkpoints import resolve_device, save_half_precision, save_training_state
+from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.tracking.anchors import AnchorTarget, anchor_grid
 from surround_reid_ros.core.tracking.model import ModelConfig, SiamRPNPP
 from surround_reid_ros.lab.training.provenance import provenance
@@ -156,3 +157,26 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
     weights_path = out / "siamrpn_light.pt"
     save_half_precision(model, weights_path, {"step": step, "train_config": config.to_dict()})
     return weights_path
+
+
+def train_on_benchmark(benchmark: Path, out: Path, config: TrainConfig, device: str = "auto") -> Path:
+    """``train-tracker``: the crop cache of the benchmark's train split (made in ``out/crop_cache``
+    on first use, read again after), then ``train``; the weights file."""
+    from surround_reid_ros.lab.training.tracker.crops import build_crop_cache
+
+    train_dir = benchmark / "train"
+    bags = sorted(p for p in train_dir.iterdir() if (p / "metadata.yaml").exists()) if train_dir.is_dir() else []
+    if not bags:
+        raise UserError(f"no train sequences under {train_dir}; run: surround-reid simulate --benchmark {benchmark}")
+    if config.init is not None and not Path(config.init).is_file():
+        raise UserError(f"no weights at {config.init}")
+    cache = out / "crop_cache"
+    if (cache / "index.json").exists():
+        print(f"train-tracker: using the crop cache in {cache} ({len(load_crop_cache(cache).boxes)} crops)",
+              file=sys.stderr)
+    else:
+        build_crop_cache(bags, cache)
+    try:
+        return train(cache, out, config, device=device)
+    except ValueError as exc:
+        raise UserError(str(exc)) from exc
