@@ -8,7 +8,7 @@ VPY    := $(VENV)/bin/python
 STAMPS := $(VENV)/.stamps
 MSG_SRC := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml tools/build_msgs.py
 TF2_SRC := tools/tf2_msgs/msg/TFMessage.msg tools/tf2_msgs/CMakeLists.txt tools/tf2_msgs/package.xml tools/build_msgs.py
-PKG_SRC := setup.py setup.cfg package.xml resource/surround_reid_ros $(wildcard params/*.yaml) $(wildcard launch/*.py)
+PKG_SRC := setup.py setup.cfg package.xml resource/surround_reid_ros $(wildcard params/*.yaml params/*/*) $(wildcard launch/*.py)
 PYTEST_ARGS ?=
 
 .PHONY: setup demo test lint bench-env clean distclean help
@@ -24,9 +24,10 @@ demo: setup  ## run the main job on the built-in default
 test: setup  ## run the test suite
 	$(VPY) -m pytest $(PYTEST_ARGS)
 
-lint: setup  ## ruff and the layers' import rules
+lint: setup  ## ruff, the layers' import rules, the files generated from the parameters
 	$(VENV)/bin/ruff check surround_reid_ros test tools launch setup.py
 	$(VENV)/bin/lint-imports --no-logo
+	$(VENV)/bin/surround-reid params --check
 
 $(VPY):
 	$(PYTHON) -m venv $(VENV)

@@ -14,6 +14,8 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/params", sorted(glob("params/*.yaml"))),
+        (f"share/{PACKAGE}/params/defaults", sorted(glob("params/defaults/*.yaml"))),
+        (f"share/{PACKAGE}/params/schema", sorted(glob("params/schema/*.json"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
     ],
     package_data={PACKAGE: ["py.typed", "core/tracking/weights/*.pt", "core/tracking/weights/*.json",

@@ -29,8 +29,9 @@ surround_reid_launch:
     publish_tf_static: true         # bool: the rig's camera poses on /tf_static (transient local)
 
 # Camera trackers: SiamRPN++ (the shipped light weights) with the quality evaluation mechanism.
-# Every parameter of camera_tracker is listed in README ("Parameters"); these set the camera and the
-# tracking step's hyper-parameters (eval-tracker takes the same as --context-amount ... --scale-lr).
+# Every parameter of camera_tracker, at its default: params/defaults/camera_tracker.yaml; these set the
+# camera and the tracking step's hyper-parameters (eval-tracker takes the same as --context-amount ...
+# --scale-lr). The offline runs (ablate, tune-tracker, tune-fusion) read these sections too.
 /surround_reid/tracker_front:
   ros__parameters:
     camera: front
@@ -54,8 +55,8 @@ surround_reid_launch:
     scale_lr: 0.38          # double: size smoothing learning rate
 
 # Fusion: attention-BDBnet gallery (s1), ground-plane spatial constraint (s2) and the paper's
-# ordered camera-pair rules -> /surround_reid/global_ids. Every parameter is listed in README
-# ("Parameters"); the image sides default to the rig's overlap geometry (negative = computed).
+# ordered camera-pair rules -> /surround_reid/global_ids. Every parameter, at its default:
+# params/defaults/fusion.yaml; the image sides default to the rig's overlap geometry (negative = computed).
 /surround_reid/fusion:
   ros__parameters:
     cameras: [front, left, right]

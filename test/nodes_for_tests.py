@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from surround_reid_ros.core.params import ParamSpec
 from surround_reid_ros.ros.nodes.base import SurroundNode
-from surround_reid_ros.ros.nodes.parameters import ParamSpec
 
 
 class FailingNode(SurroundNode):

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from surround_reid_ros.ros.nodes import schema
 from surround_reid_ros.ros.nodes.base import BASE_PARAMETERS
 from surround_reid_ros.ros.nodes.registry import NODE_TYPES, resolve
 from surround_reid_ros.ros.topics import CONTRACT
@@ -15,7 +16,7 @@ README = (ROOT / "README.md").read_text()
 PLATFORM = (ROOT / "docs" / "design" / "platform.md").read_text()  # the messages' section
 COMMANDS = (ROOT / "docs" / "commands.md").read_text()  # the commands' synopsis
 RESULTS_INDEX = ROOT / "docs" / "results" / "README.md"
-TABLE_HEADER = "| name | type | default | limits | meaning |\n|---|---|---|---|---|\n"
+TABLE_HEADER = schema.TABLE_HEADER + "\n"
 
 
 def generated_block(text: str, name: str) -> str:
@@ -44,6 +45,20 @@ def test_every_parameter_table_row_is_a_parameter() -> None:
     for name, specs in [("base", BASE_PARAMETERS)] + [(t, resolve(t).PARAMETERS) for t in sorted(NODE_TYPES)]:
         rows = [line for line in generated_block(README, f"params:{name}").splitlines()[2:] if line.strip()]
         assert sorted(rows) == sorted(spec.doc_row() for spec in specs), f"params:{name} has rows of no parameter"
+
+
+def test_the_generated_files_are_what_the_declarations_make() -> None:
+    """README's generated blocks (tables, topics, graph), params/defaults and params/schema are
+    `surround-reid params --write`'s output for the code as it is."""
+    stale = [str(path.relative_to(ROOT)) for path in schema.stale_files(ROOT)]
+    assert stale == [], f"run `surround-reid params --write`: {stale}"
+
+
+@pytest.mark.parametrize("node_type", sorted(NODE_TYPES))
+def test_every_node_lists_its_topics(node_type: str) -> None:
+    block = generated_block(README, f"topics:{node_type}")
+    for pattern in (*resolve(node_type).INPUTS, *resolve(node_type).OUTPUTS, "/diagnostics"):
+        assert f"`{pattern}`" in block, f"README's {node_type} section does not name {pattern}"
 
 
 def test_graph_block_is_a_mermaid_flowchart_of_the_graph() -> None:

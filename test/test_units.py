@@ -8,10 +8,10 @@ import pytest
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from surround_reid_ros.core.errors import ParameterError
+from surround_reid_ros.core.params import ParamSpec
 from surround_reid_ros.core.paths import default_params_file
 from surround_reid_ros.pipeline.stamp_sync import ExactStampSync
 from surround_reid_ros.ros.nodes.input_stats import InputStats
-from surround_reid_ros.ros.nodes.parameters import ParamSpec
 from surround_reid_ros.ros.qos import adapted_subscription_qos, from_bag_qos, reliable_qos, sensor_qos, to_bag_qos
 from surround_reid_ros.ros.runtime.graph import load_graph
 from surround_reid_ros.ros.topics import CONTRACT, camera_of, lookup
@@ -81,16 +81,21 @@ def test_input_stats_counts_messages_missing_between_stamps() -> None:
     assert stats.on_stamp(21.0, 5_000_000_000 + 31 * period) == 29
 
 
-def test_param_spec_types_and_choices() -> None:
+def test_param_spec_as_rclpy_declares_it() -> None:
     from rcl_interfaces.msg import ParameterType
 
-    assert ParamSpec("a", 1.0, "x").type == ParameterType.PARAMETER_DOUBLE
-    assert ParamSpec("a", 1, "x").type == ParameterType.PARAMETER_INTEGER
-    assert ParamSpec("a", ["x"], "x").type == ParameterType.PARAMETER_STRING_ARRAY
-    desc = ParamSpec("rate", 2.0, "speed", min=0.0, max=5.0).descriptor()
-    assert desc.floating_point_range[0].to_value == 5.0
+    from surround_reid_ros.ros.nodes.parameters import descriptor, ros_type
+
+    assert ros_type(ParamSpec("a", 1.0, "x")) == ParameterType.PARAMETER_DOUBLE
+    assert ros_type(ParamSpec("a", 1, "x")) == ParameterType.PARAMETER_INTEGER
+    assert ros_type(ParamSpec("a", True, "x")) == ParameterType.PARAMETER_BOOL
+    assert ros_type(ParamSpec("a", ["x"], "x")) == ParameterType.PARAMETER_STRING_ARRAY
+    desc = descriptor(ParamSpec("rate", 2.0, "speed", min=0.0, max=5.0, unit="m/s"))
+    assert desc.floating_point_range[0].to_value == 5.0 and desc.description == "speed [m/s]"
+    assert descriptor(ParamSpec("n", 3, "count", min=1)).integer_range[0].from_value == 1
     spec = ParamSpec("device", "cpu", "where", choices=("cpu", "cuda", "auto"))
     assert spec.check_choice("cuda") is None and "not one of" in spec.check_choice("tpu")
+    assert "one of: cpu, cuda, auto" in descriptor(spec).description
     with pytest.raises(ValueError):
         ParamSpec("empty", [], "no type")
 

@@ -16,7 +16,7 @@ from surround_reid_ros.cli.arguments import (
     positive_int,
 )
 from surround_reid_ros.core.errors import UserError
-from surround_reid_ros.core.tracking.siamrpn_params import RANGES, TrackerParams
+from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
 
 
 def run_eval(args: argparse.Namespace) -> int:
@@ -116,6 +116,7 @@ def run_eval_reid(args: argparse.Namespace) -> int:
 def run_eval_tracker(args: argparse.Namespace) -> int:
     import torch
 
+    from surround_reid_ros.core.params import specs_of
     from surround_reid_ros.core.text import format_table
     from surround_reid_ros.lab.experiments.single_target import (
         COMPARISON_HEADER,
@@ -123,14 +124,16 @@ def run_eval_tracker(args: argparse.Namespace) -> int:
         comparison_trackers,
         split_sequences,
     )
+    from surround_reid_ros.pipeline.config import STEP_PARAMETER
 
+    step_specs = {s.name: s for s in specs_of(TrackerParams)}  # the SiamRPN++ step's flags are its node parameters
     for flag, value, field in (("--context-amount", args.context_amount, "context_amount"),
                                ("--penalty-k", args.penalty_k, "penalty_k"),
                                ("--window-influence", args.window_influence, "window_influence"),
                                ("--scale-lr", args.scale_lr, "lr")):
-        low, high = RANGES[field]
-        if not (value >= low and (high is None or value <= high)):
-            raise UserError(f"{flag} {value}: must be in [{low:g}, {high if high is not None else 'inf'}]")
+        reason = step_specs[field].check(value)
+        if reason:
+            raise UserError(f"{flag} {value}: {reason} (node parameter {STEP_PARAMETER.get(field, field)})")
     torch.set_num_threads(args.threads)
     sequences = split_sequences(args.benchmark, args.split, args.per_sequence)
     step = TrackerParams(context_amount=args.context_amount, penalty_k=args.penalty_k,

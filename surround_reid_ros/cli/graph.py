@@ -144,6 +144,42 @@ def run_rig(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_params(args: argparse.Namespace) -> int:
+    import json
+
+    from surround_reid_ros.core.paths import repo_root
+    from surround_reid_ros.ros.nodes import schema
+    from surround_reid_ros.ros.nodes.registry import NODE_TYPES
+
+    if args.write or args.check:
+        root = repo_root()
+        if root is None:
+            raise UserError("--write and --check work on a source checkout (README.md, params/); this is an install")
+        try:
+            stale = schema.stale_files(root)
+        except ValueError as exc:  # README lost a block's markers
+            raise UserError(f"README.md: {exc}") from None
+        if args.write:
+            for path in schema.write_generated(root):
+                print(f"params: wrote {path.relative_to(root)}", file=sys.stderr)
+            return 0
+        for path in stale:
+            print(f"params: {path.relative_to(root)} is not what the declarations make (surround-reid params "
+                  "--write)", file=sys.stderr)
+        return 1 if stale else 0
+    if args.node_type is None:
+        raise UserError(f"name a node type ({', '.join(NODE_TYPES)}), or give --write or --check")
+    if args.node_type not in NODE_TYPES:
+        raise UserError(f"unknown node type {args.node_type!r} (known: {', '.join(NODE_TYPES)})")
+    if args.format == "yaml":
+        print(schema.defaults_file(args.node_type), end="")
+    elif args.format == "schema":
+        print(json.dumps(schema.json_schema(args.node_type), indent=2))
+    else:
+        print(schema.parameter_table(schema.base_parameters() + schema.node_parameters(args.node_type)))
+    return 0
+
+
 def register(add: AddCommand) -> None:
     """Add the launch, replay, node, status, rig command(s)."""
     p = add("launch", run_launch, "Start the node graph named in a params file; Ctrl-C stops it (each node first "
@@ -193,3 +229,13 @@ def register(add: AddCommand) -> None:
                                                                 "right [rear])")
     p.add_argument("--size", type=image_size_arg, help="with --woodscape: image size, a centred crop (e.g. 1280x720)")
     p.add_argument("--out", type=output_file, help="with --woodscape: rig YAML to write")
+
+    p = add("params", run_params, "Print a node type's parameters (a table, a params file of its defaults, or "
+                                  "its JSON schema), or write every file generated from the declarations "
+                                  "(README's tables and graph, params/defaults, params/schema).")
+    p.add_argument("node_type", nargs="?", help="sensor_monitor, camera_tracker or fusion")
+    p.add_argument("--format", choices=("table", "yaml", "schema"), default="table",
+                   help="table (markdown, as README), yaml (a params file of the defaults) or schema (JSON schema)")
+    p.add_argument("--write", action="store_true", help="rewrite the generated files of this source checkout")
+    p.add_argument("--check", action="store_true",
+                   help="exit 1 naming each generated file that is not what the declarations make")

@@ -47,6 +47,7 @@ from surround_reid_ros.core.fusion.regions import (
 )
 from surround_reid_ros.core.fusion.spatial import GroundWheels, SpatialParams, compare, lift_wheels, mahalanobis_all
 from surround_reid_ros.core.geometry.rig import Rig
+from surround_reid_ros.core.params import param
 
 MERGE_BLOCKERS = (  # FusionEngine.merge_blocker's answers, in the order it checks them
     "an id no longer held", "never compared recently", "fewer comparisons than merge_frames",
@@ -75,28 +76,42 @@ class OutOfOrder(ValueError):
 
 @dataclass(frozen=True)
 class FusionParams:
-    alpha: float = 1.0  # weight of s1 (appearance)
-    beta: float = 1.0  # weight of s2 (spatial)
-    threshold: float = 0.55  # least fused score s that inherits an id (tuned on train sequences, docs/fusion.md)
-    appearance_only_threshold: float = 0.8  # the same for a candidate scored on s1 alone (no wheels to compare)
-    use_appearance: bool = True
-    use_spatial: bool = True
-    gallery_size: int = 10  # features kept per global id
-    gallery_every: int = 5  # frames between gallery updates of one track
-    gallery_min_quality: float = 0.5  # least C_R of a track whose crop goes into the gallery
-    gallery_ttl_s: float = 10.0  # ids not seen this long leave the gallery
-    border_px: float = 4.0  # a box this close to the image border is cut: no gallery update from it
-    handover_window_s: float = 1.0  # how long after it was last seen a track of another camera is a candidate
-    same_camera_window_s: float = 5.0  # how long an ended track can be re-identified in its own camera
-    own_camera_fallback: bool = False  # also offer a camera's recently ended ids to targets of rules 2 and 3
-    retry_frames: int = 30  # a target that got a new id is associated again during its first frames ...
-    retry_every: int = 1  # ... every this many frames (0 frames: associate once, as the paper does)
-    merge_frames: int = 4  # evidence (frames) before two cameras' tracks that agree become one id (0: off, the paper)
-    merge_window_s: float = 0.1  # how old the other camera's wheel observation may be for a merge test
-    merge_margin: float = 0.5  # a rival pair's mean d^2 must exceed the merging pair's by this much
-    merge_mean_chi2: float = 4.6  # the merging pair's mean Mahalanobis d^2 over its last frames is at most this
-    merge_fast_margin: float = 2.0  # ... or after 2 frames, where every rival's mean is this much above (0: off)
-    rear_overlap: bool = True  # outer sides of left and right are matched with each other where the rig overlaps
+    alpha: float = param(1.0, "weight of the appearance score s1", min=0.0)
+    beta: float = param(1.0, "weight of the spatial score s2", min=0.0)
+    # least fused score s that inherits an id (tuned on train sequences, docs/design/fusion.md)
+    threshold: float = param(0.55, "least fused score s that inherits a global id", min=0.0)
+    appearance_only_threshold: float = param(0.8, "least score of a candidate scored on s1 alone (no wheel points to "
+                                                  "compare)", min=0.0)
+    use_appearance: bool = param(True, "score candidates by re-ID features (s1)")
+    use_spatial: bool = param(True, "score and gate candidates by the wheel points on the ground (s2)")
+    gallery_size: int = param(10, "features kept per global id (the latest good ones)",
+                                  unit="features", min=1, max=1000)
+    gallery_every: int = param(5, "frames between gallery updates of one track", unit="frames", min=1, max=1000)
+    gallery_min_quality: float = param(0.5, "least C_R of a track whose crop goes into the gallery", min=0.0, max=1.0)
+    gallery_ttl_s: float = param(10.0, "seconds unseen after which an id leaves the gallery", unit="s", min=0.0)
+    border_px: float = param(4.0, "boxes this close to the image border are cut: no gallery update", unit="px", min=0.0)
+    handover_window_s: float = param(1.0, "seconds after it was last seen that another camera's track is a candidate",
+                                          unit="s", min=0.0)
+    same_camera_window_s: float = param(5.0, "seconds an ended track can be re-identified in its own camera",
+                                             unit="s", min=0.0)
+    own_camera_fallback: bool = param(False, "also offer a camera's recently ended ids to new targets of the "
+                                             "cross-camera rules")
+    retry_frames: int = param(30, "frames after a new id during which the target is associated again (0: once, as the "
+                                  "paper)", unit="frames", min=0, max=10000)
+    retry_every: int = param(1, "frames between those retries", unit="frames", min=1, max=1000)
+    merge_frames: int = param(4, "frames of agreeing wheels before two cameras' ids of one vehicle become one, or a "
+                                 "track that jumped takes the right id (0: off, the paper)",
+                                 unit="frames", min=0, max=10000)
+    merge_window_s: float = param(0.1, "how old the other camera's wheel observation may be for that test (s)",
+                                       unit="s", min=0.0)
+    merge_margin: float = param(0.5, "a rival pair's mean Mahalanobis d^2 must exceed the agreeing pair's by this much",
+                                     min=0.0)
+    merge_mean_chi2: float = param(4.6, "the agreeing pair's mean Mahalanobis d^2 over its last frames is at most this",
+                                        min=0.0)
+    merge_fast_margin: float = param(2.0, "two tracks merge after 2 frames already where every rival pair's mean d^2 "
+                                          "is this much above theirs (0: only after merge_frames)", min=0.0)
+    rear_overlap: bool = param(True, "match the outer sides of left and right with each other where the rig's side "
+                                     "cameras overlap (beyond the paper)")
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from surround_reid_ros.core.geometry.fisheye import FisheyeCamera
+from surround_reid_ros.core.params import param
 
 VIS_OCCLUDED, VIS_VISIBLE = 2, 3  # surround_reid_msgs/WheelKeypoint VISIBILITY_*
 MIN_DISTANCE_M = 1e-3  # guard of ln(1/D + 1) as D -> 0
@@ -59,27 +60,35 @@ CUT_BORDER_PX = 4.0  # a box this close to the left or right image border is cut
 
 @dataclass(frozen=True)
 class SpatialParams:
-    pixel_sigma_px: float = 1.5  # keypoint noise: base ...
+    pixel_sigma_px: float = param(1.5, "wheel point pixel noise: base (px)", unit="px", min=0.0)
     # ... plus this share of the box height. The camera trackers' wheel points lie 0.06-0.09 box
     # heights from the true ones at the median, 0.16-0.25 at p90 (train sequences); 0.07 did best
-    # with the 4-frame track-to-track merge on 29 train sequences (docs/fusion.md).
-    pixel_sigma_rel: float = 0.07
+    # with the 4-frame track-to-track merge on 29 train sequences (docs/design/fusion.md).
+    pixel_sigma_rel: float = param(0.07, "wheel point pixel noise: share of the box height", min=0.0)
     # isotropic ground-plane term (calibration, contact-point definition): 0.5 until the bearing term took over
-    # the precision across the line of sight, 0.7 since (docs/fusion.md)
-    ground_sigma_m: float = 0.7
-    gate_chi2: float = 9.21  # chi-square 2 dof, 99 %
-    max_range_m: float = 100.0  # lifted points farther than this from the camera are not used
-    speed_sigma_mps: float = 3.0  # growth of a candidate's uncertainty per second since it was seen
-    half_track_m: float = 0.8  # half the track width: contact points -> axle centres (0: off)
-    normalised: bool = True  # D_K in units of the uncertainty (Mahalanobis) rather than metres
+    # the precision across the line of sight, 0.7 since (docs/design/fusion.md)
+    ground_sigma_m: float = param(0.7, "isotropic ground uncertainty added to each lifted wheel point (m)",
+                                       unit="m", min=0.0)
+    gate_chi2: float = param(9.21, "Mahalanobis gate of the uncertainty region (chi-square, 2 dof)", min=0.0)
+    max_range_m: float = param(100.0, "wheel points lifted farther than this from the camera are not used (m)",
+                                      unit="m", min=0.0)
+    speed_sigma_mps: float = param(3.0, "growth of a candidate's position uncertainty per second since seen (m/s)",
+                                        unit="m/s", min=0.0)
+    half_track_m: float = param(0.8, "half the track width: wheel contact points are moved to the axle centres (m; 0: "
+                                     "off)", unit="m", min=0.0)
+    normalised: bool = param(True, "D_K in units of the projection uncertainty instead of metres")
     # The box centre's bearing (beyond the paper; 0: off): its noise in pixels, base ... (1 and 0.2
-    # chosen on train A / B, checked on C and the test split: docs/fusion.md)
-    bearing_sigma_px: float = 1.0
-    bearing_sigma_rel: float = 0.2  # ... plus this share of the box width (a near vehicle's silhouette centre)
-    bearing_ground_sigma_m: float = 0.25  # across the bearing: the silhouette centre is not the footprint's
+    # chosen on train A / B, checked on C and the test split: docs/design/fusion.md)
+    bearing_sigma_px: float = param(1.0, "box centre's bearing noise, base (px; 0: no bearing term): two cameras' "
+                                         "tracks of one vehicle must also have bearings that cross near their wheels",
+                                         unit="px", min=0.0)
+    bearing_sigma_rel: float = param(0.2, "box centre's bearing noise: share of the box width", min=0.0)
+    bearing_ground_sigma_m: float = param(0.25, "uncertainty across the bearing beyond the pixels' (silhouette centre "
+                                                "vs footprint; m)", unit="m", min=0.0)
     # a target without wheel points: its box's bottom centre on the ground, with this uncertainty (0: off;
-    # chosen on train A / B, checked on C: docs/fusion.md)
-    box_ground_sigma_m: float = 2.5
+    # chosen on train A / B, checked on C: docs/design/fusion.md)
+    box_ground_sigma_m: float = param(2.5, "a target without usable wheel points is placed at its box's bottom centre "
+                                           "on the ground with this uncertainty (m; 0: off)", unit="m", min=0.0)
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from surround_reid_ros.core.boxes import containment_matrix, iou_matrix
+from surround_reid_ros.core.params import param
 from surround_reid_ros.core.tracking.kalman import KalmanBox
 from surround_reid_ros.core.tracking.quality import (
     OcclusionCounter,
@@ -83,39 +84,58 @@ class SingleTargetTracker(Protocol):
 
 @dataclass(frozen=True)
 class CameraTrackerParams:
-    r: float = 64.0  # side of the squares of IoU_R, pixels
-    m: int = 5  # frames averaged by the template update rule
-    t1: float = 0.8  # IoU_R (or IoU_T) threshold of the update rule
-    t2: float = 0.7  # C_R (or C_T) threshold
-    template_update: UpdateMetric = "iou_r"  # "none" (Default), "iou_t", "iou_r"
-    t_o: float = 0.7  # occlusion coefficient of severe occlusion
-    n_occluded: int = 4  # frames an occluded track keeps its tracker and id
-    match_iou: float = 0.3  # least IoU between a track and the detection that supports it
-    new_track_iou: float = 0.1  # a detection overlapping a track this much does not start another
-    min_score: float = 0.6  # least detection score to start a track
-    contested_min_score: float = 0.7  # least score of a detection that overlaps a track at all to start another
-    confirm_hits: int = 2  # supported frames before a tentative track is reported as tracked
-    max_unsupported: int = 15  # frames without detection support before a track is lost
-    report_unsupported: int = 5  # frames without detection support after which a kept track is COASTING
-    detection_weight: float = 0.8  # weight of the matched detection in a track's box (0: tracker's box only)
-    recover_iou: float = 0.05  # second association stage: least IoU that lets a drifted track claim a detection
+    r: float = param(64.0, "side of the IoU_R squares, pixels", unit="px", min=1.0)
+    m: int = param(5, "frames averaged by the template update rule (M)", unit="frames", min=1, max=100)
+    t1: float = param(0.8, "IoU_R threshold of the template update (T1)", min=0.0, max=1.0)
+    t2: float = param(0.7, "C_R threshold of the template update (T2)", min=0.0, max=1.0)
+    template_update: UpdateMetric = param("iou_r", "template update gate", choices=('none', 'iou_t', 'iou_r'))
+    t_o: float = param(0.7, "occlusion coefficient of severe occlusion (T_O)", min=0.0, max=1.0)
+    n_occluded: int = param(4, "frames an occluded track keeps its id (N)", unit="frames", min=0, max=1000)
+    match_iou: float = param(0.3, "least IoU of a detection supporting a track", min=0.0, max=1.0)
+    new_track_iou: float = param(0.1, "IoU with a track above which a detection starts nothing", min=0.0, max=1.0)
+    min_score: float = param(0.6, "least detection score that starts a track", min=0.0, max=1.0)
+    contested_min_score: float = param(0.7, "least score of a detection that overlaps a track (IoU above 0, below "
+                                            "new_track_iou) to start another beside it", min=0.0, max=1.0)
+    confirm_hits: int = param(2, "supported frames before a track is reported as tracked",
+                                 unit="frames", min=1, max=100)
+    max_unsupported: int = param(15, "frames without detections before a track is lost",
+                                     unit="frames", min=1, max=10000)
+    report_unsupported: int = param(5, "frames without detections after which a kept track is published as coasting "
+                                       "(state 4: id kept, box the tracker's guess)", unit="frames", min=0, max=10000)
+    detection_weight: float = param(0.8, "weight of the matched detection in a track's box (0: the tracker's box)",
+                                         min=0.0, max=1.0)
+    recover_iou: float = param(0.05, "second association stage: least IoU for a drifted track whose centre lies in a "
+                                     "detection (0: off)", min=0.0, max=1.0)
     # ... and the least share of the track's box inside that detection: a track grown over by its approaching
     # vehicle's box passes, one beside a neighbour whose box covers its centre does not (0: off; 0.85 chosen
-    # on train A / B / C: docs/tracking.md)
-    recover_containment: float = 0.85
-    motion_weight: float = 0.8  # share of the motion-predicted box's IoU in the first stage (0: tracker's box only)
-    unsupported_motion_weight: float = 0.3  # weight of the motion prediction in the box of a track without a detection
-    occlusion_by_detection: bool = True  # of an overlapping pair the one with no detection is occluded (False: C_R)
-    wheel_filter: bool = True  # smooth each track's wheel points over frames (False: the detection's, as they come)
+    # on train A / B / C: docs/design/tracking.md)
+    recover_containment: float = param(0.85, "second association stage: least share of the track's box inside that "
+                                             "detection (0: off)", min=0.0, max=1.0)
+    motion_weight: float = param(0.8, "share of the motion-predicted box's IoU in the first association stage (0: the "
+                                      "tracker's box only)", min=0.0, max=1.0)
+    unsupported_motion_weight: float = param(0.3, "weight of the motion prediction in the box of a track without a "
+                                                  "detection this frame (0: the tracker's box alone)", min=0.0, max=1.0)
+    occlusion_by_detection: bool = param(True, "of two severely overlapping tracks, the one without a detection this "
+                                               "frame is the occluded one (false: the lower C_R alone, as the paper)")
+    wheel_filter: bool = param(True, "smooth each track's wheel points over frames with a constant-velocity Kalman "
+                                     "filter (false: the matched detection's points as they come, kept between "
+                                     "detections)")
     # most tracks one camera keeps: a detector gone wrong (thousands of boxes in a frame) would otherwise start a
     # tracker on each, and one frame would take minutes and gigabytes; the best-scoring new detections go first
-    max_tracks: int = 64
+    max_tracks: int = param(64, "most vehicles tracked at once in the camera; beyond them, the best-scoring new "
+                                "detections start first and the rest are counted (over_capacity) and warned of",
+                                unit="tracks", min=1, max=1024)
     # the wheel filter's values (WheelFilterParams has what each means)
-    wheel_sigma_px: float = WheelFilterParams.sigma_px
-    wheel_sigma_rel: float = WheelFilterParams.sigma_rel
-    wheel_occluded_factor: float = WheelFilterParams.occluded_factor
-    wheel_accel_rel: float = WheelFilterParams.accel_rel
-    wheel_gate_chi2: float = WheelFilterParams.gate_chi2
+    wheel_sigma_px: float = param(WheelFilterParams.sigma_px, "the detector's wheel-point noise, pixels: base",
+                                                              unit="px", min=0.0)
+    wheel_sigma_rel: float = param(WheelFilterParams.sigma_rel, "the detector's wheel-point noise: share of the box "
+                                                                "height added to the base", min=0.0, max=1.0)
+    wheel_occluded_factor: float = param(WheelFilterParams.occluded_factor, "noise multiplier for a wheel the detector "
+                                                                            "marks occluded", min=1.0)
+    wheel_accel_rel: float = param(WheelFilterParams.accel_rel, "wheel filter process noise: acceleration, share of "
+                                                                "the box height per frame^2", min=0.0, max=1.0)
+    wheel_gate_chi2: float = param(WheelFilterParams.gate_chi2, "a wheel point this far from the filter's prediction "
+                                                                "(Mahalanobis d^2) restarts the filter", min=0.0)
 
     def wheel_filter_params(self) -> WheelFilterParams:
         return WheelFilterParams(self.wheel_sigma_px, self.wheel_sigma_rel, self.wheel_occluded_factor,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from surround_reid_ros.core.params import param
 from surround_reid_ros.core.tracking.anchors import EXEMPLAR_SIZE, INSTANCE_SIZE
 
 
@@ -12,19 +13,11 @@ from surround_reid_ros.core.tracking.anchors import EXEMPLAR_SIZE, INSTANCE_SIZE
 class TrackerParams:
     """pysot's values for siamrpn_r50_l234_dwxcorr."""
 
-    context_amount: float = 0.5
-    penalty_k: float = 0.05
-    window_influence: float = 0.42
-    lr: float = 0.38  # size smoothing (the node's and eval-tracker's scale_lr)
+    context_amount: float = param(0.5, "SiamRPN++ exemplar context: the square's side is sqrt((w + p)(h + p)), p = "
+                                       "this x (w + h)", min=0.0, max=2.0)
+    penalty_k: float = param(0.05, "SiamRPN++ scale and ratio change penalty k", min=0.0)
+    window_influence: float = param(0.42, "SiamRPN++ cosine window's weight in the score map", min=0.0, max=1.0)
+    # size smoothing (the node's and eval-tracker's scale_lr)
+    lr: float = param(0.38, "SiamRPN++ size smoothing: the learning rate towards the new box's size", min=0.0, max=1.0)
     exemplar_size: int = EXEMPLAR_SIZE
     instance_size: int = INSTANCE_SIZE
-
-
-# Allowed range (low, high; None: unbounded) of each tunable field, for the node's parameters and
-# eval-tracker's flags alike.
-RANGES: dict[str, tuple[float, float | None]] = {
-    "context_amount": (0.0, 2.0),
-    "penalty_k": (0.0, None),
-    "window_influence": (0.0, 1.0),
-    "lr": (0.0, 1.0),
-}

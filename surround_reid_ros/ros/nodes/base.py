@@ -30,11 +30,12 @@ from rclpy.qos import QoSCompatibility, QoSProfile, qos_check_compatible
 from rclpy.subscription import Subscription
 
 from surround_reid_ros.core.errors import ParameterError, first_line
+from surround_reid_ros.core.params import ParamSpec, ParamValue
 from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros import diagnostic_names as diag
 from surround_reid_ros.ros.memory import MIB, process_memory
 from surround_reid_ros.ros.nodes.input_stats import InputSnapshot, InputStats
-from surround_reid_ros.ros.nodes.parameters import ParamSpec, ParamValue
+from surround_reid_ros.ros.nodes.parameters import descriptor
 from surround_reid_ros.ros.qos import reliable_qos, sensor_qos
 from surround_reid_ros.ros.topics import DIAGNOSTICS_TOPIC
 
@@ -56,22 +57,23 @@ class NodeFailure(RuntimeError):
 
 
 BASE_PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", min=0.05, max=60.0),
+    ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", unit="s", min=0.05, max=60.0),
     ParamSpec("stall_timeout", 2.0, "seconds without messages after which an input is reported silent",
-              min=0.1, max=3600.0),
+              min=0.1, max=3600.0, unit="s"),
     ParamSpec("stall_error_timeout", 10.0, "seconds an input that did send has been silent after which it is an "
-              "ERROR, not a WARN (a camera gone, not a hiccup; 0: never)", min=0.0, max=86400.0),
+              "ERROR, not a WARN (a camera gone, not a hiccup; 0: never)", unit="s", min=0.0, max=86400.0),
     ParamSpec("problem_window_s", 10.0, "counted problems (frames dropped, late or backward stamps, a source that "
               "started over) make a status WARN while they grow within this many seconds; their totals stay in "
-              "the message and the values", min=0.1, max=86400.0),
+              "the message and the values", unit="s", min=0.1, max=86400.0),
     ParamSpec("missing_warn_share", 0.1, "share of an input's messages missing between header stamps over the "
               "last 5 s (gaps of the stamps' own period) above which the input is a WARN", min=0.0, max=1.0),
     ParamSpec("max_stamp_ahead_s", 10.0, "a message whose header stamp is zero (unset) or more than this (s) ahead of "
               "the node's clock is dropped and counted: one such stamp would make the messages after it look late, "
-              "or the source look as if it had started over (0: no check ahead)", min=0.0, max=1e6),
+              "or the source look as if it had started over (0: no check ahead)", unit="s", min=0.0, max=1e6),
     ParamSpec("drain_timeout_s", 2.0, "seconds a stopping node spends on what it has received and not yet "
               "published (a frame waiting to be tracked, tracklets queued for the fusion, a downstream node's last "
-              "inputs) and on its subscribers' acknowledgements, before it exits (0: at once)", min=0.0, max=60.0),
+              "inputs) and on its subscribers' acknowledgements, before it exits (0: at once)", unit="s",
+              min=0.0, max=60.0),
 )
 
 
@@ -79,7 +81,7 @@ BASE_PARAMETERS: tuple[ParamSpec, ...] = (
 REWIND_RESET = ParamSpec("rewind_reset_s", 1.0, "stamps going back by more than this (s) on every input that still "
                          "sends mean that the source started over (a bag played again or looped): the node starts "
                          "over on the new pass (tracks and ids dropped, new ids go on counting) instead of dropping "
-                         "it as late (0: off)", min=0.0, max=3600.0)
+                         "it as late (0: off)", unit="s", min=0.0, max=3600.0)
 
 
 @dataclass
@@ -125,6 +127,10 @@ class SurroundNode(Node):
     """rclpy Node with typed parameters, monitored inputs and /diagnostics."""
 
     PARAMETERS: ClassVar[tuple[ParamSpec, ...]] = ()
+    # the topic contract's patterns (ros.topics.CONTRACT) a node subscribes and publishes besides
+    # /diagnostics, for the README and the graph's picture (test_node_contract checks them)
+    INPUTS: ClassVar[tuple[str, ...]] = ()
+    OUTPUTS: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, node_name: str, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
@@ -150,7 +156,7 @@ class SurroundNode(Node):
         values: dict[str, ParamValue] = {}
         for spec in specs:
             try:
-                value = self.declare_parameter(spec.name, spec.default, spec.descriptor()).value
+                value = self.declare_parameter(spec.name, spec.default, descriptor(spec)).value
             except InvalidParameterTypeException as exc:
                 raise ParameterError(
                     f"{where}: parameter '{spec.name}' must be of type {spec.type_name} ({exc})"

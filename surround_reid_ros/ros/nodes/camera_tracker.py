@@ -20,9 +20,8 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray, Tracklet, TrackletArray, WheelKeypoint
-from surround_reid_ros.core.checkpoints import DEVICES, resolve_device
-from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
-from surround_reid_ros.core.tracking.siamrpn_params import RANGES, TrackerParams
+from surround_reid_ros.core.checkpoints import resolve_device
+from surround_reid_ros.core.params import ParamSpec
 from surround_reid_ros.pipeline.builders import build_camera_tracker
 from surround_reid_ros.pipeline.config import TrackerConfig
 from surround_reid_ros.pipeline.conversions import detection_inputs
@@ -30,75 +29,20 @@ from surround_reid_ros.pipeline.images import decode_image
 from surround_reid_ros.pipeline.rewind import RewindingSync
 from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.nodes.base import REWIND_RESET, SurroundNode
-from surround_reid_ros.ros.nodes.parameters import ParamSpec
 from surround_reid_ros.ros.qos import reliable_qos
 from surround_reid_ros.ros.topics import detections_topic, image_topic, optical_frame, tracklets_topic
-
-_DEFAULTS = CameraTrackerParams()
-_SIAMRPN = TrackerParams()  # pysot's values for siamrpn_r50_l234_dwxcorr
-
-
-def _p(name: str, description: str, **limits: Any) -> ParamSpec:
-    return ParamSpec(name, getattr(_DEFAULTS, name), description, **limits)
 
 
 class CameraTrackerNode(SurroundNode):
     """SiamRPN++ trackers with the quality evaluation mechanism for the vehicles of one camera."""
 
+    INPUTS = ("/cameras/{cam}/image/compressed", "/cameras/{cam}/detections")
+    OUTPUTS = ("/surround_reid/{cam}/tracklets",)
     PARAMETERS = (
-        ParamSpec("camera", "front", "which camera of the rig this node tracks", choices=("front", "left", "right")),
-        ParamSpec("weights", "", "tracker weights file; empty: the light model shipped with the package"),
-        ParamSpec("device", "auto", "where the network runs", choices=DEVICES),
-        ParamSpec("threads", 2, "CPU threads for the network", min=1, max=64),
-        ParamSpec("sync_queue_size", 10, "frames kept per topic while waiting for a stamp partner", min=1, max=100),
+        *TrackerConfig.parameters(),
+        ParamSpec("sync_queue_size", 10, "frames kept per topic while waiting for a stamp partner", unit="frames",
+                  min=1, max=100),
         REWIND_RESET,
-        ParamSpec("context_amount", _SIAMRPN.context_amount, "SiamRPN++ exemplar context: the square's side is "
-                  "sqrt((w + p)(h + p)), p = this x (w + h)", *RANGES["context_amount"]),
-        ParamSpec("penalty_k", _SIAMRPN.penalty_k, "SiamRPN++ scale and ratio change penalty k", *RANGES["penalty_k"]),
-        ParamSpec("window_influence", _SIAMRPN.window_influence, "SiamRPN++ cosine window's weight in the score map",
-                  *RANGES["window_influence"]),
-        ParamSpec("scale_lr", _SIAMRPN.lr, "SiamRPN++ size smoothing: the learning rate towards the new box's size",
-                  *RANGES["lr"]),
-        _p("r", "side of the IoU_R squares, pixels", min=1.0),
-        _p("m", "frames averaged by the template update rule (M)", min=1, max=100),
-        _p("t1", "IoU_R threshold of the template update (T1)", min=0.0, max=1.0),
-        _p("t2", "C_R threshold of the template update (T2)", min=0.0, max=1.0),
-        _p("template_update", "template update gate", choices=("none", "iou_t", "iou_r")),
-        _p("t_o", "occlusion coefficient of severe occlusion (T_O)", min=0.0, max=1.0),
-        _p("n_occluded", "frames an occluded track keeps its id (N)", min=0, max=1000),
-        _p("match_iou", "least IoU of a detection supporting a track", min=0.0, max=1.0),
-        _p("new_track_iou", "IoU with a track above which a detection starts nothing", min=0.0, max=1.0),
-        _p("min_score", "least detection score that starts a track", min=0.0, max=1.0),
-        _p("contested_min_score", "least score of a detection that overlaps a track (IoU above 0, below "
-           "new_track_iou) to start another beside it", min=0.0, max=1.0),
-        _p("confirm_hits", "supported frames before a track is reported as tracked", min=1, max=100),
-        _p("max_unsupported", "frames without detections before a track is lost", min=1, max=10000),
-        _p("report_unsupported", "frames without detections after which a kept track is published as coasting "
-           "(state 4: id kept, box the tracker's guess)", min=0, max=10000),
-        _p("detection_weight", "weight of the matched detection in a track's box (0: the tracker's box)",
-           min=0.0, max=1.0),
-        _p("recover_iou", "second association stage: least IoU for a drifted track whose centre lies in a "
-           "detection (0: off)", min=0.0, max=1.0),
-        _p("recover_containment", "second association stage: least share of the track's box inside that "
-           "detection (0: off)", min=0.0, max=1.0),
-        _p("motion_weight", "share of the motion-predicted box's IoU in the first association stage "
-           "(0: the tracker's box only)", min=0.0, max=1.0),
-        _p("unsupported_motion_weight", "weight of the motion prediction in the box of a track without a detection "
-           "this frame (0: the tracker's box alone)", min=0.0, max=1.0),
-        _p("occlusion_by_detection", "of two severely overlapping tracks, the one without a detection this frame "
-           "is the occluded one (false: the lower C_R alone, as the paper)"),
-        _p("wheel_filter", "smooth each track's wheel points over frames with a constant-velocity Kalman filter "
-           "(false: the matched detection's points as they come, kept between detections)"),
-        _p("max_tracks", "most vehicles tracked at once in the camera; beyond them, the best-scoring new detections "
-           "start first and the rest are counted (over_capacity) and warned of", min=1, max=1024),
-        _p("wheel_sigma_px", "the detector's wheel-point noise, pixels: base", min=0.0),
-        _p("wheel_sigma_rel", "the detector's wheel-point noise: share of the box height added to the base",
-           min=0.0, max=1.0),
-        _p("wheel_occluded_factor", "noise multiplier for a wheel the detector marks occluded", min=1.0),
-        _p("wheel_accel_rel", "wheel filter process noise: acceleration, share of the box height per frame^2",
-           min=0.0, max=1.0),
-        _p("wheel_gate_chi2", "a wheel point this far from the filter's prediction (Mahalanobis d^2) restarts "
-           "the filter", min=0.0),
     )
 
     def __init__(self, node_name: str = "camera_tracker", **kwargs: Any) -> None:

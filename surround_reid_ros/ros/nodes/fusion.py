@@ -45,14 +45,13 @@ from sensor_msgs.msg import CompressedImage
 from visualization_msgs.msg import MarkerArray
 
 from surround_reid_msgs.msg import GlobalTrack, GlobalTrackArray, TrackletArray
-from surround_reid_ros.core.checkpoints import DEVICES, resolve_device
+from surround_reid_ros.core.checkpoints import resolve_device
 from surround_reid_ros.core.fusion.engine import (
-    FusionParams,
     OutOfOrder,
     to_rig_pixels,
 )
-from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.fisheye import image_scale
+from surround_reid_ros.core.params import ParamSpec
 from surround_reid_ros.pipeline.builders import build_feature_extractor, build_fusion_engine
 from surround_reid_ros.pipeline.config import FusionConfig
 from surround_reid_ros.pipeline.conversions import tracklet_inputs
@@ -62,10 +61,8 @@ from surround_reid_ros.pipeline.rewind import RewindDetector, Verdict
 from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.markers import vehicle_markers
 from surround_reid_ros.ros.nodes.base import OK, REWIND_RESET, WARN, BadMessage, SurroundNode
-from surround_reid_ros.ros.nodes.parameters import ParamSpec
 from surround_reid_ros.ros.qos import reliable_qos
 from surround_reid_ros.ros.topics import (
-    CAMERAS,
     GLOBAL_IDS_TOPIC,
     MARKERS_TOPIC,
     VEHICLE_FRAME,
@@ -79,18 +76,6 @@ ID_CLOCK_EPOCH_S = 1_767_225_600  # 2026-01-01T00:00:00Z: where the clock's firs
 ID_CLOCK_RATE = 10  # new ids a second that the clock's first ids leave room for (uint32 lasts 13 years)
 IMAGES_PER_S = 60  # images kept per camera at most: image_buffer_s of a 60 fps camera, whatever their stamps
 HELD_FRAMES = 300  # frames of a new pass held while the other cameras finish the old one (the oldest go)
-_FUSION = FusionParams()
-_SPATIAL = SpatialParams()
-
-
-def _f(name: str, description: str, **limits: Any) -> ParamSpec:
-    return ParamSpec(name, getattr(_FUSION, name), description, **limits)
-
-
-def _s(name: str, description: str, **limits: Any) -> ParamSpec:
-    return ParamSpec(name, getattr(_SPATIAL, name), description, **limits)
-
-
 def clock_first_id(now_s: float) -> int:
     """The first global id of a fusion node started at ``now_s`` (Unix time) with
     ``first_global_id: 0``: a node started later begins above every id of an earlier run that made
@@ -102,82 +87,23 @@ def clock_first_id(now_s: float) -> int:
 class FusionNode(SurroundNode):
     """Cross-camera re-ID: attention-BDBnet gallery, spatial constraint, the paper's ordered rules."""
 
+    INPUTS = ("/surround_reid/{cam}/tracklets", "/cameras/{cam}/image/compressed")
+    OUTPUTS = ("/surround_reid/global_ids", "/surround_reid/markers")
     PARAMETERS = (
-        ParamSpec("cameras", list(CAMERAS), "cameras whose tracklets are fused"),
-        ParamSpec("rig_file", "", "rig parameter file (params/rig_*.yaml); empty: the shipped WoodScape rig at "
-                  "1280x720"),
-        ParamSpec("weights", "", "re-ID weights file; empty: the attention-BDBnet shipped with the package"),
-        ParamSpec("device", "auto", "where the re-ID network runs", choices=DEVICES),
-        ParamSpec("threads", 2, "CPU threads for the re-ID network", min=1, max=64),
-        ParamSpec("front_split_u", -1.0, "front camera: columns left of this are its left side (px; < 0: from the "
-                  "rig's overlap)"),
-        ParamSpec("left_outer_u", -1.0, "left camera: columns left of this are its outer side (px; < 0: from "
-                  "the rig)"),
-        ParamSpec("right_outer_u", -1.0, "right camera: columns right of this are its outer side (px; < 0: "
-                  "from the rig)"),
+        *FusionConfig.parameters(),
         ParamSpec("reorder_timeout_s", 0.3, "longest wait for the other cameras before a frame is processed",
-                  min=0.0, max=10.0),
+                  min=0.0, max=10.0, unit="s"),
         ParamSpec("max_tracklets", 256, "most tracklets of one message that are fused; beyond them (a faulty or "
-                  "foreign publisher) they are counted (tracklets_over_capacity) and warned of", min=1, max=4096),
-        ParamSpec("image_buffer_s", 2.0, "seconds of images kept per camera for crops", min=0.1, max=30.0),
+                  "foreign publisher) they are counted (tracklets_over_capacity) and warned of", unit="tracklets",
+                  min=1, max=4096),
+        ParamSpec("image_buffer_s", 2.0, "seconds of images kept per camera for crops", unit="s", min=0.1, max=30.0),
         ParamSpec("no_image_warn_share", 0.1, "share of the frames fused over problem_window_s that found no image "
                   "of their stamp (no appearance compared) above which the fusion is a WARN", min=0.0, max=1.0),
         REWIND_RESET,
         ParamSpec("publish_markers", True, "also publish each frame's vehicles as RViz / Foxglove markers (a disc "
                   "and the global id, coloured by it) on /surround_reid/markers, in the ground frame"),
         ParamSpec("marker_lifetime_s", 0.5, "seconds a camera's markers stay without a new frame from it (0: until "
-                  "its next frame replaces them, as RViz reads a zero lifetime)", min=0.0, max=60.0),
-        ParamSpec("first_global_id", 1, "global id of the first vehicle; 0: from the wall clock (10 a second since "
-                  "2026), so that a restarted fusion node's ids start above its earlier runs' and a planner never "
-                  "gets an id it knows for another vehicle", min=0, max=2**32 - 1),
-        _f("alpha", "weight of the appearance score s1", min=0.0),
-        _f("beta", "weight of the spatial score s2", min=0.0),
-        _f("threshold", "least fused score s that inherits a global id", min=0.0),
-        _f("appearance_only_threshold", "least score of a candidate scored on s1 alone (no wheel points to "
-           "compare)", min=0.0),
-        _f("use_appearance", "score candidates by re-ID features (s1)"),
-        _f("use_spatial", "score and gate candidates by the wheel points on the ground (s2)"),
-        _f("gallery_size", "features kept per global id (the latest good ones)", min=1, max=1000),
-        _f("gallery_every", "frames between gallery updates of one track", min=1, max=1000),
-        _f("gallery_min_quality", "least C_R of a track whose crop goes into the gallery", min=0.0, max=1.0),
-        _f("gallery_ttl_s", "seconds unseen after which an id leaves the gallery", min=0.0),
-        _f("border_px", "boxes this close to the image border are cut: no gallery update", min=0.0),
-        _f("handover_window_s", "seconds after it was last seen that another camera's track is a candidate",
-           min=0.0),
-        _f("same_camera_window_s", "seconds an ended track can be re-identified in its own camera", min=0.0),
-        _f("own_camera_fallback", "also offer a camera's recently ended ids to new targets of the cross-camera "
-           "rules"),
-        _f("retry_frames", "frames after a new id during which the target is associated again (0: once, as "
-           "the paper)", min=0, max=10000),
-        _f("retry_every", "frames between those retries", min=1, max=1000),
-        _f("merge_frames", "frames of agreeing wheels before two cameras' ids of one vehicle become one, or a track "
-           "that jumped takes the right id (0: off, the paper)", min=0, max=10000),
-        _f("merge_window_s", "how old the other camera's wheel observation may be for that test (s)", min=0.0),
-        _f("merge_margin", "a rival pair's mean Mahalanobis d^2 must exceed the agreeing pair's by this much",
-           min=0.0),
-        _f("merge_mean_chi2", "the agreeing pair's mean Mahalanobis d^2 over its last frames is at most this",
-           min=0.0),
-        _f("merge_fast_margin", "two tracks merge after 2 frames already where every rival pair's mean d^2 is this "
-           "much above theirs (0: only after merge_frames)", min=0.0),
-        _f("rear_overlap", "match the outer sides of left and right with each other where the rig's side cameras "
-           "overlap (beyond the paper)"),
-        _s("pixel_sigma_px", "wheel point pixel noise: base (px)", min=0.0),
-        _s("pixel_sigma_rel", "wheel point pixel noise: share of the box height", min=0.0),
-        _s("ground_sigma_m", "isotropic ground uncertainty added to each lifted wheel point (m)", min=0.0),
-        _s("gate_chi2", "Mahalanobis gate of the uncertainty region (chi-square, 2 dof)", min=0.0),
-        _s("max_range_m", "wheel points lifted farther than this from the camera are not used (m)", min=0.0),
-        _s("speed_sigma_mps", "growth of a candidate's position uncertainty per second since seen (m/s)",
-           min=0.0),
-        _s("half_track_m", "half the track width: wheel contact points are moved to the axle centres (m; 0: off)",
-           min=0.0),
-        _s("normalised", "D_K in units of the projection uncertainty instead of metres"),
-        _s("bearing_sigma_px", "box centre's bearing noise, base (px; 0: no bearing term): two cameras' tracks of "
-           "one vehicle must also have bearings that cross near their wheels", min=0.0),
-        _s("bearing_sigma_rel", "box centre's bearing noise: share of the box width", min=0.0),
-        _s("bearing_ground_sigma_m", "uncertainty across the bearing beyond the pixels' (silhouette centre vs "
-           "footprint; m)", min=0.0),
-        _s("box_ground_sigma_m", "a target without usable wheel points is placed at its box's bottom centre on the "
-           "ground with this uncertainty (m; 0: off)", min=0.0),
+                  "its next frame replaces them, as RViz reads a zero lifetime)", unit="s", min=0.0, max=60.0),
     )
 
     def __init__(self, node_name: str = "fusion", **kwargs: Any) -> None:

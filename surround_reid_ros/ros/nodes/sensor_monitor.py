@@ -25,11 +25,11 @@ from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from surround_reid_msgs.msg import DetectionArray
 from surround_reid_ros.core.geometry.fisheye import FisheyeCamera, image_scale, lens_disagreement_px
+from surround_reid_ros.core.params import ParamSpec
 from surround_reid_ros.pipeline.images import image_size
 from surround_reid_ros.pipeline.rewind import RewindingSync
 from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.nodes.base import REWIND_RESET, WARN, BadMessage, SurroundNode
-from surround_reid_ros.ros.nodes.parameters import ParamSpec
 from surround_reid_ros.ros.topics import CAMERAS, TF_STATIC_TOPIC, camera_info_topic, detections_topic, image_topic
 
 _JPEG_MAGIC = b"\xff\xd8"
@@ -81,16 +81,18 @@ class SensorMonitor(SurroundNode):
     """Health of the camera inputs: rates, drops, stamp sync, stamps going backwards,
     unusable images and detections, silent cameras, all on /diagnostics."""
 
+    INPUTS = ("/cameras/{cam}/image/compressed", "/cameras/{cam}/camera_info", "/cameras/{cam}/detections")
+    OUTPUTS = ("/tf_static",)
     PARAMETERS = (
         ParamSpec("cameras", list(CAMERAS), "cameras of the rig to watch"),
         ParamSpec("sync_queue_size", 30, "messages kept per topic while waiting for a stamp partner",
-                  min=1, max=1000),
+                  min=1, max=1000, unit="messages"),
         REWIND_RESET,
         ParamSpec("rig_file", "", "the rig the fusion projects with (its rig_file): each camera_info is compared "
                   "with its calibration; empty: the shipped WoodScape rig at 1280x720"),
         ParamSpec("calibration_tolerance_px", 2.0, "camera_info whose lens puts rays more than this many pixels "
                   "from where the rig's does is a WARN (the fit of the rig's lens to camera_info's model is within "
-                  "0.5 px; 0: no comparison)", min=0.0),
+                  "0.5 px; 0: no comparison)", unit="px", min=0.0),
         ParamSpec("publish_tf_static", True, "publish the rig's camera poses on /tf_static once, transient local "
                   "(base_link -> each camera's optical frame, the frame_id of its images and detections)"),
     )
