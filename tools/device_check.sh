@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The GPU rows of `surround-reid bench tracker` and `surround-reid bench graph`, in one command on
-# the device tool's GPU machine (no network there; see docs/device.md). Run from the repo root:
+# the device tool's GPU machine (no network there; see tools/README.md). Run from the repo root:
 #
 #   bash tools/device_check.sh            # as the device `run` command, with carry [".whl"]
 #

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-CROP_SIZE = 64  # side of the square network input: at 64 px a step costs a quarter of 128 px (docs/reid.md)
+CROP_SIZE = 64  # side of the square network input: at 64 px a step costs a quarter of 128 px (docs/design/reid.md)
 PAD_VALUE = 114  # grey of the letterbox padding (BGR, all channels)
 MEAN = np.array([0.406, 0.456, 0.485], np.float32) * 255  # BGR ImageNet statistics
 STD = np.array([0.225, 0.224, 0.229], np.float32) * 255

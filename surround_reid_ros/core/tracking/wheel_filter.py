@@ -13,7 +13,7 @@ reported as not estimated.
 
 Measurement noise is the detector's: ``sigma_px`` + ``sigma_rel`` x box height per coordinate,
 times ``occluded_factor`` for a wheel it marks occluded; process noise is a random acceleration
-of ``accel_rel`` x box height per frame^2. Values measured on train sequences (docs/tracking.md).
+of ``accel_rel`` x box height per frame^2. Values measured on train sequences (docs/design/tracking.md).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """How close the camera trackers' wheel-ground points are to the true ones (`surround-reid eval
 --wheels`).
 
-The fusion's spatial constraint and track-to-track merge stand on these points (docs/fusion.md
+The fusion's spatial constraint and track-to-track merge stand on these points (docs/design/fusion.md
 measures how much: exact points would lift the train sequences from 0.90 to
 0.94), so their accuracy is worth a number of its own. Each tracklet is paired with the
 ground-truth vehicle it overlaps, frame by frame as the scorer pairs them (``match_frame``, IoU at

@@ -67,7 +67,7 @@ class FusionVariant:
 
 # Each row with the threshold on s that did best for it on train sequences: the appearance rows on
 # four (crossing_00, cut_in_00, overtaken_left_00, oncoming_00), spatial only and the full method
-# (the engine's defaults) on the ten _00 and ten _01 ones with the shipped trackers (docs/fusion.md).
+# (the engine's defaults) on the ten _00 and ten _01 ones with the shipped trackers (docs/design/fusion.md).
 APPEARANCE_ONLY_THRESHOLD = 0.7
 FULL_METHOD = "+Attention +Spatial constraint"
 SPATIAL_ONLY_THRESHOLD = 0.4
