@@ -18,7 +18,8 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
-from surround_reid_ros.ros.runtime.graph import executables, load_graph, network_threads
+from surround_reid_ros.pipeline.graph_file import load_graph
+from surround_reid_ros.ros.runtime.graph import executables, network_threads
 
 
 def _nodes(context, *args, **kwargs):

@@ -185,3 +185,35 @@ def test_multi_camera_ablation_on_a_tiny_split(tmp_path: Path) -> None:
         [no_bdb["+Attention module"]["IC_left"]] * 2)
     assert pooled["table3_order"] == json.loads((tmp_path / "t3_cached.json").read_text())["table3_order"]
     assert "each network's row" in twice and "+Attention module [2]" in twice and "2 networks pooled" in twice
+
+
+def test_the_offline_runs_start_from_the_graph_file(tmp_path: Path) -> None:
+    """A value changed in the graph file is changed in the ablations and sweeps: they read the
+    camera trackers' and the fusion's sections as the nodes do; trackers that disagree are refused."""
+    from surround_reid_ros.core.errors import UserError
+    from surround_reid_ros.lab.offline import graph_setting
+
+    shipped = graph_setting()
+    assert shipped.tracker.tracking == CameraTrackerParams() and shipped.fusion.fusion.threshold == 0.55
+    graph = """
+surround_reid_launch:
+  ros__parameters:
+    namespace: /surround_reid
+    nodes: [tracker_front, tracker_left, fusion]
+    tracker_front: {type: camera_tracker}
+    tracker_left: {type: camera_tracker}
+    fusion: {type: fusion}
+/**/tracker_*: {ros__parameters: {penalty_k: 0.1, t1: 0.5}}
+/surround_reid/tracker_left: {ros__parameters: {camera: left}}
+/surround_reid/fusion: {ros__parameters: {threshold: 0.6, ground_sigma_m: 1.0}}
+"""
+    (tmp_path / "graph.yaml").write_text(graph)
+    setting = graph_setting(tmp_path / "graph.yaml")
+    assert setting.tracker.step.penalty_k == 0.1 and setting.tracker.tracking.t1 == 0.5
+    assert setting.fusion.fusion.threshold == 0.6 and setting.fusion.spatial.ground_sigma_m == 1.0
+    (tmp_path / "graph.yaml").write_text(graph + "/surround_reid/tracker_left: {ros__parameters: {t1: 0.6}}\n")
+    with pytest.raises(UserError, match="tracker_left sets t1 to another value"):
+        graph_setting(tmp_path / "graph.yaml")
+    (tmp_path / "graph.yaml").write_text(graph + "/surround_reid/fusion: {ros__parameters: {threshold: high}}\n")
+    with pytest.raises(UserError, match="parameter 'threshold': expected double"):
+        graph_setting(tmp_path / "graph.yaml")

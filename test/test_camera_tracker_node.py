@@ -146,7 +146,7 @@ def test_params_file_sets_the_tracking_step_the_offline_tables_use() -> None:
     """The shipped graph.yaml and TrackerParams (which ablate and eval-tracker default to) agree."""
     from surround_reid_ros.core.paths import default_params_file
     from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
-    from surround_reid_ros.ros.runtime.graph import load_params_yaml
+    from surround_reid_ros.pipeline.graph_file import load_params_yaml
 
     data = load_params_yaml(default_params_file())
     default = TrackerParams()

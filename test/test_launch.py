@@ -89,7 +89,8 @@ def test_ros_launch_file_matches_the_launcher(tmp_path: Path) -> None:
     import py_compile
 
     from surround_reid_ros.core.paths import default_params_file, share_dir
-    from surround_reid_ros.ros.runtime.graph import executables, load_graph
+    from surround_reid_ros.pipeline.graph_file import load_graph
+    from surround_reid_ros.ros.runtime.graph import executables
 
     py_compile.compile(str(share_dir() / "launch" / "surround_reid.launch.py"), doraise=True,
                        cfile=str(tmp_path / "launch.pyc"))
@@ -109,7 +110,8 @@ def test_one_process_per_node_shares_the_cpus_among_the_network_nodes(tmp_path: 
     a small machine; `launch --processes` and the ROS launch file give them a share instead,
     unless the params file sets their threads."""
     from surround_reid_ros.core.paths import default_params_file
-    from surround_reid_ros.ros.runtime.graph import load_graph, network_threads
+    from surround_reid_ros.pipeline.graph_file import load_graph
+    from surround_reid_ros.ros.runtime.graph import network_threads
 
     graph = load_graph(default_params_file())
     networks = ["/surround_reid/tracker_front", "/surround_reid/tracker_left", "/surround_reid/tracker_right",
@@ -142,8 +144,9 @@ def test_the_registry_knows_which_nodes_run_a_network_without_loading_them() -> 
         assert (name in RIG_NODE_TYPES) == bool(rig) and all(spec.default == "" for spec in rig), name
     script = ("import sys\n"
               "from surround_reid_ros.core.paths import default_params_file\n"
-              "from surround_reid_ros.ros.runtime.graph import executables, load_graph, network_threads, "
-              "shared_parameter_conflicts\n"
+              "from surround_reid_ros.pipeline.graph_file import load_graph\n"
+              "from surround_reid_ros.ros.runtime.graph import (executables, network_threads,\n"
+              "    shared_parameter_conflicts)\n"
               "import surround_reid_ros.ros.runtime.launcher\n"
               "graph = load_graph(default_params_file())\n"
               "executables(graph)\n"
@@ -234,7 +237,8 @@ def test_nodes_that_must_share_the_rig_are_warned_of_when_they_do_not(tmp_path: 
     own: given two different rigs, launch says so before it starts (one line naming both); a
     wildcard section gives every node that does not set its own."""
     from surround_reid_ros.core.paths import default_params_file
-    from surround_reid_ros.ros.runtime.graph import load_graph, shared_parameter_conflicts
+    from surround_reid_ros.pipeline.graph_file import load_graph
+    from surround_reid_ros.ros.runtime.graph import shared_parameter_conflicts
 
     shipped = default_params_file().read_text()
     assert shared_parameter_conflicts(load_graph(default_params_file())) == []
@@ -262,7 +266,7 @@ def test_params_files_of_the_wrong_shape_are_one_error(tmp_path: Path) -> None:
     traceback out of the launcher."""
     from surround_reid_ros.core.errors import ParameterError
     from surround_reid_ros.core.paths import default_params_file
-    from surround_reid_ros.ros.runtime.graph import load_graph
+    from surround_reid_ros.pipeline.graph_file import load_graph
 
     shipped = default_params_file().read_text()
     cases = ((shipped + "/**:\n  ros__parameters: [a, b]\n", "section '/**': 'ros__parameters' must be a mapping"),
@@ -287,7 +291,7 @@ def test_params_files_are_read_as_rcl_reads_them(tmp_path: Path) -> None:
     from rclpy.context import Context
     from rclpy.node import Node
 
-    from surround_reid_ros.ros.runtime.graph import load_params_yaml
+    from surround_reid_ros.pipeline.graph_file import load_params_yaml
 
     files = {
         "dup.yaml": "/ns/a:\n  ros__parameters:\n    x: 1\n    deep: {p: 5}\n"
@@ -331,7 +335,7 @@ def test_params_files_are_read_as_rcl_reads_them(tmp_path: Path) -> None:
 
 def test_the_launch_section_may_come_in_parts(tmp_path: Path) -> None:
     """The launcher's own section, split in two (rcl applies both): the second adds a node."""
-    from surround_reid_ros.ros.runtime.graph import load_graph
+    from surround_reid_ros.pipeline.graph_file import load_graph
 
     path = tmp_path / "graph.yaml"
     path.write_text("surround_reid_launch:\n  ros__parameters:\n    namespace: /t\n    nodes: [sensor_monitor]\n"
@@ -396,7 +400,7 @@ def test_params_files_that_rcl_refuses_are_one_error_before_any_node_starts(tmp_
     from rclpy.context import Context
 
     from surround_reid_ros.core.errors import ParameterError
-    from surround_reid_ros.ros.runtime.graph import load_params_yaml
+    from surround_reid_ros.pipeline.graph_file import load_params_yaml
 
     cases = {"1:\n  ros__parameters: {x: 2}\n": "'1' is no node or namespace name",
              "/ns/sensor-monitor:\n  ros__parameters: {x: 2}\n": "'sensor-monitor' is no node",

@@ -11,9 +11,9 @@ import jsonschema
 import pytest
 
 from surround_reid_ros.core.paths import default_params_file
+from surround_reid_ros.pipeline.graph_file import load_graph, load_params_yaml
 from surround_reid_ros.ros.nodes import schema
 from surround_reid_ros.ros.nodes.registry import NODE_TYPES
-from surround_reid_ros.ros.runtime.graph import load_graph, load_params_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 

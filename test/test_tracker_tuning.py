@@ -11,6 +11,7 @@ from test_cli_errors import assert_one_line_error
 from conftest import run_cli
 from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
 from surround_reid_ros.lab.experiments import sweep
 from surround_reid_ros.lab.experiments.tracker_ablation import run_variant_per_sequence
 from surround_reid_ros.lab.experiments.tracker_tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
@@ -119,7 +120,7 @@ def test_measured_settings_are_read_from_the_score_cache_and_remade_when_anythin
     real = ablation._score_job
 
     def counted(job):
-        calls.append(job[2])
+        calls.append(job[3])  # (weights, threads, step, params, bag)
         return real(job)
 
     monkeypatch.setattr(ablation, "_score_job", counted)
@@ -152,7 +153,7 @@ def test_measured_settings_are_read_from_the_score_cache_and_remade_when_anythin
     monkeypatch.setattr(ablation, "source_digest", lambda: "edited")
     tune_tracker([bag], variants[:1], progress=False, cache=cache)
     assert len(calls) == 2
-    entry = ablation.ScoreCache.for_run(cache, None, 1).path((CameraTrackerParams(), bag))
+    entry = ablation.ScoreCache.for_run(cache, None, 1, TrackerParams()).path((CameraTrackerParams(), bag))
     entry.write_bytes(b"not a pickle")
     tune_tracker([bag], variants[:1], progress=False, cache=cache)
     assert len(calls) == 3

@@ -10,10 +10,10 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from surround_reid_ros.core.errors import ParameterError
 from surround_reid_ros.core.params import ParamSpec
 from surround_reid_ros.core.paths import default_params_file
+from surround_reid_ros.pipeline.graph_file import load_graph
 from surround_reid_ros.pipeline.stamp_sync import ExactStampSync
 from surround_reid_ros.ros.nodes.input_stats import InputStats
 from surround_reid_ros.ros.qos import adapted_subscription_qos, from_bag_qos, reliable_qos, sensor_qos, to_bag_qos
-from surround_reid_ros.ros.runtime.graph import load_graph
 from surround_reid_ros.ros.topics import CONTRACT, camera_of, lookup
 
 

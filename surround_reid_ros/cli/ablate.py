@@ -47,6 +47,17 @@ def add_sweep_arguments(p: argparse.ArgumentParser, names: str, base_example: st
                    help="only sequences whose names match these shell patterns (e.g. '*_00')")
 
 
+def graph_setting(params: Path | None):
+    """The graph file's tracker and fusion setting, where the offline runs start from."""
+    from surround_reid_ros.lab.offline import graph_setting as read
+
+    return read(params)
+
+
+PARAMS_HELP = ("graph params file whose camera trackers' and fusion's sections every run starts from (default: "
+               "the package's params/graph.yaml: the nodes' parameters)")
+
+
 def run_ablate(args: argparse.Namespace) -> int:
     import torch
 
@@ -63,6 +74,7 @@ def run_ablate(args: argparse.Namespace) -> int:
     if not (args.benchmark / split).is_dir():
         raise UserError(f"no {split} split under {args.benchmark}; {simulate_hint(args.benchmark, split)}")
     torch.set_num_threads(args.threads)
+    setting = graph_setting(args.params)
     if args.study == "single-camera":
         from surround_reid_ros.lab.experiments import sweep
         from surround_reid_ros.lab.experiments.tracker_tuning import SCHEMA, WHAT
@@ -72,12 +84,13 @@ def run_ablate(args: argparse.Namespace) -> int:
             raise UserError(f"weights {args.weights} not found")
         print(ablate_single_camera(args.benchmark, args.weights, args.max_sequences, json_path=args.json,
                                    plot_path=args.plot, split=split, tables=tuple(sorted(set(args.tables))),
-                                   jobs=args.jobs, threads=args.threads, base=base, cache=args.cache))
+                                   jobs=args.jobs, threads=args.threads, base=base, cache=args.cache,
+                                   setting=setting))
     else:
         from surround_reid_ros.lab.experiments.fusion_ablation import table3
 
         print(table3(args.benchmark, args.weights, args.reid_weights or [None], args.baseline_weights, args.threads,
-                     cache_dir=args.cache, max_sequences=args.max_sequences, split=split, json_path=args.json,
+                     setting, cache_dir=args.cache, max_sequences=args.max_sequences, split=split, json_path=args.json,
                      plot_path=args.plot))
     for path in (args.json, args.plot):
         if path is not None:
@@ -97,12 +110,14 @@ def run_tune_fusion(args: argparse.Namespace) -> int:
     )
 
     settings, base, extra = parse_sweep_arguments(args, SCHEMA, WHAT)
-    variants = make_variants(settings, grid=args.grid, base=base, extra=extra)
+    setting = graph_setting(args.params)
+    variants = make_variants(settings, grid=args.grid, base=base, extra=extra,
+                             start=(setting.fusion.fusion, setting.fusion.spatial))
     bags = select_sequences(args.benchmark, args.split, args.sequences)
     torch.set_num_threads(args.threads)
     print(f"tune-fusion: {len(variants)} variants x {len(bags)} {args.split} sequences; tracks cached in "
           f"{args.cache}", file=sys.stderr)
-    print(sweep_fusion(bags, variants, args.cache, args.weights, args.reid_weights, args.threads,
+    print(sweep_fusion(bags, variants, args.cache, args.weights, args.reid_weights, args.threads, setting,
                        json_path=args.json, plot_path=args.plot, explain=args.explain_conflicts))
     for path in (args.json, args.plot):
         if path is not None:
@@ -115,14 +130,16 @@ def run_tune_tracker(args: argparse.Namespace) -> int:
     from surround_reid_ros.lab.experiments.tracker_tuning import SCHEMA, WHAT, make_tracker_variants, tune_tracker
 
     settings, base, extra = parse_sweep_arguments(args, SCHEMA, WHAT)
-    variants = make_tracker_variants(settings, grid=args.grid, base=base, extra=extra)
+    setting = graph_setting(args.params)
+    variants = make_tracker_variants(settings, grid=args.grid, base=base, extra=extra,
+                                     defaults=setting.tracker.tracking)
     bags = select_sequences(args.benchmark, args.split, args.sequences)
     if args.weights is not None and not args.weights.is_file():
         raise UserError(f"weights {args.weights} not found")
     print(f"tune-tracker: {len(variants)} variants x {len(bags)} {args.split} sequences, {args.jobs} processes",
           file=sys.stderr)
     print(tune_tracker(bags, variants, args.weights, jobs=args.jobs, threads=args.threads, json_path=args.json,
-                       plot_path=args.plot, cache=None if args.no_cache else args.cache))
+                       plot_path=args.plot, cache=None if args.no_cache else args.cache, step=setting.tracker.step))
     for path in (args.json, args.plot):
         if path is not None:
             print(f"tune-tracker: wrote {path}", file=sys.stderr)
@@ -135,6 +152,7 @@ def register(add: AddCommand) -> None:
                                   "Tables 1 and 2; multi-camera: Table 3).")
     p.add_argument("study", choices=["single-camera", "multi-camera"], help="which tables")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--params", type=Path, metavar="FILE", help=PARAMS_HELP)
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--max-sequences", type=positive_int, help="only the first N sequences of the split (quick look)")
     p.add_argument("--json", type=output_file, help="also write the tables' numbers to this JSON file")
@@ -176,6 +194,7 @@ def register(add: AddCommand) -> None:
                         "use_appearance=false threshold=0.4")
     p.add_argument("--cache", type=Path, default=Path("runs/tune_fusion"),
                    help="folder of the cached tracks and features (default runs/tune_fusion)")
+    p.add_argument("--params", type=Path, metavar="FILE", help=PARAMS_HELP)
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--reid-weights", type=Path, help="attention-BDBnet weights (default: shipped)")
     p.add_argument("--json", type=output_file, help="also write every variant's numbers and per-sequence IC here")
@@ -192,6 +211,7 @@ def register(add: AddCommand) -> None:
             "local ids), each variant against the defaults with a bootstrap interval over the sequences.")
     add_sweep_arguments(p, "a CameraTrackerParams field (t1, t2, template_update, n_occluded, ...)",
                         "template_update=iou_t", "template_update=iou_t t1=0.9 t2=0.99")
+    p.add_argument("--params", type=Path, metavar="FILE", help=PARAMS_HELP)
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--jobs", type=positive_int, default=1,
                    help="processes, each running one (variant, sequence) at a time (default 1)")

@@ -20,8 +20,9 @@ from surround_reid_ros.core.errors import UserError
 
 def run_launch(args: argparse.Namespace) -> int:
     from surround_reid_ros.core.paths import default_params_file
+    from surround_reid_ros.pipeline.graph_file import load_graph
     from surround_reid_ros.ros.nodes.registry import NODE_TYPES, resolve
-    from surround_reid_ros.ros.runtime.graph import load_graph, shared_parameter_conflicts
+    from surround_reid_ros.ros.runtime.graph import shared_parameter_conflicts
     from surround_reid_ros.ros.runtime.launcher import launch_in_process, launch_processes
     from surround_reid_ros.ros.runtime.session import StopFlag
 

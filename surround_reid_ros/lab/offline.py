@@ -19,6 +19,7 @@ from surround_reid_ros.core.errors import BagError
 from surround_reid_ros.core.fusion.engine import OCCLUDED, TRACKED, FusionEngine, TrackletInput
 from surround_reid_ros.core.tracking.camera_tracker import CameraTracker
 from surround_reid_ros.lab.evaluation.tables import FrameData
+from surround_reid_ros.pipeline.config import FusionConfig, TrackerConfig
 from surround_reid_ros.pipeline.conversions import detection_inputs, tracks_as_tracklet_inputs
 from surround_reid_ros.pipeline.images import decode_image
 from surround_reid_ros.pipeline.ordering import fusion_order
@@ -112,3 +113,43 @@ def fuse(frames: list[TrackedFrame], engine: FusionEngine) -> list[FrameData]:
                              np.array([a.global_id for a in shown], np.int64),
                              np.array([a.box for a in shown], float).reshape(-1, 4)))
     return out
+
+
+@dataclass(frozen=True)
+class GraphSetting:
+    """What the graph file gives its camera trackers and its fusion node: where every offline run
+    starts from, so that a value changed in params/graph.yaml is changed in the ablations too."""
+
+    tracker: TrackerConfig
+    fusion: FusionConfig
+
+
+def graph_setting(params_file: Path | None = None) -> GraphSetting:
+    """The tracker and fusion configs of a graph file (default: the package's params/graph.yaml).
+    The experiments run one tracker setting on every camera, so the file's camera trackers must
+    agree on every tracking parameter: a UserError names the first that does not."""
+    from dataclasses import replace
+
+    from surround_reid_ros.core.errors import UserError
+    from surround_reid_ros.core.paths import default_params_file
+    from surround_reid_ros.pipeline.graph_file import load_graph, load_params_yaml
+
+    graph = load_graph(params_file or default_params_file())
+    data = load_params_yaml(graph.params_file)
+
+    def config(entry, cls):
+        try:
+            return cls.from_values(data.node_parameters(entry.fqn), where=f"{graph.params_file}: {entry.fqn}: ")
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
+
+    trackers = [(e.fqn, config(e, TrackerConfig)) for e in graph.nodes if e.type == "camera_tracker"]
+    fusions = [config(e, FusionConfig) for e in graph.nodes if e.type == "fusion"]
+    tracker = replace(trackers[0][1], camera="front") if trackers else TrackerConfig()
+    for fqn, other in trackers[1:]:
+        for part in ("step", "tracking"):
+            differ = [f for f, v in vars(getattr(other, part)).items() if getattr(getattr(tracker, part), f) != v]
+            if differ:
+                raise UserError(f"{graph.params_file}: {fqn} sets {differ[0]} to another value than "
+                                f"{trackers[0][0]}; the offline runs take one tracker setting for every camera")
+    return GraphSetting(tracker, fusions[0] if fusions else FusionConfig())

@@ -109,10 +109,10 @@ def _run_once(bag: Path, rate: float, params: Path | None, startup_s: float, pro
 
     from surround_reid_msgs.msg import GlobalTrackArray
     from surround_reid_ros.core.paths import default_params_file
+    from surround_reid_ros.pipeline.graph_file import load_graph
     from surround_reid_ros.pipeline.stamps import stamp_ns
     from surround_reid_ros.ros.bags.player import BagPlayer, PlayOptions
     from surround_reid_ros.ros.qos import reliable_qos, sensor_qos
-    from surround_reid_ros.ros.runtime.graph import load_graph
 
     nodes = {entry.fqn for entry in load_graph(params or default_params_file()).nodes}
     cmd = [sys.executable, "-m", "surround_reid_ros", "launch", *(["--params", str(params)] if params else []),

@@ -30,6 +30,7 @@ from functools import partial, reduce
 from pathlib import Path
 
 from surround_reid_ros.core.fusion.engine import FeatureSource, FusionEngine, FusionParams
+from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.rig import Rig
 from surround_reid_ros.core.text import format_table, format_value
 from surround_reid_ros.core.tracking.camera_tracker import CameraTracker
@@ -49,7 +50,7 @@ from surround_reid_ros.lab.experiments.fusion_tuning import (
     features_key_of,
     format_blockers,
 )
-from surround_reid_ros.lab.offline import track_bag
+from surround_reid_ros.lab.offline import GraphSetting, track_bag
 from surround_reid_ros.ros.topics import CAMERAS
 
 PAPER_TABLE3 = {"Baseline": (0.84, 0.85, 0.86), "+Attention module": (0.87, 0.92, 0.89),
@@ -116,7 +117,7 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
                         features: Mapping[str, FeatureSource | Sequence[FeatureSource]],
                         base: FusionParams | None = None, max_sequences: int | None = None, split: str = "test",
                         progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
-                        cache: TrackCache | None = None) -> str:
+                        cache: TrackCache | None = None, spatial: SpatialParams | None = None) -> str:
     """Table 3; with ``cache`` the tracks of a bag are read from (or kept in) it instead of tracked
     again, and so are each network's crop features (for sources that name their weights file, as
     ``FeatureExtractor`` does). Each crop's features are computed once per bag and network and
@@ -143,7 +144,8 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
                  for key, sources in networks.items()}
         for v in variants:
             for k, tally in enumerate(runs[v.name]):
-                make = partial(FusionEngine, rig, memos[v.features][k] if v.features else None, v.params)
+                make = partial(FusionEngine, rig, memos[v.features][k] if v.features else None, v.params,
+                               spatial=spatial)
                 # the full method also with what held its merge back at each conflict frame
                 tally.add(bag.name, frames, make(), explain=make if v.name == FULL_METHOD else None)
         for key in networks:
@@ -210,16 +212,17 @@ def format_per_sequence(per_sequence: dict[str, dict[str, float]], names: list[s
 
 
 def table3(benchmark: Path, tracker_weights: Path | None, reid_weights: Sequence[Path | None],
-           baseline_weights: Sequence[Path], threads: int, cache_dir: Path | None = None, **options) -> str:
+           baseline_weights: Sequence[Path], threads: int, setting: GraphSetting, cache_dir: Path | None = None,
+           **options) -> str:
     """Table 3 with the shipped (or given) networks: ``ablate multi-camera``. The attention rows use
     ``reid_weights`` (several: pooled), the Baseline row ``baseline_weights`` (left out, with a
-    line saying how to train them, when they are missing); ``options`` go to ``ablate_multi_camera``."""
+    line saying how to train them, when they are missing); the trackers, the rules' defaults, the
+    spatial constraint and the rig are the graph file's (``setting``); ``options`` go to
+    ``ablate_multi_camera``."""
     from surround_reid_ros.core.errors import UserError
-    from surround_reid_ros.core.geometry.rig import load_rig
     from surround_reid_ros.core.reid.extractor import FeatureExtractor
-    from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
     from surround_reid_ros.lab.experiments.fusion_tuning import track_cache
-    from surround_reid_ros.pipeline.builders import camera_tracker_factory
+    from surround_reid_ros.pipeline.builders import camera_tracker_factory, rig_of
 
     for path in reid_weights:
         if path is not None and not path.is_file():
@@ -232,8 +235,9 @@ def table3(benchmark: Path, tracker_weights: Path | None, reid_weights: Sequence
     else:
         print(f"ablate: no plain BDB weights at {missing[0]}, so no Baseline row; train them with: "
               f"surround-reid train-reid --drop batch --out {missing[0].parent}", file=sys.stderr)
-    params = CameraTrackerParams()
-    cache = (track_cache(cache_dir, tracker_weights, params, threads, reid_weights[0])
+    tracker = setting.tracker
+    cache = (track_cache(cache_dir, tracker_weights, (tracker.tracking, tracker.step), threads, reid_weights[0])
              if cache_dir is not None else None)
-    return ablate_multi_camera(benchmark, lambda: make(params), load_rig((1280, 720)), features, cache=cache,
+    return ablate_multi_camera(benchmark, lambda: make(tracker.tracking, tracker.step), rig_of(setting.fusion),
+                               features, base=setting.fusion.fusion, spatial=setting.fusion.spatial, cache=cache,
                                **options)

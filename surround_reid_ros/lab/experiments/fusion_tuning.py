@@ -43,7 +43,7 @@ from surround_reid_ros.lab.evaluation.report import grouped_bars
 from surround_reid_ros.lab.evaluation.tables import FrameData
 from surround_reid_ros.lab.experiments import sweep
 from surround_reid_ros.lab.experiments.conflicts import conflict_blockers
-from surround_reid_ros.lab.offline import TrackedFrame, fuse, track_bag
+from surround_reid_ros.lab.offline import GraphSetting, TrackedFrame, fuse, track_bag
 from surround_reid_ros.ros.topics import CAMERAS
 
 SPATIAL_PREFIX = "spatial."
@@ -67,10 +67,12 @@ class Variant:
 
 
 def make_variants(settings: Sequence[tuple[str, list]], grid: bool = False,
-                  base: Sequence[tuple[str, Any]] = (), extra: Sequence[sweep.Assignment] = ()) -> list[Variant]:
-    """The defaults (moved by ``base``) first, then one variant per value (or per combination),
-    then one per ``extra`` assignment (``--variant``)."""
-    defaults = {"": FusionParams(), SPATIAL_PREFIX: SpatialParams()}
+                  base: Sequence[tuple[str, Any]] = (), extra: Sequence[sweep.Assignment] = (),
+                  start: tuple[FusionParams, SpatialParams] | None = None) -> list[Variant]:
+    """The defaults (``start``, the graph file's, moved by ``base``) first, then one variant per value
+    (or per combination), then one per ``extra`` assignment (``--variant``)."""
+    fusion, spatial = start or (FusionParams(), SpatialParams())
+    defaults = {"": fusion, SPATIAL_PREFIX: spatial}
     return [Variant(name, objs[""], objs[SPATIAL_PREFIX])
             for name, objs in sweep.variants(defaults, settings, SCHEMA, grid, list(base), extra)]
 
@@ -355,16 +357,15 @@ def format_sweep(rows: dict[str, dict[str, Any]], sequences: Sequence[str]) -> s
 
 
 def sweep_fusion(bags: Sequence[Path], variants: Sequence[Variant], cache_dir: Path, tracker_weights: Path | None,
-                 reid_weights: Path | None, threads: int, **options) -> str:
-    """``tune-fusion``: the shipped (or given) networks' tracks of every bag, cached in ``cache_dir``,
-    replayed through every variant; ``options`` go to ``tune_fusion``."""
-    from surround_reid_ros.core.geometry.rig import load_rig
+                 reid_weights: Path | None, threads: int, setting: GraphSetting, **options) -> str:
+    """``tune-fusion``: the shipped (or given) networks' tracks of every bag, made by the graph file's
+    tracker setting and cached in ``cache_dir``, replayed through every variant on the graph's rig;
+    ``options`` go to ``tune_fusion``."""
     from surround_reid_ros.core.reid.extractor import FeatureExtractor
-    from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
-    from surround_reid_ros.pipeline.builders import camera_tracker_factory
+    from surround_reid_ros.pipeline.builders import camera_tracker_factory, rig_of
 
-    params = CameraTrackerParams()
-    cache = track_cache(cache_dir, tracker_weights, params, threads, reid_weights)
+    tracker = setting.tracker
+    cache = track_cache(cache_dir, tracker_weights, (tracker.tracking, tracker.step), threads, reid_weights)
     make = camera_tracker_factory(tracker_weights)
-    return tune_fusion(bags, lambda: make(params), load_rig((1280, 720)), FeatureExtractor(reid_weights), variants,
-                       cache, **options)
+    return tune_fusion(bags, lambda: make(tracker.tracking, tracker.step), rig_of(setting.fusion),
+                       FeatureExtractor(reid_weights), variants, cache, **options)

@@ -34,6 +34,7 @@ from surround_reid_ros.core.tracking.camera_tracker import (
     TRACKED,
     CameraTrackerParams,
 )
+from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
 from surround_reid_ros.lab.cache import bag_digest, file_digest, fingerprint, load, source_digest, store
 from surround_reid_ros.lab.evaluation.bootstrap import row_differences
 from surround_reid_ros.lab.evaluation.metrics import Metrics, evaluate, summed_per_camera
@@ -41,7 +42,7 @@ from surround_reid_ros.lab.evaluation.report import format_paper_table, format_r
 from surround_reid_ros.lab.evaluation.tables import FrameData
 from surround_reid_ros.lab.experiments import sweep
 from surround_reid_ros.lab.experiments.bytetrack import ByteTracker
-from surround_reid_ros.lab.offline import benchmark_image, camera_frames
+from surround_reid_ros.lab.offline import GraphSetting, benchmark_image, camera_frames, graph_setting
 from surround_reid_ros.pipeline.builders import TrackerFactory, camera_tracker_factory
 from surround_reid_ros.ros.topics import CAMERAS
 
@@ -134,12 +135,12 @@ Job = tuple[CameraTrackerParams | None, Path]  # a setting (None: the ByteTrack 
 _FACTORIES: dict[Path | None, TrackerFactory] = {}  # per process: weights -> factory
 
 
-def _score_job(job: tuple[Path | None, int, CameraTrackerParams | None, Path]
+def _score_job(job: tuple[Path | None, int, TrackerParams, CameraTrackerParams | None, Path]
                ) -> tuple[dict[str, Metrics], Counter | None]:
     """One setting on one sequence: local-id scores per camera and the template updates counted."""
     import torch
 
-    weights, threads, params, bag = job
+    weights, threads, step, params, bag = job
     torch.set_num_threads(threads)
     if params is None:  # the peer has no template to update: nothing counted
         make: Callable[[], object] = ByteTracker
@@ -147,7 +148,7 @@ def _score_job(job: tuple[Path | None, int, CameraTrackerParams | None, Path]
     else:
         if weights not in _FACTORIES:
             _FACTORIES[weights] = camera_tracker_factory(weights)
-        make, updates = partial(_FACTORIES[weights], params), Counter()
+        make, updates = partial(_FACTORIES[weights], params, step), Counter()
     scores = run_variant_per_sequence(make, [bag], updates)
     return scores[bag.name], updates
 
@@ -161,14 +162,14 @@ class ScoreCache:
     again by the next tune-tracker or ablate run, and one measured by other code is made again."""
 
     root: Path
-    key: str  # the tracker weights' digest and the thread count
+    key: str  # the tracker weights' digest, the thread count and the SiamRPN++ step's parameters
 
     @classmethod
-    def for_run(cls, root: Path, weights: Path | None, threads: int) -> ScoreCache:
+    def for_run(cls, root: Path, weights: Path | None, threads: int, step: TrackerParams) -> ScoreCache:
         from surround_reid_ros.core.tracking.weights import SHIPPED
 
         path = Path(weights or SHIPPED)
-        return cls(root, f"{file_digest(path) if path.is_file() else path}|{threads}")
+        return cls(root, f"{file_digest(path) if path.is_file() else path}|{threads}|{step!r}")
 
     def path(self, job: Job) -> Path:
         params, bag = job
@@ -178,21 +179,23 @@ class ScoreCache:
 
 
 def score_jobs(jobs: Sequence[Job], weights: Path | None = None, processes: int = 1, threads: int = 1,
-               progress: Callable[[int, Job], None] | None = None, cache: Path | None = None
-               ) -> list[tuple[dict[str, Metrics], Counter | None]]:
+               progress: Callable[[int, Job], None] | None = None, cache: Path | None = None,
+               step: TrackerParams | None = None) -> list[tuple[dict[str, Metrics], Counter | None]]:
     """Each (setting, sequence) scored on local ids per camera, with its template updates; in
     ``processes`` worker processes (spawned, one model each) or, for 1, in this one. Every job
     is independent, so the numbers do not depend on ``processes``; ``progress(k, job)`` is
     called as the k-th result comes in (in order). With ``cache`` a job measured before is read
-    from it (``ScoreCache``) and every job measured now is kept there."""
-    store_of = ScoreCache.for_run(cache, weights, threads) if cache is not None else None
+    from it (``ScoreCache``) and every job measured now is kept there. ``step``: the SiamRPN++ step's
+    parameters of every setting (default pysot's)."""
+    step = step or TrackerParams()
+    store_of = ScoreCache.for_run(cache, weights, threads, step) if cache is not None else None
     out: list[tuple[dict[str, Metrics], Counter | None] | None] = [
         load(store_of.path(job)) if store_of is not None else None for job in jobs]
     missing = [i for i, result in enumerate(out) if result is None]
     if store_of is not None and len(missing) < len(jobs):
         print(f"{len(jobs) - len(missing)} of {len(jobs)} (setting, sequence) scores read from {cache}",
               file=sys.stderr, flush=True)
-    args = [(weights, threads, *jobs[i]) for i in missing]
+    args = [(weights, threads, step, *jobs[i]) for i in missing]
     with (ProcessPoolExecutor(max_workers=processes, mp_context=get_context("spawn"))
           if processes > 1 and len(args) > 1 else nullcontext()) as pool:
         mapped = iter(pool.map(_score_job, args) if pool is not None else map(_score_job, args))
@@ -209,7 +212,8 @@ def score_jobs(jobs: Sequence[Job], weights: Path | None = None, processes: int 
 def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_sequences: int | None = None,
                          progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
                          split: str = "test", tables: tuple[int, ...] = (1, 2), jobs: int = 1,
-                         threads: int = 1, base: Sequence[tuple[str, Any]] = (), cache: Path | None = None) -> str:
+                         threads: int = 1, base: Sequence[tuple[str, Any]] = (), cache: Path | None = None,
+                         setting: GraphSetting | None = None) -> str:
     """The tables in ``tables`` (1: template update with its row order, 2: N) as text; every
     (row, sequence) is one job of ``score_jobs`` (``jobs`` processes, ``threads`` torch threads each).
     ``base`` moves every row's CameraTrackerParams (e.g. ``[("detection_weight", 0.0)]``: the
@@ -226,7 +230,8 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
     where = f"{split} split" + (f"; every row with {sweep.variant_name(list(base))}" if moved else "")
     where += "".join(f"; {name} keeps its own {', '.join(f'{k}={TABLE1_GATES[name][k]}' for k in keys)}"
                      for name, keys in kept.items())
-    start = replace(CameraTrackerParams(), **moved)  # every row's parameters before its own setting
+    setting = setting or graph_setting()  # the graph file's trackers: every row's parameters before its own
+    start = replace(setting.tracker.tracking, **moved)
     columns = ("IC_front", "IC_left", "IC_right", "recall", "IDF1", "paper IC_front", "paper IC_left",
                "paper IC_right")
     # row name -> (setting, the paper's IC); None: the peer
@@ -246,7 +251,7 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
             print(f"ablate: {k}/{len(todo)} {' = '.join(names)} on {job[1].name} "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
 
-    results = score_jobs(todo, weights, jobs, threads, said, cache)
+    results = score_jobs(todo, weights, jobs, threads, said, cache, step=setting.tracker.step)
     # setting -> sequence -> camera -> scores, and the template updates counted per camera
     measured: dict[CameraTrackerParams | None, dict[str, dict[str, Metrics]]] = {s: {} for s in settings}
     counted: dict[CameraTrackerParams | None, Counter] = {s: Counter() for s in settings}

@@ -31,6 +31,7 @@ from typing import Any
 
 from surround_reid_ros.core.text import format_table, format_value
 from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
+from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
 from surround_reid_ros.lab.evaluation.bootstrap import row_differences
 from surround_reid_ros.lab.evaluation.metrics import Metrics, summed_per_camera
 from surround_reid_ros.lab.evaluation.report import format_row_order, grouped_bars
@@ -50,17 +51,18 @@ class TrackerVariant:
 
 def make_tracker_variants(settings: Sequence[tuple[str, list]], grid: bool = False,
                           base: Sequence[tuple[str, Any]] = (),
-                          extra: Sequence[sweep.Assignment] = ()) -> list[TrackerVariant]:
-    """The defaults (moved by ``base``) first, then one variant per value (or per combination),
-    then one per ``extra`` assignment (``--variant``)."""
+                          extra: Sequence[sweep.Assignment] = (),
+                          defaults: CameraTrackerParams | None = None) -> list[TrackerVariant]:
+    """The defaults (``defaults``, the graph file's, moved by ``base``) first, then one variant per
+    value (or per combination), then one per ``extra`` assignment (``--variant``)."""
+    start = {"": defaults or CameraTrackerParams()}
     return [TrackerVariant(name, objs[""])
-            for name, objs in sweep.variants({"": CameraTrackerParams()}, settings, SCHEMA, grid, list(base),
-                                             extra)]
+            for name, objs in sweep.variants(start, settings, SCHEMA, grid, list(base), extra)]
 
 
 def tune_tracker(bags: Sequence[Path], variants: Sequence[TrackerVariant], weights: Path | None = None,
                  jobs: int = 1, threads: int = 1, progress: bool = True, json_path: Path | None = None,
-                 plot_path: Path | None = None, cache: Path | None = None) -> str:
+                 plot_path: Path | None = None, cache: Path | None = None, step: TrackerParams | None = None) -> str:
     """Every variant on every bag; the sweep table and each variant's IC difference from the first.
     ``cache``: a folder where each (variant, sequence)'s scores are kept and read again
     (``ablation.ScoreCache``), so the defaults' row, rerun by every sweep, is measured once."""
@@ -73,7 +75,7 @@ def tune_tracker(bags: Sequence[Path], variants: Sequence[TrackerVariant], weigh
             print(f"tune-tracker: {k}/{len(todo)} {variant.name} on {bag.name} "
                   f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
 
-    results = score_jobs([(v.params, bag) for v, bag in todo], weights, jobs, threads, said, cache)
+    results = score_jobs([(v.params, bag) for v, bag in todo], weights, jobs, threads, said, cache, step=step)
     per_sequence: dict[str, dict[str, dict[str, Metrics]]] = {v.name: {} for v in variants}
     updates: dict[str, Counter] = {v.name: Counter() for v in variants}
     for (variant, bag), (scores, counts) in zip(todo, results, strict=True):

@@ -29,16 +29,10 @@ from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
 from surround_reid_ros.core.errors import ParameterError, UserError, first_line
+from surround_reid_ros.pipeline.graph_file import GraphSpec, NodeEntry, load_graph, load_params_yaml
 from surround_reid_ros.ros.nodes.base import NodeFailure, SurroundNode
 from surround_reid_ros.ros.nodes.registry import resolve
-from surround_reid_ros.ros.runtime.graph import (
-    GraphSpec,
-    NodeEntry,
-    load_graph,
-    load_params_yaml,
-    network_threads,
-    usable_cpus,
-)
+from surround_reid_ros.ros.runtime.graph import network_threads, usable_cpus
 from surround_reid_ros.ros.runtime.session import StopFlag, ros_context
 
 

@@ -114,9 +114,9 @@ def replay_bag(bag: Path, out: Path, params: Path | None = None, processes: bool
     import rclpy
 
     from surround_reid_ros.core.paths import default_params_file
+    from surround_reid_ros.pipeline.graph_file import load_graph
     from surround_reid_ros.ros.bags.bag import open_reader
     from surround_reid_ros.ros.bags.player import PlayOptions
-    from surround_reid_ros.ros.runtime.graph import load_graph
     from surround_reid_ros.ros.runtime.probe import GraphInputs
     from surround_reid_ros.ros.runtime.session import ros_context, spinning
 
