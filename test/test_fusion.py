@@ -8,17 +8,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from surround_reid_ros.core.fusion.engine import (
+from surround_reid_ros.core.fusion.engine import FusionEngine
+from surround_reid_ros.core.fusion.gallery import Gallery, score_of_distance
+from surround_reid_ros.core.fusion.interface import (
     COASTING,
     LOST,
     TENTATIVE,
     TRACKED,
-    FusionEngine,
     FusionParams,
     OutOfOrder,
     TrackletInput,
 )
-from surround_reid_ros.core.fusion.gallery import Gallery, score_of_distance
 from surround_reid_ros.core.fusion.regions import (
     RULE_FRONT_LEFT,
     RULE_FRONT_RIGHT,
@@ -450,7 +450,7 @@ def test_fusion_node_declares_every_engine_parameter() -> None:
 
 
 def test_merge_blocker_and_conflict_blockers_say_what_keeps_two_ids_of_one_vehicle(rig) -> None:
-    from surround_reid_ros.core.fusion.engine import MERGE_BLOCKERS
+    from surround_reid_ros.core.fusion.reconciliation import MERGE_BLOCKERS
     from surround_reid_ros.lab.evaluation.metrics import evaluate
     from surround_reid_ros.lab.experiments.conflicts import conflict_blockers
     from surround_reid_ros.lab.offline import TrackedFrame, fuse

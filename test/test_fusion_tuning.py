@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from surround_reid_ros.core.errors import UserError
-from surround_reid_ros.core.fusion.engine import FusionEngine, FusionParams
+from surround_reid_ros.core.fusion.engine import FusionEngine
+from surround_reid_ros.core.fusion.interface import FusionParams
 from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.rig import load_rig
 from surround_reid_ros.core.reid.extractor import FeatureExtractor

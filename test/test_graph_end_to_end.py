@@ -89,7 +89,8 @@ def test_graph_gives_one_global_id_per_vehicle(crossing_bag: Path, tmp_path: Pat
 def _offline_global_ids(bag: Path) -> list:
     import torch
 
-    from surround_reid_ros.core.fusion.engine import FusionEngine, FusionParams
+    from surround_reid_ros.core.fusion.engine import FusionEngine
+    from surround_reid_ros.core.fusion.interface import FusionParams
     from surround_reid_ros.core.geometry.rig import load_rig
     from surround_reid_ros.core.reid.extractor import FeatureExtractor
     from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams

@@ -205,7 +205,7 @@ def test_a_restarted_fusion_node_can_start_its_global_ids_above_its_earlier_runs
     from rclpy.parameter import Parameter
 
     from surround_reid_ros.core.errors import ParameterError
-    from surround_reid_ros.core.fusion.engine import TRACKED, TrackletInput
+    from surround_reid_ros.core.fusion.interface import TRACKED, TrackletInput
     from surround_reid_ros.ros.nodes.fusion import FusionNode, clock_first_id
     from surround_reid_ros.ros.runtime.session import ros_context
 

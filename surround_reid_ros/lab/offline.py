@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from surround_reid_ros.core.errors import BagError
-from surround_reid_ros.core.fusion.engine import OCCLUDED, TRACKED, FusionEngine, TrackletInput
+from surround_reid_ros.core.fusion.engine import FusionEngine
+from surround_reid_ros.core.fusion.interface import OCCLUDED, TRACKED, TrackletInput
 from surround_reid_ros.core.tracking.camera_tracker import CameraTracker
 from surround_reid_ros.lab.evaluation.tables import FrameData
 from surround_reid_ros.pipeline.config import FusionConfig, TrackerConfig

@@ -8,7 +8,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from surround_reid_ros.core.checkpoints import resolve_device
-from surround_reid_ros.core.fusion.engine import FeatureSource, FusionEngine
+from surround_reid_ros.core.fusion.engine import FusionEngine
+from surround_reid_ros.core.fusion.interface import FeatureSource
 from surround_reid_ros.core.fusion.regions import CameraRegions, regions_from_rig
 from surround_reid_ros.core.geometry.rig import Rig, load_rig
 from surround_reid_ros.core.tracking.camera_tracker import CameraTracker, CameraTrackerParams

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from surround_reid_ros.core.checkpoints import DEVICES
-from surround_reid_ros.core.fusion.engine import FusionParams
+from surround_reid_ros.core.fusion.interface import FusionParams
 from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.params import ParamSpec, from_values, nested, param, specs_of
 from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams

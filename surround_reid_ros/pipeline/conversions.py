@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from surround_reid_ros.core.boxes import valid_box
-from surround_reid_ros.core.fusion.engine import TrackletInput
+from surround_reid_ros.core.fusion.interface import TrackletInput
 from surround_reid_ros.core.tracking.camera_tracker import DetectionInput, Track
 
 NO_WHEELS = np.zeros((2, 3))

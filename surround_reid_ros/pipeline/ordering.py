@@ -4,7 +4,7 @@ runs sort with the same key."""
 
 from __future__ import annotations
 
-from surround_reid_ros.core.fusion.engine import CAMERA_ORDER
+from surround_reid_ros.core.fusion.interface import CAMERA_ORDER
 
 UNORDERED = 9  # a camera the paper's rules do not name: after the named ones of its stamp
 

@@ -215,45 +215,14 @@ class CameraTracker:
             t.is_new = t.template_updated = False
             t.age += 1
             t.motion.predict()
-        # 1-2: track every target, centre drift and Re-ID confidence
-        if self.tracks:
-            previous = np.stack([t.box for t in self.tracks])
-            boxes, scores = self.single.track(image, [t.target for t in self.tracks])
-            drift = iou_r(previous, boxes, p.r)
-            plain = box_iou(previous, boxes)
-            for t, box, c_t, d, iou_t in zip(self.tracks, boxes, scores, drift, plain, strict=True):
-                t.box, t.tracking_confidence, t.iou_r = box, float(c_t), float(d)
-                t.reid_confidence = float(c_t * d)
-                t.iou_t = float(iou_t)
-        # 3: detections to tracks
-        matches, free = self._associate(dets)
-        retrack = []
-        measured: dict[int, tuple] = {}  # track index -> its detection's wheel points
-        for ti, di in matches:
-            t, d = self.tracks[ti], dets[di]
-            t.hits += 1
-            t.unsupported = 0
-            measured[ti] = d.keypoints
-            if t.state == TENTATIVE and t.hits >= p.confirm_hits:
-                t.state = TRACKED
-            overlap, conf = ((t.iou_r, t.reid_confidence) if p.template_update == "iou_r"
-                             else (t.iou_t, t.tracking_confidence))
-            if t.gate.observe(overlap, conf):  # 4: Eq. 3
-                t.target = self.single.init(image, d.box[None])[0]
-                t.gate.reset()
-                t.template_updated = True
-                retrack.append(ti)
-                self.stats.template_updates += 1
+        self._track_targets(image)
+        matches, free = self._associate(dets)  # 3: detections to tracks
+        measured = self._support(image, matches, dets)
         matched_ids = {ti for ti, _ in matches}
         unmatched = [i for i in range(len(self.tracks)) if i not in matched_ids]
         for ti in unmatched:
             self.tracks[ti].unsupported += 1
-        if retrack:  # Fig. 4: the frame is tracked again with the new templates
-            boxes, scores = self.single.track(image, [self.tracks[i].target for i in retrack])
-            for i, box, c_t in zip(retrack, boxes, scores, strict=True):
-                t = self.tracks[i]
-                t.box, t.tracking_confidence = box, float(c_t)
-                t.reid_confidence = float(c_t * t.iou_r)
+        self._retrack(image, [ti for ti, _ in matches if self.tracks[ti].template_updated])
         if p.detection_weight > 0:  # the matched detection corrects the box (and next search)
             self._pull([self.tracks[ti] for ti, _ in matches], [dets[di].box for _, di in matches],
                        p.detection_weight)
@@ -264,60 +233,117 @@ class CameraTracker:
             self.tracks[ti].motion.update(self.tracks[ti].box)
         for ti, t in enumerate(self.tracks):
             self._report_wheels(t, measured.get(ti, ()))
-        # 5: occlusion
-        report: list[Track] = []
-        if self.tracks:
-            prefer = np.array([float(t.state == OCCLUDED) + 1e-6 * t.local_id for t in self.tracks])
-            seen = np.array([t.unsupported == 0 for t in self.tracks]) if p.occlusion_by_detection else None
-            mask, worst = occluded(np.stack([t.box for t in self.tracks]),
-                                   np.array([t.reid_confidence for t in self.tracks]), p.t_o, prefer, seen=seen)
-            keep = []
-            for t, is_occ, oc in zip(self.tracks, mask, worst, strict=True):
-                t.occlusion_coefficient = float(oc)
-                if t.occlusion.observe(bool(is_occ)):
-                    t.state = LOST
-                    self.stats.removed_occluded += 1
-                    report.append(t)
-                    continue
-                if is_occ:
-                    t.state = OCCLUDED
-                elif t.state == OCCLUDED:
-                    t.state = TRACKED
-                if not is_occ and t.unsupported > p.max_unsupported:  # 7
-                    t.state = LOST
-                    self.stats.lost += 1
-                    report.append(t)
-                    continue
-                keep.append(t)
-            self.tracks = keep
-        # 6: new targets
-        starters = [dets[i] for i in free if dets[i].score >= p.min_score]
-        if starters:
-            fresh = starters
-            if self.tracks:  # each detection's largest overlap with a track decides whether, and at what score
-                nearest = iou_matrix(np.stack([d.box for d in starters]), np.stack([t.box for t in self.tracks]))
-                fresh = [d for d, iou in zip(starters, nearest.max(axis=1), strict=True)
-                         if iou < p.new_track_iou and (iou <= 0 or d.score >= p.contested_min_score)]
-            room = max(0, p.max_tracks - len(self.tracks))
-            if len(fresh) > room:
-                self.stats.over_capacity += len(fresh) - room
-                fresh = sorted(fresh, key=lambda d: -d.score)[:room]
-            if fresh:
-                targets = self.single.init(image, np.stack([d.box for d in fresh]))
-                for d, target in zip(fresh, targets, strict=True):
-                    track = Track(self._next_id, target, d.box.copy(),
-                                  TemplateUpdateGate(p.m, p.t1, p.t2, p.template_update),
-                                  OcclusionCounter(p.n_occluded),
-                                  wheels=WheelFilter(p.wheel_filter_params()) if p.wheel_filter else None,
-                                  state=TRACKED if p.confirm_hits <= 1 else TENTATIVE)
-                    self._report_wheels(track, d.keypoints)
-                    self.tracks.append(track)
-                    self._next_id += 1
-                    self.stats.started += 1
+        report = self._occlusion()
+        self._start_tracks(image, [dets[i] for i in free if dets[i].score >= p.min_score])
         for t in self.tracks + report:  # 7: what is published
             coasting = t.state in (TRACKED, OCCLUDED) and t.unsupported > p.report_unsupported
             t.report_state = COASTING if coasting else t.state
         return self.tracks + report
+
+    def _track_targets(self, image: np.ndarray) -> None:
+        """Steps 1-2: every target tracked in one batch; its centre drift IoU_R and C_R = C_T x IoU_R."""
+        if not self.tracks:
+            return
+        previous = np.stack([t.box for t in self.tracks])
+        boxes, scores = self.single.track(image, [t.target for t in self.tracks])
+        drift = iou_r(previous, boxes, self.params.r)
+        plain = box_iou(previous, boxes)
+        for t, box, c_t, d, iou_t in zip(self.tracks, boxes, scores, drift, plain, strict=True):
+            t.box, t.tracking_confidence, t.iou_r = box, float(c_t), float(d)
+            t.reid_confidence = float(c_t * d)
+            t.iou_t = float(iou_t)
+
+    def _support(self, image: np.ndarray, matches: list[tuple[int, int]], dets: list[DetectionInput]
+                 ) -> dict[int, tuple]:
+        """The matched tracks' hits, confirmation and the template update gate (step 4, Eq. 3: a
+        template re-initialised from the detection); track index -> its detection's wheel points."""
+        p = self.params
+        measured: dict[int, tuple] = {}
+        for ti, di in matches:
+            t, d = self.tracks[ti], dets[di]
+            t.hits += 1
+            t.unsupported = 0
+            measured[ti] = d.keypoints
+            if t.state == TENTATIVE and t.hits >= p.confirm_hits:
+                t.state = TRACKED
+            overlap, conf = ((t.iou_r, t.reid_confidence) if p.template_update == "iou_r"
+                             else (t.iou_t, t.tracking_confidence))
+            if t.gate.observe(overlap, conf):
+                t.target = self.single.init(image, d.box[None])[0]
+                t.gate.reset()
+                t.template_updated = True
+                self.stats.template_updates += 1
+        return measured
+
+    def _retrack(self, image: np.ndarray, updated: list[int]) -> None:
+        """Fig. 4: the tracks whose template was updated are tracked again on this frame."""
+        if not updated:
+            return
+        boxes, scores = self.single.track(image, [self.tracks[i].target for i in updated])
+        for i, box, c_t in zip(updated, boxes, scores, strict=True):
+            t = self.tracks[i]
+            t.box, t.tracking_confidence = box, float(c_t)
+            t.reid_confidence = float(c_t * t.iou_r)
+
+    def _occlusion(self) -> list[Track]:
+        """Step 5 (Eq. 4) and 7: of two severely overlapping tracks the one with lower C_R (or without a
+        detection) is occluded, kept up to N frames; unsupported ones past ``max_unsupported`` are lost.
+        The tracks lost this frame, reported once."""
+        p = self.params
+        report: list[Track] = []
+        if not self.tracks:
+            return report
+        prefer = np.array([float(t.state == OCCLUDED) + 1e-6 * t.local_id for t in self.tracks])
+        seen = np.array([t.unsupported == 0 for t in self.tracks]) if p.occlusion_by_detection else None
+        mask, worst = occluded(np.stack([t.box for t in self.tracks]),
+                               np.array([t.reid_confidence for t in self.tracks]), p.t_o, prefer, seen=seen)
+        keep = []
+        for t, is_occ, oc in zip(self.tracks, mask, worst, strict=True):
+            t.occlusion_coefficient = float(oc)
+            if t.occlusion.observe(bool(is_occ)):
+                t.state = LOST
+                self.stats.removed_occluded += 1
+                report.append(t)
+                continue
+            if is_occ:
+                t.state = OCCLUDED
+            elif t.state == OCCLUDED:
+                t.state = TRACKED
+            if not is_occ and t.unsupported > p.max_unsupported:
+                t.state = LOST
+                self.stats.lost += 1
+                report.append(t)
+                continue
+            keep.append(t)
+        self.tracks = keep
+        return report
+
+    def _start_tracks(self, image: np.ndarray, starters: list[DetectionInput]) -> None:
+        """Step 6: detections no track explains start tracks, the best-scoring first up to ``max_tracks``."""
+        p = self.params
+        if not starters:
+            return
+        fresh = starters
+        if self.tracks:  # each detection's largest overlap with a track decides whether, and at what score
+            nearest = iou_matrix(np.stack([d.box for d in starters]), np.stack([t.box for t in self.tracks]))
+            fresh = [d for d, iou in zip(starters, nearest.max(axis=1), strict=True)
+                     if iou < p.new_track_iou and (iou <= 0 or d.score >= p.contested_min_score)]
+        room = max(0, p.max_tracks - len(self.tracks))
+        if len(fresh) > room:
+            self.stats.over_capacity += len(fresh) - room
+            fresh = sorted(fresh, key=lambda d: -d.score)[:room]
+        if not fresh:
+            return
+        targets = self.single.init(image, np.stack([d.box for d in fresh]))
+        for d, target in zip(fresh, targets, strict=True):
+            track = Track(self._next_id, target, d.box.copy(), TemplateUpdateGate(p.m, p.t1, p.t2, p.template_update),
+                          OcclusionCounter(p.n_occluded),
+                          wheels=WheelFilter(p.wheel_filter_params()) if p.wheel_filter else None,
+                          state=TRACKED if p.confirm_hits <= 1 else TENTATIVE)
+            self._report_wheels(track, d.keypoints)
+            self.tracks.append(track)
+            self._next_id += 1
+            self.stats.started += 1
 
     def _pull(self, tracks: list[Track], boxes: list[np.ndarray], weight: float) -> None:
         """Move each track's box towards its box in ``boxes`` by ``weight``, and its tracker's state

@@ -2,7 +2,7 @@
 
 A conflict (``evaluation.metrics.SwitchEvent``) is one vehicle under two global ids in two cameras
 at once, charged every frame until the ids agree; the fusion's track-to-track step
-(``FusionEngine._reconcile``) is what joins them. To say what held it back, the tracks, fused
+(``core.fusion.reconciliation``) is what joins them. To say what held it back, the tracks, fused
 once and scored (which finds the conflict frames), are fused again, identically, and right after
 each such frame the engine is asked (``FusionEngine.merge_blocker``) which of its tests the vehicle's
 two tracks fail. The counts say which of the step's parameters, or which evidence, to look at.

@@ -29,7 +29,8 @@ from dataclasses import dataclass, replace
 from functools import partial, reduce
 from pathlib import Path
 
-from surround_reid_ros.core.fusion.engine import FeatureSource, FusionEngine, FusionParams
+from surround_reid_ros.core.fusion.engine import FusionEngine
+from surround_reid_ros.core.fusion.interface import FeatureSource, FusionParams
 from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.rig import Rig
 from surround_reid_ros.core.text import format_table, format_value

@@ -32,7 +32,9 @@ from typing import Any
 import numpy as np
 
 from surround_reid_ros.core.errors import UserError
-from surround_reid_ros.core.fusion.engine import MERGE_BLOCKERS, FeatureSource, FusionEngine, FusionParams
+from surround_reid_ros.core.fusion.engine import FusionEngine
+from surround_reid_ros.core.fusion.interface import FeatureSource, FusionParams
+from surround_reid_ros.core.fusion.reconciliation import MERGE_BLOCKERS
 from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.rig import Rig
 from surround_reid_ros.core.text import format_table, format_value

@@ -46,10 +46,7 @@ from visualization_msgs.msg import MarkerArray
 
 from surround_reid_msgs.msg import GlobalTrack, GlobalTrackArray, TrackletArray
 from surround_reid_ros.core.checkpoints import resolve_device
-from surround_reid_ros.core.fusion.engine import (
-    OutOfOrder,
-    to_rig_pixels,
-)
+from surround_reid_ros.core.fusion.interface import OutOfOrder, to_rig_pixels
 from surround_reid_ros.core.geometry.fisheye import image_scale
 from surround_reid_ros.core.params import ParamSpec
 from surround_reid_ros.pipeline.builders import build_feature_extractor, build_fusion_engine
