@@ -11,7 +11,7 @@ TF2_SRC := tools/tf2_msgs/msg/TFMessage.msg tools/tf2_msgs/CMakeLists.txt tools/
 PKG_SRC := setup.py setup.cfg package.xml resource/surround_reid_ros $(wildcard params/*.yaml params/*/*) $(wildcard launch/*.py)
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test lint bench-env clean distclean help
+.PHONY: setup demo test test-unit lint bench-env clean distclean help
 
 help:  ## list targets
 	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -21,8 +21,11 @@ setup: $(STAMPS)/msgs $(STAMPS)/tf2_msgs $(STAMPS)/package  ## create .venv, ins
 demo: setup  ## run the main job on the built-in default
 	$(VENV)/bin/surround-reid demo
 
-test: setup  ## run the test suite
+test: setup  ## run the test suite: unit, ROS (DDS) and end-to-end tests (what CI runs)
 	$(VPY) -m pytest $(PYTEST_ARGS)
+
+test-unit: setup  ## the fast tests alone (test/unit: no DDS, no whole-graph runs)
+	$(VPY) -m pytest -m unit test/unit $(PYTEST_ARGS)
 
 lint: setup  ## ruff, the layers' import rules, the files generated from the parameters
 	$(VENV)/bin/ruff check surround_reid_ros test tools launch setup.py

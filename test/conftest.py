@@ -21,6 +21,16 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(TEST_DIR), os.environ.get("PYTHONPATH")) if p)
 
 
+KINDS = ("unit", "ros", "e2e")  # test/<kind>/: the marker every test there gets (pytest.ini)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        kind = Path(str(item.fspath)).parent.name
+        if kind in KINDS:
+            item.add_marker(getattr(pytest.mark, kind))
+
+
 # The whole graph but the sensor monitor, one torch thread per node: the DDS tests' graph file.
 TRACKERS_AND_FUSION = """
 surround_reid_launch:
@@ -44,6 +54,15 @@ def cli_cmd(*args: str) -> list[str]:
 
 def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     return subprocess.run(cli_cmd(*args), capture_output=True, text=True, timeout=timeout)
+
+
+def assert_one_line_error(result, *fragments: str, code: int = 2) -> None:
+    assert result.returncode == code, (result.returncode, result.stdout, result.stderr)
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if "error" in line]
+    assert len(lines) == 1, result.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
 
 
 class Proc:

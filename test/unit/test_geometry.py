@@ -12,7 +12,7 @@ from surround_reid_ros.core.geometry.fisheye import matrix_to_quaternion_xyzw, q
 from surround_reid_ros.core.geometry.rig import Rig, write_rig_yaml_from_woodscape
 from surround_reid_ros.core.paths import params_dir
 
-CALIB = Path(__file__).parent / "data" / "woodscape_calib"
+CALIB = Path(__file__).parents[1] / "data" / "woodscape_calib"
 FILES = sorted(CALIB.glob("*.json"))
 RIG_JSONS = {"front": CALIB / "00164_FV.json", "left": CALIB / "00165_MVL.json", "right": CALIB / "00166_MVR.json"}
 

@@ -19,7 +19,7 @@ import pytest
 from surround_reid_ros.cli import build_parser
 from surround_reid_ros.lab.simulation.benchmark import sequences
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CHECK = ROOT / "tools" / "device_check.sh"
 WHEELS = ROOT / "tools" / "device_wheels.sh"
 

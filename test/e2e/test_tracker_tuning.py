@@ -6,9 +6,8 @@ import json
 from pathlib import Path
 
 import pytest
-from test_cli_errors import assert_one_line_error
 
-from conftest import run_cli
+from conftest import assert_one_line_error, run_cli
 from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
 from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams

@@ -11,7 +11,7 @@ from surround_reid_ros.ros.nodes.base import BASE_PARAMETERS
 from surround_reid_ros.ros.nodes.registry import NODE_TYPES, resolve
 from surround_reid_ros.ros.topics import CONTRACT
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 README = (ROOT / "README.md").read_text()
 PLATFORM = (ROOT / "docs" / "design" / "platform.md").read_text()  # the messages' section
 COMMANDS = (ROOT / "docs" / "commands.md").read_text()  # the commands' synopsis

@@ -15,7 +15,7 @@ from surround_reid_ros.pipeline.graph_file import load_graph, load_params_yaml
 from surround_reid_ros.ros.nodes import schema
 from surround_reid_ros.ros.nodes.registry import NODE_TYPES
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def node_schema(node_type: str) -> dict:

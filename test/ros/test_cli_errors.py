@@ -7,16 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import run_cli
-
-
-def assert_one_line_error(result, *fragments: str, code: int = 2) -> None:
-    assert result.returncode == code, (result.returncode, result.stdout, result.stderr)
-    assert "Traceback" not in result.stderr
-    lines = [line for line in result.stderr.splitlines() if "error" in line]
-    assert len(lines) == 1, result.stderr
-    for fragment in fragments:
-        assert fragment in lines[0], lines[0]
+from conftest import assert_one_line_error, run_cli
 
 
 def test_every_command_has_help() -> None:
@@ -104,7 +95,7 @@ def test_launch_unknown_node_type(tmp_path: Path) -> None:
 def test_rig_command(tmp_path: Path) -> None:
     shown = run_cli("rig")
     assert shown.returncode == 0 and "front" in shown.stdout and "deg off-axis" in shown.stdout
-    calib = Path(__file__).parent / "data" / "woodscape_calib"
+    calib = Path(__file__).parents[1] / "data" / "woodscape_calib"
     out = tmp_path / "rig.yaml"
     made = run_cli("rig", "--woodscape", calib / "00164_FV.json", calib / "00167_RV.json", "--cameras", "front",
                    "rear", "--size", "1280x800", "--out", out)
