@@ -26,6 +26,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- torch, rosbags, mcap and mcap-ros2-support have no rosdep key that every
        Jazzy platform resolves: they come from requirements.txt (pip), see README. -->
 

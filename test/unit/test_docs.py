@@ -120,7 +120,7 @@ def test_every_import_is_a_declared_dependency() -> None:
     import sys
 
     rosdep_key = {"numpy": "python3-numpy", "cv2": "python3-opencv", "yaml": "python3-yaml",
-                  "scipy": "python3-scipy", "matplotlib": "python3-matplotlib"}
+                  "scipy": "python3-scipy", "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm"}
     pip_name = {"torch": "torch", "rosbags": "rosbags", "mcap": "mcap", "mcap_ros2": "mcap-ros2-support"}
     imported: set[str] = set()
     for path in [*(ROOT / "surround_reid_ros").rglob("*.py"), *(ROOT / "launch").glob("*.py")]:

@@ -173,3 +173,19 @@ def test_input_stats_counts_the_missing_of_a_stream_that_loses_most_of_its_frame
         for n, t in enumerate(stamps):
             counted.on_stamp(float(n), 9_000_000_000 + t)
         assert counted.missing <= (150 if "fps" in name else 30), (name, counted.missing)
+
+
+def test_progress_bars_are_shown_on_a_terminal_only_and_never_in_ci(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    from surround_reid_ros.core import progress
+
+    monkeypatch.delenv("CI", raising=False)
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert progress.shown() and not progress.shown(enabled=False)  # --quiet
+    assert not progress.progress_bar(3, "x").disable
+    monkeypatch.setenv("CI", "true")
+    assert not progress.shown() and progress.progress_bar(3, "x").disable
+    monkeypatch.delenv("CI")
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False)  # a log file keeps the result lines alone
+    assert not progress.shown()

@@ -33,6 +33,7 @@ from surround_reid_ros.core.fusion.engine import FusionEngine
 from surround_reid_ros.core.fusion.interface import FeatureSource, FusionParams
 from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.rig import Rig
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.core.text import format_table, format_value
 from surround_reid_ros.core.tracking.camera_tracker import CameraTracker
 from surround_reid_ros.lab.evaluation.bootstrap import row_differences
@@ -137,7 +138,8 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     digests = {key: [features_key_of(source) if cache is not None else None for source in sources]
                for key, sources in networks.items()}
     begin = time.monotonic()
-    for i, bag in enumerate(bags):
+    bar = progress_bar(len(bags), "ablate multi-camera", progress, unit="sequence")
+    for bag in bags:
         frames = cache.tracks(bag, make_tracker) if cache is not None else track_bag(bag, make_tracker)
         # a digest is only there with a cache
         memos = {key: [cache.features(bag, source, digest) if digest else MemoisedFeatures(source)
@@ -153,11 +155,10 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
             for memo, digest in zip(memos[key], digests[key], strict=True):
                 if digest:
                     cache.keep(bag, memo, digest)
-        if progress:
-            ic = {n: [round(pooled[c].ic, 3) for c in CAMERAS if c in pooled]
-                  for n, pooled in ((n, _pooled(t)) for n, t in runs.items())}
-            print(f"ablate: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s); IC so far: {ic}",
-                  file=sys.stderr, flush=True)
+        bar.update(1)
+        bar.set_postfix_str(bag.name)
+    bar.close()
+    print(f"ablate: {len(bags)} sequences in {time.monotonic() - begin:.0f} s", file=sys.stderr)
     switches = {name: [e for t in tallies for e in t.switches] for name, tallies in runs.items()}
     blockers = dict(sum((Counter(t.blockers) for t in runs.get(FULL_METHOD, [])), Counter()))
     # sequence -> row -> IC over the three cameras, pooled over the row's networks

@@ -37,6 +37,7 @@ from surround_reid_ros.core.fusion.interface import FeatureSource, FusionParams
 from surround_reid_ros.core.fusion.reconciliation import MERGE_BLOCKERS
 from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.rig import Rig
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.core.text import format_table, format_value
 from surround_reid_ros.core.tracking.camera_tracker import CameraTracker
 from surround_reid_ros.lab.cache import bag_digest, file_digest, fingerprint, load, source_digest, store
@@ -271,7 +272,8 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
     (``fusion.conflicts``, one more replay per variant)."""
     tallies = {v.name: Tally() for v in variants}
     begin = time.monotonic()
-    for i, bag in enumerate(bags):
+    bar = progress_bar(len(bags), "tune-fusion", progress, unit="sequence")
+    for bag in bags:
         frames = cache.tracks(bag, make_tracker)
         memo = cache.features(bag, features) if features is not None else None
         for v in variants:
@@ -279,11 +281,11 @@ def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker],
             tallies[v.name].add(bag.name, frames, make(), explain=make if explain else None)
         if memo is not None:
             cache.keep(bag, memo)
-        if progress:
-            best = max(variants, key=lambda v: tallies[v.name].row()["IC"])
-            print(f"tune-fusion: {i + 1}/{len(bags)} {bag.name} ({time.monotonic() - begin:.0f} s, "
-                  f"{cache.tracked} tracked so far); best IC so far: {best.name} "
-                  f"{tallies[best.name].row()['IC']:.4f}", file=sys.stderr, flush=True)
+        bar.update(1)
+        bar.set_postfix_str(f"{bag.name}, {cache.tracked} tracked")
+    bar.close()
+    print(f"tune-fusion: {len(bags)} sequences in {time.monotonic() - begin:.0f} s, {cache.tracked} tracked",
+          file=sys.stderr)
     rows = {v.name: tallies[v.name].row() for v in variants}
     if json_path is not None:
         json_path.write_text(json.dumps({

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.core.tracking.camera_tracker import (
     OCCLUDED,
     TRACKED,
@@ -245,13 +246,13 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
     todo = [(setting, bag) for setting in settings for bag in bags]
     begin = time.monotonic()
 
-    def said(k: int, job: Job) -> None:
-        if progress:
-            names = [name for name, (setting, _) in rows.items() if setting == job[0]]
-            print(f"ablate: {k}/{len(todo)} {' = '.join(names)} on {job[1].name} "
-                  f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
+    with progress_bar(len(todo), "ablate", progress, unit="job") as bar:
+        def said(_k: int, job: Job) -> None:
+            bar.update(1)
+            bar.set_postfix_str(f"{' = '.join(n for n, (s, _) in rows.items() if s == job[0])} on {job[1].name}")
 
-    results = score_jobs(todo, weights, jobs, threads, said, cache, step=setting.tracker.step)
+        results = score_jobs(todo, weights, jobs, threads, said, cache, step=setting.tracker.step)
+    print(f"ablate: {len(todo)} (row, sequence) jobs in {time.monotonic() - begin:.0f} s", file=sys.stderr)
     # setting -> sequence -> camera -> scores, and the template updates counted per camera
     measured: dict[CameraTrackerParams | None, dict[str, dict[str, Metrics]]] = {s: {} for s in settings}
     counted: dict[CameraTrackerParams | None, Counter] = {s: Counter() for s in settings}

@@ -29,6 +29,7 @@ from functools import reduce
 from pathlib import Path
 from typing import Any
 
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.core.text import format_table, format_value
 from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
 from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
@@ -69,13 +70,13 @@ def tune_tracker(bags: Sequence[Path], variants: Sequence[TrackerVariant], weigh
     todo = [(v, bag) for v in variants for bag in bags]
     begin = time.monotonic()
 
-    def said(k: int, _job: object) -> None:
-        if progress:
-            variant, bag = todo[k - 1]
-            print(f"tune-tracker: {k}/{len(todo)} {variant.name} on {bag.name} "
-                  f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
+    with progress_bar(len(todo), "tune-tracker", progress, unit="job") as bar:
+        def said(k: int, _job: object) -> None:
+            bar.update(1)
+            bar.set_postfix_str(f"{todo[k - 1][0].name} on {todo[k - 1][1].name}")
 
-    results = score_jobs([(v.params, bag) for v, bag in todo], weights, jobs, threads, said, cache, step=step)
+        results = score_jobs([(v.params, bag) for v, bag in todo], weights, jobs, threads, said, cache, step=step)
+    print(f"tune-tracker: {len(todo)} (variant, sequence) jobs in {time.monotonic() - begin:.0f} s", file=sys.stderr)
     per_sequence: dict[str, dict[str, dict[str, Metrics]]] = {v.name: {} for v in variants}
     updates: dict[str, Counter] = {v.name: Counter() for v in variants}
     for (variant, bag), (scores, counts) in zip(todo, results, strict=True):

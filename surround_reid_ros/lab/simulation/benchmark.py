@@ -16,6 +16,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.lab.simulation.sequence import simulate_sequence
 
 if TYPE_CHECKING:
@@ -89,11 +90,12 @@ def write_benchmark(root: str | Path, jobs: int | None = None, only: list[str] |
     begin = time.monotonic()
     results = []
     if todo:
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("fork")) as pool:
-            for k, result in enumerate(pool.map(_one, [(s, str(root)) for s in todo]), start=1):
+        with (ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("fork")) as pool,
+              progress_bar(len(todo), "benchmark", unit="sequence") as bar):
+            for result in pool.map(_one, [(s, str(root)) for s in todo]):
                 results.append(result)
-                print(f"benchmark: {k}/{len(todo)} sequences done ({time.monotonic() - begin:.0f} s)",
-                      file=sys.stderr, flush=True)
+                bar.update(1)
+        print(f"benchmark: {len(todo)} sequences in {time.monotonic() - begin:.0f} s", file=sys.stderr, flush=True)
     index = root / "benchmark.json"
     previous = json.loads(index.read_text())["sequences"] if index.exists() else []
     merged = {r["name"]: r for r in previous + results}

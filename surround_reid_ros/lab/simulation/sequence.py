@@ -7,7 +7,6 @@ choice comes from generators seeded by them, per camera, so threads do not matte
 
 from __future__ import annotations
 
-import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -18,6 +17,7 @@ import numpy as np
 
 from surround_reid_ros.core.geometry import FisheyeCamera
 from surround_reid_ros.core.geometry.rig import load_rig
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.lab.simulation.detector import DetectorParams, SimulatedDetector
 from surround_reid_ros.lab.simulation.ground_truth import ObjectTruth, TruthExtractor
 from surround_reid_ros.lab.simulation.raster import FisheyeRasterizer
@@ -169,7 +169,8 @@ def simulate_sequence(out: str | Path, scenario: str, seed: int, duration: float
     scene_seconds = 0.0
     begin = time.monotonic()
     last_report = begin
-    with BagWriter(out) as bag, ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
+    with (BagWriter(out) as bag, ThreadPoolExecutor(max_workers=max(1, threads)) as pool,
+          progress_bar(world.frames, f"simulate {scenario}/{seed}", progress, unit="frame") as bar):
         for cam in CAMERA_ORDER:
             for topic in (image_topic(cam), camera_info_topic(cam), detections_topic(cam), ground_truth_topic(cam)):
                 bag.add_topic(topic, lookup(topic).msgtype)
@@ -195,11 +196,10 @@ def simulate_sequence(out: str | Path, scenario: str, seed: int, duration: float
                 n_gt += len(truths)
                 n_det += len(dets)
             now = time.monotonic()
-            if progress and (now - last_report >= 2.0 or k == world.frames - 1):
+            bar.update(1)
+            if now - last_report >= 0.5:
                 last_report = now
-                rate = 3 * (k + 1) / (now - begin)
-                print(f"simulate {scenario}/{seed}: frame {k + 1}/{world.frames} ({rate:.1f} images/s)",
-                      file=sys.stderr, flush=True)
+                bar.set_postfix_str(f"{3 * (k + 1) / (now - begin):.1f} images/s", refresh=False)
     seconds = time.monotonic() - begin
     stages: dict[str, float] = {"scene": scene_seconds}
     for pipe in pipes.values():

@@ -30,6 +30,7 @@ from rosbags.interfaces import QosDurability
 from rosgraph_msgs.msg import Clock
 
 from surround_reid_ros.core.errors import BagError, UserError
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.pipeline.stamps import stamp_ns
 from surround_reid_ros.ros.bags.bag import check_topics, iter_raw, open_reader
 from surround_reid_ros.ros.qos import message_class, reliable_qos
@@ -378,6 +379,7 @@ class BagPlayer:
         first_ns = self.start_ns + int(opts.start_s * 1e9)
         while True:
             reader = open_reader(self.bag)
+            bar = progress_bar(self.duration_ns / 1e9, "play", opts.progress, unit="s")
             try:
                 loop_begin = time.monotonic()
                 next_clock = loop_begin
@@ -410,12 +412,12 @@ class BagPlayer:
                     stats.published[msg.topic] += 1
                     if lockstep is not None and msg.topic in self.lockstep_on:
                         lockstep.sent(msg.data, msg.timestamp_ns)
-                    if opts.progress and now - last_report >= 2.0:
+                    if now - last_report >= 0.5:
                         last_report = now
-                        done = (msg.timestamp_ns - self.start_ns) / 1e9
-                        print(f"play: {done:7.2f} / {self.duration_ns / 1e9:.2f} s, {stats.total} messages",
-                              file=sys.stderr, flush=True)
+                        bar.update((msg.timestamp_ns - self.start_ns) / 1e9 - bar.n)
+                        bar.set_postfix_str(f"{stats.total} messages", refresh=False)
             finally:
+                bar.close()
                 reader.close()
             if lockstep is not None:  # the bag's last frames are answered before a loop or the end
                 stats.waited_s += lockstep.wait(should_stop)

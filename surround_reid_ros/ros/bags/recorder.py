@@ -20,6 +20,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from surround_reid_ros.core.errors import UserError
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.ros.bags import typestore as ts
 from surround_reid_ros.ros.bags.bag import BagWriter
 from surround_reid_ros.ros.qos import adapted_subscription_qos, message_class, to_bag_qos
@@ -98,6 +99,7 @@ class BagRecorder:
         executor.add_node(self.node)
         next_discovery = 0.0
         last_report = next_flush = time.monotonic()
+        bar = progress_bar(None, "record", self.progress, unit="msg")
         try:
             while not should_stop():
                 now = time.monotonic()
@@ -108,12 +110,13 @@ class BagRecorder:
                 if now >= next_flush:
                     self.writer.flush()
                     next_flush = now + FLUSH_S
-                if self.progress and now - last_report >= 5.0:
+                if now - last_report >= 0.5:
                     last_report = now
-                    print(f"record: {self.received} messages on {len(self._subscriptions)} topics",
-                          file=sys.stderr, flush=True)
+                    bar.update(self.received - bar.n)
+                    bar.set_postfix_str(f"{len(self._subscriptions)} topics", refresh=False)
             self._drain(executor)
         finally:
+            bar.close()
             executor.remove_node(self.node)
             self.close()
 

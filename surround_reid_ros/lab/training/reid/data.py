@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.core.reid.preprocess import CROP_SIZE, PAD_VALUE, preprocess_crop
 from surround_reid_ros.lab.simulation.benchmark import labelled_boxes, labelled_images
 from surround_reid_ros.ros.topics import CAMERAS
@@ -63,14 +64,17 @@ def build_reid_crops(bags: Sequence[Path], out: Path, every: int = 5, min_visibl
     images = np.lib.format.open_memmap(out / "crops.npy", mode="w+", dtype=np.uint8, shape=(total, size, size, 3))
     entries: list[tuple[str, int, int, int]] = []  # identity name, camera, frame, sequence
     begin = time.monotonic()
+    bar = progress_bar(total, "reid crops", progress, unit="crop")
     for b, (bag, (boxes, frame_of)) in enumerate(zip(bags, picked, strict=True)):
         for cam, stamp, image, objects in labelled_images(bag, boxes):
             for oid, box in objects:
                 images[len(entries)] = preprocess_crop(image, box, size)
                 entries.append((f"{bag.name}/{oid}", CAMERAS.index(cam), frame_of[stamp], b))
-        if progress:
-            print(f"reid crops: {b + 1}/{len(bags)} sequences, {len(entries)}/{total} crops "
-                  f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
+        bar.update(len(entries) - bar.n)
+    bar.close()
+    if progress:
+        print(f"reid crops: {len(entries)} of {len(bags)} sequences in {time.monotonic() - begin:.0f} s",
+              file=sys.stderr)
     images.flush()
     names = sorted({e[0] for e in entries})
     key = {n: i for i, n in enumerate(names)}
@@ -107,6 +111,7 @@ def build_reid_masks(benchmark: Path, crops: ReidCrops, progress: bool = True) -
                                       shape=(len(crops), size, size))
     filled = np.zeros(len(crops), bool)
     begin = time.monotonic()
+    bar = progress_bar(len(crops.sequence_names), "reid masks", progress, unit="sequence")
     for q, name in enumerate(crops.sequence_names):
         if name not in info:
             raise UserError(f"{name} is not in {benchmark / 'benchmark.json'}: the crops come from another benchmark")
@@ -123,9 +128,11 @@ def build_reid_masks(benchmark: Path, crops: ReidCrops, progress: bool = True) -
                 if n is not None:
                     masks[n] = preprocess_crop(((ids == oid) * 255).astype(np.uint8), box, size, pad=0)
                     filled[n] = True
-        if progress:
-            print(f"reid masks: {q + 1}/{len(crops.sequence_names)} sequences, {int(filled.sum())}/{len(crops)} "
-                  f"crops ({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
+        bar.update(1)
+    bar.close()
+    if progress:
+        print(f"reid masks: {int(filled.sum())} of {len(crops)} crops in {time.monotonic() - begin:.0f} s",
+              file=sys.stderr)
     if not filled.all():
         raise UserError(f"{int((~filled).sum())} of {len(crops)} crops in {crops.path} have no ground truth in "
                         f"{benchmark}: rebuild the crops (delete the folder)")

@@ -17,6 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.core.tracking.anchors import EXEMPLAR_SIZE, INSTANCE_SIZE
 from surround_reid_ros.core.tracking.siamrpn_tracker import context_size
 from surround_reid_ros.lab.simulation.benchmark import labelled_boxes, labelled_images
@@ -47,16 +48,19 @@ def build_crop_cache(bags: list[Path], out: Path, every: int = 3, min_visible: f
     images = np.lib.format.open_memmap(out / "crops.npy", mode="w+", dtype=np.uint8, shape=(total, CROP, CROP, 3))
     entries = []
     begin = time.monotonic()
-    for b, (bag, (boxes, frame_of)) in enumerate(zip(bags, labelled, strict=True)):
+    bar = progress_bar(total, "crop cache", progress, unit="crop")
+    for bag, (boxes, frame_of) in zip(bags, labelled, strict=True):
         for cam, stamp, image, objects in labelled_images(bag, boxes):
             mean = np.array(cv2.mean(image)[:3])  # the padding colour (cv2.mean: ~20x faster than numpy)
             for oid, box in objects:
                 crop, box_c = context_crop(image, box, mean)
                 images[len(entries)] = crop
                 entries.append((f"{bag.name}/{cam}/{oid}", frame_of[stamp], box_c))
-        if progress:
-            print(f"crop cache: {b + 1}/{len(bags)} sequences, {len(entries)}/{total} crops "
-                  f"({time.monotonic() - begin:.0f} s)", file=sys.stderr, flush=True)
+        bar.update(len(entries) - bar.n)
+    bar.close()
+    if progress:
+        print(f"crop cache: {len(entries)} crops of {len(bags)} sequences in {time.monotonic() - begin:.0f} s",
+              file=sys.stderr)
     images.flush()
     names = sorted({e[0] for e in entries})
     key = {n: i for i, n in enumerate(names)}
