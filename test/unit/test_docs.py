@@ -180,3 +180,8 @@ def test_every_command_option_is_in_the_synopsis() -> None:
     assert missing == [], missing
     table = README.split("### Commands")[1].split("\n## ")[0]
     assert sorted(c for c in commands.choices if f"`{c}`" not in table) == [], "README's table of commands lacks some"
+
+
+def test_readme_is_short_enough_to_read() -> None:
+    """README is for users (at most 350 lines); design and measurements live under docs/."""
+    assert len(README.splitlines()) <= 350
