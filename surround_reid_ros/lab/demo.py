@@ -27,6 +27,7 @@ from surround_reid_ros.lab.evaluation.diagnostics import (
     memory_over_time,
     read_diagnostics,
 )
+from surround_reid_ros.ros import diagnostic_names as diag
 from surround_reid_ros.ros.bags.bag import summarize
 from surround_reid_ros.ros.diagnostic_names import input_status_name
 from surround_reid_ros.ros.runtime.replay import replay_bag
@@ -93,8 +94,8 @@ def run_demo(out: Path, duration_s: float = 4.0, scenario: str = "crossing", see
         synced = int(cam_status.get("synced_frames", 0))
         ok &= synced >= 0.9 * info.frames  # sensor-data QoS: a busy executor may lose a few
         print(f"{cam:<8} {info.frames:>13} {synced:>7} {tracker.get('frames_tracked', '?'):>7} "
-              f"{tracker.get('frames_dropped_behind', '?'):>7} {tracker_images.get('missing', '?'):>7} "
-              f"{image_status.get('rate_hz', '?'):>9}  "
+              f"{tracker.get('frames_dropped_behind', '?'):>7} {tracker_images.get(diag.MISSING, '?'):>7} "
+              f"{image_status.get(diag.RATE_HZ, '?'):>9}  "
               f"{cam_status.get('_message', 'no status')}")
     fusion = statuses.get("/surround_reid/fusion: fusion", {})
     print(f"fusion: {fusion.get('frames_fused', '?')} frames fused, {fusion.get('new_targets', '?')} new targets, "

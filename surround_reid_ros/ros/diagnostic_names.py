@@ -15,6 +15,16 @@ RSS_MIB = "rss_mib"
 PEAK_RSS_MIB = "peak_rss_mib"
 NODES_OF_THIS_NAME = "nodes_of_this_name"
 
+# keys of an input status
+RECEIVED = "received"
+PROCESSED = "processed"
+DROPPED = "dropped"
+LOST = "lost"  # by the middleware (sequence gaps)
+MISSING = "missing"  # between header stamps of the input's own period
+RATE_HZ = "rate_hz"
+LATENCY_MS_MEAN = "latency_ms_mean"
+PUBLISHERS = "publishers"  # publishers the input has matched
+
 
 def process_status_name(node: str) -> str:
     return f"{node}{PROCESS_SUFFIX}"

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from surround_reid_ros.ros import diagnostic_names as diag
 from surround_reid_ros.ros.bags import typestore as ts
 from surround_reid_ros.ros.bags.bag import iter_raw, open_reader
 from surround_reid_ros.ros.diagnostic_names import INPUT_INFIX, PEAK_RSS_MIB, PID, PROCESS_SUFFIX, RSS_MIB
@@ -122,8 +123,8 @@ def format_inputs(statuses: dict[str, dict[str, str]]) -> str:
         if INPUT_INFIX not in name:
             continue
         node, topic = name.split(INPUT_INFIX, 1)
-        rows.append([node.rsplit("/", 1)[-1], topic] + [v.get(k, "?") for k in ("received", "processed", "dropped",
-                                                                                 "lost", "missing")]
+        rows.append([node.rsplit("/", 1)[-1], topic] + [v.get(k, "?") for k in (diag.RECEIVED, diag.PROCESSED,
+                                                                                 diag.DROPPED, diag.LOST, diag.MISSING)]
                     + [v.get("_message", "")])
     if not rows:
         return ""

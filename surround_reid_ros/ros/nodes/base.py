@@ -402,18 +402,18 @@ class SurroundNode(Node):
         elif snap.dropped or snap.lost or snap.missing:
             message = f"ok, {snap.dropped} dropped, {snap.lost} lost, {snap.missing} missing between stamps so far"
         values = [
-            _kv("received", snap.received),
-            _kv("processed", snap.processed),
-            _kv("dropped", snap.dropped),
-            _kv("lost", snap.lost),
-            _kv("missing", snap.missing),
+            _kv(diag.RECEIVED, snap.received),
+            _kv(diag.PROCESSED, snap.processed),
+            _kv(diag.DROPPED, snap.dropped),
+            _kv(diag.LOST, snap.lost),
+            _kv(diag.MISSING, snap.missing),
             _kv("missing_share_5s", snap.missing_share_window),
-            _kv("rate_hz", snap.rate_hz),
-            _kv("latency_ms_mean", snap.latency_ms_mean),
+            _kv(diag.RATE_HZ, snap.rate_hz),
+            _kv(diag.LATENCY_MS_MEAN, snap.latency_ms_mean),
             _kv("latency_ms_max", snap.latency_ms_max),
             _kv("since_last_s", -1.0 if snap.since_last_s is None else snap.since_last_s),
             # publishers this input has matched (its own side of discovery: what a replay waits for)
-            _kv("publishers", self._input_subscriptions[topic].get_publisher_count()
+            _kv(diag.PUBLISHERS, self._input_subscriptions[topic].get_publisher_count()
                 if topic in self._input_subscriptions else 0),
             _kv("publisher_nodes", ", ".join(publishers)),
             _kv("incompatible_qos_publishers", ", ".join(found.incompatible)),

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from surround_reid_ros.core.errors import UserError
+from surround_reid_ros.ros import diagnostic_names as diag
 from surround_reid_ros.ros.diagnostic_names import DIAGNOSTICS_PERIOD_S, INPUT_INFIX, PID, PROCESS_SUFFIX, RSS_MIB
 from surround_reid_ros.ros.topics import DIAGNOSTICS_TOPIC
 
@@ -305,8 +306,8 @@ def format_status(status: GraphStatus, every: bool = False) -> str:
         v = s.values
         short = node.rsplit("/", 1)[-1]
         inputs.append([f"{short} [{s.source or '?'}]" if node in several else short, _one_line(topic),
-                       *(_one_line(v.get(k, "?"))[:12] for k in ("rate_hz", "latency_ms_mean", "received", "dropped",
-                                                               "lost", "missing", "publishers")),
+                       *(_one_line(v.get(k, "?"))[:12] for k in (diag.RATE_HZ, diag.LATENCY_MS_MEAN, diag.RECEIVED,
+                                                               diag.DROPPED, diag.LOST, diag.MISSING, diag.PUBLISHERS)),
                        _one_line(s.message)])
     if inputs:
         out += ["", format_table(["node", "input", "Hz", "ms", "received", "dropped", "lost", "missing", "publishers",
