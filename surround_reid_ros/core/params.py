@@ -156,3 +156,16 @@ def _checked(spec: ParamSpec, value: Any, where: str) -> Any:
     if reason:
         raise ValueError(f"{where}parameter '{spec.name}': {reason}")
     return tuple(value) if isinstance(spec.default, list) and isinstance(value, list) else value
+
+
+class ParameterSet:
+    """A parameter dataclass's two readers as class methods: its parameters (``specs_of``) and an
+    instance from parameter values (``from_values``)."""
+
+    @classmethod
+    def parameters(cls) -> tuple[ParamSpec, ...]:
+        return specs_of(cls)
+
+    @classmethod
+    def from_values(cls: type[T], values: Mapping[str, Any], where: str = "") -> T:
+        return from_values(cls, values, where)

@@ -9,7 +9,7 @@ keeps the tracks on disk between runs.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,16 +90,21 @@ def camera_frames(bag: Path, camera: str):
         reader.close()
 
 
-def track_bag(bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[TrackedFrame]:
-    """Every camera frame of the bag with its tracklets, in the fusion order (stamp, then left, front, right)."""
-    frames = []
+def tracked_frames(bag: Path, make_tracker: Callable[[], CameraTracker]) -> Iterator[tuple]:
+    """Each camera of the bag tracked by a tracker of its own, as the camera_tracker nodes do: per
+    frame (camera, stamp, JPEG, the tracks the tracker returned, ground truth ids, boxes), camera by
+    camera."""
     for cam in CAMERAS:
         tracker = make_tracker()
         for stamp, jpeg, dets, gt_ids, gt_boxes in camera_frames(bag, cam):
-            image = benchmark_image(bag, cam, stamp, jpeg)
-            tracks = tracker.step(image, dets)
-            frames.append(TrackedFrame(cam, stamp, jpeg, tracks_as_tracklet_inputs(tracks), np.array(gt_ids, np.int64),
-                                       np.array(gt_boxes, float).reshape(-1, 4)))
+            yield cam, stamp, jpeg, tracker.step(benchmark_image(bag, cam, stamp, jpeg), dets), gt_ids, gt_boxes
+
+
+def track_bag(bag: Path, make_tracker: Callable[[], CameraTracker]) -> list[TrackedFrame]:
+    """Every camera frame of the bag with its tracklets, in the fusion order (stamp, then left, front, right)."""
+    frames = [TrackedFrame(cam, stamp, jpeg, tracks_as_tracklet_inputs(tracks), np.array(gt_ids, np.int64),
+                           np.array(gt_boxes, float).reshape(-1, 4))
+              for cam, stamp, jpeg, tracks, gt_ids, gt_boxes in tracked_frames(bag, make_tracker)]
     frames.sort(key=lambda f: fusion_order(f.stamp_ns, f.camera))
     return frames
 

@@ -8,14 +8,12 @@ changed in params/graph.yaml changes the node and the ablations alike.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 from surround_reid_ros.core.checkpoints import DEVICES
 from surround_reid_ros.core.fusion.interface import FusionParams
 from surround_reid_ros.core.fusion.spatial import SpatialParams
-from surround_reid_ros.core.params import ParamSpec, from_values, nested, param, specs_of
+from surround_reid_ros.core.params import ParameterSet, nested, param
 from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
 from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
 
@@ -27,7 +25,7 @@ REGION_PARAMETERS = ("front_split_u", "left_outer_u", "right_outer_u")  # < 0: f
 
 
 @dataclass(frozen=True)
-class TrackerConfig:
+class TrackerConfig(ParameterSet):
     """A camera_tracker node: which camera, which network where, and the tracking's parameters."""
 
     camera: str = param("front", "which camera of the rig this node tracks", choices=CAMERAS)
@@ -37,17 +35,10 @@ class TrackerConfig:
     step: TrackerParams = nested(TrackerParams, rename=STEP_PARAMETER, only=STEP_FIELDS)
     tracking: CameraTrackerParams = nested(CameraTrackerParams)
 
-    @classmethod
-    def parameters(cls) -> tuple[ParamSpec, ...]:
-        return specs_of(cls)
-
-    @classmethod
-    def from_values(cls, values: Mapping[str, Any], where: str = "") -> TrackerConfig:
-        return from_values(cls, values, where)
 
 
 @dataclass(frozen=True)
-class FusionConfig:
+class FusionConfig(ParameterSet):
     """A fusion node: the cameras and rig, the re-ID network, the image regions (negative: from the
     rig), the first global id, and the rules' and the spatial constraint's parameters."""
 
@@ -73,10 +64,3 @@ class FusionConfig:
     def regions(self) -> tuple[float, float, float]:
         return self.front_split_u, self.left_outer_u, self.right_outer_u
 
-    @classmethod
-    def parameters(cls) -> tuple[ParamSpec, ...]:
-        return specs_of(cls)
-
-    @classmethod
-    def from_values(cls, values: Mapping[str, Any], where: str = "") -> FusionConfig:
-        return from_values(cls, values, where)

@@ -43,7 +43,7 @@ from surround_reid_ros.lab.evaluation.report import format_paper_table, format_r
 from surround_reid_ros.lab.evaluation.tables import FrameData
 from surround_reid_ros.lab.experiments import sweep
 from surround_reid_ros.lab.experiments.bytetrack import ByteTracker
-from surround_reid_ros.lab.offline import GraphSetting, benchmark_image, camera_frames, graph_setting
+from surround_reid_ros.lab.offline import GraphSetting, graph_setting, tracked_frames
 from surround_reid_ros.pipeline.builders import TrackerFactory, camera_tracker_factory
 from surround_reid_ros.ros.topics import CAMERAS
 
@@ -75,19 +75,14 @@ def run_variant_per_sequence(make: Callable[[], object], bags: list[Path],
     scores: dict[str, dict[str, Metrics]] = {}
     for bag in bags:
         frames = []
-        for cam in CAMERAS:
-            tracker = make()
-            for stamp, jpeg, dets, gt_ids, gt_boxes in camera_frames(bag, cam):
-                image = benchmark_image(bag, cam, stamp, jpeg)
-                stepped = tracker.step(image, dets)
-                if updates is not None:
-                    updates[cam, "updates"] += sum(t.template_updated for t in stepped)
-                    updates[cam, "track_frames"] += len(stepped)
-                out = [t for t in stepped if t.report_state in REPORTED]
-                frames.append(FrameData(cam, stamp, np.array(gt_ids, np.int64),
-                                        np.array(gt_boxes, float).reshape(-1, 4),
-                                        np.array([t.local_id for t in out], np.int64),
-                                        np.array([t.box for t in out], float).reshape(-1, 4)))
+        for cam, stamp, _jpeg, stepped, gt_ids, gt_boxes in tracked_frames(bag, make):
+            if updates is not None:
+                updates[cam, "updates"] += sum(t.template_updated for t in stepped)
+                updates[cam, "track_frames"] += len(stepped)
+            out = [t for t in stepped if t.report_state in REPORTED]
+            frames.append(FrameData(cam, stamp, np.array(gt_ids, np.int64), np.array(gt_boxes, float).reshape(-1, 4),
+                                    np.array([t.local_id for t in out], np.int64),
+                                    np.array([t.box for t in out], float).reshape(-1, 4)))
         scores[bag.name] = dict(evaluate(frames, mode="local").per_camera)
     return scores
 
@@ -180,14 +175,15 @@ class ScoreCache:
 
 
 def score_jobs(jobs: Sequence[Job], weights: Path | None = None, processes: int = 1, threads: int = 1,
-               progress: Callable[[int, Job], None] | None = None, cache: Path | None = None,
-               step: TrackerParams | None = None) -> list[tuple[dict[str, Metrics], Counter | None]]:
+               progress: str | None = None, cache: Path | None = None, step: TrackerParams | None = None,
+               label: Callable[[Job], str] = lambda job: job[1].name
+               ) -> list[tuple[dict[str, Metrics], Counter | None]]:
     """Each (setting, sequence) scored on local ids per camera, with its template updates; in
     ``processes`` worker processes (spawned, one model each) or, for 1, in this one. Every job
-    is independent, so the numbers do not depend on ``processes``; ``progress(k, job)`` is
-    called as the k-th result comes in (in order). With ``cache`` a job measured before is read
-    from it (``ScoreCache``) and every job measured now is kept there. ``step``: the SiamRPN++ step's
-    parameters of every setting (default pysot's)."""
+    is independent, so the numbers do not depend on ``processes``; ``progress`` names a progress bar
+    of the jobs (None: none), each result labelled ``label(job)`` as it comes in (in order). With
+    ``cache`` a job measured before is read from it (``ScoreCache``) and every job measured now is
+    kept there. ``step``: the SiamRPN++ step's parameters of every setting (default pysot's)."""
     step = step or TrackerParams()
     store_of = ScoreCache.for_run(cache, weights, threads, step) if cache is not None else None
     out: list[tuple[dict[str, Metrics], Counter | None] | None] = [
@@ -200,13 +196,17 @@ def score_jobs(jobs: Sequence[Job], weights: Path | None = None, processes: int 
     with (ProcessPoolExecutor(max_workers=processes, mp_context=get_context("spawn"))
           if processes > 1 and len(args) > 1 else nullcontext()) as pool:
         mapped = iter(pool.map(_score_job, args) if pool is not None else map(_score_job, args))
-        for k, job in enumerate(jobs, 1):
-            if out[k - 1] is None:
-                out[k - 1] = next(mapped)
-                if store_of is not None:
-                    store(store_of.path(job), out[k - 1])
-            if progress:
-                progress(k, job)
+        begin = time.monotonic()
+        with progress_bar(len(jobs), progress or "", progress is not None, unit="job") as bar:
+            for k, job in enumerate(jobs):
+                if out[k] is None:
+                    out[k] = next(mapped)
+                    if store_of is not None:
+                        store(store_of.path(job), out[k])
+                bar.update(1)
+                bar.set_postfix_str(label(job))
+    if progress is not None:
+        print(f"{progress}: {len(jobs)} jobs in {time.monotonic() - begin:.0f} s", file=sys.stderr)
     return out  # type: ignore[return-value]  # every slot is filled above
 
 
@@ -244,15 +244,12 @@ def ablate_single_camera(benchmark: Path, weights: Path | None = None, max_seque
         rows.update({f"N={n}": (replace(start, n_occluded=n), PAPER_TABLE2[n]) for n in (0, 2, 3, 4, 5)})
     settings = list(dict.fromkeys(setting for setting, _ in rows.values()))  # a repeated setting runs once
     todo = [(setting, bag) for setting in settings for bag in bags]
-    begin = time.monotonic()
 
-    with progress_bar(len(todo), "ablate", progress, unit="job") as bar:
-        def said(_k: int, job: Job) -> None:
-            bar.update(1)
-            bar.set_postfix_str(f"{' = '.join(n for n, (s, _) in rows.items() if s == job[0])} on {job[1].name}")
+    def label(job: Job) -> str:
+        return f"{' = '.join(n for n, (s, _) in rows.items() if s == job[0])} on {job[1].name}"
 
-        results = score_jobs(todo, weights, jobs, threads, said, cache, step=setting.tracker.step)
-    print(f"ablate: {len(todo)} (row, sequence) jobs in {time.monotonic() - begin:.0f} s", file=sys.stderr)
+    results = score_jobs(todo, weights, jobs, threads, "ablate" if progress else None, cache,
+                         step=setting.tracker.step, label=label)
     # setting -> sequence -> camera -> scores, and the template updates counted per camera
     measured: dict[CameraTrackerParams | None, dict[str, dict[str, Metrics]]] = {s: {} for s in settings}
     counted: dict[CameraTrackerParams | None, Counter] = {s: Counter() for s in settings}

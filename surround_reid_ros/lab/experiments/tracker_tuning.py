@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import json
 import operator
-import sys
-import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -29,7 +27,6 @@ from functools import reduce
 from pathlib import Path
 from typing import Any
 
-from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.core.text import format_table, format_value
 from surround_reid_ros.core.tracking.camera_tracker import CameraTrackerParams
 from surround_reid_ros.core.tracking.siamrpn_params import TrackerParams
@@ -68,15 +65,10 @@ def tune_tracker(bags: Sequence[Path], variants: Sequence[TrackerVariant], weigh
     ``cache``: a folder where each (variant, sequence)'s scores are kept and read again
     (``ablation.ScoreCache``), so the defaults' row, rerun by every sweep, is measured once."""
     todo = [(v, bag) for v in variants for bag in bags]
-    begin = time.monotonic()
-
-    with progress_bar(len(todo), "tune-tracker", progress, unit="job") as bar:
-        def said(k: int, _job: object) -> None:
-            bar.update(1)
-            bar.set_postfix_str(f"{todo[k - 1][0].name} on {todo[k - 1][1].name}")
-
-        results = score_jobs([(v.params, bag) for v, bag in todo], weights, jobs, threads, said, cache, step=step)
-    print(f"tune-tracker: {len(todo)} (variant, sequence) jobs in {time.monotonic() - begin:.0f} s", file=sys.stderr)
+    names = {v.params: v.name for v in variants}
+    results = score_jobs([(v.params, bag) for v, bag in todo], weights, jobs, threads,
+                         "tune-tracker" if progress else None, cache, step=step,
+                         label=lambda job: f"{names[job[0]]} on {job[1].name}")
     per_sequence: dict[str, dict[str, dict[str, Metrics]]] = {v.name: {} for v in variants}
     updates: dict[str, Counter] = {v.name: Counter() for v in variants}
     for (variant, bag), (scores, counts) in zip(todo, results, strict=True):

@@ -23,13 +23,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from surround_reid_ros.core.checkpoints import resolve_device, save_half_precision, save_training_state
+from surround_reid_ros.core.checkpoints import save_half_precision, save_training_state
 from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.reid.model import BDBNet, ReidConfig
 from surround_reid_ros.core.reid.preprocess import to_tensor_batch
 from surround_reid_ros.lab.training.provenance import provenance
 from surround_reid_ros.lab.training.reid.data import AugmentConfig, PKSampler, ReidCrops, augment, load_reid_crops
 from surround_reid_ros.lab.training.reid.losses import attention_mask_loss, reid_loss
+from surround_reid_ros.lab.training.run import prepare_run
 from surround_reid_ros.lab.training.tracker.train import learning_rate
 
 
@@ -70,11 +71,7 @@ def _batch(crops: ReidCrops, images: np.ndarray, idx: np.ndarray, label_of: dict
 
 
 def train(crops_dir: Path, out: Path, config: TrainConfig, device: str = "auto", progress: bool = True) -> Path:
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(config.threads)
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
-    dev = torch.device(resolve_device(device))
+    rng, dev = prepare_run(out, config.threads, config.seed, device)
     crops = load_reid_crops(crops_dir)
     images = crops.images
     if images.shape[1] != config.model.size:

@@ -18,11 +18,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from surround_reid_ros.core.checkpoints import resolve_device, save_half_precision, save_training_state
+from surround_reid_ros.core.checkpoints import save_half_precision, save_training_state
 from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.tracking.anchors import AnchorTarget, anchor_grid
 from surround_reid_ros.core.tracking.model import ModelConfig, SiamRPNPP
 from surround_reid_ros.lab.training.provenance import provenance
+from surround_reid_ros.lab.training.run import prepare_run
 from surround_reid_ros.lab.training.tracker.crops import load_crop_cache
 from surround_reid_ros.lab.training.tracker.loss import rpn_loss
 from surround_reid_ros.lab.training.tracker.pairs import PairConfig, PairSampler
@@ -84,11 +85,7 @@ def _batch(sampler: PairSampler, target: AnchorTarget, anchors: np.ndarray, size
 
 
 def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", progress: bool = True) -> Path:
-    out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(config.threads)
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
-    dev = torch.device(resolve_device(device))
+    rng, dev = prepare_run(out, config.threads, config.seed, device)
     index = load_crop_cache(cache)
     sampler = PairSampler(index, rng, config.pairs)
     target = config.target
