@@ -45,6 +45,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser, names: str, base_example: st
                         "simulate --benchmark DIR --holdout)")
     p.add_argument("--sequences", nargs="+", metavar="PATTERN",
                    help="only sequences whose names match these shell patterns (e.g. '*_00')")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def graph_setting(params: Path | None):
@@ -85,13 +86,13 @@ def run_ablate(args: argparse.Namespace) -> int:
         print(ablate_single_camera(args.benchmark, args.weights, args.max_sequences, json_path=args.json,
                                    plot_path=args.plot, split=split, tables=tuple(sorted(set(args.tables))),
                                    jobs=args.jobs, threads=args.threads, base=base, cache=args.cache,
-                                   setting=setting))
+                                   setting=setting, progress=not args.quiet))
     else:
         from surround_reid_ros.lab.experiments.fusion_ablation import table3
 
         print(table3(args.benchmark, args.weights, args.reid_weights or [None], args.baseline_weights, args.threads,
                      setting, cache_dir=args.cache, max_sequences=args.max_sequences, split=split, json_path=args.json,
-                     plot_path=args.plot))
+                     plot_path=args.plot, progress=not args.quiet))
     for path in (args.json, args.plot):
         if path is not None:
             print(f"ablate: wrote {path}", file=sys.stderr)
@@ -118,7 +119,8 @@ def run_tune_fusion(args: argparse.Namespace) -> int:
     print(f"tune-fusion: {len(variants)} variants x {len(bags)} {args.split} sequences; tracks cached in "
           f"{args.cache}", file=sys.stderr)
     print(sweep_fusion(bags, variants, args.cache, args.weights, args.reid_weights, args.threads, setting,
-                       json_path=args.json, plot_path=args.plot, explain=args.explain_conflicts))
+                       json_path=args.json, plot_path=args.plot, explain=args.explain_conflicts,
+                       progress=not args.quiet))
     for path in (args.json, args.plot):
         if path is not None:
             print(f"tune-fusion: wrote {path}", file=sys.stderr)
@@ -138,7 +140,8 @@ def run_tune_tracker(args: argparse.Namespace) -> int:
         raise UserError(f"weights {args.weights} not found")
     print(f"tune-tracker: {len(variants)} variants x {len(bags)} {args.split} sequences, {args.jobs} processes",
           file=sys.stderr)
-    print(tune_tracker(bags, variants, args.weights, jobs=args.jobs, threads=args.threads, json_path=args.json,
+    print(tune_tracker(bags, variants, args.weights, jobs=args.jobs, threads=args.threads, progress=not args.quiet,
+                       json_path=args.json,
                        plot_path=args.plot, cache=None if args.no_cache else args.cache, step=setting.tracker.step))
     for path in (args.json, args.plot):
         if path is not None:
@@ -152,6 +155,7 @@ def register(add: AddCommand) -> None:
                                   "Tables 1 and 2; multi-camera: Table 3).")
     p.add_argument("study", choices=["single-camera", "multi-camera"], help="which tables")
     p.add_argument("--benchmark", type=Path, default=Path("bags/benchmark"), help="benchmark folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--params", type=Path, metavar="FILE", help=PARAMS_HELP)
     p.add_argument("--weights", type=Path, help="tracker weights (default: the shipped light model)")
     p.add_argument("--max-sequences", type=positive_int, help="only the first N sequences of the split (quick look)")

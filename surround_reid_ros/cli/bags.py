@@ -112,7 +112,7 @@ def register(add: AddCommand) -> None:
                    help="with --lockstep: the replayed topics whose messages are answered (default: the image topics)")
     p.add_argument("--lockstep-timeout", type=positive, default=10.0, metavar="SEC",
                    help="with --lockstep: go on after SEC without an answer, counting it unanswered (default 10)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = add("record", run_record, "Record DDS topics into a rosbag2 MCAP directory until Ctrl-C or SIGTERM.")
     p.add_argument("out", type=Path, help="bag directory to create")
@@ -121,7 +121,7 @@ def register(add: AddCommand) -> None:
                                                       "/parameter_events)")
     p.add_argument("--duration", type=positive, metavar="SEC", help="stop by itself after SEC seconds")
     p.add_argument("--use-sim-time", action="store_true", help="log times from /clock instead of the system clock")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = add("info", run_info, "Print a bag's duration, topics, types and message counts.")
     p.add_argument("bag", type=Path, help="rosbag2 directory or .mcap file")

@@ -101,7 +101,8 @@ def run_eval_reid(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     crops_base = args.crops or Path(f"runs/reid/crops_{args.split}")
     comparison = compare_networks(args.weights or [None], args.benchmark, args.split, crops_base,
-                                  device=args.device, queries=args.queries, attention=args.attention)
+                                  device=args.device, queries=args.queries, attention=args.attention,
+                                  progress=not args.quiet)
     print(format_table(comparison.header, comparison.rows, title=comparison.title))
     if args.attention_strip:
         from surround_reid_ros.pipeline.images import write_image
@@ -185,6 +186,7 @@ def register(add: AddCommand) -> None:
                    help="which split's crops (default test; holdout: simulate --benchmark DIR --holdout)")
     p.add_argument("--crops", type=Path,
                    help="crop cache of the split (default runs/reid/crops_SPLIT; built on first use)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--queries", choices=("one", "all"), default="one",
                    help="one query per identity and camera (default) or every crop")
     p.add_argument("--attention", action="store_true",

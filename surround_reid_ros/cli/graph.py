@@ -205,7 +205,7 @@ def register(add: AddCommand) -> None:
     p.add_argument("--no-lockstep", action="store_true",
                    help="replay on the bag's clock at --rate without waiting for the global ids, as a vehicle's "
                         "cameras would: the graph drops what it cannot keep up with")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = add("node", run_node, "Run one node of the graph by type (what launch --processes starts).")
     p.add_argument("type", help="node type, e.g. sensor_monitor, or module:Class")

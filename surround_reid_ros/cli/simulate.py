@@ -27,7 +27,8 @@ def run_simulate(args: argparse.Namespace) -> int:
             unknown = [n for n in only if n not in known]
             if unknown:
                 raise UserError(f"not benchmark sequences: {', '.join(unknown)} (see bags/README.md)")
-        index = write_benchmark(args.benchmark, jobs=args.jobs, only=only, holdout=args.holdout)
+        index = write_benchmark(args.benchmark, jobs=args.jobs, only=only, holdout=args.holdout,
+                                progress=not args.quiet)
         print(f"simulate: benchmark index {index}")
         return 0
     if args.scenario is None or args.out is None:
@@ -64,4 +65,4 @@ def register(add: AddCommand) -> None:
                    help="with --benchmark: the holdout split instead (seeds 100 and 101 of every scenario, "
                         "20 sequences, into DIR/holdout)")
     p.add_argument("--jobs", type=positive_int, help="with --benchmark: parallel processes (default: CPU count)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -28,7 +28,7 @@ def run_train_tracker(args: argparse.Namespace) -> int:
                          pairs=PairConfig(wide_scale_share=args.wide_scale_share),
                          target=AnchorTarget(best_anchor_positive=args.best_anchor_positive),
                          init=None if args.init is None else str(args.init))
-    weights = train_on_benchmark(args.benchmark, args.out, config, device=args.device)
+    weights = train_on_benchmark(args.benchmark, args.out, config, device=args.device, progress=not args.quiet)
     size_mb = weights.stat().st_size / 1e6
     print(f"train-tracker: weights {weights} ({size_mb:.1f} MB), log {args.out / 'train_log.jsonl'}")
     return 0
@@ -42,13 +42,14 @@ def run_train_reid(args: argparse.Namespace) -> int:
     if args.mask_weight > 0 and args.drop != "attention":
         raise UserError(f"--mask-weight supervises the attention mask: it needs --drop attention, not {args.drop}")
     folder = crops_folder(args.crops, args.size)
-    crops = crops_for_split(args.benchmark, "train", folder, size=args.size, masks=args.mask_weight > 0)
+    crops = crops_for_split(args.benchmark, "train", folder, size=args.size, masks=args.mask_weight > 0,
+                            progress=not args.quiet)
     print(f"train-reid: {len(crops)} crops ({args.size} px) of {len(crops.identity_names)} identities in {folder}",
           file=sys.stderr)
     model = ReidConfig(backbone=args.backbone, light_width=args.width, drop=args.drop, size=args.size)
     config = TrainConfig(model=model, iterations=args.iterations, minutes=args.minutes, seed=args.seed,
                          threads=args.threads, mask_weight=args.mask_weight)
-    weights = train(folder, args.out, config, device=args.device)
+    weights = train(folder, args.out, config, device=args.device, progress=not args.quiet)
     size_mb = weights.stat().st_size / 1e6
     print(f"train-reid: weights {weights} ({size_mb:.1f} MB), log {args.out / 'train_log.jsonl'}")
     return 0
@@ -63,6 +64,7 @@ def register(add: AddCommand) -> None:
     p.add_argument("--iterations", type=positive_int, default=3000, help="SGD steps (default 3000)")
     p.add_argument("--minutes", type=positive, default=55.0, help="wall-clock budget (default 55)")
     p.add_argument("--batch", type=positive_int, default=32, help="pairs per step (default 32)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"), help="cpu, cuda or auto (default)")
     p.add_argument("--lr", type=positive, default=0.01, help="peak learning rate (default 0.01)")
@@ -93,6 +95,7 @@ def register(add: AddCommand) -> None:
                    help="crop side in pixels (default 64; crops of another size get their own cache, CROPS_<size>)")
     p.add_argument("--minutes", type=positive, default=25.0, help="wall-clock budget (default 25)")
     p.add_argument("--iterations", type=positive_int, default=100_000, help="maximum steps (default 100000)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"), help="cpu, cuda or auto (default)")
     p.add_argument("--threads", type=positive_int, default=2,

@@ -60,13 +60,14 @@ class ReidComparison:
 
 
 def compare_networks(weights: Sequence[Path | None], benchmark: Path, split: str, crops_base: Path,
-                     device: str = "cpu", queries: str = "one", attention: bool = False) -> ReidComparison:
+                     device: str = "cpu", queries: str = "one", attention: bool = False,
+                     progress: bool = True) -> ReidComparison:
     """mAP, CMC and speed of each weights file (None: the shipped network) on the split's crops."""
     out = ReidComparison(split, attention)
     first = {}
     for path in weights:
         model = load_reid_model(path, device)
-        crops = _crops_of_size(out, int(model.config.size), benchmark, crops_base, attention)
+        crops = _crops_of_size(out, int(model.config.size), benchmark, crops_base, attention, progress)
         begin = time.monotonic()
         features = embed_crops(model, crops.images, device=device)
         ms = 1000 * (time.monotonic() - begin) / max(1, len(crops))
@@ -89,10 +90,10 @@ def compare_networks(weights: Sequence[Path | None], benchmark: Path, split: str
     return out
 
 
-def _crops_of_size(out: ReidComparison, size: int, benchmark: Path, crops_base: Path, masks: bool):
+def _crops_of_size(out: ReidComparison, size: int, benchmark: Path, crops_base: Path, masks: bool, progress: bool):
     if size not in out.crops:
         out.crops[size] = crops_for_split(benchmark, out.split, crops_folder(crops_base, size), size=size,
-                                          masks=masks)
+                                          masks=masks, progress=progress)
         print(f"eval-reid: {len(out.crops[size])} {out.split} crops ({size} px) of "
               f"{len(out.crops[size].identity_names)} identities", file=sys.stderr)
     return out.crops[size]

@@ -75,7 +75,7 @@ def _one(args: tuple[SequenceSpec, str]) -> dict:
 
 
 def write_benchmark(root: str | Path, jobs: int | None = None, only: list[str] | None = None,
-                    holdout: bool = False) -> Path:
+                    holdout: bool = False, progress: bool = True) -> Path:
     """Simulate every train and test sequence into root/{train,test}/NAME (``holdout``: the
     holdout split's instead, into root/holdout/NAME; ``only``: just these names, of any split);
     sequences already there are kept. Writes root/benchmark.json, every split's sequences."""
@@ -91,7 +91,7 @@ def write_benchmark(root: str | Path, jobs: int | None = None, only: list[str] |
     results = []
     if todo:
         with (ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("fork")) as pool,
-              progress_bar(len(todo), "benchmark", unit="sequence") as bar):
+              progress_bar(len(todo), "benchmark", progress, unit="sequence") as bar):
             for result in pool.map(_one, [(s, str(root)) for s in todo]):
                 results.append(result)
                 bar.update(1)

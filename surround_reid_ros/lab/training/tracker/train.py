@@ -156,7 +156,8 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
     return weights_path
 
 
-def train_on_benchmark(benchmark: Path, out: Path, config: TrainConfig, device: str = "auto") -> Path:
+def train_on_benchmark(benchmark: Path, out: Path, config: TrainConfig, device: str = "auto",
+                       progress: bool = True) -> Path:
     """``train-tracker``: the crop cache of the benchmark's train split (made in ``out/crop_cache``
     on first use, read again after), then ``train``; the weights file."""
     from surround_reid_ros.lab.training.tracker.crops import build_crop_cache
@@ -172,8 +173,8 @@ def train_on_benchmark(benchmark: Path, out: Path, config: TrainConfig, device: 
         print(f"train-tracker: using the crop cache in {cache} ({len(load_crop_cache(cache).boxes)} crops)",
               file=sys.stderr)
     else:
-        build_crop_cache(bags, cache)
+        build_crop_cache(bags, cache, progress=progress)
     try:
-        return train(cache, out, config, device=device)
+        return train(cache, out, config, device=device, progress=progress)
     except ValueError as exc:
         raise UserError(str(exc)) from exc
