@@ -29,9 +29,7 @@ from dataclasses import dataclass, replace
 from functools import partial, reduce
 from pathlib import Path
 
-from surround_reid_ros.core.fusion.engine import FusionEngine
 from surround_reid_ros.core.fusion.interface import FeatureSource, FusionParams
-from surround_reid_ros.core.fusion.spatial import SpatialParams
 from surround_reid_ros.core.geometry.rig import Rig
 from surround_reid_ros.core.progress import progress_bar
 from surround_reid_ros.core.text import format_table, format_value
@@ -53,6 +51,8 @@ from surround_reid_ros.lab.experiments.fusion_tuning import (
     format_blockers,
 )
 from surround_reid_ros.lab.offline import GraphSetting, track_bag
+from surround_reid_ros.pipeline.builders import build_fusion_engine
+from surround_reid_ros.pipeline.config import FusionConfig
 from surround_reid_ros.ros.topics import CAMERAS
 
 PAPER_TABLE3 = {"Baseline": (0.84, 0.85, 0.86), "+Attention module": (0.87, 0.92, 0.89),
@@ -119,7 +119,7 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
                         features: Mapping[str, FeatureSource | Sequence[FeatureSource]],
                         base: FusionParams | None = None, max_sequences: int | None = None, split: str = "test",
                         progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
-                        cache: TrackCache | None = None, spatial: SpatialParams | None = None) -> str:
+                        cache: TrackCache | None = None, config: FusionConfig | None = None) -> str:
     """Table 3; with ``cache`` the tracks of a bag are read from (or kept in) it instead of tracked
     again, and so are each network's crop features (for sources that name their weights file, as
     ``FeatureExtractor`` does). Each crop's features are computed once per bag and network and
@@ -132,7 +132,8 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
     networks = {key: [source] if not isinstance(source, Sequence) else list(source)
                 for key, source in features.items()}
     bags = sorted(p for p in (benchmark / split).iterdir() if (p / "metadata.yaml").exists())[:max_sequences]
-    variants = [v for v in table3_variants(base or FusionParams()) if v.features is None or v.features in networks]
+    config = config or FusionConfig()  # the graph's fusion: its spatial constraint and regions for every row
+    variants = [v for v in table3_variants(base or config.fusion) if v.features is None or v.features in networks]
     runs = {v.name: [Tally() for _ in (networks[v.features] if v.features else [None])] for v in variants}
     # each network's features are kept in the cache under its weights' digest (None: not kept)
     digests = {key: [features_key_of(source) if cache is not None else None for source in sources]
@@ -147,8 +148,8 @@ def ablate_multi_camera(benchmark: Path, make_tracker: Callable[[], CameraTracke
                  for key, sources in networks.items()}
         for v in variants:
             for k, tally in enumerate(runs[v.name]):
-                make = partial(FusionEngine, rig, memos[v.features][k] if v.features else None, v.params,
-                               spatial=spatial)
+                make = partial(build_fusion_engine, replace(config, fusion=v.params), rig,
+                               memos[v.features][k] if v.features else None)
                 # the full method also with what held its merge back at each conflict frame
                 tally.add(bag.name, frames, make(), explain=make if v.name == FULL_METHOD else None)
         for key in networks:
@@ -241,5 +242,5 @@ def table3(benchmark: Path, tracker_weights: Path | None, reid_weights: Sequence
     cache = (track_cache(cache_dir, tracker_weights, (tracker.tracking, tracker.step), threads, reid_weights[0])
              if cache_dir is not None else None)
     return ablate_multi_camera(benchmark, lambda: make(tracker.tracking, tracker.step), rig_of(setting.fusion),
-                               features, base=setting.fusion.fusion, spatial=setting.fusion.spatial, cache=cache,
+                               features, config=setting.fusion, cache=cache,
                                **options)

@@ -23,7 +23,7 @@ import operator
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from fnmatch import fnmatch
 from functools import partial, reduce
 from pathlib import Path
@@ -47,6 +47,8 @@ from surround_reid_ros.lab.evaluation.tables import FrameData
 from surround_reid_ros.lab.experiments import sweep
 from surround_reid_ros.lab.experiments.conflicts import conflict_blockers
 from surround_reid_ros.lab.offline import GraphSetting, TrackedFrame, fuse, track_bag
+from surround_reid_ros.pipeline.builders import build_fusion_engine
+from surround_reid_ros.pipeline.config import FusionConfig
 from surround_reid_ros.ros.topics import CAMERAS
 
 SPATIAL_PREFIX = "spatial."
@@ -265,19 +267,20 @@ def select_sequences(benchmark: Path, split: str, patterns: Sequence[str] | None
 def tune_fusion(bags: Sequence[Path], make_tracker: Callable[[], CameraTracker], rig: Rig,
                 features: FeatureSource | None, variants: Sequence[Variant], cache: TrackCache,
                 progress: bool = True, json_path: Path | None = None, plot_path: Path | None = None,
-                explain: bool = False) -> str:
+                explain: bool = False, config: FusionConfig | None = None) -> str:
     """Replays every variant over every bag; the table of IC per camera, overall IC (and its
     difference from the defaults), recall, IDF1, hand-over accuracy and switches by kind; with
     ``explain``, also the conflict frames by what held the track-to-track step back
     (``fusion.conflicts``, one more replay per variant)."""
     tallies = {v.name: Tally() for v in variants}
     begin = time.monotonic()
+    config = config or FusionConfig()  # each variant's engine is the graph's fusion with its own parameters
     bar = progress_bar(len(bags), "tune-fusion", progress, unit="sequence")
     for bag in bags:
         frames = cache.tracks(bag, make_tracker)
         memo = cache.features(bag, features) if features is not None else None
         for v in variants:
-            make = partial(FusionEngine, rig, memo, v.fusion, spatial=v.spatial)
+            make = partial(build_fusion_engine, replace(config, fusion=v.fusion, spatial=v.spatial), rig, memo)
             tallies[v.name].add(bag.name, frames, make(), explain=make if explain else None)
         if memo is not None:
             cache.keep(bag, memo)
@@ -372,4 +375,4 @@ def sweep_fusion(bags: Sequence[Path], variants: Sequence[Variant], cache_dir: P
     cache = track_cache(cache_dir, tracker_weights, (tracker.tracking, tracker.step), threads, reid_weights)
     make = camera_tracker_factory(tracker_weights)
     return tune_fusion(bags, lambda: make(tracker.tracking, tracker.step), rig_of(setting.fusion),
-                       FeatureExtractor(reid_weights), variants, cache, **options)
+                       FeatureExtractor(reid_weights), variants, cache, config=setting.fusion, **options)
