@@ -51,6 +51,19 @@ def save_training_state(path: Path, model: Any, optimiser: Any, step: int, elaps
     tmp.replace(path)
 
 
+def load_training_state(path: Path, model: Any, optimiser: Any, device: Any) -> tuple[int, float] | None:
+    """Resume a training run from its checkpoint (``save_training_state``): the model's and the
+    optimiser's state restored, (step, seconds trained) returned; None where there is none yet."""
+    import torch
+
+    if not path.exists():
+        return None
+    state = torch.load(path, map_location=device, weights_only=False)
+    model.load_state_dict(state["model"])
+    optimiser.load_state_dict(state["optimiser"])
+    return state["step"], state["elapsed"]
+
+
 def read_half_precision(path: Path, device: str = "cpu") -> tuple[dict, dict]:
     """(configuration, state in full precision) of a file ``save_half_precision`` wrote."""
     import torch

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from surround_reid_ros.core.checkpoints import save_half_precision, save_training_state
+from surround_reid_ros.core.checkpoints import load_training_state, save_half_precision, save_training_state
 from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.reid.model import BDBNet, ReidConfig
 from surround_reid_ros.core.reid.preprocess import to_tensor_batch
@@ -94,12 +94,9 @@ def train(crops_dir: Path, out: Path, config: TrainConfig, device: str = "auto",
     model = BDBNet(config.model).to(dev).train()
     optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     ckpt_path, log_path = out / "checkpoint.pt", out / "train_log.jsonl"
-    step, elapsed_before = 0, 0.0
-    if ckpt_path.exists():  # resume
-        state = torch.load(ckpt_path, map_location=dev, weights_only=False)
-        model.load_state_dict(state["model"])
-        optimiser.load_state_dict(state["optimiser"])
-        step, elapsed_before = state["step"], state["elapsed"]
+    resumed = load_training_state(ckpt_path, model, optimiser, dev)
+    step, elapsed_before = resumed or (0, 0.0)
+    if resumed is not None:  # the data and torch draw on from where the run stopped
         rng = np.random.default_rng([config.seed, step])
         sampler.rng = rng
         torch.manual_seed(config.seed + step)

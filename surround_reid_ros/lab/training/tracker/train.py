@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from surround_reid_ros.core.checkpoints import save_half_precision, save_training_state
+from surround_reid_ros.core.checkpoints import load_training_state, save_half_precision, save_training_state
 from surround_reid_ros.core.errors import UserError
 from surround_reid_ros.core.tracking.anchors import AnchorTarget, anchor_grid
 from surround_reid_ros.core.tracking.model import ModelConfig, SiamRPNPP
@@ -102,13 +102,9 @@ def train(cache: Path, out: Path, config: TrainConfig, device: str = "auto", pro
     optimiser = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
                                 weight_decay=config.weight_decay)
     ckpt_path, log_path = out / "checkpoint.pt", out / "train_log.jsonl"
-    step = 0
-    elapsed_before = 0.0
-    if ckpt_path.exists():  # resume
-        state = torch.load(ckpt_path, map_location=dev, weights_only=False)
-        model.load_state_dict(state["model"])
-        optimiser.load_state_dict(state["optimiser"])
-        step, elapsed_before = state["step"], state["elapsed"]
+    resumed = load_training_state(ckpt_path, model, optimiser, dev)
+    step, elapsed_before = resumed or (0, 0.0)
+    if resumed is not None:  # the pairs are drawn on from where the run stopped
         rng = np.random.default_rng([config.seed, step])
         sampler.rng = rng
     meta = {**config.to_dict(), "crops": len(index.boxes), "tracks": len(index.track_names), "device": str(dev),
