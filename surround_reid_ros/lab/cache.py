@@ -22,7 +22,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # surround_reid_ros/
 # The library code that offline results come from never imports them (test_tracker_tuning
 # checks), so editing them leaves the caches valid; every other file, a new one too, is part of
 # ``source_digest``.
-FRONT_ENDS = ("cli.py", "cli/", "__main__.py", "lab/demo.py", "ros/nodes/", "ros/runtime/",
+FRONT_ENDS = ("cli/", "__main__.py", "lab/demo.py", "ros/nodes/", "ros/runtime/",
               "lab/experiments/bench_graph.py", "lab/experiments/bench_simulate.py",
               "lab/experiments/bench_tracker.py")
 

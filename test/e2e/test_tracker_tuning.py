@@ -161,7 +161,7 @@ def test_measured_settings_are_read_from_the_score_cache_and_remade_when_anythin
 def test_the_source_digest_changes_with_an_edit_of_the_library_and_not_of_a_front_end(tmp_path: Path) -> None:
     from surround_reid_ros.lab.cache import source_digest
 
-    for name in ("core/tracking/a.py", "ros/nodes/fusion.py", "cli.py", "ros/runtime/launcher.py",
+    for name in ("core/tracking/a.py", "ros/nodes/fusion.py", "cli/graph.py", "ros/runtime/launcher.py",
                  "lab/training/provenance.py"):
         (tmp_path / "pkg" / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / "pkg" / name).write_text("x = 1\n")
@@ -176,7 +176,7 @@ def test_the_source_digest_changes_with_an_edit_of_the_library_and_not_of_a_fron
     assert digest_after("core/tracking/a.py", "x = 1\n") == before
     assert digest_after("lab/training/provenance.py", "x = 2\n") != before  # not a front end
     digest_after("lab/training/provenance.py", "x = 1\n")
-    for front_end in ("cli.py", "ros/nodes/fusion.py", "ros/runtime/launcher.py"):
+    for front_end in ("cli/graph.py", "ros/nodes/fusion.py", "ros/runtime/launcher.py"):
         assert digest_after(front_end, "x = 3\n") == before, front_end
     (tmp_path / "pkg" / "notes.txt").write_text("not code")
     assert digest_after("core/tracking/a.py", "x = 1\n") == before

@@ -21,8 +21,8 @@ def provenance(device: torch.device) -> dict:
                                cwd=Path(__file__).parent).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit, dirty = None, ""
-    argv = ["surround-reid", *sys.argv[1:]] if sys.argv and sys.argv[0].endswith(("cli.py", "__main__.py",
-                                                                               "surround-reid")) else sys.argv
+    entry = sys.argv and sys.argv[0].endswith(("__main__.py", "surround-reid"))  # the command, however started
+    argv = ["surround-reid", *sys.argv[1:]] if entry else sys.argv
     return {"command": " ".join(argv), "commit": commit, "working_tree_dirty": bool(dirty),
             "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} CPUs, {platform.system()}, "
                        f"torch {torch.__version__}, device {device}"}
